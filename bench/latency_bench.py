@@ -48,9 +48,9 @@ def actor_latency(model_dir: Path, repeats: int) -> None:
     from voa_actor.actor_node import scan_to_ranges
     from voa_actor.belief_tracker import ActorBelief
     from voa_actor.grasp_planning import DEFAULT_HOME_Q, GraspGeometry, plan_grasp
-    from voa_actor.ur.motion import URController
     from voa_core.artifact import load_artifact
     from voa_core.transforms import yaw_matrix
+    from voa_drivers.ur.motion import URController
 
     model = load_artifact(model_dir)
     belief = ActorBelief(

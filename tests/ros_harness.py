@@ -126,8 +126,8 @@ class RosProbe:
         ``episode_readers`` subscriptions match it and ``/voa/actor_belief`` has
         ``belief_readers`` subscribers (the probe's own included; the helper triggers on the
         actor's prior belief, so it must be listening before the episode starts)."""
-        from voa_helper.qos import QOS_RELIABLE
         from voa_interfaces.msg import Episode
+        from voa_ros_common.qos import QOS_RELIABLE
 
         pub = self.node.create_publisher(Episode, "/voa/episode", QOS_RELIABLE)
         self.spin_until(

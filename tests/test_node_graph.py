@@ -78,8 +78,8 @@ def _start_graph(
 
 
 def _run_episode(probe, procs, episode_id: str):
-    from voa_helper.qos import QOS_LATCHED, QOS_RELIABLE
     from voa_interfaces.msg import Episode, GraspOutcome, PoseBelief, SensorChoice
+    from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
     outcomes = probe.collect(GraspOutcome, "/voa/grasp_outcome", QOS_RELIABLE)
     choices = probe.collect(SensorChoice, "/voa/sensor_choice", QOS_LATCHED)
@@ -228,8 +228,8 @@ def test_actor_holds_a_decision_that_arrives_before_its_episode(
     """DDS orders messages per topic only (and a replay has no causality at all): a
     SensorChoice published before its Episode must still be the one the actor acts on, and an
     Assistance for an ended episode is rejected and counted."""
-    from voa_helper.qos import QOS_LATCHED, QOS_RELIABLE
     from voa_interfaces.msg import Assistance, Episode, GraspOutcome, SensorChoice
+    from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
     actor = launch_node(
         "actor",

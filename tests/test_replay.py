@@ -62,8 +62,8 @@ def _bag_complete(bag: Path) -> bool:
 def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, tmp_path):
     from voa_core.artifact import load_artifact
     from voa_core.bags import BagReader
-    from voa_helper.qos import QOS_LATCHED, QOS_RELIABLE
     from voa_interfaces.msg import Episode, GraspOutcome, PoseBelief, TruePose
+    from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
     model = load_artifact(mug_artifact)
     k = _informative_pose(model)
@@ -72,7 +72,7 @@ def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, 
 
     # -- live episode, recorded ------------------------------------------------------------
     rec = launch_node(
-        "recorder", python_node("voa_sim_bridge.recorder_node", params={"output": str(bag)})
+        "recorder", python_node("voa_recording.recorder_node", params={"output": str(bag)})
     )
     live = [
         launch_node(
@@ -208,7 +208,7 @@ def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, 
     player = launch_node(
         "player",
         python_node(
-            "voa_sim_bridge.player_node",
+            "voa_recording.player_node",
             params={
                 "bag": str(bag),
                 "topics": REPLAYED,

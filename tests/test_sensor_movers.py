@@ -67,8 +67,8 @@ def _graph(launch_node, artifact: Path, mover: str, x_star: int, move_timeout: f
 
 
 def _start_episode(probe, procs, episode_id: str):
-    from voa_helper.qos import QOS_LATCHED, QOS_RELIABLE
     from voa_interfaces.msg import Episode, GraspOutcome, SensorChoice
+    from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
     outcomes = probe.collect(GraspOutcome, "/voa/grasp_outcome", QOS_RELIABLE)
     choices = probe.collect(SensorChoice, "/voa/sensor_choice", QOS_LATCHED)
@@ -120,12 +120,12 @@ def test_mobile_lidar_mover_needs_an_arrival_near_the_goal(
 ) -> None:
     from geometry_msgs.msg import PoseStamped
 
-    from voa_helper.qos import QOS_RELIABLE
+    from voa_ros_common.qos import QOS_RELIABLE
 
     x_star = _best_config(mug_artifact)
     procs = _graph(launch_node, mug_artifact, "mobile_lidar", x_star, move_timeout=6.0)
     from voa_core.artifact import load_artifact
-    from voa_helper.geometry_conversions import matrix_to_pose_msg
+    from voa_ros_common.geometry_conversions import matrix_to_pose_msg
 
     arrived = probe.node.create_publisher(PoseStamped, "/voa/sensor_arrived", QOS_RELIABLE)
     outcomes, choice = _start_episode(probe, procs, f"mug-mobile-{offset}")

@@ -98,8 +98,8 @@ def _episode(probe, procs, artifact: Path, episode_id: str, seed: int):
     from rclpy.qos import QoSProfile
 
     from voa_core.artifact import load_artifact
-    from voa_helper.qos import QOS_LATCHED, QOS_RELIABLE
     from voa_interfaces.msg import Episode, GraspOutcome, PoseBelief, SensorChoice, TruePose
+    from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
     model = load_artifact(artifact)
     outcomes = probe.collect(GraspOutcome, "/voa/grasp_outcome", QOS_RELIABLE)
@@ -191,9 +191,9 @@ def test_protective_stop_during_the_grasp(probe, launch_node, artifacts) -> None
 def test_actor_stopped_mid_grasp_stops_the_arm(probe, launch_node, artifacts) -> None:
     """Ctrl-C (SIGINT) on the actor while the arm moves: the program on the controller is
     stopped (dashboard ``stop``) and the node exits promptly instead of finishing the grasp."""
-    from voa_actor.ur.dashboard import DashboardClient
-    from voa_helper.qos import QOS_RELIABLE
+    from voa_drivers.ur.dashboard import DashboardClient
     from voa_interfaces.msg import Episode
+    from voa_ros_common.qos import QOS_RELIABLE
 
     art = artifacts["endstop_holder_lidar"]
     # No helper: the actor waits 0.5 s for a SensorChoice, then grasps on its prior.

@@ -3,13 +3,14 @@
 <package format="3">
   <name>voa_actor</name>
   <version>0.1.0</version>
-  <description>Actor side of VOA-Grasp: the actor node, the UR5e URScript socket driver with RTDE, dashboard client, OnRobot 2FG7 client and motion safety limits.</description>
+  <description>Actor side of VOA-Grasp: the actor node (belief, Bayes update, grasp choice), grasp planning and grasp execution over the voa_drivers UR5e and 2FG7 drivers.</description>
   <maintainer email="voa-grasp@example.org">VOA-Grasp team</maintainer>
   <license>BSD-3-Clause</license>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>voa_core</exec_depend>
   <exec_depend>voa_interfaces</exec_depend>
-  <exec_depend>voa_helper</exec_depend>
+  <exec_depend>voa_ros_common</exec_depend>
+  <exec_depend>voa_drivers</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -20,7 +20,7 @@ setup(
     zip_safe=True,
     maintainer="VOA-Grasp team",
     maintainer_email="voa-grasp@example.org",
-    description="Actor side of VOA-Grasp: actor node, UR5e driver, 2FG7 client.",
+    description="Actor side of VOA-Grasp: actor node, grasp planning and execution.",
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [

@@ -11,6 +11,7 @@
   <exec_depend>voa_helper</exec_depend>
   <exec_depend>voa_actor</exec_depend>
   <exec_depend>voa_sim_bridge</exec_depend>
+  <exec_depend>voa_recording</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -20,7 +20,7 @@ setup(
     zip_safe=True,
     maintainer="VOA-Grasp team",
     maintainer_email="voa-grasp@example.org",
-    description="Helper side of VOA-Grasp: VOA planner, sensor drivers, sensor movers.",
+    description="Helper side of VOA-Grasp: helper node, VOA planner, sensor nodes, sensor movers.",
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [

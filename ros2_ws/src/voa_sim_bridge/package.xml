@@ -9,7 +9,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>voa_core</exec_depend>
   <exec_depend>voa_interfaces</exec_depend>
-  <exec_depend>voa_helper</exec_depend>
+  <exec_depend>voa_ros_common</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

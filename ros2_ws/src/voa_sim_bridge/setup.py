@@ -27,8 +27,6 @@ setup(
         "console_scripts": [
             "sim_world = voa_sim_bridge.sim_world_node:main",
             "predicted_sensor = voa_sim_bridge.predicted_sensor_node:main",
-            "recorder = voa_sim_bridge.recorder_node:main",
-            "player = voa_sim_bridge.player_node:main",
         ],
     },
 )

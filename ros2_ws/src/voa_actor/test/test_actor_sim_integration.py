@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from voa_actor.gripper import TwoFG7Client
-from voa_actor.ur import MotionTimeouts, SafetyLimits, URController
-from voa_actor.ur.motion import GraspPlan
+from voa_drivers.twofg7 import TwoFG7Client
+from voa_drivers.ur import MotionTimeouts, SafetyLimits, URController
+from voa_drivers.ur.motion import GraspPlan
 
 sim_ur = pytest.importorskip("voa_sim_bridge.ur_controller")
 sim_grip = pytest.importorskip("voa_sim_bridge.twofg7_server")

@@ -1,5 +1,5 @@
-"""VOA-Grasp actor side: UR5e driver (:mod:`voa_actor.ur`) and OnRobot 2FG7 client
-(:mod:`voa_actor.gripper`), plain Python; the actor ROS node wraps them.
+"""VOA-Grasp actor side: the actor node, its belief tracker, grasp planning and grasp execution
+over the lab drivers (:mod:`voa_drivers.ur`, :mod:`voa_drivers.twofg7`).
 """
 
 __version__ = "0.1.0"

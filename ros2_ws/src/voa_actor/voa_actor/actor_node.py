@@ -40,8 +40,8 @@ from voa_actor.grasp_planning import DEFAULT_HOME_Q, GraspGeometry, plan_grasp
 from voa_core.artifact import ObjectModel, load_artifact
 from voa_core.depth_prediction import downsample_depth
 from voa_core.transforms import yaw_matrix
-from voa_helper.qos import QOS_LATCHED, QOS_RELIABLE
 from voa_interfaces.msg import Assistance, Episode, GraspOutcome, PoseBelief, SensorChoice
+from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
 EXECUTION_MODES = ("dry_run", "ur")
 #: Relative tolerance on a LaserScan's angle_min / angle_increment against the artifact's.
@@ -92,7 +92,7 @@ def scan_to_ranges(msg: Any, model: ObjectModel) -> np.ndarray:
 
 def depth_to_observation(msg: Any, model: ObjectModel) -> np.ndarray:
     """Image (32FC1 m or 16UC1 mm) -> the artifact's similarity resolution, float32 m."""
-    from voa_helper.depth.validation import DepthImageError, depth_to_metres
+    from voa_core.depth_image import DepthImageError, depth_to_metres
 
     try:
         depth = depth_to_metres(
@@ -167,9 +167,9 @@ class ActorNode(Node):
         self._controller: Any = None
         self._connected = False
         if self.execution == "ur":
-            from voa_actor.gripper import TwoFG7Client
-            from voa_actor.ur.motion import URController
-            from voa_actor.ur.safety import SafetyLimits
+            from voa_drivers.twofg7 import TwoFG7Client
+            from voa_drivers.ur.motion import URController
+            from voa_drivers.ur.safety import SafetyLimits
 
             limits = SafetyLimits(tcp_offset=self.geometry.tcp_offset)
             # A speed the driver would refuse at the first motion is refused at start instead.

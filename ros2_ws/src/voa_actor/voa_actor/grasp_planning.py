@@ -15,13 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from voa_actor.ur.motion import GraspPlan
 from voa_core.ur5e_kinematics import (
     IKError,
     inverse_kinematics,
     matrix_to_pose_vector,
     pose_vector_to_matrix,
 )
+from voa_drivers.ur.motion import GraspPlan
 
 __all__ = ["GraspGeometry", "plan_grasp"]
 

@@ -179,8 +179,8 @@ def run_demo(args: argparse.Namespace) -> int:
     from rclpy.executors import SingleThreadedExecutor
 
     from voa_core.artifact import load_artifact
-    from voa_helper.qos import QOS_LATCHED, QOS_RELIABLE
     from voa_interfaces.msg import Episode, GraspOutcome, PoseBelief, SensorChoice, TruePose
+    from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -236,7 +236,7 @@ def run_demo(args: argparse.Namespace) -> int:
             procs.append(
                 launcher(
                     "recorder",
-                    python_node("voa_sim_bridge.recorder_node", params={"output": str(bag)}),
+                    python_node("voa_recording.recorder_node", params={"output": str(bag)}),
                 )
             )
         else:
@@ -321,7 +321,7 @@ def run_demo(args: argparse.Namespace) -> int:
 def _recorder_available() -> bool:
     import importlib.util
 
-    return importlib.util.find_spec("voa_sim_bridge.recorder_node") is not None
+    return importlib.util.find_spec("voa_recording.recorder_node") is not None
 
 
 def _record(

@@ -37,8 +37,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
 
-from voa_helper.conversions import depth_to_image_msg  # noqa: E402
 from voa_helper.depth_camera_node import SENSOR_QOS, DepthCameraNode  # noqa: E402
+from voa_ros_common.conversions import depth_to_image_msg  # noqa: E402
 
 
 @pytest.fixture

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from voa_actor.ur.motion import URController
+from voa_drivers.ur.motion import URController
 from voa_helper.sensor_movers import CameraArmMover
 from voa_sim_bridge.ur_controller import KinematicArmBackend, SimulatedURController
 

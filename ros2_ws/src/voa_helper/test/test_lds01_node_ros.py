@@ -42,7 +42,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import LaserScan  # noqa: E402
 
-from voa_helper.lds01.protocol import packets_for_revolution  # noqa: E402
+from voa_drivers.lds01.protocol import packets_for_revolution  # noqa: E402
 from voa_helper.lds01_node import SCAN_QOS, Lds01Node  # noqa: E402
 
 

@@ -28,16 +28,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
-from . import VoaDriverError, VoaDriverOperationError
-from .conversions import (
-    camera_info_msg_from_intrinsics,
-    depth_from_image_msg,
-    depth_to_image_msg,
-    intrinsics_from_camera_info_msg,
-    time_msg_from_seconds,
-)
-from .depth.realsense import RealSenseDepthSource
-from .depth.validation import (
+from voa_core.depth_image import (
     CameraIntrinsics,
     DepthImageError,
     DepthRejectReason,
@@ -45,6 +36,15 @@ from .depth.validation import (
     check_intrinsics_match,
     downsample_depth,
     scale_intrinsics,
+)
+from voa_drivers.errors import DriverOperationError, VoaDriverError
+from voa_drivers.realsense import RealSenseDepthSource
+from voa_ros_common.conversions import (
+    camera_info_msg_from_intrinsics,
+    depth_from_image_msg,
+    depth_to_image_msg,
+    intrinsics_from_camera_info_msg,
+    time_msg_from_seconds,
 )
 
 SENSOR_QOS = QoSProfile(
@@ -148,7 +148,7 @@ class DepthCameraNode(Node):
         while not self._stop.is_set():
             try:
                 frame = self._source.read(timeout=REALSENSE_READ_TIMEOUT_S)
-            except VoaDriverOperationError as exc:
+            except DriverOperationError as exc:
                 if not self._stop.is_set():
                     self.get_logger().error(f"RealSense stopped: {exc}")
                 break

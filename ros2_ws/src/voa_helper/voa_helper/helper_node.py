@@ -34,9 +34,7 @@ from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from visualization_msgs.msg import Marker, MarkerArray
 
 from voa_core.artifact import ObjectModel, load_artifact
-from voa_helper.geometry_conversions import matrix_to_pose_msg
 from voa_helper.planner import VoaDecision, VoaPlanner
-from voa_helper.qos import QOS_LATCHED, QOS_RELIABLE
 from voa_helper.sensor_movers import (
     MOVER_NAMES,
     CameraArmMover,
@@ -48,6 +46,8 @@ from voa_helper.sensor_movers import (
 )
 from voa_interfaces.msg import Assistance, PoseBelief, SensorChoice
 from voa_interfaces.srv import ComputeVoa
+from voa_ros_common.geometry_conversions import matrix_to_pose_msg
+from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
 
 def _desc(text: str) -> ParameterDescriptor:
@@ -170,7 +170,7 @@ class HelperNode(Node):
         if name == "camera_arm":
             if self.model.sensor_joints is None:
                 raise ValueError("mover camera_arm needs a depth artifact with sensor_joints")
-            from voa_actor.ur.motion import URController
+            from voa_drivers.ur.motion import URController
 
             ctrl = URController(host, script_port=script, rtde_port=rtde, dashboard_port=dash)
             ctrl.connect()

@@ -2,10 +2,10 @@
 
 ``ros2 run voa_helper lds01_driver --ros-args -p port:=/dev/ttyUSB0 -p frame_id:=laser``
 
-A thin adapter around :class:`voa_helper.lds01.Lds01Driver`: a reader thread calls
+A thin adapter around :class:`voa_drivers.lds01.Lds01Driver`: a reader thread calls
 ``driver.read()`` and publishes each revolution with sensor QoS (BEST_EFFORT). Angles and beam
 order are the official ``hls_lfcd_lds_driver``'s; range values follow REP 117 (+inf for no
-return, where the official driver publishes 0.0). See :mod:`voa_helper.lds01.scan`.
+return, where the official driver publishes 0.0). See :mod:`voa_drivers.lds01.scan`.
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
 
-from . import VoaDriverError, VoaDriverOperationError
-from .conversions import laser_scan_to_msg
-from .lds01.driver import Lds01Driver
+from voa_drivers.errors import DriverOperationError, VoaDriverError
+from voa_drivers.lds01.driver import Lds01Driver
+from voa_ros_common.conversions import laser_scan_to_msg
 
 SCAN_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT
@@ -101,7 +101,7 @@ class Lds01Node(Node):
         while not self._stop.is_set():
             try:
                 scan = self.driver.read(timeout=READ_TIMEOUT_S)
-            except VoaDriverOperationError:
+            except DriverOperationError:
                 break  # closed
             if scan is None:
                 continue

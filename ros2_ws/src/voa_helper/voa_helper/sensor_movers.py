@@ -6,7 +6,7 @@ One interface, four ways, selected by the helper node's ``mover`` parameter:
     Calls the simulator's ``PlaceSensor`` service (the sim bridge moves the MuJoCo sensor).
 ``camera_arm``
     Moves the helper UR5e to the configuration's joint angles through the same URScript
-    socket driver as the actor (``voa_actor.ur``), limits checked before sending.
+    socket driver as the actor (``voa_drivers.ur``), limits checked before sending.
 ``mobile_lidar``
     Publishes the goal pose (``/voa/sensor_goal``) and waits for an arrival message
     (``geometry_msgs/PoseStamped`` on ``arrival_topic``) within a position tolerance.
@@ -100,7 +100,7 @@ class SimulatedMover(SensorMover):
         self._service = service
 
     def move_to(self, config_index: int, pose: NDArray[np.float64], timeout: float) -> MoveResult:
-        from voa_helper.geometry_conversions import matrix_to_pose_msg
+        from voa_ros_common.geometry_conversions import matrix_to_pose_msg
 
         deadline = time.monotonic() + timeout
         if not self._client.wait_for_service(timeout_sec=max(0.0, timeout)):
@@ -119,7 +119,7 @@ class SimulatedMover(SensorMover):
         res = future.result()
         if res is None or not res.success:
             return MoveResult(False, getattr(res, "message", "service call failed"))
-        from voa_helper.geometry_conversions import pose_msg_to_matrix
+        from voa_ros_common.geometry_conversions import pose_msg_to_matrix
 
         return MoveResult(True, res.message, pose_msg_to_matrix(res.reached.pose))
 
@@ -153,7 +153,7 @@ class MobileLidarMover(SensorMover):
         self._arrival_topic = arrival_topic
 
     def _on_arrival(self, msg: Any) -> None:
-        from voa_helper.geometry_conversions import pose_msg_to_matrix
+        from voa_ros_common.geometry_conversions import pose_msg_to_matrix
 
         self._arrived = pose_msg_to_matrix(msg.pose)
         self._event.set()
@@ -161,7 +161,7 @@ class MobileLidarMover(SensorMover):
     def move_to(self, config_index: int, pose: NDArray[np.float64], timeout: float) -> MoveResult:
         from geometry_msgs.msg import PoseStamped
 
-        from voa_helper.geometry_conversions import matrix_to_pose_msg
+        from voa_ros_common.geometry_conversions import matrix_to_pose_msg
 
         if self._cancelled.is_set():
             return MoveResult(False, "mover cancelled")
@@ -247,7 +247,7 @@ class CameraArmMover(SensorMover):
     ----------
     joint_configs : ndarray, shape (X, 6)
         Joint angles (rad) of every depth-camera configuration in the artifact.
-    controller : voa_actor.ur.motion.URController
+    controller : voa_drivers.ur.motion.URController
         Connected driver of the helper arm (limits are checked by the driver before sending).
     """
 

@@ -2,7 +2,7 @@
 
 The stand-ins (``sim_world``, ``predicted_sensor``) publish exactly what the LDS-01 driver and
 the depth camera node publish, because they go through the same encoders
-(:mod:`voa_helper.conversions`): REP 117 LaserScans in the LDS-01 driver's angle convention,
+(:mod:`voa_ros_common.conversions`): REP 117 LaserScans in the LDS-01 driver's angle convention,
 REP 118 32FC1 depth with its CameraInfo.
 """
 
@@ -13,13 +13,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from voa_helper.conversions import (
+from voa_core.depth_image import CameraIntrinsics
+from voa_core.laser_scan import LaserScanData
+from voa_ros_common.conversions import (
     camera_info_msg_from_intrinsics,
     depth_to_image_msg,
     laser_scan_to_msg,
 )
-from voa_helper.depth.validation import CameraIntrinsics
-from voa_helper.lds01.scan import LaserScanData
 
 __all__ = ["depth_messages", "scan_message"]
 

@@ -38,9 +38,9 @@ from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from voa_core.artifact import ObjectModel, load_artifact
 from voa_core.poses import wrap_angle
 from voa_core.transforms import matrix_to_position_quaternion, position_quaternion_to_matrix
-from voa_helper.qos import QOS_RELIABLE
 from voa_interfaces.msg import Episode, TruePose
 from voa_interfaces.srv import PlaceSensor
+from voa_ros_common.qos import QOS_RELIABLE
 
 #: Scales of the nearest-pose search: 1 cm of position weighs like 0.2 rad of yaw.
 NEAREST_POSITION_SCALE_M = 0.01

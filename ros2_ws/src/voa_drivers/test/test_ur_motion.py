@@ -1,0 +1,421 @@
+"""URController against the fault-injecting fake controller on loopback sockets.
+
+Each fault must end in a clear exception and no further motion program: the fake records every
+program it receives, and the tests assert the count after the fault (also a little later, so a
+late resend would be caught).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from voa_drivers.twofg7 import TwoFG7Client
+from voa_drivers.ur import (
+    ConnectionLost,
+    LimitViolation,
+    MotionAborted,
+    MotionCancelled,
+    MotionTimeout,
+    MotionTimeouts,
+    ProtectiveStop,
+    ProtocolError,
+    RobotNotReady,
+    SafetyLimits,
+    SafetyStop,
+    URController,
+)
+from voa_drivers.ur import fake_controller as fake_mod
+from voa_drivers.ur.motion import GraspPlan, estimate_duration
+
+pytestmark = pytest.mark.timeout(60)
+
+
+HOME = fake_mod.HOME_Q
+#: Seconds to keep watching for a late (forbidden) resend after a fault.
+RESEND_WATCH_S = 0.3
+FAST = MotionTimeouts(stale=1.0, start=1.5, reconnect=1.5)
+
+
+@pytest.fixture(autouse=True)
+def _no_thread_leak():
+    before = set(threading.enumerate())
+    yield
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline:
+        extra = [t for t in threading.enumerate() if t not in before and t.is_alive()]
+        if not extra:
+            return
+        time.sleep(0.05)
+    pytest.fail(f"threads leaked: {extra}")
+
+
+def _controller(fake, **kw) -> URController:
+    kw.setdefault("timeouts", FAST)
+    kw.setdefault("dashboard_port", fake.dashboard_port)
+    return URController("127.0.0.1", rtde_port=fake.rtde_port, script_port=fake.script_port, **kw)
+
+
+def _assert_no_resend(fake, expected: int) -> None:
+    time.sleep(RESEND_WATCH_S)
+    assert len(fake.programs) == expected, fake.programs
+
+
+def test_movej_and_movel_reach_targets_and_report_states():
+    with fake_mod.FakeURController() as fake, _controller(fake, done_register=24) as ur:
+        res = ur.movej(HOME + 0.1)
+        assert res.sent and res.kind == "movej"
+        np.testing.assert_allclose(res.final_state.actual_q, HOME + 0.1, atol=5e-3)
+        assert res.final_state.fields["output_int_register_24"] == 1
+        target = res.final_state.actual_tcp_pose.copy()
+        target[2] -= 0.04
+        res2 = ur.movel(target)
+        np.testing.assert_allclose(res2.final_state.actual_tcp_pose[:3], target[:3], atol=2e-3)
+        assert len(fake.programs) == 2
+        assert fake.programs[0].startswith("def voa_movej_1():\n")
+        assert "write_output_integer_register(24, 1)" in fake.programs[0]
+        assert fake.programs[1].rstrip().endswith("end")
+        # The recipe asked for the default fields plus the done register.
+        assert fake.rtde_setups[0][1][-1] == "output_int_register_24"
+        assert fake.dashboard_commands == []
+
+
+def test_completion_token_continues_from_the_register_value():
+    with fake_mod.FakeURController() as fake:
+        fake.registers[24] = 41  # left by an earlier session
+        with _controller(fake, done_register=24) as ur:
+            res = ur.movej(HOME + 0.1)
+        assert "write_output_integer_register(24, 42)" in fake.programs[0]
+        assert res.final_state.fields["output_int_register_24"] == 42
+
+
+def test_waits_for_the_program_to_end_after_reaching_the_target():
+    with fake_mod.FakeURController(end_delay=0.3) as fake, _controller(fake) as ur:
+        res = ur.movej(HOME + 0.1)
+        assert res.final_state.runtime_state == 1  # STOPPED, not still PLAYING
+        assert res.duration_s >= 0.3
+        ur.movej(HOME)  # the next motion is not refused as "another program is running"
+        assert len(fake.programs) == 2
+
+
+def test_move_to_the_current_position_waits_for_the_program():
+    with fake_mod.FakeURController(end_delay=0.2) as fake, _controller(fake) as ur:
+        ur.movej(HOME)  # already there: must still not return while the program runs
+        ur.movej(HOME + 0.05)
+        assert len(fake.programs) == 2
+
+
+def test_running_program_is_never_replaced_blindly():
+    with fake_mod.FakeURController(fault="never_reach") as fake:
+        with _controller(fake, dashboard_port=None) as ur:
+            with pytest.raises(MotionTimeout):
+                ur.movej(HOME + 0.3, timeout=0.5)
+            # Without a dashboard the stalled program still runs: refuse to replace it.
+            with pytest.raises(RobotNotReady, match="another program is running"):
+                ur.movej(HOME)
+        _assert_no_resend(fake, 1)
+
+
+def test_dry_run_returns_script_without_connecting():
+    printed: list[str] = []
+    ur = URController(
+        "127.0.0.1", rtde_port=1, script_port=1, dry_run=True, dry_run_output=printed.append
+    )
+    with ur:
+        res = ur.movej(HOME)
+        assert not res.sent and res.final_state is None
+        assert "movej([0.0, -1.57080000" in res.script
+        assert printed == [res.script]
+        pose = [0.3, -0.2, 0.3, 0.0, 3.14, 0.0]
+        assert "movel(p[0.30000000, -0.20000000" in ur.movel(pose).script
+
+
+def test_limits_checked_before_anything_is_sent():
+    limits = SafetyLimits(workspace_min=[-0.9, -0.9, 0.2], workspace_max=[0.9, 0.9, 1.2])
+    with fake_mod.FakeURController() as fake, _controller(fake, limits=limits) as ur:
+        with pytest.raises(LimitViolation, match="speed"):
+            ur.movej(HOME, speed=limits.max_joint_speed * 2)
+        with pytest.raises(LimitViolation, match="workspace"):
+            ur.movel([0.4, 0.1, 0.05, 0.0, 3.14, 0.0])
+        with pytest.raises(LimitViolation, match="joint 0"):
+            ur.movej([7.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+        with pytest.raises(LimitViolation, match="finite"):
+            ur.movej([np.nan, -1.57, 1.57, -1.57, -1.57, 0.0])
+        with pytest.raises(LimitViolation, match="unreachable"):
+            ur.movel([0.0, 0.0, 1.15, 0.0, 0.0, 0.0])
+        assert fake.programs == []
+
+
+def test_protective_stop_mid_motion_raises_and_sends_nothing_more():
+    with fake_mod.FakeURController(fault="protective_stop") as fake, _controller(fake) as ur:
+        with pytest.raises(ProtectiveStop, match="protective stop") as info:
+            ur.movej(HOME + 0.3)
+        assert info.value.safety_mode == 3
+        _assert_no_resend(fake, 1)
+        assert fake.dashboard_commands == ["stop"]
+        # Still protectively stopped: the next motion is refused before sending.
+        with pytest.raises(RobotNotReady, match="protective stop"):
+            ur.movej(HOME)
+        assert len(fake.programs) == 1
+
+
+def test_any_safety_mode_change_aborts():
+    with fake_mod.FakeURController(fault="safety_change") as fake, _controller(fake) as ur:
+        with pytest.raises(SafetyStop, match="safety mode changed") as info:
+            ur.movej(HOME + 0.3)
+        assert not isinstance(info.value, ProtectiveStop)
+        assert info.value.safety_mode == 2
+        _assert_no_resend(fake, 1)
+
+
+def test_target_never_reached_times_out():
+    with fake_mod.FakeURController(fault="never_reach") as fake, _controller(fake) as ur:
+        t0 = time.monotonic()
+        with pytest.raises(MotionTimeout, match="target not reached within 0.80 s"):
+            ur.movej(HOME + 0.3, timeout=0.8)
+        assert 0.8 <= time.monotonic() - t0 < 3.0
+        _assert_no_resend(fake, 1)
+        assert fake.dashboard_commands == ["stop"]
+
+
+def test_program_stopping_early_aborts():
+    with fake_mod.FakeURController(fault="program_stops") as fake, _controller(fake) as ur:
+        with pytest.raises(MotionAborted, match="halted before the target"):
+            ur.movej(HOME + 0.3)
+        _assert_no_resend(fake, 1)
+
+
+class _CancelWhileMoving(threading.Thread):
+    """Cancels ``ur``'s motion 0.1 s after the fake controller started running a program (as
+    a node shutting down from another thread does); ``cancelled_at`` is the monotonic time."""
+
+    def __init__(self, ur: URController, fake) -> None:
+        super().__init__(name="test-canceller")
+        self.ur, self.fake = ur, fake
+        self.cancelled_at: float | None = None
+        self.start()
+
+    def run(self) -> None:
+        deadline = time.monotonic() + 10.0
+        while not (self.fake.programs and self.fake.runtime_state == 2):
+            if time.monotonic() > deadline:
+                return  # the test then fails on the missing MotionCancelled
+            time.sleep(0.005)
+        time.sleep(0.1)
+        self.cancelled_at = time.monotonic()
+        self.ur.cancel_motion("operator stop")
+
+
+def _wait_for_programs(fake, n: int, timeout: float = 2.0) -> None:
+    deadline = time.monotonic() + timeout
+    while len(fake.programs) < n and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
+def test_cancel_motion_stops_the_running_move_and_refuses_the_next():
+    # A 12-s move, cancelled from another thread while it runs.
+    with fake_mod.FakeURController(speed_scale=0.05) as fake, _controller(fake) as ur:
+        canceller = _CancelWhileMoving(ur, fake)
+        with pytest.raises(MotionCancelled, match="operator stop; program stopped"):
+            ur.movej(HOME + 0.3)
+        raised_at = time.monotonic()
+        canceller.join()
+        assert canceller.cancelled_at is not None
+        # within one RTDE period and a dashboard round trip (generous for a loaded machine)
+        assert raised_at - canceller.cancelled_at < 1.7
+        assert fake.dashboard_commands == ["stop"]
+        moved = float(np.max(np.abs(ur.state().actual_q - HOME)))
+        assert 0.0 < moved < 0.2  # stopped part-way, short of the 0.3-rad target
+        with pytest.raises(MotionCancelled, match="motion refused: operator stop"):
+            ur.movej(HOME)
+        _assert_no_resend(fake, 1)
+        assert ur.motion_cancelled
+        ur.resume_motion()
+        fake.speed_scale = 4.0
+        ur.movej(HOME)
+        assert len(fake.programs) == 2
+
+
+def test_cancel_without_dashboard_replaces_the_program_with_stopj():
+    with fake_mod.FakeURController(speed_scale=0.05) as fake:
+        with _controller(fake, dashboard_port=None) as ur:
+            canceller = _CancelWhileMoving(ur, fake)
+            with pytest.raises(MotionCancelled):
+                ur.movej(HOME + 0.3)
+            canceller.join()
+            _wait_for_programs(fake, 2)  # the sender may return before the fake stores it
+            assert len(fake.programs) == 2 and "stopj(1.40000000)" in fake.programs[1]
+            assert "movej" not in fake.programs[1]
+            deadline = time.monotonic() + 2.0
+            while ur.state().runtime_state == 2 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert ur.state().runtime_state == 1  # the move program no longer runs
+            _assert_no_resend(fake, 2)
+        assert fake.dashboard_commands == []
+
+
+def test_cancelled_grasp_sequence_commands_nothing_after_the_cancelled_step():
+    with (
+        fake_mod.FakeURController(speed_scale=0.05) as fake,
+        fake_mod.FakeTwoFG7(object_width_mm=30.0) as grip,
+        _controller(fake, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur,
+    ):
+        canceller = _CancelWhileMoving(ur, fake)
+        with pytest.raises(MotionCancelled) as info:
+            ur.grasp_sequence(_plan(fake))
+        canceller.join()
+        assert info.value.step == "pre_grasp"
+        _assert_no_resend(fake, 1)
+        assert [c[0] for c in grip.calls].count("twofg_grip_external") == 1  # the opening
+
+
+def test_socket_closed_mid_program_reconnects_but_does_not_resend():
+    with fake_mod.FakeURController(fault="close_mid_program", speed_scale=1.0) as fake:
+        with _controller(fake) as ur:
+            with pytest.raises(ConnectionLost, match="not resent; RTDE reconnected"):
+                ur.movej(HOME + 0.3)
+            _assert_no_resend(fake, 1)
+            assert fake.rtde_connections == 2
+            # The reconnected stream delivers fresh state.
+            assert ur.state().robot_mode == 7
+
+
+def test_garbage_rtde_packets_raise_protocol_error():
+    with (
+        fake_mod.FakeURController(fault="garbage", speed_scale=1.0) as fake,
+        _controller(fake) as ur,
+    ):
+        with pytest.raises(ProtocolError, match="unknown RTDE packet type 0x42"):
+            ur.movej(HOME + 0.3)
+        _assert_no_resend(fake, 1)
+
+
+def test_silent_rtde_stream_counts_as_lost():
+    with (
+        fake_mod.FakeURController(fault="silence", speed_scale=1.0) as fake,
+        _controller(fake) as ur,
+    ):
+        with pytest.raises(ConnectionLost, match="no RTDE package"):
+            ur.movej(HOME + 0.3)
+        _assert_no_resend(fake, 1)
+
+
+def test_script_port_unreachable_sends_nothing():
+    with fake_mod.FakeURController() as fake:
+        ur = URController(
+            "127.0.0.1", rtde_port=fake.rtde_port, script_port=_free_port(), dashboard_port=None
+        )
+        with ur:
+            with pytest.raises(Exception, match="could not connect to the script port"):
+                ur.movej(HOME + 0.1)
+        assert fake.programs == []
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _plan(fake, width=5.0) -> GraspPlan:
+    pre = HOME + np.array([0.2, 0.1, 0.1, -0.1, 0.0, 0.0])
+    tcp = SafetyLimits().tcp_offset
+    from voa_core.ur5e_kinematics import (
+        forward_kinematics,
+        matrix_to_pose_vector,
+        pose_vector_to_matrix,
+    )
+
+    pose = matrix_to_pose_vector(forward_kinematics(pre) @ pose_vector_to_matrix(tcp))
+    approach = pose.copy()
+    approach[2] -= 0.05
+    lift = pose.copy()
+    lift[2] += 0.03
+    return GraspPlan(pre, approach, lift, HOME, grip_width_mm=width)
+
+
+def test_grasp_sequence_with_object_succeeds():
+    with fake_mod.FakeURController() as fake, fake_mod.FakeTwoFG7(object_width_mm=30.0) as grip:
+        gripper = TwoFG7Client("127.0.0.1", grip.port)
+        with _controller(fake, gripper=gripper) as ur:
+            res = ur.grasp_sequence(_plan(fake))
+        assert res.success
+        assert list(res.motions) == ["pre_grasp", "approach", "lift", "retreat"]
+        assert res.grip_after_close.width_mm == pytest.approx(30.0)
+        assert len(fake.programs) == 4
+        grip_calls = [c for c in grip.calls if c[0] == "twofg_grip_external"]
+        assert grip_calls == [
+            ("twofg_grip_external", 0, 39.0, 20, 50),
+            ("twofg_grip_external", 0, 5.0, 40, 50),
+        ]
+
+
+def test_grasp_sequence_empty_close_is_not_success():
+    with fake_mod.FakeURController() as fake, fake_mod.FakeTwoFG7(object_width_mm=None) as grip:
+        with _controller(fake, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur:
+            res = ur.grasp_sequence(_plan(fake, width=1.0))
+        assert not res.success
+        assert res.grip_after_close is not None and not res.grip_after_close.grip_detected
+        assert len(fake.programs) == 4
+
+
+def test_grasp_sequence_stops_at_the_failing_step():
+    with (
+        fake_mod.FakeURController(fault="protective_stop") as fake,
+        fake_mod.FakeTwoFG7() as grip,
+    ):
+        with _controller(fake, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur:
+            with pytest.raises(ProtectiveStop) as info:
+                ur.grasp_sequence(_plan(fake))
+        assert info.value.step == "pre_grasp"
+        _assert_no_resend(fake, 1)
+        assert not [c for c in grip.calls if c[0] == "twofg_grip_external" and c[2] < 39.0]
+
+
+def test_grasp_sequence_checks_everything_before_moving():
+    with fake_mod.FakeURController() as fake, fake_mod.FakeTwoFG7() as grip:
+        with _controller(fake, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur:
+            plan = _plan(fake)
+            bad_grip = GraspPlan(
+                plan.pre_grasp_q, plan.approach_pose, plan.lift_pose, plan.retreat_q,
+                grip_width_mm=5.0, grip_force_n=200.0,
+            )  # fmt: skip
+            with pytest.raises(LimitViolation, match="force"):
+                ur.grasp_sequence(bad_grip)
+            low_lift = plan.lift_pose.copy()
+            low_lift[2] = -0.5
+            bad_lift = GraspPlan(
+                plan.pre_grasp_q, plan.approach_pose, low_lift, plan.retreat_q, grip_width_mm=5.0
+            )
+            with pytest.raises(LimitViolation, match="workspace"):
+                ur.grasp_sequence(bad_lift)
+            # A close "to 0 mm" is clamped to the fully-closed width, not refused.
+            res = ur.grasp_sequence(
+                GraspPlan(plan.pre_grasp_q, plan.approach_pose, plan.lift_pose, plan.retreat_q,
+                          grip_width_mm=0.0, open_width_mm=100.0)
+            )  # fmt: skip
+            assert res.success
+        assert len(fake.programs) == 4
+        grips = [c for c in grip.calls if c[0] == "twofg_grip_external"]
+        assert grips == [
+            ("twofg_grip_external", 0, 39.0, 20, 50),
+            ("twofg_grip_external", 0, 1.0, 40, 50),
+        ]
+
+
+def test_grasp_sequence_needs_a_gripper():
+    with fake_mod.FakeURController() as fake, _controller(fake) as ur:
+        with pytest.raises(RobotNotReady, match="TwoFG7Client"):
+            ur.grasp_sequence(_plan(fake))
+        assert fake.programs == []
+
+
+def test_estimate_duration_trapezoid():
+    assert estimate_duration(0.0, 1.0, 1.0) == 0.0
+    assert estimate_duration(2.0, 1.0, 1.0) == pytest.approx(3.0)  # cruise: d/v + v/a
+    assert estimate_duration(0.25, 1.0, 1.0) == pytest.approx(1.0)  # triangle: 2 sqrt(d/a)

@@ -1,0 +1,835 @@
+"""Motion primitives for the UR5e actor arm: movej, movel and a grasp sequence.
+
+Every motion is one URScript program (``set_tcp`` + the move, optionally a completion token
+written to an output integer register) sent on the script port, then watched over RTDE until
+
+* the target is reached within :class:`MotionTolerances` -> :class:`MotionResult`;
+* the safety mode changes or a protective stop shows -> :class:`ProtectiveStop` /
+  :class:`SafetyStop`;
+* the robot mode leaves RUNNING, or the program stops/pauses before the target ->
+  :class:`MotionAborted`;
+* the motion timeout passes -> :class:`MotionTimeout`;
+* the RTDE stream drops or turns to garbage -> :class:`ConnectionLost` / :class:`ProtocolError`.
+  The client reconnects RTDE (so the next call sees fresh state) but never resends the motion:
+  its outcome is unknown, and the caller must decide.
+
+After any fault the controller sends the dashboard ``stop`` (if a dashboard port is configured)
+so a paused program cannot resume by itself after a protective stop is unlocked; no further
+program is sent. Before sending, :class:`~voa_drivers.ur.safety.SafetyLimits` are checked and the
+robot must be RUNNING, in NORMAL/REDUCED safety mode and not running another program.
+
+In dry-run mode nothing is sent: the limits are checked and the script is returned (and passed to
+``dry_run_output`` if given).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, TypeVar, cast
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from voa_core.ur5e_kinematics import (
+    IKError,
+    forward_kinematics,
+    inverse_kinematics,
+    matrix_to_pose_vector,
+    pose_vector_to_matrix,
+)
+
+from ..errors import (
+    ConnectionFailed,
+    ConnectionLost,
+    DriverTimeout,
+    LimitViolation,
+    MotionAborted,
+    MotionCancelled,
+    MotionTimeout,
+    ProtectiveStop,
+    ProtocolError,
+    RobotNotReady,
+    SafetyStop,
+    VoaDriverError,
+)
+from . import urscript
+from .dashboard import DASHBOARD_PORT, DashboardClient
+from .rtde import (
+    DEFAULT_OUTPUTS,
+    RTDE_PORT,
+    RobotMode,
+    RobotState,
+    RTDEClient,
+    RuntimeState,
+    SafetyMode,
+)
+from .safety import SafetyLimits
+from .script_sender import SECONDARY_PORT, ScriptSender
+
+if TYPE_CHECKING:  # the gripper module imports this package; annotations only
+    from ..twofg7 import GripResult, TwoFG7Client
+
+__all__ = [
+    "URController",
+    "MotionTolerances",
+    "MotionTimeouts",
+    "MotionResult",
+    "GraspPlan",
+    "GraspResult",
+    "estimate_duration",
+]
+
+_LOG = logging.getLogger(__name__)
+
+_MOVABLE_SAFETY = (SafetyMode.NORMAL, SafetyMode.REDUCED)
+_HALTED_RUNTIME = (
+    RuntimeState.STOPPING,
+    RuntimeState.STOPPED,
+    RuntimeState.PAUSING,
+    RuntimeState.PAUSED,
+)
+#: Flange path step (m) and largest number of IK samples for the movel reachability check.
+LINEAR_PATH_STEP_M = 0.05
+LINEAR_PATH_MAX_SAMPLES = 20
+#: Warn when the controller TCP differs from the model TCP by more than this (m).
+TCP_MISMATCH_WARN_M = 0.005
+#: Nominal rotation speed used only for movel timeout estimates (rad/s, rad/s^2).
+_NOMINAL_ROT_SPEED, _NOMINAL_ROT_ACC = 0.5, 0.5
+
+
+@dataclass(frozen=True)
+class MotionTolerances:
+    """When a target counts as reached.
+
+    Attributes
+    ----------
+    joint_rad : float
+        Largest joint error for movej (rad).
+    position_m : float
+        TCP position error for movel (m).
+    rotation_rad : float
+        TCP orientation error for movel (rad).
+    """
+
+    joint_rad: float = 0.005
+    position_m: float = 0.002
+    rotation_rad: float = 0.01
+
+
+@dataclass(frozen=True)
+class MotionTimeouts:
+    """Named timeouts (s).
+
+    Attributes
+    ----------
+    state : float
+        For a fresh RTDE state before a motion.
+    stale : float
+        Longest gap between RTDE packages during a motion before the stream counts as lost.
+    start : float or None
+        For the program to show ``runtime_state`` PLAYING (or reach the target); None disables.
+    factor, margin : float
+        Motion timeout = ``factor * estimated duration + margin`` unless given per call.
+    reconnect : float
+        RTDE reconnect attempts after a drop.
+    settle : float
+        After the target is within tolerance, how long to wait for the program to stop
+        PLAYING before returning anyway.
+    """
+
+    state: float = 1.0
+    stale: float = 1.0
+    start: float | None = 2.0
+    factor: float = 3.0
+    margin: float = 2.0
+    reconnect: float = 3.0
+    settle: float = 1.0
+
+
+@dataclass(frozen=True)
+class MotionResult:
+    """A finished (or, in dry-run, unsent) motion.
+
+    Attributes
+    ----------
+    kind : str
+        ``"movej"`` or ``"movel"``.
+    program_name : str
+        Name of the URScript program.
+    script : str
+        The exact program text.
+    sent : bool
+        False in dry-run.
+    duration_s : float
+        From sending to target reached (s); 0 in dry-run.
+    final_state : RobotState or None
+        The RTDE state that satisfied the target (None in dry-run).
+    """
+
+    kind: str
+    program_name: str
+    script: str
+    sent: bool
+    duration_s: float = 0.0
+    final_state: RobotState | None = None
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """Targets of one grasp: pre-grasp (joints), approach (TCP pose), close, lift, retreat.
+
+    Attributes
+    ----------
+    pre_grasp_q : (6,) float
+        Joint configuration above the object (rad), reached with movej.
+    approach_pose : (6,) float
+        TCP pose at the grasp (m, axis-angle rad, base frame), reached with movel.
+    lift_pose : (6,) float
+        TCP pose after lifting (movel).
+    retreat_q : (6,) float
+        Joint configuration to retreat to (movej).
+    grip_width_mm, grip_force_n, grip_speed_pct : float
+        2FG7 close command; the width is the target the fingers close towards (mm).
+    open_width_mm : float or None
+        Opening before the approach (mm); None = the gripper's maximum width.
+    """
+
+    pre_grasp_q: NDArray[np.float64]
+    approach_pose: NDArray[np.float64]
+    lift_pose: NDArray[np.float64]
+    retreat_q: NDArray[np.float64]
+    grip_width_mm: float
+    grip_force_n: float = 40.0
+    grip_speed_pct: float = 50.0
+    open_width_mm: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("pre_grasp_q", "approach_pose", "lift_pose", "retreat_q"):
+            arr = np.asarray(getattr(self, name), dtype=np.float64)
+            if arr.shape != (6,) or not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} must be 6 finite numbers")
+            object.__setattr__(self, name, arr)
+
+
+@dataclass(frozen=True)
+class GraspResult:
+    """Outcome of :meth:`URController.grasp_sequence`.
+
+    ``success`` is True when the grip held after the close and still after the lift.
+    """
+
+    success: bool
+    grip_after_close: GripResult | None
+    grip_after_lift: GripResult | None
+    motions: dict[str, MotionResult] = field(default_factory=dict)
+
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _locked(fn: _F) -> _F:
+    """Serialise public calls: one motion (or state read) at a time per controller."""
+
+    @functools.wraps(fn)
+    def wrapper(self: URController, *args: Any, **kwargs: Any) -> Any:
+        with self._lock:
+            return fn(self, *args, **kwargs)
+
+    return cast(_F, wrapper)
+
+
+def _trapezoid_time(distance: float, v: float, a: float) -> float:
+    if distance <= 0:
+        return 0.0
+    if distance > v * v / a:
+        return distance / v + v / a
+    return 2.0 * float(np.sqrt(distance / a))
+
+
+def estimate_duration(distance: float, speed: float, acc: float) -> float:
+    """Duration (s) of a trapezoidal profile over ``distance`` with ``speed`` and ``acc`` caps."""
+    return _trapezoid_time(float(distance), float(speed), float(acc))
+
+
+def _rotation_error(pose_a: NDArray[np.float64], pose_b: NDArray[np.float64]) -> float:
+    ra = pose_vector_to_matrix(pose_a)[:3, :3]
+    rb = pose_vector_to_matrix(pose_b)[:3, :3]
+    cos = (np.trace(ra.T @ rb) - 1.0) / 2.0
+    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+class URController:
+    """UR5e motion driver: URScript over the script port, completion over RTDE.
+
+    Parameters
+    ----------
+    host : str
+        Controller address (a parameter, never a constant).
+    limits : SafetyLimits, optional
+        Safety limits; the defaults of :class:`SafetyLimits` if omitted.
+    script_port, rtde_port : int
+        30002 and 30004 by default.
+    dashboard_port : int or None
+        29999 to send ``stop`` after faults; None = no dashboard.
+    gripper : TwoFG7Client, optional
+        Needed by :meth:`grasp_sequence`.
+    rtde_frequency : float
+        RTDE output rate (Hz).
+    dry_run : bool
+        Check limits and return scripts without connecting or sending.
+    dry_run_output : callable, optional
+        Receives each dry-run script (e.g. ``print`` in a CLI).
+    done_register : int or None
+        If set (0..47), each program ends with ``write_output_integer_register(n, token)`` and
+        completion also requires ``output_int_register_<n> == token``.
+    joint_speed, joint_acc : float
+        Default movej speed (rad/s) and acceleration (rad/s^2).
+    tool_speed, tool_acc : float
+        Default movel speed (m/s) and acceleration (m/s^2).
+    allow_replace_running : bool
+        Allow sending while another program runs (it would be replaced). Off by default.
+    set_tcp_in_program : bool
+        Start every program with ``set_tcp(limits.tcp_offset)`` (default). Turn off only when
+        the same TCP is active in the robot installation; movel targets and completion use the
+        controller's TCP.
+
+    Notes
+    -----
+    Public calls are serialised by a lock (one motion or state read at a time). During a
+    motion, :attr:`last_state` holds the newest RTDE state for monitoring without blocking.
+    Between calls nobody reads RTDE; :meth:`state` drains the buffered packages and returns the
+    newest.
+    """
+
+    def __init__(
+        self,
+        host: str,
+        *,
+        limits: SafetyLimits | None = None,
+        script_port: int = SECONDARY_PORT,
+        rtde_port: int = RTDE_PORT,
+        dashboard_port: int | None = DASHBOARD_PORT,
+        gripper: TwoFG7Client | None = None,
+        rtde_frequency: float = 125.0,
+        dry_run: bool = False,
+        dry_run_output: Callable[[str], None] | None = None,
+        done_register: int | None = None,
+        tolerances: MotionTolerances = MotionTolerances(),
+        timeouts: MotionTimeouts = MotionTimeouts(),
+        joint_speed: float = 0.5,
+        joint_acc: float = 1.0,
+        tool_speed: float = 0.1,
+        tool_acc: float = 0.5,
+        allow_replace_running: bool = False,
+        set_tcp_in_program: bool = True,
+    ) -> None:
+        self.host = host
+        self.limits = limits if limits is not None else SafetyLimits()
+        self.dry_run = bool(dry_run)
+        self.dry_run_output = dry_run_output
+        self.gripper = gripper
+        self.tolerances = tolerances
+        self.timeouts = timeouts
+        self.allow_replace_running = allow_replace_running
+        self.set_tcp_in_program = bool(set_tcp_in_program)
+        if done_register is not None:
+            urscript.write_output_integer_register(done_register, 0)  # validates the index
+        self.done_register = done_register
+        self.defaults = {
+            "joint_speed": joint_speed,
+            "joint_acc": joint_acc,
+            "tool_speed": tool_speed,
+            "tool_acc": tool_acc,
+        }
+        variables = list(DEFAULT_OUTPUTS)
+        if done_register is not None:
+            variables.append(f"output_int_register_{done_register}")
+        self._rtde = RTDEClient(host, rtde_port, frequency=rtde_frequency, variables=variables)
+        self._sender = ScriptSender(host, script_port)
+        self._dashboard = (
+            DashboardClient(host, dashboard_port) if dashboard_port is not None else None
+        )
+        self._counter = 0
+        self._lock = threading.RLock()
+        self._cancel = threading.Event()
+        self._cancel_reason = ""
+        self.programs_sent = 0
+        self.last_state: RobotState | None = None
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def __enter__(self) -> URController:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def connect(self) -> None:
+        """Open RTDE (and the dashboard, the gripper if given). No-op in dry-run."""
+        if self.dry_run:
+            return
+        self._rtde.connect()
+        if self.done_register is not None:
+            # Continue counting from the register's current value, so a token left by an
+            # earlier session can never be mistaken for the end of the next program.
+            st = self._rtde.read_latest(self.timeouts.state)
+            if st is not None:
+                current = int(st.fields.get(f"output_int_register_{self.done_register}", 0))
+                self._counter = max(self._counter, current) % (2**31 - 2)
+        if self._dashboard is not None:
+            try:
+                self._dashboard.connect()
+            except VoaDriverError:
+                self._rtde.close()
+                raise
+        if self.gripper is not None and self.gripper.model is None:
+            self.gripper.connect()
+
+    def close(self) -> None:
+        """Close every connection (idempotent)."""
+        self._rtde.close()
+        if self._dashboard is not None:
+            self._dashboard.close()
+        if self.gripper is not None:
+            self.gripper.close()
+
+    # -- cancellation (any thread) -----------------------------------------------------------
+    def cancel_motion(self, reason: str = "cancelled") -> None:
+        """Abort the motion in progress and refuse new ones until :meth:`resume_motion`.
+
+        Safe to call from any thread while another one waits in a motion (it takes no lock):
+        within one RTDE period the waiting call stops the program (dashboard ``stop``, or a
+        ``stopj`` program replacing it when no dashboard is configured) and raises
+        :class:`MotionCancelled`. Idempotent.
+        """
+        self._cancel_reason = str(reason)
+        self._cancel.set()
+
+    def resume_motion(self) -> None:
+        """Accept motions again after :meth:`cancel_motion`."""
+        self._cancel.clear()
+
+    @property
+    def motion_cancelled(self) -> bool:
+        """True between :meth:`cancel_motion` and :meth:`resume_motion`."""
+        return self._cancel.is_set()
+
+    def _halt_cancelled(self, label: str) -> None:
+        reason = f"{label}: {self._cancel_reason}"
+        if self._dashboard is not None:
+            self._stop_after_fault(reason)
+            return
+        prog, _ = self._new_program("stop")
+        prog.add(urscript.stopj(self.limits.max_joint_acc))
+        try:
+            self._send(prog)
+            _LOG.error("%s; stopj program sent", reason)
+        except VoaDriverError as exc:
+            _LOG.error("%s; stopj program failed: %s", reason, exc)
+
+    @property
+    def rtde(self) -> RTDEClient:
+        """The RTDE client (read-only use)."""
+        return self._rtde
+
+    @property
+    def dashboard(self) -> DashboardClient | None:
+        """The dashboard client, if a dashboard port was configured."""
+        return self._dashboard
+
+    # -- state -------------------------------------------------------------------------------
+    def state(self, timeout: float | None = None) -> RobotState:
+        """The newest RTDE state; reconnects once if the stream had dropped (nothing in flight).
+
+        Raises
+        ------
+        DriverTimeout
+            If no package arrives within ``timeout`` (default ``timeouts.state``).
+        """
+        if self.dry_run:
+            raise RobotNotReady("no robot state in dry-run mode")
+        with self._lock:
+            return self._state(timeout)
+
+    def _state(self, timeout: float | None) -> RobotState:
+        """:meth:`state` without the lock."""
+        wait = self.timeouts.state if timeout is None else timeout
+        try:
+            st = self._rtde.read_latest(wait)
+        except (ConnectionLost, ProtocolError) as exc:
+            _LOG.warning("RTDE unusable before a motion (%s); reconnecting", exc)
+            self._rtde.reconnect(self.timeouts.reconnect)
+            st = self._rtde.read_latest(wait)
+        if st is None:
+            raise DriverTimeout(f"no RTDE state from {self.host} within {wait} s")
+        self.last_state = st
+        return st
+
+    def _refuse_if_cancelled(self) -> None:
+        if self._cancel.is_set():
+            raise MotionCancelled(f"motion refused: {self._cancel_reason} (resume_motion())")
+
+    def _check_ready(self, st: RobotState) -> None:
+        self._refuse_if_cancelled()
+        if st.robot_mode != RobotMode.RUNNING:
+            raise RobotNotReady(f"robot not RUNNING: {st.describe()}")
+        if st.protective_stopped:
+            raise RobotNotReady(
+                f"robot is in a protective stop; inspect the cause and unlock it first "
+                f"({st.describe()})"
+            )
+        if st.safety_mode not in _MOVABLE_SAFETY:
+            raise RobotNotReady(f"safety mode does not allow motion: {st.describe()}")
+        if st.runtime_state == RuntimeState.PLAYING and not self.allow_replace_running:
+            raise RobotNotReady(
+                f"another program is running (it would be replaced): {st.describe()}"
+            )
+
+    # -- programs ----------------------------------------------------------------------------
+    def _new_program(self, kind: str) -> tuple[urscript.URScriptProgram, int]:
+        self._counter += 1
+        prog = urscript.URScriptProgram(f"voa_{kind}_{self._counter}")
+        if self.set_tcp_in_program:
+            prog.add(urscript.set_tcp(self.limits.tcp_offset))
+        return prog, self._counter
+
+    def _finish_program(self, prog: urscript.URScriptProgram, token: int) -> None:
+        if self.done_register is not None:
+            prog.add(urscript.write_output_integer_register(self.done_register, token))
+
+    def _dry(self, kind: str, prog: urscript.URScriptProgram) -> MotionResult:
+        text = prog.build()
+        _LOG.info("dry-run %s program:\n%s", kind, text)
+        if self.dry_run_output is not None:
+            self.dry_run_output(text)
+        return MotionResult(kind, prog.name, text, sent=False)
+
+    def _token_ok(self, st: RobotState, token: int) -> bool:
+        if self.done_register is None:
+            return True
+        return st.fields.get(f"output_int_register_{self.done_register}") == token
+
+    def _stop_after_fault(self, reason: str) -> None:
+        if self._dashboard is None:
+            _LOG.error("%s; no dashboard configured, the program is not stopped", reason)
+            return
+        try:
+            self._dashboard.stop()
+            _LOG.error("%s; dashboard stop sent", reason)
+        except VoaDriverError as exc:
+            _LOG.error("%s; dashboard stop failed: %s", reason, exc)
+
+    def _reconnect_note(self) -> str:
+        try:
+            self._rtde.reconnect(self.timeouts.reconnect)
+            return "RTDE reconnected"
+        except ConnectionFailed as exc:
+            return f"RTDE reconnect failed: {exc}"
+
+    def _wait(
+        self,
+        kind: str,
+        prog: urscript.URScriptProgram,
+        text: str,
+        start: RobotState,
+        token: int,
+        reached: Callable[[RobotState], tuple[bool, str]],
+        timeout: float,
+    ) -> MotionResult:
+        t0 = time.monotonic()
+        deadline = t0 + timeout
+        last_rx = t0
+        seen_playing = False
+        reached_at: float | None = None
+        last = start
+        label = f"{kind} {prog.name}"
+        while True:
+            if self._cancel.is_set():
+                self._halt_cancelled(label)
+                raise MotionCancelled(
+                    f"{label}: {self._cancel_reason}; program stopped: {last.describe()}"
+                )
+            now = time.monotonic()
+            if now > deadline:
+                _, err = reached(last)
+                self._stop_after_fault(f"{label} timed out")
+                raise MotionTimeout(
+                    f"{label}: target not reached within {timeout:.2f} s ({err}); "
+                    f"last state: {last.describe()}"
+                )
+            try:
+                st = self._rtde.read(min(0.05, max(0.0, deadline - now)))
+            except (ConnectionLost, ProtocolError) as exc:
+                note = self._reconnect_note()
+                self._stop_after_fault(f"{label}: RTDE failed")
+                raise type(exc)(
+                    f"{label}: RTDE failed mid-motion ({exc}); motion outcome unknown, not "
+                    f"resent; {note}"
+                ) from exc
+            if st is None:
+                if time.monotonic() - last_rx > self.timeouts.stale:
+                    self._rtde.close()
+                    note = self._reconnect_note()
+                    self._stop_after_fault(f"{label}: RTDE stale")
+                    raise ConnectionLost(
+                        f"{label}: no RTDE package for {self.timeouts.stale} s; motion outcome "
+                        f"unknown, not resent; {note}"
+                    )
+                continue
+            last_rx = time.monotonic()
+            last = st
+            self.last_state = st
+            if st.protective_stopped:
+                self._stop_after_fault(f"{label}: protective stop")
+                raise ProtectiveStop(
+                    f"{label}: protective stop during motion: {st.describe()}", st.safety_mode
+                )
+            if st.safety_mode != start.safety_mode:
+                self._stop_after_fault(f"{label}: safety mode changed")
+                raise SafetyStop(
+                    f"{label}: safety mode changed from {start.safety_mode} during motion: "
+                    f"{st.describe()}",
+                    st.safety_mode,
+                )
+            if st.robot_mode != RobotMode.RUNNING:
+                self._stop_after_fault(f"{label}: robot mode changed")
+                raise MotionAborted(f"{label}: robot left RUNNING: {st.describe()}")
+            ok, err = reached(st)
+            playing = st.runtime_state == RuntimeState.PLAYING
+            seen_playing = seen_playing or playing
+            if ok and self._token_ok(st, token):
+                # Within tolerance: wait (up to ``settle``) for the program to end as well, so
+                # the next command does not find it still running its last millimetres. The
+                # end is certain once it was seen PLAYING (or wrote its token) and is not now.
+                now = time.monotonic()
+                reached_at = now if reached_at is None else reached_at
+                ended = not playing and (seen_playing or self.done_register is not None)
+                if ended or now - reached_at >= self.timeouts.settle:
+                    if playing:
+                        _LOG.warning("%s: target reached but program still running", label)
+                    return MotionResult(kind, prog.name, text, True, now - t0, st)
+                continue
+            reached_at = None
+            if seen_playing and st.runtime_state in _HALTED_RUNTIME:
+                self._stop_after_fault(f"{label}: program halted")
+                raise MotionAborted(
+                    f"{label}: program halted before the target ({err}): {st.describe()}"
+                )
+            start_to = self.timeouts.start
+            if not seen_playing and start_to is not None and time.monotonic() - t0 > start_to:
+                self._stop_after_fault(f"{label}: program did not start")
+                raise MotionAborted(
+                    f"{label}: program did not start within {start_to} s (runtime_state never "
+                    f"PLAYING; remote control on? script error?): {st.describe()}"
+                )
+
+    def _send(self, prog: urscript.URScriptProgram) -> str:
+        text = self._sender.send(prog)
+        self.programs_sent += 1
+        return text
+
+    # -- primitives --------------------------------------------------------------------------
+    @_locked
+    def movej(
+        self,
+        q: ArrayLike,
+        *,
+        speed: float | None = None,
+        acc: float | None = None,
+        timeout: float | None = None,
+    ) -> MotionResult:
+        """Joint move to ``q`` (6,) rad; waits until ``|q_actual - q| < tolerances.joint_rad``.
+
+        Parameters
+        ----------
+        speed, acc : float, optional
+            rad/s and rad/s^2 (defaults from the constructor; capped by the limits).
+        timeout : float, optional
+            Motion timeout (s); default from :class:`MotionTimeouts`.
+        """
+        v = self.defaults["joint_speed"] if speed is None else speed
+        a = self.defaults["joint_acc"] if acc is None else acc
+        start = None if self.dry_run else self.state()
+        q_start = None if start is None else start.actual_q
+        self.limits.check_movej(q, v, a, q_start=q_start)
+        target = np.asarray(q, dtype=np.float64)
+        prog, token = self._new_program("movej")
+        prog.add(urscript.movej(target, a=a, v=v))
+        self._finish_program(prog, token)
+        if start is None:
+            return self._dry("movej", prog)
+        self._check_ready(start)
+        if timeout is None:
+            dist = float(np.max(np.abs(target - start.actual_q)))
+            timeout = self.timeouts.factor * estimate_duration(dist, v, a) + self.timeouts.margin
+        tol = self.tolerances.joint_rad
+
+        def reached(st: RobotState) -> tuple[bool, str]:
+            err = float(np.max(np.abs(st.actual_q - target)))
+            return err < tol, f"max joint error {err:.4f} rad"
+
+        text = self._send(prog)
+        return self._wait("movej", prog, text, start, token, reached, timeout)
+
+    def _check_linear_path(self, q_start: NDArray[np.float64], t_goal: NDArray[np.float64]) -> None:
+        """Follow the straight flange path (slerp orientation) by IK from ``q_start``.
+
+        Each sample is solved from the previous solution, so the check stays on the branch the
+        controller follows; unreachable samples and joint-limit violations raise
+        :class:`LimitViolation`.
+        """
+        t_start = forward_kinematics(q_start)
+        dist = float(np.linalg.norm(t_goal[:3, 3] - t_start[:3, 3]))
+        rel = np.eye(4)
+        rel[:3, :3] = t_start[:3, :3].T @ t_goal[:3, :3]
+        rotvec = matrix_to_pose_vector(rel)[3:]
+        n = int(min(LINEAR_PATH_MAX_SAMPLES, max(1, np.ceil(dist / LINEAR_PATH_STEP_M))))
+        q = np.asarray(q_start, dtype=np.float64)
+        for s in np.linspace(0.0, 1.0, n + 1)[1:]:
+            t = np.eye(4)
+            t[:3, 3] = t_start[:3, 3] + s * (t_goal[:3, 3] - t_start[:3, 3])
+            step_rot = pose_vector_to_matrix(np.r_[0.0, 0.0, 0.0, s * rotvec])[:3, :3]
+            t[:3, :3] = t_start[:3, :3] @ step_rot
+            try:
+                q = inverse_kinematics(t, q)
+            except IKError as exc:
+                raise LimitViolation(
+                    f"movel path unreachable at {s:.0%} of the way: {exc}"
+                ) from exc
+            self.limits.check_joints(q)
+
+    @_locked
+    def movel(
+        self,
+        pose: ArrayLike,
+        *,
+        speed: float | None = None,
+        acc: float | None = None,
+        timeout: float | None = None,
+    ) -> MotionResult:
+        """Linear TCP move to ``pose`` (6,) (m, axis-angle rad, base frame).
+
+        The target is checked against the limits, and the straight path for reachability (IK
+        every :data:`LINEAR_PATH_STEP_M` along it from the current joints, within the joint
+        limits). Completion compares the
+        controller's ``actual_TCP_pose`` with the target.
+        """
+        v = self.defaults["tool_speed"] if speed is None else speed
+        a = self.defaults["tool_acc"] if acc is None else acc
+        t_flange = self.limits.check_movel(pose, v, a)
+        target = np.asarray(pose, dtype=np.float64)
+        start = None if self.dry_run else self.state()
+        if start is not None:
+            self._check_linear_path(start.actual_q, t_flange)
+        prog, token = self._new_program("movel")
+        prog.add(urscript.movel(target, a=a, v=v))
+        self._finish_program(prog, token)
+        if start is None:
+            return self._dry("movel", prog)
+        self._check_ready(start)
+        if timeout is None:
+            dist = float(np.linalg.norm(target[:3] - start.actual_tcp_pose[:3]))
+            rot = _rotation_error(start.actual_tcp_pose, target)
+            est = estimate_duration(dist, v, a) + estimate_duration(
+                rot, _NOMINAL_ROT_SPEED, _NOMINAL_ROT_ACC
+            )
+            timeout = self.timeouts.factor * est + self.timeouts.margin
+        tol_p, tol_r = self.tolerances.position_m, self.tolerances.rotation_rad
+
+        def reached(st: RobotState) -> tuple[bool, str]:
+            dp = float(np.linalg.norm(st.actual_tcp_pose[:3] - target[:3]))
+            dr = _rotation_error(st.actual_tcp_pose, target)
+            return dp < tol_p and dr < tol_r, f"TCP error {dp * 1000:.1f} mm, {dr:.4f} rad"
+
+        text = self._send(prog)
+        result = self._wait("movel", prog, text, start, token, reached, timeout)
+        if result.final_state is not None:
+            mismatch = self.limits.tcp_mismatch(
+                result.final_state.actual_q, result.final_state.actual_tcp_pose
+            )
+            if mismatch > TCP_MISMATCH_WARN_M:
+                _LOG.warning(
+                    "controller TCP differs from the model TCP by %.1f mm: check tcp_offset",
+                    mismatch * 1000,
+                )
+        return result
+
+    # -- grasp -------------------------------------------------------------------------------
+    @_locked
+    def grasp_sequence(
+        self,
+        plan: GraspPlan,
+        *,
+        joint_speed: float | None = None,
+        tool_speed: float | None = None,
+    ) -> GraspResult:
+        """Open, pre-grasp (movej), approach (movel), close (2FG7), lift (movel), retreat (movej).
+
+        Before anything moves, every target is checked against the limits (joint limits, the
+        workspace box, speed caps) and the gripper command against the gripper model; the
+        close and open widths are first clamped into the model's width range (closing "to
+        0 mm" means closing until contact). Any driver error stops the sequence: no later step is
+        commanded, and the exception (with the failing step in ``exc.step`` and a note)
+        propagates. A failed grip (no object) is not an error: the arm still lifts and retreats
+        and ``success`` is False.
+        """
+        motions: dict[str, MotionResult] = {}
+        grip_close: GripResult | None = None
+        grip_lift: GripResult | None = None
+        use_gripper = not self.dry_run
+        if use_gripper and self.gripper is None:
+            raise RobotNotReady("grasp_sequence needs a TwoFG7Client (gripper=...)")
+        jv = self.defaults["joint_speed"] if joint_speed is None else joint_speed
+        tv = self.defaults["tool_speed"] if tool_speed is None else tool_speed
+        for q in (plan.pre_grasp_q, plan.retreat_q):
+            self.limits.check_movej(q, jv, self.defaults["joint_acc"])
+        for pose in (plan.approach_pose, plan.lift_pose):
+            self.limits.check_movel(pose, tv, self.defaults["tool_acc"])
+        close_w = open_w = 0.0
+        if use_gripper:
+            assert self.gripper is not None
+            if self.gripper.model is None:
+                self.gripper.connect()
+            model = self.gripper.model
+            assert model is not None
+            lo, hi = model.min_width_mm, model.max_width_mm
+            close_w = float(np.clip(plan.grip_width_mm, lo, hi))
+            open_w = (
+                hi if plan.open_width_mm is None else float(np.clip(plan.open_width_mm, lo, hi))
+            )
+            self.gripper.validate(close_w, plan.grip_force_n, plan.grip_speed_pct)
+            self.gripper.validate(open_w, plan.grip_force_n, plan.grip_speed_pct)
+        step = "open"
+        try:
+            if use_gripper:
+                assert self.gripper is not None
+                self._refuse_if_cancelled()
+                self.gripper.release(open_w, plan.grip_speed_pct)
+            step = "pre_grasp"
+            motions[step] = self.movej(plan.pre_grasp_q, speed=joint_speed)
+            step = "approach"
+            motions[step] = self.movel(plan.approach_pose, speed=tool_speed)
+            step = "close"
+            if use_gripper:
+                assert self.gripper is not None
+                self._refuse_if_cancelled()
+                grip_close = self.gripper.grip(close_w, plan.grip_force_n, plan.grip_speed_pct)
+            step = "lift"
+            motions[step] = self.movel(plan.lift_pose, speed=tool_speed)
+            if use_gripper:
+                assert self.gripper is not None
+                grip_lift = self.gripper.status()
+            step = "retreat"
+            motions[step] = self.movej(plan.retreat_q, speed=joint_speed)
+        except VoaDriverError as exc:
+            exc.step = step  # type: ignore[attr-defined]
+            if hasattr(exc, "add_note"):
+                exc.add_note(f"grasp_sequence stopped at step '{step}'")
+            raise
+        success = bool(grip_close and grip_close.success and grip_lift and grip_lift.success)
+        return GraspResult(success, grip_close, grip_lift, motions)

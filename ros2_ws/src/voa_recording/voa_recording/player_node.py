@@ -1,0 +1,178 @@
+"""``player``: republish a rosbag2 bag's messages (mcap or sqlite3) with their original timing.
+
+Reads the bag with :class:`voa_core.bags.BagReader` (so a truncated or corrupt bag plays its
+readable part; every damaged place is logged with file and byte offset) and publishes the
+stored CDR bytes unchanged (``publisher.publish(raw_bytes)``), in timestamp order, with the
+recorded inter-message delays divided by ``rate``, or back to back with
+``as_fast_as_possible``. QoS per topic: the recorded publishers' offered QoS when the bag has it
+(transient local if any was), else the architecture's QoS for known topics, else reliable.
+
+Parameters: ``bag`` (path, required), ``topics`` (string array of names or shell patterns;
+default all), ``remap`` (string array ``"/from:=/to"``; quote the items on the command line, as
+YAML needs: ``-p 'remap:=["/voa/episode:=/replay/episode"]'``), ``rate`` (> 0),
+``as_fast_as_possible``
+(bool), ``wait_for_subscribers`` (string array: topics that must have a subscriber before
+playing starts), ``wait_timeout`` (s), ``start_delay`` (s after the wait), ``linger`` (s to stay
+up after the last message so late joiners get latched topics). The node exits after ``linger``.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import time
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from voa_core.bags import BagReader, RawMessage
+from voa_recording.recorder_node import known_qos, message_class
+
+__all__ = ["PlayerNode", "parse_remaps", "main"]
+
+
+def _desc(text: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text)
+
+
+def parse_remaps(items: list[str]) -> dict[str, str]:
+    """``["/a:=/b", ...]`` -> ``{"/a": "/b"}``.
+
+    Raises
+    ------
+    ValueError
+        An item without ``:=`` or with an empty side.
+    """
+    out = {}
+    for it in items:
+        if not it:
+            continue
+        src, sep, dst = it.partition(":=")
+        if not sep or not src.strip() or not dst.strip():
+            raise ValueError(f"remap {it!r} is not of the form /from:=/to")
+        out[src.strip()] = dst.strip()
+    return out
+
+
+def _qos_from_bag(profiles: list[Any]) -> QoSProfile | None:
+    if not profiles:
+        return None
+    latched = any(p.durability.name == "TRANSIENT_LOCAL" for p in profiles)
+    reliable = all(p.reliability.name == "RELIABLE" for p in profiles)
+    return QoSProfile(
+        depth=max(1, max(int(p.depth) for p in profiles)),
+        history=HistoryPolicy.KEEP_LAST,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+class PlayerNode(Node):
+    """Plays a bag (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("voa_player")
+        p = self.declare_parameter
+        path = p("bag", "", _desc("bag directory or storage file")).value
+        patterns = list(p("topics", [""], _desc("topics to play (patterns); [''] = all")).value)
+        remap = parse_remaps(list(p("remap", [""], _desc("/from:=/to remappings")).value))
+        self.rate = float(p("rate", 1.0, _desc("playback speed factor")).value)
+        self.fast = bool(p("as_fast_as_possible", False, _desc("ignore timing")).value)
+        self.wait_topics = [
+            t
+            for t in p("wait_for_subscribers", [""], _desc("topics needing a subscriber")).value
+            if t
+        ]
+        self.wait_timeout = float(p("wait_timeout", 30.0, _desc("s to wait for them")).value)
+        self.start_delay = float(p("start_delay", 0.0, _desc("s before the first message")).value)
+        self.linger = float(p("linger", 1.0, _desc("s to stay up after the last message")).value)
+        if not path:
+            raise ValueError("parameter bag is required")
+        if not self.rate > 0:
+            raise ValueError(f"rate must be > 0, got {self.rate}")
+        patterns = [t for t in patterns if t]
+        reader = BagReader(path)
+        qos_bag = reader.offered_qos()
+        self.messages: list[RawMessage] = sorted(
+            (
+                m
+                for m in reader.raw_messages()
+                if not patterns or any(fnmatch.fnmatchcase(m.topic, pt) for pt in patterns)
+            ),
+            key=lambda m: m.timestamp,
+        )
+        for d in reader.damage:
+            self.get_logger().error(f"damaged bag: {d}; playing the readable part")
+        self.damage = list(reader.damage)
+        self.pubs: dict[str, Any] = {}
+        self.out_topic: dict[str, str] = {}
+        for m in self.messages:
+            if m.topic in self.pubs:
+                continue
+            out = remap.get(m.topic, m.topic)
+            qos = (
+                _qos_from_bag(qos_bag.get(m.topic, []))
+                or known_qos(out)
+                or QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            )
+            self.pubs[m.topic] = self.create_publisher(message_class(m.msgtype), out, qos)
+            self.out_topic[m.topic] = out
+        self.get_logger().info(
+            f"playing {len(self.messages)} messages on {sorted(self.out_topic.values())} from "
+            f"{path}" + (" as fast as possible" if self.fast else f" at rate {self.rate}")
+        )
+
+    def play(self) -> int:
+        """Wait for subscribers, publish every message on schedule; returns messages sent."""
+        deadline = time.monotonic() + self.wait_timeout
+        by_out = {out: self.pubs[src] for src, out in self.out_topic.items()}
+        for topic in self.wait_topics:
+            pub = by_out.get(topic)
+            # matched to our publisher (not only visible in the graph) when we publish it
+            while (pub.get_subscription_count() if pub else self.count_subscribers(topic)) == 0:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(
+                        f"no subscriber on {topic} within {self.wait_timeout} s (wait_timeout)"
+                    )
+                rclpy.spin_once(self, timeout_sec=0.05)
+        end = time.monotonic() + self.start_delay
+        while time.monotonic() < end:
+            rclpy.spin_once(self, timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+        if not self.messages:
+            return 0
+        t0_bag = self.messages[0].timestamp
+        t0 = time.monotonic()
+        sent = 0
+        for m in self.messages:
+            if not self.fast:
+                due = t0 + (m.timestamp - t0_bag) * 1e-9 / self.rate
+                while (left := due - time.monotonic()) > 0:
+                    time.sleep(min(left, 0.01))
+            self.pubs[m.topic].publish(m.data)
+            sent += 1
+        end = time.monotonic() + self.linger
+        while time.monotonic() < end:
+            rclpy.spin_once(self, timeout_sec=0.05)
+        self.get_logger().info(f"played {sent} messages")
+        return sent
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlayerNode()
+        node.play()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,296 @@
+"""``recorder``: record topics into a crash-tolerant rosbag2 bag (mcap), without ``ros2 bag``.
+
+Subscribes with ``raw=True`` (the CDR bytes are stored untouched) to every topic matching the
+``topics`` parameter (shell patterns, ``*`` also crosses ``/``; default: every ``/voa`` topic,
+``/scan`` and ``/camera/depth/*``). The topics of the architecture table are subscribed at start
+with their known type and QoS; others when discovery first sees them (every
+``discovery_period`` s), with a QoS compatible with their publishers (reliable / transient
+local only if every publisher offers it), as ``ros2 bag record`` does. Every change of the
+number of publishers matched to a subscription is logged (``<topic>: <n> publisher(s)
+matched``), so a test or an operator can tell when recording of a topic is effective.
+
+The bag (``output`` directory) is written by :class:`voa_core.bags.SegmentedBagWriter`: one
+complete mcap file per ``segment_seconds`` (default 1 s) and ``metadata.yaml`` rewritten after
+each, with the message definitions of every type, so any rosbag2 reader opens it at any time.
+A recorder killed with SIGKILL loses at most the last ``segment_seconds`` of messages; SIGINT
+(or SIGTERM) writes the rest and exits 0; the signal is taken between two callbacks (within
+``STOP_POLL_SECONDS``), never inside a segment or metadata write. The bag timestamp of a message is
+its middleware receive time (``received_timestamp`` of the message info, system clock, ns), as in
+``ros2 bag record``, so the recorded order is the order of arrival even when the executor
+handles several pending messages at once.
+
+Parameters: ``output`` (str, bag directory; default ``voa_<UTC time>``), ``topics`` (string
+array), ``segment_seconds`` (s), ``discovery_period`` (s), ``storage`` (``mcap`` only).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import signal
+import threading
+import time
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rclpy.signals import SignalHandlerOptions
+
+from voa_core.bags import SegmentedBagWriter, make_typestore
+from voa_ros_common.qos import QOS_LATCHED
+
+__all__ = [
+    "DEFAULT_TOPICS",
+    "KNOWN_TOPICS",
+    "RecorderNode",
+    "known_qos",
+    "main",
+    "message_class",
+    "rosbags_qos",
+]
+
+DEFAULT_TOPICS = ["/voa/*", "/scan", "/camera/depth/*"]
+#: Smallest reader queue of a recorded topic (messages).
+MIN_READER_DEPTH = 50
+#: s: longest wait of the executor between two checks of a requested stop.
+STOP_POLL_SECONDS = 0.05
+
+# Latched topics are recorded with the graph's own profile (a replay re-offers it); commands
+# and sensor streams with deeper queues than their publishers', so bursts are not lost.
+QOS_RELIABLE_RECORDING = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+QOS_SENSOR_RECORDING = QoSProfile(
+    depth=20, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT
+)
+
+#: topic -> (type, QoS kind) of the architecture's topic table.
+KNOWN_TOPICS: dict[str, tuple[str, str]] = {
+    "/voa/episode": ("voa_interfaces/msg/Episode", "reliable"),
+    "/voa/actor_belief": ("voa_interfaces/msg/PoseBelief", "latched"),
+    "/voa/sensor_choice": ("voa_interfaces/msg/SensorChoice", "latched"),
+    "/voa/assistance": ("voa_interfaces/msg/Assistance", "reliable"),
+    "/voa/grasp_outcome": ("voa_interfaces/msg/GraspOutcome", "reliable"),
+    "/voa/sim/true_pose": ("voa_interfaces/msg/TruePose", "reliable"),
+    "/voa/sensor_goal": ("geometry_msgs/msg/PoseStamped", "reliable"),
+    "/voa/markers": ("visualization_msgs/msg/MarkerArray", "latched"),
+    "/scan": ("sensor_msgs/msg/LaserScan", "sensor"),
+    "/camera/depth/image_raw": ("sensor_msgs/msg/Image", "sensor"),
+    "/camera/depth/camera_info": ("sensor_msgs/msg/CameraInfo", "sensor"),
+}
+_QOS = {
+    "latched": QOS_LATCHED,
+    "reliable": QOS_RELIABLE_RECORDING,
+    "sensor": QOS_SENSOR_RECORDING,
+}
+
+
+def known_qos(topic: str) -> QoSProfile | None:
+    """QoS of a topic of :data:`KNOWN_TOPICS` (None for others)."""
+    k = KNOWN_TOPICS.get(topic)
+    return None if k is None else _QOS[k[1]]
+
+
+def rosbags_qos(profile: QoSProfile) -> Any:
+    """rclpy QoSProfile -> rosbags ``Qos`` (for ``offered_qos_profiles`` in the metadata)."""
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    def dur(d: Any) -> Any:
+        ns = int(getattr(d, "nanoseconds", 0))
+        if ns <= 0:
+            return QosTime(0, 0)  # the default ("unspecified")
+        return QosTime(ns // 10**9, ns % 10**9)
+
+    return Qos(
+        history=QosHistory(int(profile.history)),
+        depth=int(profile.depth),
+        reliability=QosReliability(int(profile.reliability)),
+        durability=QosDurability(int(profile.durability)),
+        deadline=dur(profile.deadline),
+        lifespan=dur(profile.lifespan),
+        liveliness=QosLiveliness(int(profile.liveliness)),
+        liveliness_lease_duration=dur(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def message_class(msgtype: str) -> Any:
+    """``pkg/msg/Name`` (or ``pkg/Name``) -> the rclpy message class.
+
+    Raises
+    ------
+    ValueError
+        Malformed name, or the package / type is not installed.
+    """
+    import importlib
+
+    parts = msgtype.split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise ValueError(f"malformed message type {msgtype!r}")
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.{parts[1]}"), parts[2])
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"message type {msgtype} not installed ({exc})") from exc
+
+
+def _desc(text: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text)
+
+
+class RecorderNode(Node):
+    """Records matching topics into a segmented mcap bag (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("voa_recorder")
+        p = self.declare_parameter
+        default_out = time.strftime("voa_%Y%m%d_%H%M%S", time.gmtime())
+        output = p("output", default_out, _desc("bag directory to create")).value
+        self.patterns = list(
+            p("topics", DEFAULT_TOPICS, _desc("topic names or shell patterns")).value
+        )
+        seg = float(p("segment_seconds", 1.0, _desc("s per bag file (max loss on kill)")).value)
+        period = float(p("discovery_period", 0.5, _desc("s between topic discoveries")).value)
+        storage = p("storage", "mcap", _desc("storage plugin: mcap")).value
+        if storage != "mcap":
+            raise ValueError(f"storage {storage!r} unsupported: the recorder writes mcap")
+        self.typestore = make_typestore()
+        self.writer = SegmentedBagWriter(output, segment_seconds=seg, typestore=self.typestore)
+        self._subs: dict[str, Any] = {}
+        self._matched: dict[str, int] = {}
+        self.dropped_unknown: set[str] = set()
+        for topic, (typ, _) in KNOWN_TOPICS.items():
+            if self._wanted(topic):
+                self._subscribe(topic, typ, known_qos(topic))
+        self.create_timer(period, self._discover)
+        self.create_timer(min(0.1, seg / 4), self.writer.poll)
+        self.get_logger().info(
+            f"recording {self.patterns} into {self.writer.path} ({seg} s segments)"
+        )
+
+    def _wanted(self, topic: str) -> bool:
+        return any(fnmatch.fnmatchcase(topic, pat) for pat in self.patterns)
+
+    def _subscribe(self, topic: str, typ: str, qos: QoSProfile | None) -> None:
+        try:
+            cls = message_class(typ)
+        except ValueError as exc:
+            if topic not in self.dropped_unknown:
+                self.get_logger().warning(f"not recording {topic}: type {typ} unavailable ({exc})")
+                self.dropped_unknown.add(topic)
+            return
+        if qos is None:
+            qos = self._adapted_qos(topic)
+        try:
+            self.writer.add_topic(topic, typ, [rosbags_qos(qos)])
+        except ValueError as exc:
+            if topic not in self.dropped_unknown:
+                self.get_logger().warning(f"not recording {topic}: {exc}")
+                self.dropped_unknown.add(topic)
+            return
+
+        # The metadata keeps the offered QoS (a replay re-offers it: latched depth 1), but the
+        # reader queue is deeper: depth is no part of QoS matching, and a recorder stalled by a
+        # segment write must not coalesce two latched messages into one.
+        reader_qos = QoSProfile(
+            depth=max(qos.depth, MIN_READER_DEPTH),
+            history=HistoryPolicy.KEEP_LAST,
+            reliability=qos.reliability,
+            durability=qos.durability,
+        )
+        self._subs[topic] = self.create_subscription(
+            cls, topic, self._on_message(topic), reader_qos, raw=True
+        )
+        self.get_logger().info(f"recording {topic} ({typ})")
+
+    def _on_message(self, topic: str) -> Any:
+        """Callback storing a message at its middleware receive time (as ``ros2 bag record``
+        does; the node clock if the middleware gives none)."""
+
+        def on_message(data: bytes, info: Any) -> None:
+            ts = int(info.get("received_timestamp", 0)) if isinstance(info, dict) else 0
+            self.writer.write(topic, ts if ts > 0 else self.get_clock().now().nanoseconds, data)
+
+        return on_message
+
+    def _adapted_qos(self, topic: str) -> QoSProfile:
+        infos = self.get_publishers_info_by_topic(topic)
+        reliable = bool(infos) and all(
+            i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos
+        )
+        latched = bool(infos) and all(
+            i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos
+        )
+        return QoSProfile(
+            depth=100,
+            history=HistoryPolicy.KEEP_LAST,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+
+    def _discover(self) -> None:
+        for topic, sub in self._subs.items():
+            n = sub.get_publisher_count()
+            if n != self._matched.get(topic, 0):
+                self._matched[topic] = n
+                self.get_logger().info(f"{topic}: {n} publisher(s) matched")
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or topic in self.dropped_unknown or not self._wanted(topic):
+                continue
+            if len(types) != 1:
+                self.get_logger().warning(f"not recording {topic}: several types {types}")
+                self.dropped_unknown.add(topic)
+                continue
+            self._subscribe(topic, types[0], None)
+
+    def destroy_node(self) -> None:
+        self.writer.close()
+        self.get_logger().info(
+            f"wrote {self.writer.path}: {sum(f['message_count'] for f in self.writer.files)} "
+            f"messages in {len(self.writer.files)} files"
+        )
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    # SIGINT and SIGTERM only *request* the stop, which is taken between two callbacks: a
+    # KeyboardInterrupt raised inside a callback could strike between the rename of a finished
+    # segment and the metadata rewrite.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop_requested = threading.Event()
+
+    def request_stop(signum: int, frame: Any) -> None:
+        stop_requested.set()
+
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
+    node = None
+    try:
+        node = RecorderNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop_requested.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=STOP_POLL_SECONDS)
+    except ExternalShutdownException:
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
