@@ -47,6 +47,7 @@ def actor_latency(model_dir: Path, repeats: int) -> None:
 
     from voa_actor.actor_node import scan_to_ranges
     from voa_actor.belief_tracker import ActorBelief
+    from voa_actor.grasp_execution import GraspExecutor
     from voa_actor.grasp_planning import DEFAULT_HOME_Q, GraspGeometry, plan_grasp
     from voa_core.artifact import load_artifact
     from voa_core.transforms import yaw_matrix
@@ -64,7 +65,7 @@ def actor_latency(model_dir: Path, repeats: int) -> None:
         np.array([0.0, 0.0, 0.156, 0.0, 0.0, 0.0]),
         np.array(DEFAULT_HOME_Q),
     )
-    controller = URController("127.0.0.1", dry_run=True)
+    executor = GraspExecutor(URController("127.0.0.1", dry_run=True), gripper=None)
     x, k = 0, 7
     lidar = model.lidar
     msg = LaserScan()
@@ -79,7 +80,7 @@ def actor_latency(model_dir: Path, repeats: int) -> None:
         belief.update(obs, x, "lidar")
         g, _ = belief.choose_grasp()
         plan = plan_grasp(model.grasps.poses[g], float(model.grasps.widths[g]), geometry)
-        controller.grasp_sequence(plan)
+        executor.execute(plan)
 
     def receive() -> None:
         deserialize_message(wire, LaserScan)

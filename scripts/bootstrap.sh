@@ -97,7 +97,7 @@ fi
 # ---------------------------------------------------------------------------------------------
 step "install workspace python packages"
 PKGS=(voa_core voa_drivers voa_ros_common voa_recording voa_helper voa_actor voa_sim_bridge voa_bringup)
-h=$(inputs_hash ros2_ws/src/*/setup.py ros2_ws/src/*/setup.cfg ros2_ws/src/*/pyproject.toml \
+h=$(inputs_hash ros2_ws/src/*/setup.py ros2_ws/src/*/setup.cfg \
     "$STAMPS/pip")
 if ! stamp_ok packages "$h"; then
   args=()

@@ -1,4 +1,4 @@
-"""Turn a world-frame grasp of the artifact into the UR5e driver's :class:`GraspPlan`.
+"""Turn a world-frame grasp of the artifact into a :class:`~voa_actor.grasp_execution.GraspPlan`.
 
 A grasp is the gripper TCP pose in ``world`` (z = approach, y = closing; see
 ``voa_core.grasps``) and an opening width. The arm's ``base`` frame sits at ``base_in_world``;
@@ -15,13 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from voa_actor.grasp_execution import GraspPlan
 from voa_core.ur5e_kinematics import (
     IKError,
     inverse_kinematics,
     matrix_to_pose_vector,
     pose_vector_to_matrix,
 )
-from voa_drivers.ur.motion import GraspPlan
 
 __all__ = ["GraspGeometry", "plan_grasp"]
 

@@ -470,12 +470,14 @@ class URController:
         self.last_state = st
         return st
 
-    def _refuse_if_cancelled(self) -> None:
+    def raise_if_cancelled(self) -> None:
+        """Raise :class:`MotionCancelled` between :meth:`cancel_motion` and :meth:`resume_motion`
+        (callers that command other devices between motions check it too)."""
         if self._cancel.is_set():
             raise MotionCancelled(f"motion refused: {self._cancel_reason} (resume_motion())")
 
     def _check_ready(self, st: RobotState) -> None:
-        self._refuse_if_cancelled()
+        self.raise_if_cancelled()
         if st.robot_mode != RobotMode.RUNNING:
             raise RobotNotReady(f"robot not RUNNING: {st.describe()}")
         if st.protective_stopped:
@@ -808,7 +810,7 @@ class URController:
         try:
             if use_gripper:
                 assert self.gripper is not None
-                self._refuse_if_cancelled()
+                self.raise_if_cancelled()
                 self.gripper.release(open_w, plan.grip_speed_pct)
             step = "pre_grasp"
             motions[step] = self.movej(plan.pre_grasp_q, speed=joint_speed)
@@ -817,7 +819,7 @@ class URController:
             step = "close"
             if use_gripper:
                 assert self.gripper is not None
-                self._refuse_if_cancelled()
+                self.raise_if_cancelled()
                 grip_close = self.gripper.grip(close_w, plan.grip_force_n, plan.grip_speed_pct)
             step = "lift"
             motions[step] = self.movel(plan.lift_pose, speed=tool_speed)
