@@ -36,10 +36,14 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from voa_actor.belief_tracker import ActorBelief, ObservationRejected, RejectReason
+from voa_actor.grasp_execution import GraspExecutor
 from voa_actor.grasp_planning import DEFAULT_HOME_Q, GraspGeometry, plan_grasp
 from voa_core.artifact import ObjectModel, load_artifact
 from voa_core.depth_prediction import downsample_depth
 from voa_core.transforms import yaw_matrix
+from voa_drivers.twofg7 import TwoFG7Client
+from voa_drivers.ur.motion import URController
+from voa_drivers.ur.safety import SafetyLimits
 from voa_interfaces.msg import Assistance, Episode, GraspOutcome, PoseBelief, SensorChoice
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
@@ -164,13 +168,11 @@ class ActorNode(Node):
             lift_height=float(lift),
             open_margin_mm=2000.0 * margin,
         )
-        self._controller: Any = None
+        self._controller: URController | None = None
+        self._gripper: TwoFG7Client | None = None
+        self._executor: GraspExecutor | None = None
         self._connected = False
         if self.execution == "ur":
-            from voa_drivers.twofg7 import TwoFG7Client
-            from voa_drivers.ur.motion import URController
-            from voa_drivers.ur.safety import SafetyLimits
-
             limits = SafetyLimits(tcp_offset=self.geometry.tcp_offset)
             # A speed the driver would refuse at the first motion is refused at start instead.
             for name, value, cap in (
@@ -179,17 +181,17 @@ class ActorNode(Node):
             ):
                 if not 0.0 < value <= cap:
                     raise ValueError(f"parameter {name} must be in (0, {cap}], got {value}")
-            gripper = TwoFG7Client(gripper_host, int(gripper_port))
+            self._gripper = TwoFG7Client(gripper_host, int(gripper_port))
             self._controller = URController(
                 robot_host,
                 limits=limits,
                 script_port=int(script_port),
                 rtde_port=int(rtde_port),
                 dashboard_port=int(dashboard_port),
-                gripper=gripper,
                 joint_speed=joint_speed,
                 tool_speed=tool_speed,
             )
+            self._executor = GraspExecutor(self._controller, self._gripper)
 
         self.rejections: dict[str, int] = {}
         self._cb = ReentrantCallbackGroup()
@@ -377,7 +379,7 @@ class ActorNode(Node):
             plan = plan_grasp(
                 self.model.grasps.poses[g], float(self.model.grasps.widths[g]), self.geometry
             )
-            if self._controller is None:
+            if self._executor is None:
                 out.executed, out.success, out.reason = False, False, "dry_run"
             else:
                 self._ensure_connected()
@@ -385,7 +387,7 @@ class ActorNode(Node):
                     f"episode {ep.episode_id}: executing grasp {g} (open, pre-grasp, approach, "
                     "close, lift, retreat)"
                 )
-                result = self._controller.grasp_sequence(plan)
+                result = self._executor.execute(plan)
                 out.executed, out.success = True, bool(result.success)
                 out.reason = "" if result.success else "no_grip_detected"
         except ValueError as exc:
@@ -405,8 +407,9 @@ class ActorNode(Node):
     def _ensure_connected(self) -> None:
         """Connect the arm and gripper on first use, so the node starts before the robot."""
         if not self._connected:
+            assert self._controller is not None and self._gripper is not None
             self._controller.connect()
-            self._controller.gripper.connect()
+            self._gripper.connect()
             self._connected = True
 
     def _publish_belief(self, episode_id: str, source: str) -> None:
@@ -429,6 +432,8 @@ class ActorNode(Node):
             self._worker.join(timeout=10.0)
         if self._controller is not None:
             self._controller.close()
+        if self._gripper is not None:
+            self._gripper.close()
         super().destroy_node()
 
 
