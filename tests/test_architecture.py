@@ -296,3 +296,47 @@ def test_imports_inside_functions_and_relative_imports_are_seen(tmp_path):
     assert sorted(seen) == ["numpy", "voa_me", "voa_x"]
     call = ast.parse('importlib.import_module("voa_sim_bridge.collect")').body[0].value
     assert _dynamic_imports(call) == ["voa_sim_bridge"]
+
+
+# -- launch files: what they start exists, is declared, and the lab needs no simulator ----------
+LAUNCH_DIR = SRC / "voa_bringup" / "launch"
+
+
+def launched_executables(launch_file: Path) -> list[tuple[str, str]]:
+    """(package, executable) of every ``Node(package=..., executable=...)`` with literal names."""
+    found = []
+    for node in ast.walk(ast.parse(launch_file.read_text())):
+        if isinstance(node, ast.Call) and getattr(node.func, "id", "") == "Node":
+            kw = {k.arg: k.value for k in node.keywords}
+            pkg, exe = kw.get("package"), kw.get("executable")
+            if isinstance(pkg, ast.Constant) and isinstance(exe, ast.Constant):
+                found.append((pkg.value, exe.value))
+    return found
+
+
+def console_scripts(pkg: str) -> set[str]:
+    tree = ast.parse((SRC / pkg / "setup.py").read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.keyword) and node.arg == "entry_points":
+            eps = ast.literal_eval(node.value)
+            return {e.split("=")[0].strip() for e in eps.get("console_scripts", [])}
+    return set()
+
+
+LAUNCH_FILES = sorted(LAUNCH_DIR.glob("*.launch.py"))
+
+
+@pytest.mark.parametrize("launch_file", LAUNCH_FILES, ids=lambda p: p.name)
+def test_launch_files_start_declared_executables(launch_file):
+    started = launched_executables(launch_file)
+    assert started, f"{launch_file.name} starts no node"
+    run, _ = _declared("voa_bringup")
+    for pkg, exe in started:
+        assert pkg in run, f"{launch_file.name} starts {pkg} but voa_bringup does not depend on it"
+        assert exe in console_scripts(pkg), f"{pkg} has no executable {exe!r} (setup.py)"
+
+
+def test_the_lab_launch_needs_no_simulator():
+    started = launched_executables(LAUNCH_DIR / "lab.launch.py")
+    assert "voa_recording" in {p for p, _ in started}  # recording works in the lab
+    assert not [s for s in started if s[0] == "voa_sim_bridge"]

@@ -64,7 +64,7 @@ def _nodes(context, *_args, **_kwargs):
             output="screen",
         ),
         Node(
-            package="voa_sim_bridge",
+            package="voa_recording",
             executable="recorder",
             name="voa_recorder",
             parameters=[{"output": LaunchConfiguration("bag").perform(context)}],
