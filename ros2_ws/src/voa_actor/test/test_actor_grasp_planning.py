@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from voa_actor.grasp_planning import DEFAULT_HOME_Q, GraspGeometry, plan_grasp
+from voa_actor.grasp_planning import GraspGeometry, plan_grasp
 from voa_core.transforms import yaw_matrix
+from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_core.ur5e_kinematics import forward_kinematics, pose_vector_to_matrix
 
 TCP = np.array([0.0, 0.0, 0.175, 0.0, 0.0, 0.0])
@@ -21,7 +22,7 @@ def _top_grasp(x: float, y: float, z: float) -> np.ndarray:
 
 
 def test_plan_reaches_the_grasp_and_lifts() -> None:
-    geom = GraspGeometry(yaw_matrix(0.0, -0.45, 0.0, np.pi / 2), TCP, np.array(DEFAULT_HOME_Q))
+    geom = GraspGeometry(yaw_matrix(*DEFAULT_ACTOR_BASE_IN_WORLD), TCP, np.array(UR5E_HOME_Q))
     grasp = _top_grasp(0.5, 0.0, 0.04)
     plan = plan_grasp(grasp, 0.03, geom)
     base = geom.base_in_world
@@ -37,7 +38,7 @@ def test_plan_reaches_the_grasp_and_lifts() -> None:
 
 
 def test_unreachable_and_malformed_grasps() -> None:
-    geom = GraspGeometry(np.eye(4), TCP, np.array(DEFAULT_HOME_Q))
+    geom = GraspGeometry(np.eye(4), TCP, np.array(UR5E_HOME_Q))
     with pytest.raises(ValueError, match="out of reach"):
         plan_grasp(_top_grasp(2.0, 0.0, 0.0), 0.03, geom)
     bad = _top_grasp(0.4, 0.0, 0.1)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from voa_core.ur5e_constants import UR5E_HOME_Q
 from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur import MotionTimeouts, SafetyLimits, URController
 from voa_drivers.ur.motion import GraspPlan
@@ -19,7 +20,7 @@ sim_ur = pytest.importorskip("voa_sim_bridge.ur_controller")
 sim_grip = pytest.importorskip("voa_sim_bridge.twofg7_server")
 
 pytestmark = pytest.mark.timeout(60)
-HOME = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+HOME = np.array(UR5E_HOME_Q)
 LIMITS = SafetyLimits()
 
 

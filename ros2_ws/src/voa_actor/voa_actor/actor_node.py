@@ -37,10 +37,11 @@ from rclpy.node import Node
 
 from voa_actor.belief_tracker import ActorBelief, ObservationRejected, RejectReason
 from voa_actor.grasp_execution import GraspExecutor
-from voa_actor.grasp_planning import DEFAULT_HOME_Q, GraspGeometry, plan_grasp
+from voa_actor.grasp_planning import GraspGeometry, plan_grasp
 from voa_core.artifact import ObjectModel, load_artifact
-from voa_core.depth_prediction import downsample_depth
+from voa_core.depth_image import DepthImageError, depth_to_metres, downsample_depth
 from voa_core.transforms import yaw_matrix
+from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur.motion import URController
 from voa_drivers.ur.safety import SafetyLimits
@@ -96,8 +97,6 @@ def scan_to_ranges(msg: Any, model: ObjectModel) -> np.ndarray:
 
 def depth_to_observation(msg: Any, model: ObjectModel) -> np.ndarray:
     """Image (32FC1 m or 16UC1 mm) -> the artifact's similarity resolution, float32 m."""
-    from voa_core.depth_image import DepthImageError, depth_to_metres
-
     try:
         depth = depth_to_metres(
             msg.encoding, msg.width, msg.height, msg.step, msg.is_bigendian, bytes(msg.data)
@@ -135,9 +134,11 @@ class ActorNode(Node):
         dashboard_port = p("dashboard_port", 29999, _desc("dashboard port")).value
         gripper_host = p("gripper_host", "127.0.0.1", _desc("2FG7 XML-RPC host")).value
         gripper_port = p("gripper_port", 41414, _desc("2FG7 XML-RPC port")).value
-        base = p("base_in_world", [0.0, -0.45, 0.0, 1.5708], _desc("arm base x, y, z (m), yaw"))
+        base = p(
+            "base_in_world", list(DEFAULT_ACTOR_BASE_IN_WORLD), _desc("arm base x, y, z (m), yaw")
+        )
         tcp = p("tcp_offset", [0.0, 0.0, 0.175, 0.0, 0.0, 0.0], _desc("TCP in tool0, UR pose"))
-        home = p("home_q", list(DEFAULT_HOME_Q), _desc("start/retreat joints (rad)")).value
+        home = p("home_q", list(UR5E_HOME_Q), _desc("start/retreat joints (rad)")).value
         approach = p("approach_distance", 0.10, _desc("pre-grasp stand-off (m)")).value
         lift = p("lift_height", 0.15, _desc("lift after closing (m)")).value
         joint_speed = float(p("joint_speed", 0.5, _desc("movej speed (rad/s)")).value)

@@ -25,9 +25,6 @@ from voa_core.ur5e_kinematics import (
 
 __all__ = ["GraspGeometry", "plan_grasp"]
 
-#: A typical "arm over the table" configuration of the UR5e (rad): elbow up, tool down.
-DEFAULT_HOME_Q = (0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
-
 
 @dataclass(frozen=True)
 class GraspGeometry:

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from voa_core.depth_prediction import downsample_depth, pixel_rays, predict_depth
+from voa_core.depth_image import CameraIntrinsics, downsample_depth
+from voa_core.depth_prediction import pixel_rays, predict_depth
 from voa_core.objects import builtin_mesh
-from voa_core.sensor_configs import CameraIntrinsics, optical_look_at
+from voa_core.sensor_configs import optical_look_at
 from voa_core.stable_poses import compute_stable_poses, rotation_z
 
 INTR = CameraIntrinsics(fx=200.0, fy=210.0, cx=79.5, cy=59.5, width=160, height=120)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from voa_core.depth_image import CameraIntrinsics
 from voa_core.sensor_configs import (
     DEFAULT_CAMERA_OFFSET,
-    CameraIntrinsics,
     REALSENSE_D4XX_1280x720,
     depth_camera_configs,
     lidar_ring,
@@ -85,7 +85,7 @@ def test_depth_configs_impossible() -> None:
 
 
 def test_intrinsics_and_projection() -> None:
-    intr = CameraIntrinsics(500, 400, 319.5, 239.5, 640, 480)
+    intr = CameraIntrinsics(width=640, height=480, fx=500, fy=400, cx=319.5, cy=239.5)
     s = intr.scaled(0.5)
     assert (s.width, s.height, s.fx) == (320, 240, 250)
     assert s.cx == pytest.approx(159.5)
@@ -95,4 +95,4 @@ def test_intrinsics_and_projection() -> None:
     np.testing.assert_allclose(uv[0], [319.5, 239.5])
     assert uv[1, 0] != pytest.approx(319.5)
     with pytest.raises(ValueError):
-        CameraIntrinsics(0, 1, 0, 0, 10, 10)
+        CameraIntrinsics(width=10, height=10, fx=0, fy=1, cx=0, cy=0)

@@ -45,7 +45,8 @@ import yaml
 from numpy.typing import NDArray
 
 from . import similarity as _similarity
-from .depth_prediction import downsample_depth, predict_depth
+from .depth_image import CameraIntrinsics, downsample_depth
+from .depth_prediction import predict_depth
 from .grasp_scores import ObjectGeometry, get_provider
 from .grasps import (
     ArmReach,
@@ -59,7 +60,7 @@ from .lidar_prediction import LidarModel, predict_lidar
 from .objects import builtin_mesh, load_mesh
 from .pose_sets import explicit_pose_set, sampled_pose_set
 from .poses import PoseSet
-from .sensor_configs import CameraIntrinsics, depth_camera_configs, lidar_ring
+from .sensor_configs import depth_camera_configs, lidar_ring
 from .spec import Spec, SpecError
 from .stable_poses import (
     StablePoses,

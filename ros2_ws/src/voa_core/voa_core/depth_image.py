@@ -11,11 +11,13 @@ test one sentinel).
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "ACCEPTED_ENCODINGS",
@@ -23,6 +25,7 @@ __all__ = [
     "DepthImageError",
     "DepthRejectReason",
     "DownsampleMethod",
+    "SIMILARITY_DOWNSAMPLE",
     "check_intrinsics_match",
     "depth_to_metres",
     "downsample_depth",
@@ -62,12 +65,26 @@ class DepthImageError(ValueError):
 
 
 class DownsampleMethod(enum.Enum):
-    """Block reduction used by :func:`downsample_depth`."""
+    """Block reduction used by :func:`downsample_depth`.
 
+    Two uses need different rules: the similarity functions compare the artifact's predicted
+    images with real ones reduced by :data:`SIMILARITY_DOWNSAMPLE` (both sides the same way,
+    and every depth artifact on disk was built with it), while the helper's depth camera node
+    offers the robust choices for the stream it republishes (parameter ``downsample_method``).
+    """
+
+    HALF_VALID_MEAN = "half_valid_mean"
+    """Mean of the valid depths; a block with fewer than half of its pixels valid is invalid
+    (0). The rule of the artifact's similarity input."""
     MIN_VALID = "min_valid"
     """Nearest valid depth in the block (conservative: a thin near obstacle is never lost)."""
     MEDIAN = "median"
     """Median of the valid depths in the block (robust to speckle, may erase thin objects)."""
+
+
+#: The reduction of the similarity input: the artifact's predicted images and the real images
+#: compared with them (evaluation, actor) are reduced with this rule.
+SIMILARITY_DOWNSAMPLE = DownsampleMethod.HALF_VALID_MEAN
 
 
 def depth_to_metres(
@@ -138,11 +155,11 @@ def depth_to_metres(
 
 
 def downsample_depth(
-    depth: NDArray[np.floating],
+    depth: ArrayLike,
     factor: int,
-    method: DownsampleMethod | str = DownsampleMethod.MIN_VALID,
+    method: DownsampleMethod | str = SIMILARITY_DOWNSAMPLE,
 ) -> NDArray[np.float32]:
-    """Block-wise downsampling that ignores invalid (0) pixels.
+    """Block-wise downsampling by an integer factor that ignores invalid (0) pixels.
 
     Rows and columns beyond the last whole block (``h % factor``, ``w % factor``) are cropped
     at the bottom / right, which leaves the principal point's origin unchanged (see
@@ -150,27 +167,30 @@ def downsample_depth(
 
     Parameters
     ----------
-    depth : numpy.ndarray
-        (h, w) depth [m], 0 = invalid.
+    depth : array_like
+        (..., h, w) depth image(s) [m], 0 = invalid; leading axes are a batch.
     factor : int
         Block size >= 1 (1 returns a float32 copy).
     method : DownsampleMethod or str
-        ``"min_valid"`` (default; conservative for occlusion and collision checks) or
-        ``"median"``.
+        ``"half_valid_mean"`` (default, :data:`SIMILARITY_DOWNSAMPLE`), ``"min_valid"`` or
+        ``"median"`` (see :class:`DownsampleMethod`).
 
     Returns
     -------
     numpy.ndarray
-        (h // factor, w // factor) float32 depth [m].
+        (..., h // factor, w // factor) float32 depth [m].
 
     Raises
     ------
     DepthImageError
-        (DOWNSAMPLE) if factor < 1 or larger than the image, or the method is unknown.
+        (DOWNSAMPLE) if the input is not at least 2-d, the factor is not an integer >= 1 or
+        is larger than the image, or the method is unknown.
     """
     d = np.asarray(depth, dtype=np.float32)
-    if d.ndim != 2:
-        raise DepthImageError(DepthRejectReason.DOWNSAMPLE, f"depth must be 2-d, got {d.shape}")
+    if d.ndim < 2:
+        raise DepthImageError(
+            DepthRejectReason.DOWNSAMPLE, f"depth must be at least 2-d (..., h, w), got {d.shape}"
+        )
     try:
         m = DownsampleMethod(method)
     except ValueError as exc:
@@ -181,7 +201,7 @@ def downsample_depth(
     f = int(factor)
     if f < 1 or f != factor:
         raise DepthImageError(DepthRejectReason.DOWNSAMPLE, f"factor must be an int >= 1: {factor}")
-    h, w = d.shape
+    h, w = d.shape[-2:]
     if f > h or f > w:
         raise DepthImageError(
             DepthRejectReason.DOWNSAMPLE, f"factor {f} is larger than the {w}x{h} image"
@@ -189,20 +209,30 @@ def downsample_depth(
     if f == 1:
         return d.copy()
     hb, wb = h // f, w // f
-    blocks = d[: hb * f, : wb * f].reshape(hb, f, wb, f).transpose(0, 2, 1, 3).reshape(hb, wb, -1)
+    lead = d.shape[:-2]
+    tiles = d[..., : hb * f, : wb * f].reshape(lead + (hb, f, wb, f))
+    if m is DownsampleMethod.HALF_VALID_MEAN:
+        valid_px = tiles > 0
+        n_valid = valid_px.sum(axis=(-3, -1))
+        total = np.where(valid_px, tiles, 0.0).sum(axis=(-3, -1))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mean = np.where(n_valid * 2 >= f * f, total / np.maximum(n_valid, 1), 0.0)
+        return mean.astype(np.float32)
+    # (..., hb, wb, f * f): the pixels of each block on the last axis
+    blocks = np.moveaxis(tiles, -3, -2).reshape(lead + (hb, wb, f * f))
     valid = blocks > 0.0
     if m is DownsampleMethod.MIN_VALID:
-        out = np.where(valid, blocks, np.inf).min(axis=2)
+        out = np.where(valid, blocks, np.inf).min(axis=-1)
         out[~np.isfinite(out)] = 0.0
         return out.astype(np.float32)
     # Median of the valid values: sort with invalid as +inf, then average the two middle valid
     # entries (equal for an odd count). Faster than nanmedian by avoiding NaN handling.
-    srt = np.sort(np.where(valid, blocks, np.inf), axis=2)
-    count = valid.sum(axis=2)
+    srt = np.sort(np.where(valid, blocks, np.inf), axis=-1)
+    count = valid.sum(axis=-1)
     lo = np.maximum(count - 1, 0) // 2  # count 0 -> index 0 (masked below)
     hi = count // 2
-    mid_lo = np.take_along_axis(srt, lo[..., None], axis=2)[..., 0]
-    mid_hi = np.take_along_axis(srt, hi[..., None], axis=2)[..., 0]
+    mid_lo = np.take_along_axis(srt, lo[..., None], axis=-1)[..., 0]
+    mid_hi = np.take_along_axis(srt, hi[..., None], axis=-1)[..., 0]
     with np.errstate(invalid="ignore"):  # inf + inf in all-invalid blocks, masked below
         out = np.where(count > 0, 0.5 * (mid_lo + mid_hi), 0.0)
     return out.astype(np.float32)
@@ -212,17 +242,24 @@ def downsample_depth(
 class CameraIntrinsics:
     """Pinhole intrinsics of a depth image (optical frame: x right, y down, z forward).
 
-    Pixel coordinates follow ROS/OpenCV: integer (u, v) at pixel centres, (0, 0) the top-left
-    pixel's centre.
+    Pixel coordinates follow ROS/OpenCV (``sensor_msgs/CameraInfo``): integer (u, v) at pixel
+    centres, (0, 0) the top-left pixel's centre; a point (X, Y, Z) in the optical frame
+    projects to ``u = fx X / Z + cx``, ``v = fy Y / Z + cy``. The one intrinsics type of the
+    workspace: artifacts, predicted depth, the simulated camera, drivers and messages.
 
     Attributes
     ----------
     width, height : int
-        Image size [pixels] the intrinsics apply to.
+        Image size [pixels] the intrinsics apply to, both >= 1.
     fx, fy : float
-        Focal lengths [pixels].
+        Focal lengths [pixels], both > 0.
     cx, cy : float
         Principal point [pixels].
+
+    Raises
+    ------
+    DepthImageError
+        (CAMERA_INFO; a ``ValueError``) for a non-positive focal length or image size.
     """
 
     width: int
@@ -232,9 +269,59 @@ class CameraIntrinsics:
     cx: float
     cy: float
 
+    def __post_init__(self) -> None:
+        if not (self.fx > 0 and self.fy > 0):
+            raise DepthImageError(
+                DepthRejectReason.CAMERA_INFO, f"fx, fy must be > 0, got {self.fx}, {self.fy}"
+            )
+        if int(self.width) < 1 or int(self.height) < 1:
+            raise DepthImageError(
+                DepthRejectReason.CAMERA_INFO,
+                f"width, height must be >= 1, got {self.width}, {self.height}",
+            )
+
     def k_matrix(self) -> NDArray[np.float64]:
         """Return the (3, 3) float64 camera matrix K."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def fovy_deg(self) -> float:
+        """Vertical field of view [degrees] from ``fy`` and ``height``."""
+        return math.degrees(2.0 * math.atan(self.height / (2.0 * self.fy)))
+
+    def scaled(self, factor: float) -> CameraIntrinsics:
+        """Intrinsics of the same camera at ``factor`` times the resolution (e.g. 1/8).
+
+        A camera mode of another resolution, not a block reduction of an image (that is
+        :func:`scale_intrinsics`): the size is rounded, ``round(width * factor)``. Pixel
+        centres stay consistent: ``c' = (c + 0.5) * factor - 0.5``.
+
+        Raises
+        ------
+        ValueError
+            If ``factor`` is not > 0.
+        """
+        if not factor > 0:
+            raise ValueError(f"factor must be > 0, got {factor}")
+        return CameraIntrinsics(
+            width=int(round(self.width * factor)),
+            height=int(round(self.height * factor)),
+            fx=self.fx * factor,
+            fy=self.fy * factor,
+            cx=(self.cx + 0.5) * factor - 0.5,
+            cy=(self.cy + 0.5) * factor - 0.5,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-type fields, in the order ``model.yaml`` of an artifact stores them."""
+        return {
+            "fx": float(self.fx),
+            "fy": float(self.fy),
+            "cx": float(self.cx),
+            "cy": float(self.cy),
+            "width": int(self.width),
+            "height": int(self.height),
+        }
 
 
 def intrinsics_from_camera_info(

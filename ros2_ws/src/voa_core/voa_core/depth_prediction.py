@@ -20,9 +20,8 @@ Backends:
   4x multisampling samples depth off the pixel centre; the backend compensates
   (:data:`PYRENDER_SAMPLE_OFFSET`) so both backends sample the same rays.
 
-Optional downsampling for the similarity (:func:`downsample_depth`): block reduction by an
-integer factor; a block is valid when at least half its pixels are, and its value is the mean
-of its valid pixels (the same function must be applied to real images).
+Optional downsampling for the similarity: :func:`voa_core.depth_image.downsample_depth` with
+:data:`~voa_core.depth_image.SIMILARITY_DOWNSAMPLE` (the same rule is applied to real images).
 """
 
 from __future__ import annotations
@@ -33,15 +32,14 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 
+from .depth_image import CameraIntrinsics
 from .lidar_prediction import cast_rays, make_intersector
-from .sensor_configs import CameraIntrinsics
 
 __all__ = [
     "BACKENDS",
     "PYRENDER_SAMPLE_OFFSET",
     "pixel_rays",
     "predict_depth",
-    "downsample_depth",
 ]
 
 BACKENDS = ("raycast", "pyrender")
@@ -212,36 +210,3 @@ def predict_depth(
     if backend == "pyrender":
         return _pyrender(mesh, tp, tx, intrinsics, platform, znear, zfar)
     raise ValueError(f"backend: unknown depth backend {backend!r} (valid: {', '.join(BACKENDS)})")
-
-
-def downsample_depth(depth: ArrayLike, factor: int) -> NDArray[np.float32]:
-    """Block-reduce depth images by an integer factor (valid-aware mean).
-
-    Parameters
-    ----------
-    depth
-        (..., H, W) depth in metres, 0 = invalid. H and W are cropped to multiples of factor.
-    factor
-        >= 1; 1 returns a float32 copy.
-
-    Returns
-    -------
-    (..., H // factor, W // factor) float32; a block is valid (non-zero) when at least half of
-    its pixels are valid, with the mean of those pixels.
-    """
-    d = np.asarray(depth, dtype=np.float32)
-    f = int(factor)
-    if f < 1:
-        raise ValueError(f"factor must be >= 1, got {factor}")
-    if f == 1:
-        return d.copy()
-    h, w = d.shape[-2] // f, d.shape[-1] // f
-    if h == 0 or w == 0:
-        raise ValueError(f"factor {f} exceeds the image size {d.shape[-2:]}")
-    blocks = d[..., : h * f, : w * f].reshape(d.shape[:-2] + (h, f, w, f))
-    valid = blocks > 0
-    count = valid.sum(axis=(-3, -1))
-    total = np.where(valid, blocks, 0.0).sum(axis=(-3, -1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mean = np.where(count * 2 >= f * f, total / np.maximum(count, 1), 0.0)
-    return mean.astype(np.float32)

@@ -6,8 +6,8 @@ sensor configuration ``x``, the real observation as a ``voa_interfaces/Assistanc
 (``config_index = x``) with the same ``episode_id``. Observations are read from
 :data:`DATASET_OBSERVATION_TOPIC` and, for lab recordings of live episodes, also from
 :data:`ASSISTANCE_TOPIC`; every observation is paired with the true pose of its episode id
-(observations without one are skipped and counted). See :mod:`voa_sim_bridge.collect` for the
-full format.
+(observations without one are skipped and counted). See :mod:`voa_core.dataset` for the full
+format.
 
 Table I (per configuration ``x``, over the observed poses)
     lidar: mean / min / max over poses of the per-pose mean absolute range error (mm) over the
@@ -57,7 +57,7 @@ from voa_core import similarity as _similarity
 from voa_core.artifact import ObjectModel, array_hashes
 from voa_core.bags import BagDamage, BagReader
 from voa_core.belief import as_belief
-from voa_core.depth_prediction import downsample_depth
+from voa_core.depth_image import depth_to_metres, downsample_depth
 from voa_core.voa import best_grasp, chosen_grasps, voa_all
 
 __all__ = [
@@ -74,7 +74,6 @@ __all__ = [
     "TableIIRow",
     "artifact_hash",
     "average_rows",
-    "depth_image_to_metres",
     "episode_stats",
     "load_dataset",
     "load_episodes",
@@ -147,38 +146,6 @@ def update_functions_for(model: ObjectModel) -> list[str]:
     return [n for n in _similarity.names() if _similarity.get(n).sensor == model.sensor_type]
 
 
-def depth_image_to_metres(
-    encoding: str, height: int, width: int, step: int, is_bigendian: int, data: Any
-) -> NDArray[np.float32]:
-    """A ``sensor_msgs/Image`` depth payload -> (height, width) float32 metres, 0 = invalid.
-
-    Supports ``32FC1`` (m) and ``16UC1`` (mm), either byte order, any row ``step``.
-
-    Raises
-    ------
-    ValueError
-        Other encodings or a payload too short for the declared size.
-    """
-    buf = np.frombuffer(bytes(np.asarray(data, dtype=np.uint8).tobytes()), dtype=np.uint8)
-    dt: np.dtype[Any]
-    if encoding == "32FC1":
-        bpp, dt = 4, np.dtype(">f4" if is_bigendian else "<f4")
-    elif encoding == "16UC1":
-        bpp, dt = 2, np.dtype(">u2" if is_bigendian else "<u2")
-    else:
-        raise ValueError(f"unsupported depth encoding {encoding!r} (32FC1 or 16UC1)")
-    if height <= 0 or width <= 0 or step < width * bpp or buf.size < step * height:
-        raise ValueError(
-            f"depth image {width}x{height} step {step}: payload of {buf.size} bytes too short"
-        )
-    rows = buf[: step * height].reshape(height, step)[:, : width * bpp]
-    img = np.ascontiguousarray(rows).view(dt).reshape(height, width).astype(np.float32)
-    if encoding == "16UC1":
-        img *= np.float32(0.001)
-    img[~np.isfinite(img) | (img < 0)] = 0.0
-    return img
-
-
 # --------------------------------------------------------------------------------------------
 # datasets
 # --------------------------------------------------------------------------------------------
@@ -234,7 +201,7 @@ def _observation(msg: Any, model: ObjectModel) -> NDArray[np.float32]:
             raise ValueError(f"{r.size} beams")
         return r
     im = msg.depth
-    d = depth_image_to_metres(im.encoding, im.height, im.width, im.step, im.is_bigendian, im.data)
+    d = depth_to_metres(im.encoding, im.width, im.height, im.step, im.is_bigendian, im.data)
     if d.shape != model.observations.shape[2:]:
         raise ValueError(f"image {d.shape[1]}x{d.shape[0]}")
     return d

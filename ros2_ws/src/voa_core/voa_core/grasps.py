@@ -58,6 +58,7 @@ import trimesh
 from numpy.typing import ArrayLike, NDArray
 
 from .lidar_prediction import cast_rays, cast_rays_with_faces, make_intersector
+from .ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from .ur5e_kinematics import DH_A, DH_D, IKError, inverse_kinematics, pose_vector_to_matrix
 
 __all__ = [
@@ -229,10 +230,10 @@ class ArmReach:
         the limit, so 50 keeps generation fast. It can only err towards "unreachable".
     """
 
-    base_xyz: tuple[float, float, float] = (0.0, -0.45, 0.0)
-    base_yaw: float = float(np.pi / 2)
+    base_xyz: tuple[float, float, float] = DEFAULT_ACTOR_BASE_IN_WORLD[:3]
+    base_yaw: float = DEFAULT_ACTOR_BASE_IN_WORLD[3]
     tcp_offset: tuple[float, ...] = (0.0, 0.0, 0.16, 0.0, 0.0, 0.0)
-    home_q: tuple[float, ...] = (0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
+    home_q: tuple[float, ...] = UR5E_HOME_Q
     approach_distance: float = 0.10
     lift_height: float = 0.15
     ik_max_iter: int = 50

@@ -32,15 +32,14 @@ better. The top K by H are returned (stable sort: ties keep sampling order).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .depth_image import CameraIntrinsics
 from .ur5e_kinematics import forward_kinematics, forward_kinematics_all
 
 __all__ = [
-    "CameraIntrinsics",
     "REALSENSE_D4XX_1280x720",
     "DEFAULT_CAMERA_OFFSET",
     "DepthConfigs",
@@ -52,57 +51,10 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class CameraIntrinsics:
-    """Pinhole intrinsics (pixels) of a depth camera; pixel (u, v) centres at integer coordinates.
-
-    A point (X, Y, Z) in the optical frame projects to u = fx X / Z + cx, v = fy Y / Z + cy
-    (the OpenCV / ROS CameraInfo convention).
-    """
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
-
-    def __post_init__(self) -> None:
-        if not (self.fx > 0 and self.fy > 0):
-            raise ValueError(f"fx, fy must be > 0, got {self.fx}, {self.fy}")
-        if int(self.width) < 1 or int(self.height) < 1:
-            raise ValueError(f"width, height must be >= 1, got {self.width}, {self.height}")
-
-    def scaled(self, factor: float) -> CameraIntrinsics:
-        """Intrinsics of the same camera at ``factor`` times the resolution (e.g. 1/8).
-
-        Pixel centres stay consistent: c' = (c + 0.5) * factor - 0.5.
-        """
-        if not factor > 0:
-            raise ValueError(f"factor must be > 0, got {factor}")
-        return CameraIntrinsics(
-            fx=self.fx * factor,
-            fy=self.fy * factor,
-            cx=(self.cx + 0.5) * factor - 0.5,
-            cy=(self.cy + 0.5) * factor - 0.5,
-            width=int(round(self.width * factor)),
-            height=int(round(self.height * factor)),
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-type fields."""
-        return {
-            "fx": float(self.fx),
-            "fy": float(self.fy),
-            "cx": float(self.cx),
-            "cy": float(self.cy),
-            "width": int(self.width),
-            "height": int(self.height),
-        }
-
-
 #: The authors' RealSense depth intrinsics (HARDWARE.md), 1280 x 720.
-REALSENSE_D4XX_1280x720 = CameraIntrinsics(901.41, 901.41, 644.32, 362.86, 1280, 720)
+REALSENSE_D4XX_1280x720 = CameraIntrinsics(
+    width=1280, height=720, fx=901.41, fy=901.41, cx=644.32, cy=362.86
+)
 
 #: tool0 -> camera optical frame (m): the authors' offset, orientation = tool0's.
 DEFAULT_CAMERA_OFFSET: NDArray[np.float64] = np.array(

@@ -104,9 +104,10 @@ import numpy as np
 import yaml
 
 from . import similarity as _similarity
+from .depth_image import CameraIntrinsics
 from .grasps import GRIPPERS, ArmReach, GripperModel, get_gripper
 from .objects import BUILTIN_OBJECTS
-from .sensor_configs import CameraIntrinsics, REALSENSE_D4XX_1280x720
+from .sensor_configs import REALSENSE_D4XX_1280x720
 
 __all__ = ["SpecError", "Spec", "load_spec", "parse_spec", "SENSOR_TYPES", "shipped_spec_path"]
 

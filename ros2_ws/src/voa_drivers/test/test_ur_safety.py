@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from voa_core.ur5e_constants import UR5E_HOME_Q
 from voa_core.ur5e_kinematics import (
     forward_kinematics,
     matrix_to_pose_vector,
@@ -12,7 +13,7 @@ from voa_core.ur5e_kinematics import (
 )
 from voa_drivers.ur import LimitViolation, SafetyLimits
 
-HOME = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+HOME = np.array(UR5E_HOME_Q)
 
 
 def test_defaults_and_parameters():

@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from voa_core.ur5e_constants import UR5E_HOME_Q
 from voa_drivers.ur.motion import URController
 from voa_helper.sensor_movers import CameraArmMover
 from voa_sim_bridge.ur_controller import KinematicArmBackend, SimulatedURController
 
-HOME = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+HOME = np.array(UR5E_HOME_Q)
 
 
 @pytest.fixture

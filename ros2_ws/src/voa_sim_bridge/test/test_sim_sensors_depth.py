@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 import trimesh
 
+from voa_core.depth_image import CameraIntrinsics
 from voa_core.objects import builtin_mesh
 from voa_sim_bridge.sim_sensors import SimDepthCamera
-from voa_sim_bridge.world import CameraIntrinsics, ObjectSpec, WorldConfig, build_world
+from voa_sim_bridge.world import ObjectSpec, WorldConfig, build_world
 
 K = CameraIntrinsics(width=160, height=120, fx=150.0, fy=140.0, cx=70.0, cy=65.0)
 
@@ -146,7 +147,6 @@ def test_renders_from_other_threads_like_a_ros_executor() -> None:
 def test_simulated_and_predicted_depth_agree() -> None:
     """MuJoCo rendering vs voa_core's ray-cast prediction of the same pose and camera."""
     from voa_core.depth_prediction import predict_depth
-    from voa_core.sensor_configs import CameraIntrinsics as CoreIntrinsics
     from voa_core.stable_poses import compute_stable_poses
 
     mesh = builtin_mesh("mug")
@@ -155,8 +155,7 @@ def test_simulated_and_predicted_depth_agree() -> None:
     t_obj[:2, 3] = [0.01, -0.02]
     cam_pose = trimesh.transformations.rotation_matrix(2.5, [1, 0, 0])
     cam_pose[:3, 3] = [0.0, 0.3, 0.35]
-    core_k = CoreIntrinsics(K.fx, K.fy, K.cx, K.cy, K.width, K.height)
-    pred = predict_depth(mesh, t_obj[None], cam_pose[None], core_k)[0, 0]
+    pred = predict_depth(mesh, t_obj[None], cam_pose[None], K)[0, 0]
     w = build_world(WorldConfig(obj=ObjectSpec(mesh), arm=False, gripper=None, camera=K))
     w.set_object_pose(t_obj)
     with SimDepthCamera(w, show_table=False) as cam:

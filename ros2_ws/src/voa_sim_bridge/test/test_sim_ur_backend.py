@@ -15,6 +15,7 @@ except ImportError:  # not installed: use the source tree
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from voa_core import ur5e_kinematics as kin
+from voa_core.ur5e_constants import UR5E_HOME_Q
 from voa_sim_bridge.ur_controller import (
     ArmBackend,
     GripperBackend,
@@ -27,7 +28,7 @@ from voa_sim_bridge.ur_controller import (
 )
 from voa_sim_bridge.ur_controller.trajectory import trapezoid_duration, trapezoid_progress
 
-Q_HOME = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+Q_HOME = np.array(UR5E_HOME_Q)
 
 
 def test_trapezoid_duration_and_progress():

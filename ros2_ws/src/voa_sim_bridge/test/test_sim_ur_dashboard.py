@@ -17,6 +17,7 @@ except ImportError:  # not installed: use the source tree
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from voa_core import ur5e_kinematics as kin
+from voa_core.ur5e_constants import UR5E_HOME_Q
 from voa_sim_bridge.ur_controller import (
     KinematicArmBackend,
     RuntimeState,
@@ -32,7 +33,7 @@ TIMEOUT_MOTION = 10.0
 # Long enough that the "too early" unlock, sent right after the stop is seen, stays too early
 # on a loaded machine; the sleeps that wait it out scale with it.
 UNLOCK_DELAY = 2.0
-Q_HOME = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+Q_HOME = np.array(UR5E_HOME_Q)
 Q_INTO_TABLE = np.array([0.0, -0.6, 2.0, -1.5708, -1.5708, 0.0])  # wrist and tool below z = 0
 Q_SAFE = np.array([0.3, -1.4, 1.4, -1.5708, -1.5708, 0.0])
 

@@ -17,6 +17,7 @@ except ImportError:  # not installed: use the source tree
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from voa_core import ur5e_kinematics as kin
+from voa_core.ur5e_constants import UR5E_HOME_Q
 from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
 from voa_sim_bridge.ur_controller import (
     KinematicArmBackend,
@@ -31,7 +32,7 @@ from voa_sim_bridge.ur_controller.script_server import ScriptFramer
 pytestmark = pytest.mark.timeout(60)
 
 TIMEOUT_MOTION = 10.0
-Q_HOME = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+Q_HOME = np.array(UR5E_HOME_Q)
 Q_GOAL = np.array([0.4, -1.2, 1.3, -1.7, -1.5708, 0.3])
 
 
@@ -332,7 +333,7 @@ def test_set_tcp_changes_the_tool_point_of_movel() -> None:
     from voa_core import ur5e_kinematics as kin
     from voa_sim_bridge.ur_controller import KinematicArmBackend, SimulatedURController
 
-    q0 = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+    q0 = np.array(UR5E_HOME_Q)
     with SimulatedURController(
         KinematicArmBackend(q0),
         script_port=None,

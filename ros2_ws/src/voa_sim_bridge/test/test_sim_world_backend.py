@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 import trimesh
 
+from voa_core.ur5e_constants import MENAGERIE_UR5E_HOME_Q
 from voa_core.ur5e_kinematics import forward_kinematics
 from voa_sim_bridge.mujoco_backend import MuJoCoArmBackend, MuJoCoGripperBackend
 from voa_sim_bridge.ur_controller.arm_backend import ArmBackend, GripperBackend
 from voa_sim_bridge.ur_controller.trajectory import plan_movej
 from voa_sim_bridge.world import ObjectSpec, WorldConfig, build_world
 
-HOME = np.array([-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+HOME = np.array(MENAGERIE_UR5E_HOME_Q)
 
 
 def _arm(**kw) -> MuJoCoArmBackend:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco
@@ -9,9 +10,10 @@ import numpy as np
 import pytest
 import trimesh
 
+from voa_core.depth_image import CameraIntrinsics
 from voa_core.ur5e_kinematics import forward_kinematics
 from voa_sim_bridge.world import (
-    CameraIntrinsics,
+    SIM_DEPTH_CAMERA,
     ObjectSpec,
     TwoFG7Params,
     WorldConfig,
@@ -125,7 +127,7 @@ def test_config_validation() -> None:
     with pytest.raises(ValueError):
         ObjectSpec(_box(), mass=0.0)
     with pytest.raises(ValueError):
-        CameraIntrinsics(fx=-1.0)
+        dataclasses.replace(SIM_DEPTH_CAMERA, fx=-1.0)
 
 
 def test_camera_fovy_from_fy_and_height() -> None:

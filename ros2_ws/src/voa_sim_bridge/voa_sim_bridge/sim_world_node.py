@@ -22,7 +22,6 @@ The controller's clock thread steps the physics in real time; every other MuJoCo
 
 from __future__ import annotations
 
-import math
 import threading
 from typing import Any
 
@@ -38,6 +37,7 @@ from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from voa_core.artifact import ObjectModel, load_artifact
 from voa_core.poses import wrap_angle
 from voa_core.transforms import matrix_to_position_quaternion, position_quaternion_to_matrix
+from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_interfaces.msg import Episode, TruePose
 from voa_interfaces.srv import PlaceSensor
 from voa_ros_common.qos import QOS_RELIABLE
@@ -129,7 +129,7 @@ class SimWorldNode(Node):
         from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
         from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
         from voa_sim_bridge.ur_controller import SimulatedURController
-        from voa_sim_bridge.world import CameraIntrinsics, ObjectSpec, WorldConfig, build_world
+        from voa_sim_bridge.world import ObjectSpec, WorldConfig, build_world
 
         p = self.declare_parameter
         path = p("artifact_dir", "", _desc("object-model artifact folder")).value
@@ -145,7 +145,7 @@ class SimWorldNode(Node):
             float(v)
             for v in p(
                 "arm_base",
-                [0.0, -0.45, 0.0, math.pi / 2],
+                list(DEFAULT_ACTOR_BASE_IN_WORLD),
                 _desc("actor base x, y, z (m), yaw (rad) in world"),
             ).value
         ]
@@ -153,7 +153,7 @@ class SimWorldNode(Node):
             float(v)
             for v in p(
                 "home_q",
-                [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0],
+                list(UR5E_HOME_Q),
                 _desc("initial joints (rad)"),
             ).value
         ]
@@ -187,10 +187,7 @@ class SimWorldNode(Node):
         self.model = load_artifact(path)
         m = self.model
         gripper_kind, gripper_params, _ = sim_gripper(m)
-        intr = None
-        if m.sensor_type == "depth" and m.intrinsics is not None:
-            i = m.intrinsics
-            intr = CameraIntrinsics(i.width, i.height, i.fx, i.fy, i.cx, i.cy)
+        intr = m.intrinsics if m.sensor_type == "depth" else None
         collision, parts = collision_parts(m, collision_mode)
         config = WorldConfig(
             obj=ObjectSpec(mesh=m.mesh, mass=self.object_mass, collision=collision, parts=parts),

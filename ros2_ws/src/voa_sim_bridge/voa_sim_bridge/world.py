@@ -82,6 +82,9 @@ import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 from numpy.typing import ArrayLike, NDArray  # noqa: E402
 
+from voa_core.depth_image import CameraIntrinsics  # noqa: E402
+from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, MENAGERIE_UR5E_HOME_Q  # noqa: E402
+
 __all__ = [
     "GROUP_OBJECT",
     "GROUP_TABLE",
@@ -89,7 +92,7 @@ __all__ = [
     "GROUP_ROBOT_COLLISION",
     "GROUP_SENSOR",
     "ObjectSpec",
-    "CameraIntrinsics",
+    "SIM_DEPTH_CAMERA",
     "TwoFG7Params",
     "WorldConfig",
     "SimWorld",
@@ -164,35 +167,9 @@ class ObjectSpec:
             raise ValueError("object mesh has no faces")
 
 
-@dataclass(frozen=True)
-class CameraIntrinsics:
-    """Pinhole intrinsics of the depth camera (pixels).
-
-    Defaults: the RealSense depth stream of the authors' code scaled to 640 x 480.
-    """
-
-    width: int = 640
-    height: int = 480
-    fx: float = 450.7
-    fy: float = 450.7
-    cx: float = 319.5
-    cy: float = 239.5
-
-    def __post_init__(self) -> None:
-        if self.width <= 0 or self.height <= 0:
-            raise ValueError("image size must be positive")
-        if not (self.fx > 0 and self.fy > 0):
-            raise ValueError("focal lengths must be positive")
-
-    @property
-    def fovy_deg(self) -> float:
-        """Vertical field of view (degrees) from ``fy`` and ``height``."""
-        return math.degrees(2.0 * math.atan(self.height / (2.0 * self.fy)))
-
-    @property
-    def matrix(self) -> NDArray[np.float64]:
-        """(3, 3) camera matrix K."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+#: The simulated depth camera's default intrinsics: the RealSense depth stream of the authors'
+#: code scaled to 640 x 480.
+SIM_DEPTH_CAMERA = CameraIntrinsics(width=640, height=480, fx=450.7, fy=450.7, cx=319.5, cy=239.5)
 
 
 @dataclass(frozen=True)
@@ -271,11 +248,11 @@ class WorldConfig:
 
     obj: ObjectSpec | None = None
     arm: bool = True
-    arm_base: tuple[float, float, float, float] = (0.0, -0.45, 0.0, math.pi / 2)
+    arm_base: tuple[float, float, float, float] = DEFAULT_ACTOR_BASE_IN_WORLD
     gripper: GripperKind | None = "2fg7"
     floating_gripper: bool = False
     twofg7: TwoFG7Params = field(default_factory=TwoFG7Params)
-    camera: CameraIntrinsics | None = field(default_factory=CameraIntrinsics)
+    camera: CameraIntrinsics | None = SIM_DEPTH_CAMERA
     lidar: bool = True
     table_size: tuple[float, float, float] = (1.4, 1.4, 0.05)
     timestep: float = 0.002
@@ -942,7 +919,7 @@ def build_world(config: WorldConfig) -> SimWorld:
     data = mujoco.MjData(model)
     world = SimWorld(model, data, config)
     if config.arm:
-        home = np.array([-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+        home = np.array(MENAGERIE_UR5E_HOME_Q)
         data.qpos[world.arm_qpos] = home
         data.ctrl[world.arm_actuators] = home
     mujoco.mj_forward(model, data)

@@ -33,6 +33,7 @@ from xmlrpc.server import SimpleXMLRPCRequestHandler, SimpleXMLRPCServer
 
 import numpy as np
 
+from voa_core.ur5e_constants import UR5E_HOME_Q
 from voa_core.ur5e_kinematics import (
     forward_kinematics,
     inverse_kinematics,
@@ -40,7 +41,7 @@ from voa_core.ur5e_kinematics import (
     pose_vector_to_matrix,
 )
 
-HOME_Q = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+HOME_Q = np.array(UR5E_HOME_Q)
 
 _FIELD_TYPES = {
     "timestamp": "DOUBLE",

@@ -50,6 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from voa_core import ur5e_kinematics as kin
+from voa_core.ur5e_constants import UR5E_HOME_Q
 
 from .trajectory import JointTrajectory, plan_movej
 
@@ -133,7 +134,7 @@ class KinematicArmBackend:
         joint_limits: ArrayLike | None = None,
         tcp: ArrayLike | None = None,
     ) -> None:
-        q = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]) if q0 is None else q0
+        q = np.array(UR5E_HOME_Q) if q0 is None else q0
         self._q = self._as_q(q)
         self._qd = np.zeros(6)
         self._q_ref = self._q.copy()
