@@ -9,10 +9,13 @@ import numpy as np
 import pytest
 from ros_harness import python_node
 
+from voa_ros_common import names
+
 pytestmark = pytest.mark.ros
 
 DATA = Path(__file__).parent / "data"
 TIMEOUT_EPISODE = 60.0
+SENSOR_PLACED = names.private_name(names.HELPER_NODE, names.SENSOR_PLACED_SERVICE)
 
 
 def _best_config(artifact: Path) -> int:
@@ -70,8 +73,8 @@ def _start_episode(probe, procs, episode_id: str):
     from voa_interfaces.msg import Episode, GraspOutcome, SensorChoice
     from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
-    outcomes = probe.collect(GraspOutcome, "/voa/grasp_outcome", QOS_RELIABLE)
-    choices = probe.collect(SensorChoice, "/voa/sensor_choice", QOS_LATCHED)
+    outcomes = probe.collect(GraspOutcome, names.GRASP_OUTCOME_TOPIC, QOS_RELIABLE)
+    choices = probe.collect(SensorChoice, names.SENSOR_CHOICE_TOPIC, QOS_LATCHED)
     # the actor on /voa/episode; the helper on /voa/actor_belief
     pub = probe.episode_publisher(
         episode_readers=1, belief_readers=1, timeout=30.0, processes=procs
@@ -92,9 +95,7 @@ def test_manual_mover_waits_for_the_operator(probe, launch_node, mug_artifact) -
     x_star = _best_config(mug_artifact)
     procs = _graph(launch_node, mug_artifact, "manual", x_star, move_timeout=30.0)
     # Nothing requested yet: the confirmation is refused.
-    early = probe.call_service(
-        Trigger, "/voa_helper/sensor_placed", Trigger.Request(), processes=procs
-    )
+    early = probe.call_service(Trigger, SENSOR_PLACED, Trigger.Request(), processes=procs)
     assert not early.success
     outcomes, choice = _start_episode(probe, procs, "mug-manual")
     assert choice.assist and choice.config_index == x_star
@@ -106,9 +107,7 @@ def test_manual_mover_waits_for_the_operator(probe, launch_node, mug_artifact) -
     )
     probe.spin(1.0)
     assert not outcomes, "the helper must not observe before the operator confirms"
-    res = probe.call_service(
-        Trigger, "/voa_helper/sensor_placed", Trigger.Request(), processes=procs
-    )
+    res = probe.call_service(Trigger, SENSOR_PLACED, Trigger.Request(), processes=procs)
     assert res.success
     probe.wait_for_messages(outcomes, 1, "a GraspOutcome", TIMEOUT_EPISODE, procs)
     assert outcomes[0].assisted and outcomes[0].config_index == x_star
@@ -125,15 +124,15 @@ def test_mobile_lidar_mover_needs_an_arrival_near_the_goal(
     x_star = _best_config(mug_artifact)
     procs = _graph(launch_node, mug_artifact, "mobile_lidar", x_star, move_timeout=6.0)
     from voa_core.artifact import load_artifact
-    from voa_ros_common.geometry_conversions import matrix_to_pose_msg
+    from voa_ros_common.conversions import matrix_to_pose_msg
 
-    arrived = probe.node.create_publisher(PoseStamped, "/voa/sensor_arrived", QOS_RELIABLE)
+    arrived = probe.node.create_publisher(PoseStamped, names.SENSOR_ARRIVED_TOPIC, QOS_RELIABLE)
     outcomes, choice = _start_episode(probe, procs, f"mug-mobile-{offset}")
     assert choice.assist and choice.config_index == x_star
     # The base drives to the goal and then reports where it stands, 5 times a second, as a
     # localised base does (offset m off the goal).
     report = PoseStamped()
-    report.header.frame_id = "world"
+    report.header.frame_id = names.WORLD_FRAME
     report.pose = matrix_to_pose_msg(load_artifact(mug_artifact).sensor_poses[x_star])
     report.pose.position.x += offset
     probe.spin_until(

@@ -8,8 +8,6 @@
   <license>BSD-3-Clause</license>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>voa_core</exec_depend>
-  <exec_depend>voa_drivers</exec_depend>
-  <exec_depend>voa_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -16,20 +16,16 @@ Parameters (all declared with units in their descriptors): ``artifact_dir``,
 from __future__ import annotations
 
 import queue
+import sys
 import threading
 import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import (
-    qos_profile_sensor_data,
-)
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -46,8 +42,10 @@ from voa_helper.sensor_movers import (
 )
 from voa_interfaces.msg import Assistance, PoseBelief, SensorChoice
 from voa_interfaces.srv import ComputeVoa
-from voa_ros_common.geometry_conversions import matrix_to_pose_msg
-from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
+from voa_ros_common import names
+from voa_ros_common.conversions import matrix_to_pose_msg
+from voa_ros_common.node_runner import run_node
+from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR
 
 
 def _desc(text: str) -> ParameterDescriptor:
@@ -58,7 +56,7 @@ class HelperNode(Node):
     """VOA planner and assistance (see the module docstring)."""
 
     def __init__(self) -> None:
-        super().__init__("voa_helper")
+        super().__init__(names.HELPER_NODE)
         p = self.declare_parameter
         artifact_dir = p("artifact_dir", "", _desc("object-model artifact folder (voa prepare)"))
         update = p("update_function", "", _desc("similarity of the actor's update; '' = first"))
@@ -73,12 +71,12 @@ class HelperNode(Node):
         self.settle_time = float(
             p("settle_time", 0.25, _desc("s after arrival before an observation counts")).value
         )
-        scan_topic = p("scan_topic", "/scan", _desc("LaserScan topic (REP 117)")).value
-        depth_topic = p("depth_topic", "/camera/depth/image_raw", _desc("32FC1 depth, m")).value
-        info_topic = p("camera_info_topic", "/camera/depth/camera_info", _desc("CameraInfo")).value
-        place_service = p("place_service", "/voa/sim/place_sensor", _desc("sim placement")).value
+        scan_topic = p("scan_topic", names.SCAN_TOPIC, _desc("LaserScan topic (REP 117)")).value
+        depth_topic = p("depth_topic", names.DEPTH_IMAGE_TOPIC, _desc("32FC1 depth, m")).value
+        info_topic = p("camera_info_topic", names.CAMERA_INFO_TOPIC, _desc("CameraInfo")).value
+        place_service = p("place_service", names.PLACE_SENSOR_SERVICE, _desc("sim placement")).value
         arrival_topic = p(
-            "arrival_topic", "/voa/sensor_arrived", _desc("mobile base arrival")
+            "arrival_topic", names.SENSOR_ARRIVED_TOPIC, _desc("mobile base arrival")
         ).value
         arm_host = p("camera_arm_host", "127.0.0.1", _desc("helper UR5e controller host")).value
         arm_script = p("camera_arm_script_port", 30002, _desc("URScript port")).value
@@ -89,11 +87,11 @@ class HelperNode(Node):
         if not path:
             raise ValueError("parameter artifact_dir is required")
         self.model: ObjectModel = load_artifact(path)
-        names = sorted(self.model.similarity)
-        self.update_function = update.value or names[0]
+        functions = sorted(self.model.similarity)
+        self.update_function = update.value or functions[0]
         if self.update_function not in self.model.similarity:
             raise ValueError(
-                f"update_function {self.update_function!r} not in the artifact (has {names})"
+                f"update_function {self.update_function!r} not in the artifact (has {functions})"
             )
         self.planner = VoaPlanner(
             self.model.grasp_scores,
@@ -107,15 +105,21 @@ class HelperNode(Node):
         )
 
         self._cb = ReentrantCallbackGroup()
-        self.pub_choice = self.create_publisher(SensorChoice, "/voa/sensor_choice", QOS_LATCHED)
-        self.pub_goal = self.create_publisher(PoseStamped, "/voa/sensor_goal", QOS_RELIABLE)
-        self.pub_markers = self.create_publisher(MarkerArray, "/voa/markers", QOS_LATCHED)
-        self.pub_assist = self.create_publisher(Assistance, "/voa/assistance", QOS_RELIABLE)
+        self.pub_choice = self.create_publisher(
+            SensorChoice, names.SENSOR_CHOICE_TOPIC, QOS_LATCHED
+        )
+        self.pub_goal = self.create_publisher(PoseStamped, names.SENSOR_GOAL_TOPIC, QOS_RELIABLE)
+        self.pub_markers = self.create_publisher(MarkerArray, names.MARKERS_TOPIC, QOS_LATCHED)
+        self.pub_assist = self.create_publisher(Assistance, names.ASSISTANCE_TOPIC, QOS_RELIABLE)
         self.create_subscription(
-            PoseBelief, "/voa/actor_belief", self._on_belief, QOS_LATCHED, callback_group=self._cb
+            PoseBelief,
+            names.ACTOR_BELIEF_TOPIC,
+            self._on_belief,
+            QOS_LATCHED,
+            callback_group=self._cb,
         )
         self.create_service(
-            ComputeVoa, "~/compute_voa", self._on_compute_voa, callback_group=self._cb
+            ComputeVoa, names.COMPUTE_VOA_SERVICE, self._on_compute_voa, callback_group=self._cb
         )
         self._obs_lock = threading.Lock()
         self._latest: tuple[float, Any, Any] | None = None  # (receive time, msg, camera info)
@@ -125,18 +129,18 @@ class HelperNode(Node):
                 LaserScan,
                 scan_topic,
                 self._on_scan,
-                qos_profile_sensor_data,
+                QOS_SENSOR,
                 callback_group=self._cb,
             )
         else:
             self.create_subscription(
-                Image, depth_topic, self._on_depth, qos_profile_sensor_data, callback_group=self._cb
+                Image, depth_topic, self._on_depth, QOS_SENSOR, callback_group=self._cb
             )
             self.create_subscription(
                 CameraInfo,
                 info_topic,
                 self._on_info,
-                qos_profile_sensor_data,
+                QOS_SENSOR,
                 callback_group=self._cb,
             )
         self.mover = self._make_mover(
@@ -255,7 +259,7 @@ class HelperNode(Node):
         x = int(decision.config_index)  # type: ignore[arg-type]
         pose = self.model.sensor_poses[x]
         goal = PoseStamped()
-        goal.header.frame_id = "world"
+        goal.header.frame_id = names.WORLD_FRAME
         goal.header.stamp = self.get_clock().now().to_msg()
         goal.pose = matrix_to_pose_msg(pose)
         self.pub_goal.publish(goal)
@@ -273,7 +277,7 @@ class HelperNode(Node):
         _, sensor_msg, info = obs
         out = Assistance()
         out.header.stamp = self.get_clock().now().to_msg()
-        out.header.frame_id = "world"
+        out.header.frame_id = names.WORLD_FRAME
         out.episode_id = ep
         out.object_id = self.model.object_id
         out.sensor_type = self.model.sensor_type
@@ -303,7 +307,7 @@ class HelperNode(Node):
     ) -> None:
         msg = SensorChoice()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = "world"
+        msg.header.frame_id = names.WORLD_FRAME
         msg.episode_id = belief_msg.episode_id
         msg.object_id = self.model.object_id
         msg.sensor_type = self.model.sensor_type
@@ -329,7 +333,7 @@ class HelperNode(Node):
         span = float(np.ptp(voa)) if voa.size else 0.0
         for x, pose in enumerate(self.model.sensor_poses):
             m = Marker()
-            m.header.frame_id = "world"
+            m.header.frame_id = names.WORLD_FRAME
             m.ns = "voa_configs"
             m.id = x
             m.type = Marker.ARROW
@@ -352,21 +356,10 @@ class HelperNode(Node):
         super().destroy_node()
 
 
-def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = HelperNode()
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    """Console script ``helper``; returns the exit code (construction errors propagate)."""
+    return run_node(HelperNode, args=args, executor_threads=4)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

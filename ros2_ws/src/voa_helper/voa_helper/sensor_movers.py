@@ -31,6 +31,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from voa_ros_common import names
+
 __all__ = [
     "MOVER_NAMES",
     "CameraArmMover",
@@ -86,12 +88,12 @@ class SimulatedMover(SensorMover):
     node : rclpy.node.Node
         The helper node; its executor must be spinning in another thread.
     service : str
-        Service name, default ``/voa/sim/place_sensor``.
+        Service name, default :data:`voa_ros_common.names.PLACE_SENSOR_SERVICE`.
     """
 
     name = "simulated"
 
-    def __init__(self, node: Any, service: str = "/voa/sim/place_sensor") -> None:
+    def __init__(self, node: Any, service: str = names.PLACE_SENSOR_SERVICE) -> None:
         from voa_interfaces.srv import PlaceSensor
 
         self._srv_type = PlaceSensor
@@ -100,13 +102,13 @@ class SimulatedMover(SensorMover):
         self._service = service
 
     def move_to(self, config_index: int, pose: NDArray[np.float64], timeout: float) -> MoveResult:
-        from voa_ros_common.geometry_conversions import matrix_to_pose_msg
+        from voa_ros_common.conversions import matrix_to_pose_msg
 
         deadline = time.monotonic() + timeout
         if not self._client.wait_for_service(timeout_sec=max(0.0, timeout)):
             return MoveResult(False, f"service {self._service} not available after {timeout} s")
         req = self._srv_type.Request()
-        req.target.header.frame_id = "world"
+        req.target.header.frame_id = names.WORLD_FRAME
         req.target.pose = matrix_to_pose_msg(pose)
         req.config_index = int(config_index)
         req.timeout = float(timeout)
@@ -119,7 +121,7 @@ class SimulatedMover(SensorMover):
         res = future.result()
         if res is None or not res.success:
             return MoveResult(False, getattr(res, "message", "service call failed"))
-        from voa_ros_common.geometry_conversions import pose_msg_to_matrix
+        from voa_ros_common.conversions import pose_msg_to_matrix
 
         return MoveResult(True, res.message, pose_msg_to_matrix(res.reached.pose))
 
@@ -137,23 +139,25 @@ class MobileLidarMover(SensorMover):
     def __init__(
         self,
         node: Any,
-        goal_topic: str = "/voa/sensor_goal",
-        arrival_topic: str = "/voa/sensor_arrived",
+        goal_topic: str = names.SENSOR_GOAL_TOPIC,
+        arrival_topic: str = names.SENSOR_ARRIVED_TOPIC,
         position_tolerance: float = 0.02,
     ) -> None:
         from geometry_msgs.msg import PoseStamped
 
+        from voa_ros_common.qos import QOS_RELIABLE
+
         self._node = node
         self._tol = float(position_tolerance)
-        self._pub = node.create_publisher(PoseStamped, goal_topic, 10)
+        self._pub = node.create_publisher(PoseStamped, goal_topic, QOS_RELIABLE)
         self._arrived: NDArray[np.float64] | None = None
         self._event = threading.Event()
         self._cancelled = threading.Event()
-        node.create_subscription(PoseStamped, arrival_topic, self._on_arrival, 10)
+        node.create_subscription(PoseStamped, arrival_topic, self._on_arrival, QOS_RELIABLE)
         self._arrival_topic = arrival_topic
 
     def _on_arrival(self, msg: Any) -> None:
-        from voa_ros_common.geometry_conversions import pose_msg_to_matrix
+        from voa_ros_common.conversions import pose_msg_to_matrix
 
         self._arrived = pose_msg_to_matrix(msg.pose)
         self._event.set()
@@ -161,13 +165,13 @@ class MobileLidarMover(SensorMover):
     def move_to(self, config_index: int, pose: NDArray[np.float64], timeout: float) -> MoveResult:
         from geometry_msgs.msg import PoseStamped
 
-        from voa_ros_common.geometry_conversions import matrix_to_pose_msg
+        from voa_ros_common.conversions import matrix_to_pose_msg
 
         if self._cancelled.is_set():
             return MoveResult(False, "mover cancelled")
         self._event.clear()
         goal = PoseStamped()
-        goal.header.frame_id = "world"
+        goal.header.frame_id = names.WORLD_FRAME
         goal.header.stamp = self._node.get_clock().now().to_msg()
         goal.pose = matrix_to_pose_msg(pose)
         self._pub.publish(goal)
@@ -205,7 +209,7 @@ class ManualMover(SensorMover):
         self._event = threading.Event()
         self._cancelled = threading.Event()
         self._waiting = False
-        node.create_service(Trigger, "~/sensor_placed", self._on_placed)
+        node.create_service(Trigger, names.SENSOR_PLACED_SERVICE, self._on_placed)
 
     def _on_placed(self, _req: Any, res: Any) -> Any:
         res.success = self._waiting

@@ -1,7 +1,9 @@
-"""numpy / plain-data <-> ROS message conversions for the voa_helper sensor nodes.
+"""ROS message <-> numpy / plain-data conversions shared by the VOA nodes.
 
-This module and the ``*_node`` modules are the only places in :mod:`voa_helper`'s driver code
-that import ROS. Every function is vectorised (bytes / array copies, no per-element loops).
+Stamps (``builtin_interfaces/Time``), poses (``geometry_msgs/Pose`` <-> (4, 4) transforms),
+laser scans (:class:`voa_core.laser_scan.LaserScanData`), depth images and CameraInfo (decoding
+and intrinsics are :mod:`voa_core.depth_image`'s; this module only maps message fields). Every
+function is vectorised (bytes / array copies, no per-element loops).
 """
 
 from __future__ import annotations
@@ -12,12 +14,14 @@ import sys
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Pose
 from numpy.typing import NDArray
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import Header
 
 from voa_core.depth_image import CameraIntrinsics, depth_to_metres, intrinsics_from_camera_info
 from voa_core.laser_scan import LaserScanData
+from voa_core.transforms import matrix_to_position_quaternion, position_quaternion_to_matrix
 
 __all__ = [
     "camera_info_msg_from_intrinsics",
@@ -26,6 +30,8 @@ __all__ = [
     "intrinsics_from_camera_info_msg",
     "laser_scan_from_msg",
     "laser_scan_to_msg",
+    "matrix_to_pose_msg",
+    "pose_msg_to_matrix",
     "time_msg_from_seconds",
     "time_msg_to_seconds",
 ]
@@ -44,6 +50,29 @@ def time_msg_from_seconds(t: float) -> Time:
 def time_msg_to_seconds(stamp: Time) -> float:
     """Seconds since the epoch of a ``builtin_interfaces/Time``."""
     return stamp.sec + stamp.nanosec * 1e-9
+
+
+def matrix_to_pose_msg(t: NDArray[np.float64]) -> Pose:
+    """(4, 4) homogeneous transform (m) -> ``geometry_msgs/Pose`` (unit quaternion x, y, z, w)."""
+    p, q = matrix_to_position_quaternion(t)
+    msg = Pose()
+    msg.position.x, msg.position.y, msg.position.z = (float(v) for v in p)
+    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = (
+        float(v) for v in q
+    )
+    return msg
+
+
+def pose_msg_to_matrix(msg: Pose) -> NDArray[np.float64]:
+    """``geometry_msgs/Pose`` -> (4, 4) transform (m).
+
+    Raises
+    ------
+    ValueError
+        A non-finite or zero quaternion.
+    """
+    p, o = msg.position, msg.orientation
+    return position_quaternion_to_matrix([p.x, p.y, p.z], [o.x, o.y, o.z, o.w])
 
 
 def _f32_array(values: NDArray[np.floating]) -> array.array:

@@ -1,0 +1,136 @@
+"""The ``main()`` of every VOA node: init, construct, spin, clean shutdown (the Jazzy sequence).
+
+:func:`run_node` does what each node's console script needs::
+
+    rclpy.init(args)                      # SignalHandlerOptions.NO with stop_on_signal
+    node = node_factory()                 # startup_errors -> logged, exit code 1
+    executor.spin()                       # or the stop-request loop, or run(node)
+    # KeyboardInterrupt / ExternalShutdownException end the spin normally (exit code 0)
+    node.destroy_node(); rclpy.try_shutdown()   # always, also after an error
+
+Any other exception propagates (traceback, non-zero exit of the console script) after the same
+cleanup.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Callable, Sequence
+from types import FrameType
+from typing import Any, TypeVar
+
+import rclpy
+from rclpy.executors import (
+    Executor,
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+__all__ = ["EXIT_OK", "EXIT_STARTUP_FAILED", "STOP_POLL_SECONDS", "run_node"]
+
+NodeT = TypeVar("NodeT", bound=Node)
+
+#: Exit code of a node that ran and shut down (signal, external shutdown, or its work done).
+EXIT_OK = 0
+#: Exit code of a node whose construction raised one of ``startup_errors``.
+EXIT_STARTUP_FAILED = 1
+#: s: longest wait of the executor between two checks of a requested stop (``stop_on_signal``).
+STOP_POLL_SECONDS = 0.05
+#: Signals that request a stop with ``stop_on_signal``.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _make_executor(threads: int) -> Executor:
+    return SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
+
+
+def run_node(
+    node_factory: Callable[[], NodeT],
+    *,
+    args: Sequence[str] | None = None,
+    executor_threads: int = 1,
+    stop_on_signal: bool = False,
+    startup_errors: tuple[type[Exception], ...] = (),
+    logger_name: str = "",
+    run: Callable[[NodeT], object] | None = None,
+) -> int:
+    """Run one node until it is stopped; returns the process exit code.
+
+    Parameters
+    ----------
+    node_factory : callable
+        Builds the node (after ``rclpy.init``), e.g. the node class.
+    args : sequence of str, optional
+        Command-line arguments for ``rclpy.init`` (``--ros-args ...``); None = ``sys.argv``.
+    executor_threads : int
+        1: a ``SingleThreadedExecutor``; more: a ``MultiThreadedExecutor`` with that many
+        threads (for nodes whose callbacks block, e.g. on a service answer).
+    stop_on_signal : bool
+        False: rclpy's signal handlers; SIGINT ends the spin with ``KeyboardInterrupt``, which
+        may strike inside a callback. True: rclpy installs no handlers; SIGINT and SIGTERM only
+        request the stop, which is taken between two callbacks (within
+        :data:`STOP_POLL_SECONDS`), for nodes that must not be interrupted mid-write. The
+        previous handlers are restored on return.
+    startup_errors : tuple of exception types
+        Exceptions of the node's construction that mean "cannot start" (a missing device, a
+        bad parameter): logged as ``<logger_name> cannot start: <error>``, exit code
+        :data:`EXIT_STARTUP_FAILED`. Others propagate.
+    logger_name : str
+        rclpy logger of that message; default the factory's ``__name__``.
+    run : callable, optional
+        Replaces the executor: called with the node, returns when the node's work is done
+        (a player that publishes a bag and exits). ``KeyboardInterrupt`` and
+        ``ExternalShutdownException`` end it like a spin.
+
+    Returns
+    -------
+    int
+        :data:`EXIT_OK` or :data:`EXIT_STARTUP_FAILED`.
+    """
+    if executor_threads < 1:
+        raise ValueError(f"executor_threads must be >= 1, got {executor_threads}")
+    stop_requested = threading.Event()
+    previous_handlers: dict[int, Any] = {}
+    if stop_on_signal:
+
+        def request_stop(signum: int, frame: FrameType | None) -> None:
+            stop_requested.set()
+
+        # Installed before init, so a signal during startup is a stop request too.
+        for sig in STOP_SIGNALS:
+            previous_handlers[sig] = signal.signal(sig, request_stop)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    else:
+        rclpy.init(args=args)
+    node: NodeT | None = None
+    try:
+        try:
+            node = node_factory()
+        except startup_errors as exc:
+            name = logger_name or getattr(node_factory, "__name__", "node")
+            get_logger(name).error(f"{name} cannot start: {exc}")
+            return EXIT_STARTUP_FAILED
+        if run is not None:
+            run(node)
+        else:
+            executor = _make_executor(executor_threads)
+            executor.add_node(node)
+            if stop_on_signal:
+                while not stop_requested.is_set() and rclpy.ok():
+                    executor.spin_once(timeout_sec=STOP_POLL_SECONDS)
+            else:
+                executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous_handlers.items():
+            signal.signal(sig, handler)
+    return EXIT_OK
