@@ -37,8 +37,9 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
 
-from voa_helper.depth_camera_node import SENSOR_QOS, DepthCameraNode  # noqa: E402
+from voa_helper.depth_camera_node import DepthCameraNode  # noqa: E402
 from voa_ros_common.conversions import depth_to_image_msg  # noqa: E402
+from voa_ros_common.qos import QOS_SENSOR  # noqa: E402
 
 
 @pytest.fixture
@@ -87,12 +88,12 @@ def test_validates_downsamples_and_counts_rejections(context) -> None:
         ],
     )
     probe = rclpy.create_node("probe", context=context)
-    img_pub = probe.create_publisher(Image, "up/depth", SENSOR_QOS)
-    info_pub = probe.create_publisher(CameraInfo, "up/info", SENSOR_QOS)
+    img_pub = probe.create_publisher(Image, "up/depth", QOS_SENSOR)
+    info_pub = probe.create_publisher(CameraInfo, "up/info", QOS_SENSOR)
     images: list[Image] = []
     infos: list[CameraInfo] = []
-    probe.create_subscription(Image, "out/depth", images.append, SENSOR_QOS)
-    probe.create_subscription(CameraInfo, "out/info", infos.append, SENSOR_QOS)
+    probe.create_subscription(Image, "out/depth", images.append, QOS_SENSOR)
+    probe.create_subscription(CameraInfo, "out/info", infos.append, QOS_SENSOR)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     executor.add_node(probe)
@@ -161,10 +162,10 @@ def test_32fc1_passthrough_header_frame_override(context) -> None:
         ],
     )
     probe = rclpy.create_node("probe2", context=context)
-    img_pub = probe.create_publisher(Image, "up2/depth", SENSOR_QOS)
-    info_pub = probe.create_publisher(CameraInfo, "up2/info", SENSOR_QOS)
+    img_pub = probe.create_publisher(Image, "up2/depth", QOS_SENSOR)
+    info_pub = probe.create_publisher(CameraInfo, "up2/info", QOS_SENSOR)
     images: list[Image] = []
-    probe.create_subscription(Image, "out2/depth", images.append, SENSOR_QOS)
+    probe.create_subscription(Image, "out2/depth", images.append, QOS_SENSOR)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     executor.add_node(probe)

@@ -43,7 +43,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import LaserScan  # noqa: E402
 
 from voa_drivers.lds01.protocol import packets_for_revolution  # noqa: E402
-from voa_helper.lds01_node import SCAN_QOS, Lds01Node  # noqa: E402
+from voa_helper.lds01_node import Lds01Node  # noqa: E402
+from voa_ros_common.qos import QOS_SENSOR  # noqa: E402
 
 
 @pytest.fixture
@@ -95,7 +96,7 @@ def test_node_publishes_rep117_scans_and_stops_motor(context, pty_pair, tmp_path
     )
     probe = rclpy.create_node("probe", context=context)
     got: list[LaserScan] = []
-    probe.create_subscription(LaserScan, "test_scan", got.append, SCAN_QOS)
+    probe.create_subscription(LaserScan, "test_scan", got.append, QOS_SENSOR)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     executor.add_node(probe)

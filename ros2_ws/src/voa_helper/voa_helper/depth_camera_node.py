@@ -19,12 +19,9 @@ import threading
 from typing import Any
 
 import numpy as np
-import rclpy
 from numpy.typing import NDArray
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
@@ -39,6 +36,7 @@ from voa_core.depth_image import (
 )
 from voa_drivers.errors import DriverOperationError, VoaDriverError
 from voa_drivers.realsense import RealSenseDepthSource
+from voa_ros_common import names
 from voa_ros_common.conversions import (
     camera_info_msg_from_intrinsics,
     depth_from_image_msg,
@@ -46,10 +44,9 @@ from voa_ros_common.conversions import (
     intrinsics_from_camera_info_msg,
     time_msg_from_seconds,
 )
+from voa_ros_common.node_runner import run_node
+from voa_ros_common.qos import QOS_SENSOR
 
-SENSOR_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT
-)
 REALSENSE_READ_TIMEOUT_S = 1.0  # one frame wait in RealSense mode
 JOIN_TIMEOUT_S = 3.0  # wait for the RealSense reader thread at shutdown
 MODES = ("topic", "realsense")
@@ -60,16 +57,22 @@ class DepthCameraNode(Node):
 
     def __init__(self, **node_kwargs: Any) -> None:
         """Create the node; ``node_kwargs`` go to :class:`rclpy.node.Node` (e.g. overrides)."""
-        super().__init__("depth_camera", **node_kwargs)
+        super().__init__(names.DEPTH_CAMERA_NODE, **node_kwargs)
         self.mode = str(self._param("mode", "topic", f"source: one of {MODES}"))
         in_image = self._param(
-            "input_image_topic", "camera/depth/image_rect_raw", "upstream REP 118 depth Image"
+            "input_image_topic",
+            names.DEPTH_CAMERA_INPUT_IMAGE_TOPIC,
+            "upstream REP 118 depth Image",
         )
         in_info = self._param(
-            "input_camera_info_topic", "camera/depth/camera_info", "upstream CameraInfo"
+            "input_camera_info_topic", names.DEPTH_CAMERA_INPUT_INFO_TOPIC, "upstream CameraInfo"
         )
-        out_image = self._param("output_image_topic", "depth/image", "32FC1 depth [m] output")
-        out_info = self._param("output_camera_info_topic", "depth/camera_info", "CameraInfo out")
+        out_image = self._param(
+            "output_image_topic", names.DEPTH_CAMERA_OUTPUT_IMAGE_TOPIC, "32FC1 depth [m] output"
+        )
+        out_info = self._param(
+            "output_camera_info_topic", names.DEPTH_CAMERA_OUTPUT_INFO_TOPIC, "CameraInfo out"
+        )
         self.downsample = int(self._param("downsample", 1, "block size [pixels], 1 = off"))
         method = str(self._param("downsample_method", "min_valid", "'min_valid' or 'median'"))
         self.frame_id = str(self._param("frame_id", "", "output frame; '' keeps the upstream"))
@@ -90,14 +93,14 @@ class DepthCameraNode(Node):
         self._info_msg: CameraInfo | None = None
         self._info_intr: CameraIntrinsics | None = None
         self._lock = threading.Lock()
-        self.image_pub = self.create_publisher(Image, out_image, SENSOR_QOS)
-        self.info_pub = self.create_publisher(CameraInfo, out_info, SENSOR_QOS)
+        self.image_pub = self.create_publisher(Image, out_image, QOS_SENSOR)
+        self.info_pub = self.create_publisher(CameraInfo, out_info, QOS_SENSOR)
         self._source: RealSenseDepthSource | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         if self.mode == "topic":
-            self.create_subscription(CameraInfo, in_info, self._on_info, SENSOR_QOS)
-            self.create_subscription(Image, in_image, self._on_image, SENSOR_QOS)
+            self.create_subscription(CameraInfo, in_info, self._on_info, QOS_SENSOR)
+            self.create_subscription(Image, in_image, self._on_image, QOS_SENSOR)
             self.get_logger().info(
                 f"depth_camera: '{in_image}' + '{in_info}' -> '{self.image_pub.topic_name}' + "
                 f"'{self.info_pub.topic_name}' (downsample {self.downsample}, {self.method.value})"
@@ -107,7 +110,7 @@ class DepthCameraNode(Node):
                 rs_width, rs_height, rs_fps, serial_number=rs_serial or None
             )
             if not self.frame_id:
-                self.frame_id = "camera_depth_optical_frame"
+                self.frame_id = names.DEPTH_OPTICAL_FRAME
             self._thread = threading.Thread(target=self._run_realsense, daemon=True)
             self._thread.start()
             self.get_logger().info(f"depth_camera: RealSense {rs_width}x{rs_height}@{rs_fps}")
@@ -201,22 +204,12 @@ class DepthCameraNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``depth_camera``; returns the process exit code (1 on a device error)."""
-    rclpy.init(args=args)
-    node: DepthCameraNode | None = None
-    try:
-        try:
-            node = DepthCameraNode()
-        except (VoaDriverError, ValueError) as exc:
-            rclpy.logging.get_logger("depth_camera").error(f"depth_camera cannot start: {exc}")
-            return 1
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(
+        DepthCameraNode,
+        args=args,
+        startup_errors=(VoaDriverError, ValueError),
+        logger_name=names.DEPTH_CAMERA_NODE,
+    )
 
 
 if __name__ == "__main__":

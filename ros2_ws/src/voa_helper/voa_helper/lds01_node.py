@@ -15,20 +15,17 @@ import sys
 import threading
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
 
 from voa_drivers.errors import DriverOperationError, VoaDriverError
 from voa_drivers.lds01.driver import Lds01Driver
+from voa_ros_common import names
 from voa_ros_common.conversions import laser_scan_to_msg
+from voa_ros_common.node_runner import run_node
+from voa_ros_common.qos import QOS_SENSOR
 
-SCAN_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT
-)
 READ_TIMEOUT_S = 0.5  # one driver.read() wait; bounds shutdown latency
 JOIN_TIMEOUT_S = 2.0  # wait for the reader thread at shutdown
 
@@ -57,11 +54,11 @@ class Lds01Node(Node):
 
     def __init__(self, **node_kwargs: Any) -> None:
         """Create the node; ``node_kwargs`` go to :class:`rclpy.node.Node` (e.g. overrides)."""
-        super().__init__("lds01_driver", **node_kwargs)
+        super().__init__(names.LDS01_NODE, **node_kwargs)
         self.port = self._param("port", "/dev/ttyUSB0", "serial device path or pyserial URL")
         self.baud = self._param("baud", 230400, "serial baud rate [bit/s]")
-        self.frame_id = self._param("frame_id", "laser", "TF frame of the scans")
-        topic = self._param("topic", "scan", "output topic (sensor_msgs/LaserScan)")
+        self.frame_id = self._param("frame_id", names.LASER_FRAME, "TF frame of the scans")
+        topic = self._param("topic", names.LDS01_SCAN_TOPIC, "output topic (sensor_msgs/LaserScan)")
         range_min = self._param("range_min", 0.12, "minimum valid range [m]")
         range_max = self._param("range_max", 3.5, "maximum valid range [m]")
         checksum = self._param(
@@ -83,7 +80,7 @@ class Lds01Node(Node):
             max_missing_packets=int(max_missing),
             logger=self._pylog,
         )
-        self.publisher = self.create_publisher(LaserScan, topic, SCAN_QOS)
+        self.publisher = self.create_publisher(LaserScan, topic, QOS_SENSOR)
         self.scans_published = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="lds01_reader", daemon=True)
@@ -135,23 +132,13 @@ class Lds01Node(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console script ``lds01_driver``; returns the process exit code."""
-    rclpy.init(args=args)
-    node: Lds01Node | None = None
-    try:
-        try:
-            node = Lds01Node()
-        except (VoaDriverError, ValueError) as exc:
-            rclpy.logging.get_logger("lds01_driver").error(f"lds01_driver cannot start: {exc}")
-            return 1
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Console script ``lds01_driver``; returns the process exit code (1: cannot start)."""
+    return run_node(
+        Lds01Node,
+        args=args,
+        startup_errors=(VoaDriverError, ValueError),
+        logger_name=names.LDS01_NODE,
+    )
 
 
 if __name__ == "__main__":
