@@ -22,6 +22,7 @@ the motion: the driver stops the program on the controller and no later step is 
 from __future__ import annotations
 
 import queue
+import sys
 import threading
 import time
 from collections import OrderedDict, deque
@@ -29,10 +30,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from voa_actor.belief_tracker import ActorBelief, ObservationRejected, RejectReason
@@ -46,6 +45,8 @@ from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur.motion import URController
 from voa_drivers.ur.safety import SafetyLimits
 from voa_interfaces.msg import Assistance, Episode, GraspOutcome, PoseBelief, SensorChoice
+from voa_ros_common import names
+from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
 EXECUTION_MODES = ("dry_run", "ur")
@@ -117,7 +118,7 @@ class ActorNode(Node):
     """Belief, grasp choice and execution (see the module docstring)."""
 
     def __init__(self) -> None:
-        super().__init__("voa_actor")
+        super().__init__(names.ACTOR_NODE)
         p = self.declare_parameter
         path = p("artifact_dir", "", _desc("object-model artifact folder (voa prepare)")).value
         update = p("update_function", "", _desc("similarity of the update; '' = first")).value
@@ -196,21 +197,23 @@ class ActorNode(Node):
 
         self.rejections: dict[str, int] = {}
         self._cb = ReentrantCallbackGroup()
-        self.pub_belief = self.create_publisher(PoseBelief, "/voa/actor_belief", QOS_LATCHED)
-        self.pub_outcome = self.create_publisher(GraspOutcome, "/voa/grasp_outcome", QOS_RELIABLE)
+        self.pub_belief = self.create_publisher(PoseBelief, names.ACTOR_BELIEF_TOPIC, QOS_LATCHED)
+        self.pub_outcome = self.create_publisher(
+            GraspOutcome, names.GRASP_OUTCOME_TOPIC, QOS_RELIABLE
+        )
         self.create_subscription(
-            Episode, "/voa/episode", self._on_episode, QOS_RELIABLE, callback_group=self._cb
+            Episode, names.EPISODE_TOPIC, self._on_episode, QOS_RELIABLE, callback_group=self._cb
         )
         self.create_subscription(
             SensorChoice,
-            "/voa/sensor_choice",
+            names.SENSOR_CHOICE_TOPIC,
             self._on_choice,
             QOS_LATCHED,
             callback_group=self._cb,
         )
         self.create_subscription(
             Assistance,
-            "/voa/assistance",
+            names.ASSISTANCE_TOPIC,
             self._on_assistance,
             QOS_RELIABLE,
             callback_group=self._cb,
@@ -398,7 +401,7 @@ class ActorNode(Node):
             step = getattr(exc, "step", "")
             out.reason = f"{step + ': ' if step else ''}{type(exc).__name__}: {exc}"
         out.header.stamp = self.get_clock().now().to_msg()
-        out.header.frame_id = "world"
+        out.header.frame_id = names.WORLD_FRAME
         self.pub_outcome.publish(out)
         self.get_logger().info(
             f"episode {ep.episode_id}: grasp {g} (expected {expected:.3f}), "
@@ -416,7 +419,7 @@ class ActorNode(Node):
     def _publish_belief(self, episode_id: str, source: str) -> None:
         msg = PoseBelief()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = "world"
+        msg.header.frame_id = names.WORLD_FRAME
         msg.episode_id = episode_id
         msg.object_id = self.model.object_id
         msg.pose_set_id = pose_set_id(self.model)
@@ -446,21 +449,10 @@ def pose_set_id(model: ObjectModel) -> str:
     return h.hexdigest()[:16]
 
 
-def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ActorNode()
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    """Console script ``actor``; returns the exit code (construction errors propagate)."""
+    return run_node(ActorNode, args=args, executor_threads=4)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
