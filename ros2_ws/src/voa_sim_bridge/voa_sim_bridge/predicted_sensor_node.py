@@ -15,19 +15,20 @@ The true pose is ``true_pose_index`` (index into the artifact's pose set), or it
 
 from __future__ import annotations
 
+import sys
 import threading
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 
 from voa_core.artifact import load_artifact
 from voa_interfaces.msg import TruePose
 from voa_interfaces.srv import PlaceSensor
+from voa_ros_common import names
+from voa_ros_common.node_runner import run_node
+from voa_ros_common.qos import QOS_RELIABLE, QOS_SENSOR
 
 #: Faults the stand-in can inject into its lidar scans, for robustness tests of the consumers.
 FAULTS = ("none", "nan_ranges", "wrong_beam_count", "no_return", "wrong_increment")
@@ -39,14 +40,14 @@ def _desc(text: str) -> ParameterDescriptor:
 
 class PredictedSensorNode(Node):
     def __init__(self) -> None:
-        super().__init__("voa_predicted_sensor")
+        super().__init__(names.PREDICTED_SENSOR_NODE)
         p = self.declare_parameter
         self.model = load_artifact(p("artifact_dir", "", _desc("artifact folder")).value)
         self.true_index = int(p("true_pose_index", 0, _desc("true pose (pose-set index)")).value)
         self.config = int(p("initial_config", -1, _desc("config before any placement")).value)
         rate = float(p("rate", 5.0, _desc("publish rate (Hz)")).value)
         self.noise_std = float(p("noise_std", 0.0, _desc("range noise std (m)")).value)
-        self.frame_id = p("frame_id", "laser", _desc("frame of the published scan")).value
+        self.frame_id = p("frame_id", names.LASER_FRAME, _desc("frame of the published scan")).value
         seed = int(p("seed", 0, _desc("noise seed")).value)
         self.fault = p("fault", "none", _desc(f"inject a fault: {', '.join(FAULTS)}")).value
         if self.fault not in FAULTS:
@@ -56,16 +57,12 @@ class PredictedSensorNode(Node):
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()
         if self.model.sensor_type == "lidar":
-            self.pub = self.create_publisher(LaserScan, "/scan", qos_profile_sensor_data)
+            self.pub = self.create_publisher(LaserScan, names.SCAN_TOPIC, QOS_SENSOR)
         else:
-            self.pub = self.create_publisher(
-                Image, "/camera/depth/image_raw", qos_profile_sensor_data
-            )
-            self.pub_info = self.create_publisher(
-                CameraInfo, "/camera/depth/camera_info", qos_profile_sensor_data
-            )
-        self.create_service(PlaceSensor, "/voa/sim/place_sensor", self._on_place)
-        self.create_subscription(TruePose, "/voa/sim/true_pose", self._on_true_pose, 10)
+            self.pub = self.create_publisher(Image, names.DEPTH_IMAGE_TOPIC, QOS_SENSOR)
+            self.pub_info = self.create_publisher(CameraInfo, names.CAMERA_INFO_TOPIC, QOS_SENSOR)
+        self.create_service(PlaceSensor, names.PLACE_SENSOR_SERVICE, self._on_place)
+        self.create_subscription(TruePose, names.TRUE_POSE_TOPIC, self._on_true_pose, QOS_RELIABLE)
         self.create_timer(1.0 / rate, self._publish)
         self.published = 0
 
@@ -133,26 +130,18 @@ class PredictedSensorNode(Node):
             if self.noise_std > 0:
                 valid = obs > 0
                 obs[valid] += self._rng.normal(0.0, self.noise_std, int(valid.sum()))
-            header = Header(stamp=now.to_msg(), frame_id="camera_depth_optical_frame")
+            header = Header(stamp=now.to_msg(), frame_id=names.DEPTH_OPTICAL_FRAME)
             img, info = depth_messages(obs, intr, header)
             self.pub.publish(img)
             self.pub_info.publish(info)
         self.published += 1
 
 
-def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PredictedSensorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    """Console script ``predicted_sensor``; returns the exit code (construction errors
+    propagate)."""
+    return run_node(PredictedSensorNode, args=args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

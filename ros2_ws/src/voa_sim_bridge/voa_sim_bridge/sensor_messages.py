@@ -20,6 +20,7 @@ from voa_ros_common.conversions import (
     depth_to_image_msg,
     laser_scan_to_msg,
 )
+from voa_ros_common.names import LASER_FRAME
 
 __all__ = ["depth_messages", "scan_message"]
 
@@ -32,7 +33,7 @@ def scan_message(
     range_max: float,
     scan_time: float,
     stamp: float,
-    frame_id: str = "laser",
+    frame_id: str = LASER_FRAME,
     angle_increment: float | None = None,
 ) -> Any:
     """``sensor_msgs/LaserScan`` of one revolution.

@@ -22,25 +22,25 @@ The controller's clock thread steps the physics in real time; every other MuJoCo
 
 from __future__ import annotations
 
+import sys
 import threading
 from typing import Any
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 
 from voa_core.artifact import ObjectModel, load_artifact
 from voa_core.poses import wrap_angle
-from voa_core.transforms import matrix_to_position_quaternion, position_quaternion_to_matrix
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_interfaces.msg import Episode, TruePose
 from voa_interfaces.srv import PlaceSensor
-from voa_ros_common.qos import QOS_RELIABLE
+from voa_ros_common import names
+from voa_ros_common.conversions import matrix_to_pose_msg, pose_msg_to_matrix
+from voa_ros_common.node_runner import run_node
+from voa_ros_common.qos import QOS_RELIABLE, QOS_SENSOR
 
 #: Scales of the nearest-pose search: 1 cm of position weighs like 0.2 rad of yaw.
 NEAREST_POSITION_SCALE_M = 0.01
@@ -124,7 +124,7 @@ class SimWorldNode(Node):
     """MuJoCo twin of the lab (see the module docstring)."""
 
     def __init__(self) -> None:
-        super().__init__("voa_sim_world")
+        super().__init__(names.SIM_WORLD_NODE)
         from voa_sim_bridge.mujoco_backend import MuJoCoArmBackend, MuJoCoGripperBackend
         from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
         from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
@@ -231,25 +231,21 @@ class SimWorldNode(Node):
                 noise_std=noise,
             )
             self.lidar = SimLidar(self.world, params, seed=seed)
-            self.pub_scan = self.create_publisher(LaserScan, "/scan", qos_profile_sensor_data)
+            self.pub_scan = self.create_publisher(LaserScan, names.SCAN_TOPIC, QOS_SENSOR)
         else:
             self._camera_factory = SimDepthCamera
-            self.pub_depth = self.create_publisher(
-                Image, "/camera/depth/image_raw", qos_profile_sensor_data
-            )
-            self.pub_info = self.create_publisher(
-                CameraInfo, "/camera/depth/camera_info", qos_profile_sensor_data
-            )
+            self.pub_depth = self.create_publisher(Image, names.DEPTH_IMAGE_TOPIC, QOS_SENSOR)
+            self.pub_info = self.create_publisher(CameraInfo, names.CAMERA_INFO_TOPIC, QOS_SENSOR)
         self.sensor_pose = np.array(m.sensor_poses[0], dtype=np.float64)
         self._set_sensor_pose(self.sensor_pose)
 
         self._cb = ReentrantCallbackGroup()
-        self.pub_true = self.create_publisher(TruePose, "/voa/sim/true_pose", QOS_RELIABLE)
+        self.pub_true = self.create_publisher(TruePose, names.TRUE_POSE_TOPIC, QOS_RELIABLE)
         self.create_subscription(
-            Episode, "/voa/episode", self._on_episode, QOS_RELIABLE, callback_group=self._cb
+            Episode, names.EPISODE_TOPIC, self._on_episode, QOS_RELIABLE, callback_group=self._cb
         )
         self.create_service(
-            PlaceSensor, "/voa/sim/place_sensor", self._on_place, callback_group=self._cb
+            PlaceSensor, names.PLACE_SENSOR_SERVICE, self._on_place, callback_group=self._cb
         )
         self._stop = threading.Event()
         self._camera_ready = threading.Event()
@@ -318,9 +314,8 @@ class SimWorldNode(Node):
                 self.camera.close()
 
     def _on_place(self, req: PlaceSensor.Request, res: PlaceSensor.Response) -> Any:
-        o, q = req.target.pose.position, req.target.pose.orientation
         try:
-            pose = position_quaternion_to_matrix([o.x, o.y, o.z], [q.x, q.y, q.z, q.w])
+            pose = pose_msg_to_matrix(req.target.pose)
         except ValueError as exc:
             res.success, res.message = False, f"bad target pose: {exc}"
             return res
@@ -355,7 +350,7 @@ class SimWorldNode(Node):
         elif self.camera is not None:
             with self.lock:
                 depth = self.camera.render()
-            header = Header(stamp=now.to_msg(), frame_id="camera_depth_optical_frame")
+            header = Header(stamp=now.to_msg(), frame_id=names.DEPTH_OPTICAL_FRAME)
             img, info = depth_messages(depth, self.camera.intrinsics, header)
             self.pub_depth.publish(img)
             self.pub_info.publish(info)
@@ -390,19 +385,12 @@ class SimWorldNode(Node):
         tp = result.pose
         out = TruePose()
         out.header.stamp = self.get_clock().now().to_msg()
-        out.header.frame_id = "world"
+        out.header.frame_id = names.WORLD_FRAME
         out.episode_id = msg.episode_id
         out.object_id = self.model.object_id
         out.category = int(tp.category)
         out.yaw, out.x, out.y = float(tp.yaw), float(tp.x), float(tp.y)
-        pos, quat = matrix_to_position_quaternion(tp.transform)
-        out.pose.position.x, out.pose.position.y, out.pose.position.z = (float(v) for v in pos)
-        (
-            out.pose.orientation.x,
-            out.pose.orientation.y,
-            out.pose.orientation.z,
-            out.pose.orientation.w,
-        ) = (float(v) for v in quat)
+        out.pose = matrix_to_pose_msg(tp.transform)
         out.nearest_pose_index = nearest_pose_index(self.model, tp.category, tp.yaw, tp.x, tp.y)
         self.pub_true.publish(out)
         self.get_logger().info(
@@ -456,21 +444,10 @@ class SimWorldNode(Node):
         super().destroy_node()
 
 
-def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimWorldNode()
-        executor = MultiThreadedExecutor(num_threads=3)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    """Console script ``sim_world``; returns the exit code (construction errors propagate)."""
+    return run_node(SimWorldNode, args=args, executor_threads=3)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
