@@ -96,6 +96,9 @@ _HALTED_RUNTIME = (
 #: Flange path step (m) and largest number of IK samples for the movel reachability check.
 LINEAR_PATH_STEP_M = 0.05
 LINEAR_PATH_MAX_SAMPLES = 20
+#: Default ``max_state_age``: this many RTDE periods, and never below MIN_STATE_AGE_S (s).
+STATE_AGE_PERIODS = 6
+MIN_STATE_AGE_S = 0.05
 #: Warn when the controller TCP differs from the model TCP by more than this (m).
 TCP_MISMATCH_WARN_M = 0.005
 #: Nominal rotation speed used only for movel timeout estimates (rad/s, rad/s^2).
@@ -297,6 +300,11 @@ class URController:
         Start every program with ``set_tcp(limits.tcp_offset)`` (default). Turn off only when
         the same TCP is active in the robot installation; movel targets and completion use the
         controller's TCP.
+    max_state_age : float, optional
+        Oldest RTDE state (s since it was received) that a decision may use: the ready and
+        protective-stop checks and the start point of a motion. Default
+        ``max(MIN_STATE_AGE_S, STATE_AGE_PERIODS / rtde_frequency)``. A motion whose newest state
+        is older, after waiting ``timeouts.state`` for a fresh one, is refused.
 
     Notes
     -----
@@ -327,6 +335,7 @@ class URController:
         tool_acc: float = 0.5,
         allow_replace_running: bool = False,
         set_tcp_in_program: bool = True,
+        max_state_age: float | None = None,
     ) -> None:
         self.host = host
         self.limits = limits if limits is not None else SafetyLimits()
@@ -337,6 +346,13 @@ class URController:
         self.timeouts = timeouts
         self.allow_replace_running = allow_replace_running
         self.set_tcp_in_program = bool(set_tcp_in_program)
+        self.max_state_age = (
+            max(MIN_STATE_AGE_S, STATE_AGE_PERIODS / float(rtde_frequency))
+            if max_state_age is None
+            else float(max_state_age)
+        )
+        if not self.max_state_age > 0.0:
+            raise ValueError(f"max_state_age must be > 0 s, got {max_state_age}")
         if done_register is not None:
             urscript.write_output_integer_register(done_register, 0)  # validates the index
         self.done_register = done_register
@@ -460,14 +476,30 @@ class URController:
         """:meth:`state` without the lock."""
         wait = self.timeouts.state if timeout is None else timeout
         try:
-            st = self._rtde.read_latest(wait)
+            st = self._fresh_state(wait)
         except (ConnectionLost, ProtocolError) as exc:
             _LOG.warning("RTDE unusable before a motion (%s); reconnecting", exc)
             self._rtde.reconnect(self.timeouts.reconnect)
-            st = self._rtde.read_latest(wait)
+            st = self._fresh_state(wait)
+        self.last_state = st
+        return st
+
+    def _fresh_state(self, wait: float) -> RobotState:
+        """The newest state the controller sent, no older than :attr:`max_state_age`."""
+        deadline = time.monotonic() + wait
+        st = self._rtde.read_latest(wait)
         if st is None:
             raise DriverTimeout(f"no RTDE state from {self.host} within {wait} s")
-        self.last_state = st
+        while (age := self._rtde.age(st)) > self.max_state_age:
+            left = deadline - time.monotonic()
+            nxt = self._rtde.read(left) if left > 0 else None
+            if nxt is None:
+                raise DriverTimeout(
+                    f"newest RTDE state from {self.host} is {age:.3f} s old (max_state_age "
+                    f"{self.max_state_age} s) and no newer one came within {wait} s: the stream "
+                    "stalled; nothing was sent"
+                )
+            st = self._rtde.read_latest(0.0) or nxt
         return st
 
     def raise_if_cancelled(self) -> None:

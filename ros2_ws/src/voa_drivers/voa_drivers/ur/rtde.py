@@ -26,6 +26,7 @@ new session.
 
 from __future__ import annotations
 
+import collections
 import enum
 import logging
 import re
@@ -75,6 +76,9 @@ RECONNECT_TIMEOUT_S = 5.0
 RECONNECT_BACKOFF_S = (0.05, 0.5)
 #: Largest packet accepted (size is a uint16; real packets stay far below).
 MAX_PACKET_SIZE = 65535
+#: Bytes per ``recv`` when draining a backlog, and drain rounds before giving the newest.
+DRAIN_CHUNK = 1 << 20
+MAX_DRAIN_ROUNDS = 20
 HEADER = struct.Struct(">HB")
 
 #: Default output recipe: what the motion layer needs.
@@ -291,10 +295,18 @@ class PacketReader:
 
     def __init__(self) -> None:
         self._buf = bytearray()
+        # (bytes fed in total when the chunk ended, monotonic time it was received)
+        self._chunks: collections.deque[tuple[int, float]] = collections.deque()
+        self._fed = 0
+        self._popped = 0
+        #: ``time.monotonic()`` when the last popped packet's final byte was received.
+        self.last_received_at = 0.0
 
-    def feed(self, data: bytes) -> None:
-        """Append received bytes."""
+    def feed(self, data: bytes, received_at: float | None = None) -> None:
+        """Append received bytes (``received_at``: when they came, default now)."""
         self._buf += data
+        self._fed += len(data)
+        self._chunks.append((self._fed, time.monotonic() if received_at is None else received_at))
 
     def pop(self) -> tuple[int, bytes] | None:
         """Next complete packet, or None if more bytes are needed."""
@@ -309,6 +321,11 @@ class PacketReader:
             return None
         payload = bytes(self._buf[HEADER.size : size])
         del self._buf[:size]
+        self._popped += size
+        while self._chunks and self._chunks[0][0] < self._popped:
+            self._chunks.popleft()
+        if self._chunks:
+            self.last_received_at = self._chunks[0][1]
         return ptype, payload
 
 
@@ -598,7 +615,7 @@ class RTDEClient:
                 values[name] = flat[i]
                 i += 1
         self.packets_received += 1
-        return RobotState.from_fields(values, received_at=time.monotonic())
+        return RobotState.from_fields(values, received_at=self._reader.last_received_at)
 
     def read(self, timeout: float | None = 0.1) -> RobotState | None:
         """The next data package, or None if none arrived within ``timeout`` seconds.
@@ -632,16 +649,58 @@ class RTDEClient:
             self.close()
             raise ProtocolError(f"unexpected RTDE packet type 0x{ptype:02x} while streaming")
 
+    def _drain_socket(self) -> int:
+        """Move every byte the kernel holds for this socket into the packet reader, without
+        blocking; returns the number of bytes moved.
+
+        After an idle spell the kernel buffers seconds of packages (and one ``recv`` returns at
+        most a part of them), so reading only what is buffered here would return old state.
+        """
+        moved = 0
+        while self._sock is not None:
+            try:
+                ready, _, _ = select.select([self._sock], [], [], 0.0)
+                if not ready:
+                    return moved
+                data = self._sock.recv(DRAIN_CHUNK)
+            except OSError as exc:
+                self.close()
+                raise ConnectionLost(f"RTDE connection to {self.host}:{self.port} dropped") from exc
+            if not data:
+                self.close()
+                raise ConnectionLost(f"RTDE peer {self.host}:{self.port} closed the connection")
+            self._reader.feed(data)
+            moved += len(data)
+        return moved
+
     def read_latest(self, timeout: float = 0.5) -> RobotState | None:
-        """Wait up to ``timeout`` for a package, then drain what is buffered; newest or None."""
-        state = self.read(timeout)
-        if state is None:
-            return None
-        while True:
-            newer = self.read(0.0)
-            if newer is None:
-                return state
-            state = newer
+        """The newest data package the controller has sent, or None if none came in ``timeout``.
+
+        Drains the socket, not only this client's buffer: every package the kernel holds is
+        parsed and the newest kept. When a backlog was drained, the peer's send buffer may still
+        hold older packages in flight, so it waits one RTDE period and drains again, until a
+        round brings at most one package (the steady stream) or :data:`MAX_DRAIN_ROUNDS` pass.
+        """
+        deadline = time.monotonic() + max(0.0, timeout)
+        newest: RobotState | None = None
+        for _ in range(MAX_DRAIN_ROUNDS):
+            self._drain_socket()
+            drained = 0
+            while (st := self.read(0.0)) is not None:
+                newest, drained = st, drained + 1
+            if newest is None:
+                newest = self.read(max(0.0, deadline - time.monotonic()))
+                if newest is None:
+                    return None
+                continue
+            if drained <= 1:
+                break
+            time.sleep(1.0 / self.frequency)
+        return newest
+
+    def age(self, state: RobotState, now: float | None = None) -> float:
+        """Seconds since ``state`` was received (``time.monotonic()`` clock)."""
+        return (time.monotonic() if now is None else now) - state.received_at
 
     def pause(self) -> None:
         """Send RTDE pause and wait for its acceptance (data packages in between are dropped)."""
