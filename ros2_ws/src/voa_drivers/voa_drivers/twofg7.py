@@ -25,6 +25,7 @@ import time
 import xmlrpc.client
 from dataclasses import dataclass
 from typing import Any
+from xml.parsers.expat import ExpatError
 
 from .errors import (
     ConnectionFailed,
@@ -37,7 +38,7 @@ from .ur import urscript
 
 __all__ = [
     "TwoFG7Client",
-    "GripperModel",
+    "WidthRange",
     "GripResult",
     "XMLRPC_PORT",
     "FORCE_RANGE_N",
@@ -83,8 +84,10 @@ class _TimeoutTransport(xmlrpc.client.Transport):
 
 
 @dataclass(frozen=True)
-class GripperModel:
-    """External width range of the mounted gripper (mm) and where it came from."""
+class WidthRange:
+    """External width range of the mounted 2FG7 (mm), as the device reports it (or the
+    fallback). The gripper's geometry for grasp planning is :class:`voa_core.grasps.GripperModel`
+    (metres); this is only what the device accepts."""
 
     min_width_mm: float
     max_width_mm: float
@@ -161,7 +164,7 @@ class TwoFG7Client:
         self.grip_margin_mm = float(grip_margin_mm)
         self._fallback = (lo, hi)
         self._proxy: xmlrpc.client.ServerProxy | None = None
-        self.model: GripperModel | None = None
+        self.model: WidthRange | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
     def __enter__(self) -> TwoFG7Client:
@@ -171,7 +174,7 @@ class TwoFG7Client:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def connect(self) -> GripperModel:
+    def connect(self) -> WidthRange:
         """Create the proxy, check the device is connected, read its width range."""
         self._proxy = xmlrpc.client.ServerProxy(
             f"http://{self.host}:{self.port}/",
@@ -198,18 +201,18 @@ class TwoFG7Client:
             except Exception:
                 pass
 
-    def _read_model(self) -> GripperModel:
+    def _read_model(self) -> WidthRange:
         try:
             lo = float(self._call("twofg_get_min_external_width", self.tool_index))
             hi = float(self._call("twofg_get_max_external_width", self.tool_index))
             if math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi:
-                return GripperModel(lo, hi, "device")
+                return WidthRange(lo, hi, "device")
             _LOG.warning("2FG7 reported an invalid width range (%r, %r); using fallback", lo, hi)
         except (GripperError, ProtocolError, TypeError, ValueError) as exc:
             _LOG.warning(
                 "2FG7 width range not readable (%s); using fallback %s mm", exc, self._fallback
             )
-        return GripperModel(self._fallback[0], self._fallback[1], "fallback")
+        return WidthRange(self._fallback[0], self._fallback[1], "fallback")
 
     def _call(self, method: str, *args: Any) -> Any:
         if self._proxy is None:
@@ -226,11 +229,13 @@ class TwoFG7Client:
             raise ConnectionFailed(
                 f"2FG7 XML-RPC at {self.host}:{self.port} unreachable ({method})"
             ) from exc
-        except xmlrpc.client.ResponseError as exc:
-            raise ProtocolError(f"2FG7 {method}: malformed XML-RPC response") from exc
+        except (xmlrpc.client.ResponseError, ExpatError, ValueError, TypeError) as exc:
+            # A reply that is not XML-RPC (an HTML error page, a proxy, garbage) is a protocol
+            # error of this driver, never a raw parser exception.
+            raise ProtocolError(f"2FG7 {method}: malformed XML-RPC response ({exc})") from exc
 
     # -- validation --------------------------------------------------------------------------
-    def _require_model(self) -> GripperModel:
+    def _require_model(self) -> WidthRange:
         if self.model is None:
             raise ConnectionFailed("2FG7 model unknown; call connect() first")
         return self.model
