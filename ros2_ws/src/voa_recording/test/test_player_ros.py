@@ -7,6 +7,8 @@ from pathlib import Path
 import pytest
 from ros_harness import python_node, wait_until
 
+from voa_ros_common import names
+
 pytestmark = pytest.mark.ros
 
 TIMEOUT_PLAY = 30.0  # s: player start, discovery, playback
@@ -21,7 +23,8 @@ def _episodes_bag(path: Path, storage: str, n: int, dt_ns: int) -> Path:
         for i in range(n):
             msg = T["voa_interfaces/msg/Episode"](
                 header=T["std_msgs/msg/Header"](
-                    stamp=T["builtin_interfaces/msg/Time"](sec=i, nanosec=0), frame_id="world"
+                    stamp=T["builtin_interfaces/msg/Time"](sec=i, nanosec=0),
+                    frame_id=names.WORLD_FRAME,
                 ),
                 episode_id=f"ep-{i}",
                 object_id="mug",
@@ -29,7 +32,7 @@ def _episodes_bag(path: Path, storage: str, n: int, dt_ns: int) -> Path:
                 drop_height=0.2,
                 seed=i,
             )
-            w.write("/voa/episode", "voa_interfaces/msg/Episode", 10**9 + i * dt_ns, msg)
+            w.write(names.EPISODE_TOPIC, "voa_interfaces/msg/Episode", 10**9 + i * dt_ns, msg)
     return path
 
 
@@ -62,7 +65,7 @@ def test_remapped_playback_keeps_order_and_timing(probe, launch_node, tmp_path, 
         launch_node,
         bag,
         "/voa/test/replayed",
-        remap=['"/voa/episode:=/voa/test/replayed"'],  # YAML-quoted
+        remap=[f'"{names.EPISODE_TOPIC}:=/voa/test/replayed"'],  # YAML-quoted
     )
     probe.spin_until(lambda: len(got) == 5, TIMEOUT_PLAY, "5 replayed episodes", [player])
     assert [g[0] for g in got] == [f"ep-{i}" for i in range(5)]
@@ -74,7 +77,7 @@ def test_remapped_playback_keeps_order_and_timing(probe, launch_node, tmp_path, 
 
 def test_fast_playback_and_rate(probe, launch_node, tmp_path):
     bag = _episodes_bag(tmp_path / "eps", "mcap", 4, 2 * 10**9)  # 6 s of recording
-    player, got = _play(probe, launch_node, bag, "/voa/episode", as_fast_as_possible=True)
+    player, got = _play(probe, launch_node, bag, names.EPISODE_TOPIC, as_fast_as_possible=True)
     probe.spin_until(lambda: len(got) == 4, TIMEOUT_PLAY, "4 episodes played fast", [player])
     assert got[-1][1] - got[0][1] < 1.0
 
@@ -86,7 +89,7 @@ def test_truncated_bag_plays_its_readable_part(probe, launch_node, tmp_path):
     raw = list(BagReader(src).raw_messages())
     bag = tmp_path / "split"
     w = SegmentedBagWriter(bag, segment_seconds=1e9)
-    w.add_topic("/voa/episode", "voa_interfaces/msg/Episode")
+    w.add_topic(names.EPISODE_TOPIC, "voa_interfaces/msg/Episode")
     for i, m in enumerate(raw):
         if i == 3:
             w.flush()
@@ -94,7 +97,7 @@ def test_truncated_bag_plays_its_readable_part(probe, launch_node, tmp_path):
     w.close()
     seg = bag / "split_1.mcap"
     seg.write_bytes(seg.read_bytes()[:60])
-    player, got = _play(probe, launch_node, bag, "/voa/episode")
+    player, got = _play(probe, launch_node, bag, names.EPISODE_TOPIC)
     probe.spin_until(lambda: len(got) == 3, TIMEOUT_PLAY, "the 3 readable episodes", [player])
     wait_until(lambda: not player.alive(), 10.0, "the player to exit")
     assert player.stop() == 0

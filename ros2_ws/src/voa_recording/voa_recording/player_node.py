@@ -19,17 +19,19 @@ up after the last message so late joiners get latched topics). The node exits af
 from __future__ import annotations
 
 import fnmatch
+import sys
 import time
 from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from voa_core.bags import BagReader, RawMessage
 from voa_recording.recorder_node import known_qos, message_class
+from voa_ros_common import names
+from voa_ros_common.node_runner import run_node
 
 __all__ = ["PlayerNode", "parse_remaps", "main"]
 
@@ -74,7 +76,7 @@ class PlayerNode(Node):
     """Plays a bag (see the module docstring)."""
 
     def __init__(self) -> None:
-        super().__init__("voa_player")
+        super().__init__(names.PLAYER_NODE)
         p = self.declare_parameter
         path = p("bag", "", _desc("bag directory or storage file")).value
         patterns = list(p("topics", [""], _desc("topics to play (patterns); [''] = all")).value)
@@ -160,19 +162,11 @@ class PlayerNode(Node):
         return sent
 
 
-def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlayerNode()
-        node.play()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    """Console script ``player``: plays the bag, then exits 0 (errors propagate, e.g. a
+    ``wait_timeout`` without subscribers)."""
+    return run_node(PlayerNode, args=args, run=PlayerNode.play)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -14,10 +14,10 @@ complete mcap file per ``segment_seconds`` (default 1 s) and ``metadata.yaml`` r
 each, with the message definitions of every type, so any rosbag2 reader opens it at any time.
 A recorder killed with SIGKILL loses at most the last ``segment_seconds`` of messages; SIGINT
 (or SIGTERM) writes the rest and exits 0; the signal is taken between two callbacks (within
-``STOP_POLL_SECONDS``), never inside a segment or metadata write. The bag timestamp of a message is
-its middleware receive time (``received_timestamp`` of the message info, system clock, ns), as in
-``ros2 bag record``, so the recorded order is the order of arrival even when the executor
-handles several pending messages at once.
+:data:`voa_ros_common.node_runner.STOP_POLL_SECONDS`), never inside a segment or metadata
+write. The bag timestamp of a message is its middleware receive time (``received_timestamp`` of
+the message info, system clock, ns), as in ``ros2 bag record``, so the recorded order is the
+order of arrival even when the executor handles several pending messages at once.
 
 Parameters: ``output`` (str, bag directory; default ``voa_<UTC time>``), ``topics`` (string
 array), ``segment_seconds`` (s), ``discovery_period`` (s), ``storage`` (``mcap`` only).
@@ -26,14 +26,11 @@ array), ``segment_seconds`` (s), ``discovery_period`` (s), ``storage`` (``mcap``
 from __future__ import annotations
 
 import fnmatch
-import signal
-import threading
+import sys
 import time
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -41,9 +38,10 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
-from rclpy.signals import SignalHandlerOptions
 
 from voa_core.bags import SegmentedBagWriter, make_typestore
+from voa_ros_common import names
+from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED
 
 __all__ = [
@@ -56,11 +54,13 @@ __all__ = [
     "rosbags_qos",
 ]
 
-DEFAULT_TOPICS = ["/voa/*", "/scan", "/camera/depth/*"]
+DEFAULT_TOPICS = [
+    f"{names.VOA_NAMESPACE}/*",
+    names.SCAN_TOPIC,
+    f"{names.CAMERA_DEPTH_NAMESPACE}/*",
+]
 #: Smallest reader queue of a recorded topic (messages).
 MIN_READER_DEPTH = 50
-#: s: longest wait of the executor between two checks of a requested stop.
-STOP_POLL_SECONDS = 0.05
 
 # Latched topics are recorded with the graph's own profile (a replay re-offers it); commands
 # and sensor streams with deeper queues than their publishers', so bursts are not lost.
@@ -71,17 +71,17 @@ QOS_SENSOR_RECORDING = QoSProfile(
 
 #: topic -> (type, QoS kind) of the architecture's topic table.
 KNOWN_TOPICS: dict[str, tuple[str, str]] = {
-    "/voa/episode": ("voa_interfaces/msg/Episode", "reliable"),
-    "/voa/actor_belief": ("voa_interfaces/msg/PoseBelief", "latched"),
-    "/voa/sensor_choice": ("voa_interfaces/msg/SensorChoice", "latched"),
-    "/voa/assistance": ("voa_interfaces/msg/Assistance", "reliable"),
-    "/voa/grasp_outcome": ("voa_interfaces/msg/GraspOutcome", "reliable"),
-    "/voa/sim/true_pose": ("voa_interfaces/msg/TruePose", "reliable"),
-    "/voa/sensor_goal": ("geometry_msgs/msg/PoseStamped", "reliable"),
-    "/voa/markers": ("visualization_msgs/msg/MarkerArray", "latched"),
-    "/scan": ("sensor_msgs/msg/LaserScan", "sensor"),
-    "/camera/depth/image_raw": ("sensor_msgs/msg/Image", "sensor"),
-    "/camera/depth/camera_info": ("sensor_msgs/msg/CameraInfo", "sensor"),
+    names.EPISODE_TOPIC: ("voa_interfaces/msg/Episode", "reliable"),
+    names.ACTOR_BELIEF_TOPIC: ("voa_interfaces/msg/PoseBelief", "latched"),
+    names.SENSOR_CHOICE_TOPIC: ("voa_interfaces/msg/SensorChoice", "latched"),
+    names.ASSISTANCE_TOPIC: ("voa_interfaces/msg/Assistance", "reliable"),
+    names.GRASP_OUTCOME_TOPIC: ("voa_interfaces/msg/GraspOutcome", "reliable"),
+    names.TRUE_POSE_TOPIC: ("voa_interfaces/msg/TruePose", "reliable"),
+    names.SENSOR_GOAL_TOPIC: ("geometry_msgs/msg/PoseStamped", "reliable"),
+    names.MARKERS_TOPIC: ("visualization_msgs/msg/MarkerArray", "latched"),
+    names.SCAN_TOPIC: ("sensor_msgs/msg/LaserScan", "sensor"),
+    names.DEPTH_IMAGE_TOPIC: ("sensor_msgs/msg/Image", "sensor"),
+    names.CAMERA_INFO_TOPIC: ("sensor_msgs/msg/CameraInfo", "sensor"),
 }
 _QOS = {
     "latched": QOS_LATCHED,
@@ -155,7 +155,7 @@ class RecorderNode(Node):
     """Records matching topics into a segmented mcap bag (see the module docstring)."""
 
     def __init__(self) -> None:
-        super().__init__("voa_recorder")
+        super().__init__(names.RECORDER_NODE)
         p = self.declare_parameter
         default_out = time.strftime("voa_%Y%m%d_%H%M%S", time.gmtime())
         output = p("output", default_out, _desc("bag directory to create")).value
@@ -265,32 +265,13 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
-def main(args: list[str] | None = None) -> None:
+def main(args: list[str] | None = None) -> int:
+    """Console script ``recorder``; returns the exit code (construction errors propagate)."""
     # SIGINT and SIGTERM only *request* the stop, which is taken between two callbacks: a
     # KeyboardInterrupt raised inside a callback could strike between the rename of a finished
     # segment and the metadata rewrite.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop_requested = threading.Event()
-
-    def request_stop(signum: int, frame: Any) -> None:
-        stop_requested.set()
-
-    signal.signal(signal.SIGINT, request_stop)
-    signal.signal(signal.SIGTERM, request_stop)
-    node = None
-    try:
-        node = RecorderNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop_requested.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=STOP_POLL_SECONDS)
-    except ExternalShutdownException:
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(RecorderNode, args=args, stop_on_signal=True)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
