@@ -23,7 +23,11 @@ setup(
     description="MuJoCo stand-ins for the VOA-Grasp lab hardware.",
     license="BSD-3-Clause",
     entry_points={
-        "voa_core.cli": ["grasp-scores = voa_sim_bridge.cli_grasp_scores:add_parser"],
+        "voa_core.cli": [
+            "collect = voa_sim_bridge.cli_collect:add_parser",
+            "grasp-scores = voa_sim_bridge.cli_grasp_scores:add_parser",
+            "reproduce = voa_sim_bridge.cli_reproduce:add_parser",
+        ],
         "console_scripts": [
             "sim_world = voa_sim_bridge.sim_world_node:main",
             "predicted_sensor = voa_sim_bridge.predicted_sensor_node:main",

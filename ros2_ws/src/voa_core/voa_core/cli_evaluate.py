@@ -15,12 +15,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-__all__ = ["add_parser", "run", "EXIT_DAMAGED"]
+__all__ = ["EXIT_DAMAGED", "add_parser", "evaluate", "run"]
 
 EXIT_DAMAGED = 3
 
@@ -78,6 +79,49 @@ def _bag_kind(path: Path) -> tuple[set[str], dict[str, Any], tuple[str, str] | N
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``voa evaluate``."""
+    return evaluate(
+        args.bags,
+        args.out,
+        artifacts=args.artifact,
+        update_functions=[n for n in args.update_functions.split(",") if n] or None,
+        quiet=args.quiet,
+    )
+
+
+def evaluate(
+    bags: Sequence[str | Path],
+    out: str | Path,
+    *,
+    artifacts: Sequence[str | Path] = (),
+    update_functions: Sequence[str] | None = None,
+    quiet: bool = False,
+) -> int:
+    """Evaluate dataset and episode bags into ``out`` (see the module docstring).
+
+    Parameters
+    ----------
+    bags : sequence of path
+        Bag directories or ``.mcap`` / ``.db3`` files.
+    out : path
+        Output directory (``report.md``, ``tables.json``, ``plots/``).
+    artifacts : sequence of path
+        Object-model artifacts; a dataset without a matching one uses the ``artifact_dir``
+        its description names.
+    update_functions : sequence of str, optional
+        Similarity names for Table II (default: every one of the sensor, tau1-tau6).
+    quiet : bool
+        No progress bars or summary line.
+
+    Returns
+    -------
+    int
+        The exit code: 0, or :data:`EXIT_DAMAGED` if some bag was truncated or corrupt.
+
+    Raises
+    ------
+    ValueError
+        No usable bag, or a dataset whose artifact is not known.
+    """
     from voa_core.artifact import ObjectModel, load_artifact
     from voa_core.evaluation import (
         ASSISTANCE_TOPIC,
@@ -92,17 +136,17 @@ def run(args: argparse.Namespace) -> int:
     )
     from voa_core.report import EvaluationReport, ObjectResult, write_report
 
-    progress = not args.quiet
+    progress = not quiet
     models: dict[tuple[str, str], ObjectModel] = {}
-    for d in args.artifact:
-        m = load_artifact(d)
+    for art in artifacts:
+        m = load_artifact(art)
         models[(m.object_id, m.sensor_type)] = m
-    names = [n for n in args.update_functions.split(",") if n] or None
-    bags = [Path(b) for b in args.bags]
+    names = list(update_functions) if update_functions else None
+    bag_paths = [Path(b) for b in bags]
     groups: dict[tuple[str, str], list[Path]] = {}
     episode_bags: list[Path] = []
     notes: list[str] = []
-    for b in bags:
+    for b in bag_paths:
         topics, info, first = _bag_kind(b)
         if "/voa/grasp_outcome" in topics:
             episode_bags.append(b)
@@ -140,9 +184,9 @@ def run(args: argparse.Namespace) -> int:
             )
         groups.setdefault(key, []).append(b)
     if not groups and not episode_bags:
-        raise ValueError("no dataset or episode messages in " + ", ".join(map(str, bags)))
+        raise ValueError("no dataset or episode messages in " + ", ".join(map(str, bag_paths)))
 
-    rep = EvaluationReport(bags=bags, notes=notes)
+    rep = EvaluationReport(bags=bag_paths, notes=notes)
     for key, paths in groups.items():
         model = models[key]
         ds = load_dataset(paths, model, progress=progress)
@@ -166,9 +210,9 @@ def run(args: argparse.Namespace) -> int:
         rep.episodes = recs
         by_obj = {m.object_id: m for m in models.values()}
         rep.episode_stats = episode_stats(recs, by_obj)
-    report = write_report(args.out, rep)
+    report = write_report(out, rep)
     for d in rep.damage:
         print(f"voa evaluate: error: {d}", file=sys.stderr)
-    if not args.quiet:
+    if not quiet:
         print(f"wrote {report} ({len(rep.objects)} datasets, {len(rep.episodes)} episodes)")
     return EXIT_DAMAGED if rep.damage else 0

@@ -13,6 +13,7 @@ import yaml
 from voa_core.artifact import load_artifact
 from voa_core.bags import BagReader
 from voa_core.cli import main as voa_main
+from voa_core.dataset import PredictedObserver, dataset_episode_id, write_dataset
 from voa_core.evaluation import (
     DATASET_INFO_TOPIC,
     DATASET_OBSERVATION_TOPIC,
@@ -23,7 +24,7 @@ from voa_core.evaluation import (
     table_one,
     table_two,
 )
-from voa_sim_bridge.collect import PredictedObserver, collect, dataset_episode_id, make_observer
+from voa_sim_bridge.collect import make_observer
 
 SPEC = Path(__file__).resolve().parents[4] / "tests" / "data" / "mug_lidar_small.yaml"
 #: A small mug + depth camera model (6 poses, 3 camera configurations, 160 x 90 images).
@@ -67,7 +68,7 @@ def mug(tmp_path_factory) -> Path:
 
 def test_dataset_bag_format(mug: Path, tmp_path: Path) -> None:
     model = load_artifact(mug)
-    bag = collect(
+    bag = write_dataset(
         model,
         tmp_path / "ds",
         PredictedObserver(model),
@@ -111,7 +112,7 @@ def test_dataset_bag_format(mug: Path, tmp_path: Path) -> None:
 def test_bad_subsets_are_rejected(mug: Path, tmp_path: Path) -> None:
     model = load_artifact(mug)
     with pytest.raises(ValueError, match="pose 64 not in"):
-        collect(model, tmp_path / "a", PredictedObserver(model), poses=[64])
+        write_dataset(model, tmp_path / "a", PredictedObserver(model), poses=[64])
     with pytest.raises(ValueError, match="backend must be one of"):
         make_observer(model, "gazebo")
 
@@ -196,7 +197,9 @@ def test_depth_collect_in_mujoco_and_tables(tmp_path: Path) -> None:
 def test_placement_error_moves_the_object_and_is_recorded(mug: Path, tmp_path: Path) -> None:
     model = load_artifact(mug)
     obs = make_observer(model, "mujoco", 0.0, 3, 0.004, 0.05)
-    bag = collect(model, tmp_path / "ds", obs, poses=[0, 1, 2], placement=(0.004, 0.05), seed=3)
+    bag = write_dataset(
+        model, tmp_path / "ds", obs, poses=[0, 1, 2], placement=(0.004, 0.05), seed=3
+    )
     tps = [m.msg for m in BagReader(bag).messages([TRUE_POSE_TOPIC])]
     assert [t.nearest_pose_index for t in tps] == [0, 1, 2]
     dxy = np.hypot(

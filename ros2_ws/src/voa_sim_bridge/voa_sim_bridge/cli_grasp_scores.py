@@ -18,9 +18,10 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
-__all__ = ["add_parser", "run", "main"]
+__all__ = ["add_parser", "main", "run", "write_grasp_scores"]
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
@@ -57,19 +58,65 @@ def add_parser(subparsers: Any) -> None:
     _configure(p)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Handler: returns the exit code."""
+def write_grasp_scores(
+    model_dir: str | Path,
+    *,
+    trials: int = 100,
+    noise: float = 0.0,
+    workers: int = 1,
+    scheduler: str | None = None,
+    seed: int = 0,
+    gripper: str = "auto",
+    mass: float = 0.15,
+    collision: str = "hull",
+    progress: bool = False,
+) -> str:
+    """Run the MuJoCo grasp trials of an artifact and write the scores into it.
+
+    Parameters
+    ----------
+    model_dir : path
+        Object-model artifact directory (rewritten in place).
+    trials : int
+        Attempts per pose-grasp pair, >= 1.
+    noise : float
+        Pose noise std of the trials (x, y [m]; yaw [rad]), >= 0.
+    workers : int
+        Local worker processes, >= 1.
+    scheduler : str or None
+        Dask scheduler address (``tcp://host:port``) instead of local workers.
+    seed : int
+        Root seed.
+    gripper : {"auto", "2f85", "2fg7"}
+        Simulated gripper (auto: from the artifact's gripper model).
+    mass : float
+        Object mass [kg].
+    collision : {"hull", "coacd"}
+        Object contact geometry.
+    progress : bool
+        Progress bar.
+
+    Returns
+    -------
+    str
+        One summary line: what was written where, the mean score and the time taken.
+
+    Raises
+    ------
+    ValueError
+        For a parameter out of range.
+    """
     from voa_core.artifact import load_artifact, save_artifact
     from voa_sim_bridge.grasp_trials import run_grasp_trials, trial_setup
 
-    if args.trials < 1:
+    if trials < 1:
         raise ValueError("--trials must be >= 1")
-    if args.noise < 0:
+    if noise < 0:
         raise ValueError("--noise must be >= 0")
-    if args.workers < 1:
+    if workers < 1:
         raise ValueError("--workers must be >= 1")
     t0 = time.perf_counter()
-    model = load_artifact(args.model_dir, mmap=False)
+    model = load_artifact(model_dir, mmap=False)
     trial_model, params = trial_setup(
         model.mesh,
         model.stable.transforms,
@@ -77,38 +124,55 @@ def run(args: argparse.Namespace) -> int:
         model.grasps.poses,
         model.grasps.widths,
         model.gripper,
-        gripper_choice=args.gripper,
-        mass=args.mass,
-        collision=args.collision,
+        gripper_choice=gripper,
+        mass=mass,
+        collision=collision,
     )
     gamma = run_grasp_trials(
         trial_model,
-        args.trials,
-        args.noise,
-        args.workers,
-        args.scheduler,
-        seed=args.seed,
+        trials,
+        noise,
+        workers,
+        scheduler,
+        seed=seed,
         params=params,
-        progress=not args.quiet,
+        progress=progress,
     )
     provider = {
         "provider": "mujoco",
         "params": {
-            "trials": int(args.trials),
-            "noise": float(args.noise),
-            "seed": int(args.seed),
+            "trials": int(trials),
+            "noise": float(noise),
+            "seed": int(seed),
             "gripper": params.gripper,
-            "mass": float(args.mass),
-            "collision": args.collision,
+            "mass": float(mass),
+            "collision": collision,
         },
     }
-    save_artifact(args.model_dir, replace(model, grasp_scores=gamma, grasp_provider=provider))
+    save_artifact(model_dir, replace(model, grasp_scores=gamma, grasp_provider=provider))
+    return (
+        f"wrote grasp scores {gamma.shape[0]} poses x {gamma.shape[1]} grasps "
+        f"({trials} trials, noise {noise}, {params.gripper}) into "
+        f"{model_dir} in {time.perf_counter() - t0:.1f} s; mean {gamma.mean():.3f}"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``voa grasp-scores``: returns the exit code."""
+    summary = write_grasp_scores(
+        args.model_dir,
+        trials=args.trials,
+        noise=args.noise,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        seed=args.seed,
+        gripper=args.gripper,
+        mass=args.mass,
+        collision=args.collision,
+        progress=not args.quiet,
+    )
     if not args.quiet:
-        print(
-            f"wrote grasp scores {gamma.shape[0]} poses x {gamma.shape[1]} grasps "
-            f"({args.trials} trials, noise {args.noise}, {params.gripper}) into "
-            f"{args.model_dir} in {time.perf_counter() - t0:.1f} s; mean {gamma.mean():.3f}"
-        )
+        print(summary)
     return 0
 
 

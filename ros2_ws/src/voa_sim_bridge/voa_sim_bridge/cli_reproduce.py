@@ -9,17 +9,25 @@ bags: ``DIR/report.md`` with Table I per object and Table II with the AVG rows.
 
 Layout: ``DIR/artifacts/<name>``, ``DIR/bags/<name>``, ``DIR/report.md``, ``DIR/tables.json``,
 ``DIR/plots/``, ``DIR/reproduce.yaml`` (settings and the time of every step). The report
-states the grasp-score provider and the noise used. Needs :mod:`voa_sim_bridge` (MuJoCo).
+states the grasp-score provider and the noise used.
+
+Registration: this package declares ``reproduce = voa_sim_bridge.cli_reproduce:add_parser`` in
+the ``voa_core.cli`` entry-point group. Each step is a Python call with typed arguments:
+:func:`voa_core.artifact.build_model`, :func:`voa_sim_bridge.cli_grasp_scores.write_grasp_scores`,
+:func:`voa_sim_bridge.collect.collect_dataset` and :func:`voa_core.cli_evaluate.evaluate`.
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import time
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+from voa_sim_bridge import OBSERVATION_BACKENDS
 
 __all__ = ["OBJECTS", "SENSORS", "add_parser", "run"]
 
@@ -57,7 +65,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--placement-yaw", type=float, default=0.02, help="object placement error std (rad)"
     )
-    p.add_argument("--backend", choices=("mujoco", "predicted"), default="mujoco")
+    p.add_argument("--backend", choices=OBSERVATION_BACKENDS, default="mujoco")
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
@@ -65,14 +73,12 @@ def add_parser(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``voa reproduce``; returns the exit code of the evaluation."""
-    from voa_core import cli_evaluate
     from voa_core.artifact import build_model, load_artifact, save_artifact
+    from voa_core.cli_evaluate import evaluate
     from voa_core.spec import load_spec
+    from voa_sim_bridge.cli_grasp_scores import write_grasp_scores
+    from voa_sim_bridge.collect import collect_dataset
 
-    try:
-        from voa_sim_bridge.collect import collect, make_observer
-    except ImportError as exc:
-        raise ValueError(f"voa reproduce needs voa_sim_bridge (MuJoCo): {exc}") from exc
     objects = [o for o in args.objects.split(",") if o]
     sensors = [s for s in args.sensors.split(",") if s]
     bad = [s for s in sensors if s not in SENSORS]
@@ -97,62 +103,49 @@ def run(args: argparse.Namespace) -> int:
             save_artifact(art, model)
             tm["prepare"] = time.perf_counter() - t0
             if args.trials > 0:
-                from voa_sim_bridge.cli_grasp_scores import main as grasp_scores
-
                 t0 = time.perf_counter()
-                argv = [
-                    str(art),
-                    "--trials",
-                    str(args.trials),
-                    "--noise",
-                    str(args.trial_noise),
-                    "--workers",
-                    str(args.workers),
-                    "--seed",
-                    str(args.seed),
-                ]
-                if grasp_scores(argv + ([] if progress else ["--quiet"])) != 0:
-                    raise ValueError(f"grasp trials failed for {name}")
+                summary = write_grasp_scores(
+                    art,
+                    trials=args.trials,
+                    noise=args.trial_noise,
+                    workers=args.workers,
+                    seed=args.seed,
+                    progress=progress,
+                )
+                if progress:
+                    print(summary)
                 tm["grasp_trials"] = time.perf_counter() - t0
             model = load_artifact(art)
             t0 = time.perf_counter()
             noise = args.lidar_noise if sensor == "lidar" else args.depth_noise
             bag = out / "bags" / name
             if bag.exists():
-                import shutil
-
                 shutil.rmtree(bag)
             placement = (
                 (0.0, 0.0)
                 if args.backend == "predicted"
                 else (args.placement_xy, args.placement_yaw)
             )
-            obs = make_observer(model, args.backend, noise, args.seed, *placement)
-            try:
-                collect(
-                    model,
-                    bag,
-                    obs,
-                    backend_name=args.backend,
-                    noise_std=noise,
-                    seed=args.seed,
-                    placement=placement,
-                    progress=progress,
-                )
-            finally:
-                obs.close()
+            collect_dataset(
+                model,
+                bag,
+                backend=args.backend,
+                noise_std=noise,
+                placement_xy=placement[0],
+                placement_yaw=placement[1],
+                seed=args.seed,
+                progress=progress,
+            )
             tm["collect"] = time.perf_counter() - t0
             timings[name] = tm
             bags.append(str(bag))
     t0 = time.perf_counter()
-    ev = argparse.Namespace(
-        bags=bags,
-        out=str(out),
-        artifact=[str(out / "artifacts" / Path(b).name) for b in bags],
-        update_functions="",
+    code = evaluate(
+        bags,
+        out,
+        artifacts=[out / "artifacts" / Path(b).name for b in bags],
         quiet=args.quiet,
     )
-    code = cli_evaluate.run(ev)
     t_eval = time.perf_counter() - t0
     settings = {
         "objects": objects,
