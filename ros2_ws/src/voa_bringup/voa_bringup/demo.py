@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from voa_bringup.processes import NodeLauncher, python_node
+from voa_ros_common import names
 
 TIMEOUT_START = 60.0  # s: nodes up and discovered
 TIMEOUT_EPISODE = 150.0  # s: drop, decision, placement, observation, grasp execution
@@ -248,16 +249,18 @@ def run_demo(args: argparse.Namespace) -> int:
         ex.add_node(node)
         inbox: dict[str, list[Any]] = {"choice": [], "belief": [], "outcome": [], "true": []}
         node.create_subscription(
-            SensorChoice, "/voa/sensor_choice", inbox["choice"].append, QOS_LATCHED
+            SensorChoice, names.SENSOR_CHOICE_TOPIC, inbox["choice"].append, QOS_LATCHED
         )
         node.create_subscription(
-            PoseBelief, "/voa/actor_belief", inbox["belief"].append, QOS_LATCHED
+            PoseBelief, names.ACTOR_BELIEF_TOPIC, inbox["belief"].append, QOS_LATCHED
         )
         node.create_subscription(
-            GraspOutcome, "/voa/grasp_outcome", inbox["outcome"].append, QOS_RELIABLE
+            GraspOutcome, names.GRASP_OUTCOME_TOPIC, inbox["outcome"].append, QOS_RELIABLE
         )
-        node.create_subscription(TruePose, "/voa/sim/true_pose", inbox["true"].append, QOS_RELIABLE)
-        pub = node.create_publisher(Episode, "/voa/episode", QOS_RELIABLE)
+        node.create_subscription(
+            TruePose, names.TRUE_POSE_TOPIC, inbox["true"].append, QOS_RELIABLE
+        )
+        pub = node.create_publisher(Episode, names.EPISODE_TOPIC, QOS_RELIABLE)
 
         def spin_until(pred: Any, timeout: float, what: str) -> None:
             deadline = time.monotonic() + timeout
@@ -271,18 +274,18 @@ def run_demo(args: argparse.Namespace) -> int:
         spin_until(
             lambda: pub.get_subscription_count() >= 2,
             TIMEOUT_START,
-            "the actor and the simulator subscribing to /voa/episode",
+            f"the actor and the simulator subscribing to {names.EPISODE_TOPIC}",
         )
-        for topic in ("/voa/sim/true_pose", "/voa/grasp_outcome", "/voa/sensor_choice"):
+        for topic in (names.TRUE_POSE_TOPIC, names.GRASP_OUTCOME_TOPIC, names.SENSOR_CHOICE_TOPIC):
             spin_until(
                 lambda topic=topic: node.count_publishers(topic) >= 1,
                 TIMEOUT_START,
                 f"a publisher on {topic}",
             )
         spin_until(
-            lambda: node.count_subscribers("/voa/actor_belief") >= 2,
+            lambda: node.count_subscribers(names.ACTOR_BELIEF_TOPIC) >= 2,
             TIMEOUT_START,
-            "the helper subscribing to /voa/actor_belief",
+            f"the helper subscribing to {names.ACTOR_BELIEF_TOPIC}",
         )
         print(
             f"[demo] {model.object_id} / {model.sensor_type}: |P|={model.n_poses} "
