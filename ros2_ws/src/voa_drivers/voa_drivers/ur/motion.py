@@ -68,7 +68,7 @@ from .rtde import (
     RuntimeState,
     SafetyMode,
 )
-from .safety import SafetyLimits
+from .safety import LINEAR_PATH_STEP_M, SafetyLimits
 from .script_sender import SECONDARY_PORT, ScriptSender
 
 if TYPE_CHECKING:  # the gripper module imports this package; annotations only
@@ -93,9 +93,8 @@ _HALTED_RUNTIME = (
     RuntimeState.PAUSING,
     RuntimeState.PAUSED,
 )
-#: Flange path step (m) and largest number of IK samples for the movel reachability check.
-LINEAR_PATH_STEP_M = 0.05
-LINEAR_PATH_MAX_SAMPLES = 20
+#: Largest number of IK samples of one movel path check (LINEAR_PATH_STEP_M apart).
+LINEAR_PATH_MAX_SAMPLES = 1000
 #: Default ``max_state_age``: this many RTDE periods, and never below MIN_STATE_AGE_S (s).
 STATE_AGE_PERIODS = 6
 MIN_STATE_AGE_S = 0.05
@@ -722,9 +721,15 @@ class URController:
         rel = np.eye(4)
         rel[:3, :3] = t_start[:3, :3].T @ t_goal[:3, :3]
         rotvec = matrix_to_pose_vector(rel)[3:]
-        n = int(min(LINEAR_PATH_MAX_SAMPLES, max(1, np.ceil(dist / LINEAR_PATH_STEP_M))))
+        n = max(1, int(np.ceil(dist / LINEAR_PATH_STEP_M)))
+        if n > LINEAR_PATH_MAX_SAMPLES:
+            raise LimitViolation(
+                f"movel of {dist:.2f} m is longer than the path check covers "
+                f"({LINEAR_PATH_MAX_SAMPLES} steps of {LINEAR_PATH_STEP_M} m)"
+            )
         q = np.asarray(q_start, dtype=np.float64)
-        for s in np.linspace(0.0, 1.0, n + 1)[1:]:
+        path = np.empty((n, 6))
+        for i, s in enumerate(np.linspace(0.0, 1.0, n + 1)[1:]):
             t = np.eye(4)
             t[:3, 3] = t_start[:3, 3] + s * (t_goal[:3, 3] - t_start[:3, 3])
             step_rot = pose_vector_to_matrix(np.r_[0.0, 0.0, 0.0, s * rotvec])[:3, :3]
@@ -736,6 +741,8 @@ class URController:
                     f"movel path unreachable at {s:.0%} of the way: {exc}"
                 ) from exc
             self.limits.check_joints(q)
+            path[i] = q
+        self.limits.check_arm_path(path, "movel")
 
     @_locked
     def movel(

@@ -1,17 +1,20 @@
 """Safety limits checked before any motion command is sent.
 
 Frames: ``base`` is the controller's base frame (z up); the TCP offset is given in the flange
-(``tool0``) frame. The workspace box bounds both the TCP point and the flange origin, in base
-coordinates (m).
+(``tool0``) frame. The workspace box bounds every point of the arm that :meth:`arm_points`
+gives, in base coordinates (m): the origin of every UR5e joint frame (shoulder, elbow, wrists,
+flange, from the DH forward kinematics), the TCP, and points along the tool from the flange to
+the TCP (the gripper body).
 
 Checks
 ------
 * ``check_movej(q, speed, acc, q_start)``: joint limits of the target, speed/acceleration caps,
-  and the workspace box for TCP and flange along the joint-space path (``movej`` interpolates
+  and the workspace box for every arm point along the joint-space path (``movej`` interpolates
   linearly in joint space) sampled every :data:`PATH_SAMPLE_RAD` of the largest joint motion.
-* ``check_movel(pose, speed, acc)``: the target TCP pose inside the box (the box is convex, so the
-  straight ``movel`` path between two points inside it stays inside), the flange of the target
-  inside the box, speed/acceleration caps.
+* ``check_movel(pose, speed, acc)``: the target TCP pose and the flange of the target inside the
+  box, speed/acceleration caps; :meth:`check_arm_path` then checks every arm point of the joint
+  configurations along the straight TCP path, which the controller's driver samples by IK at
+  :data:`LINEAR_PATH_STEP_M` steps (the TCP path is straight, the elbow's is not).
 * ``check_tcp_offset``: the configured gripper TCP offset is finite and no longer than
   ``max_tcp_offset_m``; :meth:`SafetyLimits.tcp_mismatch` compares the controller's reported TCP
   with the model's.
@@ -26,14 +29,41 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from voa_core.ur5e_kinematics import JOINT_LIMITS, forward_kinematics, pose_vector_to_matrix
+from voa_core.ur5e_kinematics import (
+    JOINT_LIMITS,
+    forward_kinematics,
+    forward_kinematics_all,
+    pose_vector_to_matrix,
+)
 
 from ..errors import LimitViolation
 
-__all__ = ["SafetyLimits", "PATH_SAMPLE_RAD", "PARAMETER_NAMES"]
+__all__ = [
+    "ARM_POINT_NAMES",
+    "LINEAR_PATH_STEP_M",
+    "PARAMETER_NAMES",
+    "PATH_SAMPLE_RAD",
+    "SafetyLimits",
+]
 
 #: Joint-space path sampling step for the workspace check of a movej (rad).
 PATH_SAMPLE_RAD = 0.02
+#: Cartesian step of the movel path check (m): the IK samples of a movel are this close.
+LINEAR_PATH_STEP_M = 0.01
+#: Names of the points of :meth:`SafetyLimits.arm_points`, in order.
+ARM_POINT_NAMES = (
+    "shoulder",
+    "elbow",
+    "wrist 1",
+    "wrist 2",
+    "wrist 3",
+    "flange",
+    "tool 25 %",
+    "tool 50 %",
+    "tool 75 %",
+    "TCP",
+)
+_TOOL_FRACTIONS = np.array([0.25, 0.5, 0.75])
 
 #: Parameter names accepted by :meth:`SafetyLimits.from_parameters` (units in the docstring).
 PARAMETER_NAMES = (
@@ -75,7 +105,7 @@ class SafetyLimits:
     joint_lower, joint_upper : (6,) float
         Joint limits (rad); must lie within the hardware limits ``JOINT_LIMITS``.
     workspace_min, workspace_max : (3,) float
-        Axis-aligned box in the base frame (m) for the TCP and flange positions.
+        Axis-aligned box in the base frame (m) for every arm point (:meth:`arm_points`).
     max_joint_speed : float
         rad/s cap for ``movej`` ``v``.
     max_joint_acc : float
@@ -157,6 +187,26 @@ class SafetyLimits:
         t_tcp = t_flange @ pose_vector_to_matrix(self.tcp_offset)
         return t_flange[..., :3, 3], t_tcp[..., :3, 3]
 
+    def arm_points(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Every checked point of the arm, ``(..., 10, 3)`` in the base frame (m), for joints
+        ``q`` (..., 6) rad; names in :data:`ARM_POINT_NAMES`."""
+        frames = forward_kinematics_all(q)
+        joints = frames[..., :3, 3]  # (..., 6, 3): shoulder .. flange
+        flange = joints[..., 5, :]
+        tcp = (frames[..., 5, :, :] @ pose_vector_to_matrix(self.tcp_offset))[..., :3, 3]
+        tool = flange[..., None, :] + _TOOL_FRACTIONS[:, None] * (tcp - flange)[..., None, :]
+        return np.concatenate([joints, tool, tcp[..., None, :]], axis=-2)
+
+    def check_arm_path(self, q_path: ArrayLike, what: str = "path") -> None:
+        """Check every arm point of the configurations ``q_path`` (n, 6) rad against the box."""
+        pts = self.arm_points(np.asarray(q_path, dtype=np.float64).reshape(-1, 6))
+        bad = (pts < self.workspace_min) | (pts > self.workspace_max)
+        if np.any(bad):
+            k, j = (int(v[0]) for v in np.nonzero(np.any(bad, axis=-1)))
+            n = pts.shape[0]
+            where = "" if n == 1 else f" at sample {k + 1} of {n}"
+            self._check_box(pts[k, j], f"{what}: {ARM_POINT_NAMES[j]}{where}")
+
     def tcp_mismatch(self, q: ArrayLike, reported_tcp_pose: ArrayLike) -> float:
         """Distance (m) between the model TCP at ``q`` and the controller-reported TCP position."""
         _, tcp = self.tcp_points(q)
@@ -225,10 +275,8 @@ class SafetyLimits:
             n = max(2, int(np.ceil(np.max(np.abs(qa - q0)) / PATH_SAMPLE_RAD)) + 1)
             s = np.linspace(0.0, 1.0, n)[:, None]
             path = q0 + s * (qa - q0)
-        flange, tcp = self.tcp_points(path)
-        self._check_box(flange, "flange")
-        self._check_box(tcp, "TCP")
-        return tcp[-1]
+        self.check_arm_path(path, "movej")
+        return self.tcp_points(qa)[1]
 
     def check_movel(self, pose: ArrayLike, speed: float, acc: float) -> NDArray[np.float64]:
         """Check a ``movel`` of the TCP to ``pose`` (6,) (m, axis-angle rad, base frame).
