@@ -14,49 +14,22 @@ simulated result, and writes ``report.md`` with plots and the bag into ``--out``
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from voa_bringup.processes import NodeLauncher, python_node
+from voa_core.evaluation import EpisodeRecord, episode_stats
+from voa_core.report import grasp_score_at_true_pose, write_episode_report
 from voa_ros_common import names
 
 TIMEOUT_START = 60.0  # s: nodes up and discovered
 TIMEOUT_EPISODE = 150.0  # s: drop, decision, placement, observation, grasp execution
-
-
-@dataclass
-class EpisodeRecord:
-    """What one episode did (also written to episodes.json)."""
-
-    episode_id: str
-    seed: int
-    true_category: int = -1
-    true_yaw: float = float("nan")
-    true_xy: tuple[float, float] = (float("nan"), float("nan"))
-    true_nearest_pose: int = -1
-    voa: list[float] = field(default_factory=list)
-    chosen_config: int = -1
-    assist: bool = False
-    expected_without_help: float = float("nan")
-    expected_with_help: float = float("nan")
-    decision_time_s: float = float("nan")
-    belief_before: list[float] = field(default_factory=list)
-    belief_after: list[float] = field(default_factory=list)
-    grasp_index: int = -1
-    grasp_expected_score: float = float("nan")
-    grasp_score_at_true_pose: float = float("nan")
-    executed: bool = False
-    success: bool = False
-    reason: str = ""
-    wall_time_s: float = float("nan")
 
 
 def ensure_artifact(spec: Path, out_dir: Path) -> Path:
@@ -85,24 +58,24 @@ def sim_tcp_offset(model: Any) -> list[float]:
     return [float(v) for v in matrix_to_pose_vector(tcp)]
 
 
-def _top(weights: list[float], k: int = 3) -> str:
-    w = np.asarray(weights)
-    if w.size == 0:
+def _top(weights: np.ndarray | None, k: int = 3) -> str:
+    if weights is None or len(weights) == 0:
         return "-"
+    w = np.asarray(weights)
     idx = np.argsort(-w, kind="stable")[:k]
     return ", ".join(f"p{i}:{w[i]:.3f}" for i in idx)
 
 
-def print_episode(rec: EpisodeRecord) -> None:
+def print_episode(rec: EpisodeRecord, model: Any) -> None:
     """The per-episode table of the demo (stdout)."""
     print(f"\n=== episode {rec.episode_id} (seed {rec.seed}) ===")
     print(
         f"true pose: category {rec.true_category}, yaw {rec.true_yaw:+.2f} rad, "
         f"x {rec.true_xy[0]:.3f} m, y {rec.true_xy[1]:.3f} m "
-        f"(nearest pose p{rec.true_nearest_pose})"
+        f"(nearest pose p{-1 if rec.true_pose is None else rec.true_pose})"
     )
     print("config | VOA")
-    for x, v in enumerate(rec.voa):
+    for x, v in enumerate([] if rec.voa is None else rec.voa):
         mark = "  <- chosen" if x == rec.chosen_config else ""
         print(f"  x{x:<4d}| {v:+.4f}{mark}")
     print(
@@ -110,69 +83,14 @@ def print_episode(rec: EpisodeRecord) -> None:
         f" with help {rec.expected_with_help:.3f}  "
         f"(decision {1000 * rec.decision_time_s:.1f} ms)"
     )
-    print(f"belief before: {_top(rec.belief_before)}")
-    print(f"belief after:  {_top(rec.belief_after)}")
+    print(f"belief before: {_top(rec.prior)}")
+    print(f"belief after:  {_top(rec.posterior)}")
     print(
-        f"grasp g{rec.grasp_index}: expected {rec.grasp_expected_score:.3f}, "
-        f"score at the true pose {rec.grasp_score_at_true_pose:.3f}"
+        f"grasp g{rec.grasp_index}: expected {rec.expected_score:.3f}, "
+        f"score at the true pose {grasp_score_at_true_pose(rec, model):.3f}"
     )
     result = "SUCCESS" if rec.success else f"FAILED ({rec.reason})"
     print(f"simulated grasp: {result}   [{rec.wall_time_s:.1f} s]")
-
-
-def write_report(out: Path, model: Any, records: list[EpisodeRecord], bag: Path | None) -> Path:
-    """report.md with plots (VOA per configuration, beliefs before/after) and the records."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    (out / "episodes.json").write_text(json.dumps([asdict(r) for r in records], indent=1))
-    lines = [
-        f"# VOA-Grasp demo: {model.object_id} with the {model.sensor_type}",
-        "",
-        f"Artifact: |P| = {model.n_poses} poses, |G| = {model.n_grasps} grasps, "
-        f"|X| = {model.n_configs} sensor configurations. Bag: `{bag.name if bag else 'none'}`.",
-        "",
-        "| episode | true pose (c, yaw, x, y) | chosen x | max VOA | E[success] no help -> help "
-        "| grasp | score at true pose | result |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for r in records:
-        vmax = max(r.voa) if r.voa else float("nan")
-        lines.append(
-            f"| {r.episode_id} | {r.true_category}, {r.true_yaw:+.2f}, {r.true_xy[0]:.3f}, "
-            f"{r.true_xy[1]:.3f} | {r.chosen_config} | {vmax:.3f} | {r.expected_without_help:.3f}"
-            f" -> {r.expected_with_help:.3f} | {r.grasp_index} | {r.grasp_score_at_true_pose:.3f}"
-            f" | {'success' if r.success else 'failed: ' + r.reason} |"
-        )
-    n_ok = sum(r.success for r in records)
-    lines += ["", f"Grasp success: {n_ok} / {len(records)}.", ""]
-    for r in records:
-        fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
-        axes[0].bar(range(len(r.voa)), r.voa, color="tab:blue")
-        if r.chosen_config >= 0:
-            axes[0].bar([r.chosen_config], [r.voa[r.chosen_config]], color="tab:orange")
-        axes[0].set_xlabel("sensor configuration x")
-        axes[0].set_ylabel("VOA (success probability)")
-        axes[0].set_title("VOA per configuration")
-        axes[1].plot(r.belief_before, label="before", lw=1)
-        if r.belief_after:
-            axes[1].plot(r.belief_after, label="after", lw=1)
-        if r.true_nearest_pose >= 0:
-            axes[1].axvline(r.true_nearest_pose, color="k", ls=":", label="true (nearest)")
-        axes[1].set_xlabel("pose index")
-        axes[1].set_ylabel("belief")
-        axes[1].legend()
-        axes[1].set_title("actor belief")
-        fig.tight_layout()
-        name = f"{r.episode_id}.png"
-        fig.savefig(out / name, dpi=90)
-        plt.close(fig)
-        lines += [f"## {r.episode_id}", "", f"![{r.episode_id}]({name})", ""]
-    path = out / "report.md"
-    path.write_text("\n".join(lines))
-    return path
 
 
 def run_demo(args: argparse.Namespace) -> int:
@@ -308,14 +226,15 @@ def run_demo(args: argparse.Namespace) -> int:
                 f"the grasp outcome of {ep_id}",
             )
             records.append(_record(ep_id, seed, inbox, model, time.monotonic() - start))
-            print_episode(records[-1])
+            print_episode(records[-1], model)
         node.destroy_node()
         rclpy.try_shutdown()
     finally:
         problems = launcher.shutdown()
         for p in problems:
             print(f"[demo] {p}", file=sys.stderr)
-    report = write_report(out, model, records, bag)
+    stats = episode_stats(records, {model.object_id: model})
+    report = write_episode_report(out, model, records, stats, bag)
     n_ok = sum(r.success for r in records)
     print(f"\n[demo] {n_ok}/{len(records)} grasps succeeded; report: {report}", flush=True)
     return 0 if not problems else 1
@@ -330,32 +249,34 @@ def _recorder_available() -> bool:
 def _record(
     ep_id: str, seed: int, inbox: dict[str, list[Any]], model: Any, wall: float
 ) -> EpisodeRecord:
-    rec = EpisodeRecord(episode_id=ep_id, seed=seed, wall_time_s=wall)
+    rec = EpisodeRecord(
+        episode_id=ep_id, object_id=model.object_id, seed=seed, wall_time_s=wall, has_outcome=True
+    )
     true = [t for t in inbox["true"] if t.episode_id == ep_id]
     if true:
         t = true[-1]
         rec.true_category, rec.true_yaw = int(t.category), float(t.yaw)
-        rec.true_xy, rec.true_nearest_pose = (float(t.x), float(t.y)), int(t.nearest_pose_index)
+        rec.true_xy = (float(t.x), float(t.y))
+        rec.true_pose = int(t.nearest_pose_index) if t.nearest_pose_index >= 0 else None
     choices = [c for c in inbox["choice"] if c.episode_id == ep_id]
     if choices:
         c = choices[-1]
-        rec.voa = [float(v) for v in c.voa]
+        rec.voa = np.asarray(c.voa, dtype=np.float64)
         rec.chosen_config, rec.assist = int(c.config_index), bool(c.assist)
+        rec.update_function = str(c.update_function)
         rec.expected_without_help = float(c.expected_score_without_help)
         rec.expected_with_help = float(c.expected_score_with_help)
         rec.decision_time_s = float(c.decision_time)
     beliefs = [b for b in inbox["belief"] if b.episode_id == ep_id]
     if beliefs:
-        rec.belief_before = [float(w) for w in beliefs[0].weights]
+        # the first belief is the prior; the last one, if the actor updated, the posterior
+        rec.prior = np.asarray(beliefs[0].weights, dtype=np.float64)
         if len(beliefs) > 1:
-            rec.belief_after = [float(w) for w in beliefs[-1].weights]
+            rec.posterior = np.asarray(beliefs[-1].weights, dtype=np.float64)
     o = next(o for o in inbox["outcome"] if o.episode_id == ep_id)
-    rec.grasp_index, rec.grasp_expected_score = int(o.grasp_index), float(o.expected_score)
+    rec.grasp_index, rec.expected_score = int(o.grasp_index), float(o.expected_score)
+    rec.config_index, rec.assisted = int(o.config_index), bool(o.assisted)
     rec.executed, rec.success, rec.reason = bool(o.executed), bool(o.success), o.reason
-    if rec.true_nearest_pose >= 0 and rec.grasp_index >= 0:
-        rec.grasp_score_at_true_pose = float(
-            model.grasp_scores[rec.true_nearest_pose, rec.grasp_index]
-        )
     return rec
 
 

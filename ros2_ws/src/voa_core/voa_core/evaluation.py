@@ -581,23 +581,45 @@ def average_rows(rows: Sequence[TableIIRow]) -> list[dict[str, Any]]:
 # --------------------------------------------------------------------------------------------
 @dataclass
 class EpisodeRecord:
-    """One recorded episode (from its messages; missing parts are None / -1).
+    """One episode (from its messages; missing parts are None / -1 / NaN).
+
+    Filled from bags by :func:`load_episodes` and from live messages by the demo
+    (``voa_bringup.demo``); :mod:`voa_core.report` writes both.
 
     Attributes
     ----------
     episode_id, object_id : str
     assisted, executed, success : bool
+        From the actor's ``GraspOutcome`` (``assisted``: it grasped after an observation).
     grasp_index, config_index : int
     expected_score : float
+        ``GraspOutcome.expected_score``: the chosen grasp's expected success.
+    reason : str
+        ``GraspOutcome.reason`` (why a grasp failed or was not executed).
     voa : ndarray (X,) or None
         From the helper's ``SensorChoice``.
     chosen_config : int
         ``SensorChoice.config_index`` (-1: no assistance / no decision recorded).
+    assist : bool
+        ``SensorChoice.assist``: the helper decided to sense.
+    expected_without_help, expected_with_help : float
+        ``SensorChoice`` expected grasp success without / with the chosen observation.
+    decision_time_s : float
+        ``SensorChoice.decision_time`` [s].
     update_function : str
+    seed : int
+        ``Episode.seed`` (-1: not recorded).
     true_pose : int or None
         ``TruePose.nearest_pose_index`` when recorded.
+    true_category : int
+    true_yaw : float
+        [rad]
+    true_xy : (float, float)
+        [m]; ``TruePose`` category, yaw, x and y where the object actually came to rest.
     prior, posterior : ndarray (P,) or None
         The actor's belief with source ``prior`` and its last belief (the one grasped on).
+    wall_time_s : float
+        Episode start to outcome as timed by a live runner [s]; NaN from bags.
     bag : Path or None
     """
 
@@ -617,6 +639,16 @@ class EpisodeRecord:
     posterior: NDArray[np.float64] | None = None
     bag: Path | None = None
     has_outcome: bool = False
+    reason: str = ""
+    assist: bool = False
+    expected_without_help: float = math.nan
+    expected_with_help: float = math.nan
+    decision_time_s: float = math.nan
+    seed: int = -1
+    true_category: int = -1
+    true_yaw: float = math.nan
+    true_xy: tuple[float, float] = (math.nan, math.nan)
+    wall_time_s: float = math.nan
 
 
 def load_episodes(
@@ -633,10 +665,16 @@ def load_episodes(
             r = recs.setdefault(eid, EpisodeRecord(eid, bag=path))
             if getattr(msg, "object_id", ""):
                 r.object_id = str(msg.object_id)
-            if topic == "/voa/sensor_choice":
+            if topic == "/voa/episode":
+                r.seed = int(msg.seed)
+            elif topic == "/voa/sensor_choice":
                 r.voa = np.asarray(msg.voa, dtype=np.float64)
                 r.chosen_config = int(msg.config_index)
                 r.update_function = str(msg.update_function)
+                r.assist = bool(msg.assist)
+                r.expected_without_help = float(msg.expected_score_without_help)
+                r.expected_with_help = float(msg.expected_score_with_help)
+                r.decision_time_s = float(msg.decision_time)
             elif topic == "/voa/actor_belief":
                 w = np.asarray(msg.weights, dtype=np.float64)
                 if msg.source == "prior":
@@ -647,10 +685,13 @@ def load_episodes(
                 r.assisted, r.executed = bool(msg.assisted), bool(msg.executed)
                 r.success, r.grasp_index = bool(msg.success), int(msg.grasp_index)
                 r.config_index, r.expected_score = int(msg.config_index), float(msg.expected_score)
+                r.reason = str(msg.reason)
                 if len(msg.belief):
                     r.posterior = np.asarray(msg.belief, dtype=np.float64)
             elif topic == TRUE_POSE_TOPIC:
                 r.true_pose = int(msg.nearest_pose_index) if msg.nearest_pose_index >= 0 else None
+                r.true_category, r.true_yaw = int(msg.category), float(msg.yaw)
+                r.true_xy = (float(msg.x), float(msg.y))
         damage.extend(reader.damage)
     return [r for r in recs.values() if r.has_outcome], damage
 

@@ -1,4 +1,4 @@
-"""Markdown report and PNG plots of an evaluation (``voa evaluate``).
+"""Markdown report and PNG plots of an evaluation (``voa evaluate``) and of live episodes.
 
 :func:`write_report` writes into ``OUT``:
 
@@ -13,6 +13,9 @@
   figure) and the beliefs before and after the real observation from ``x*`` for the most
   probable true poses (``beliefs_<obj>_<tau>.png``); for episode bags the actor's belief before
   and after assistance (``beliefs_episodes.png``).
+
+:func:`write_episode_report` writes the report of episodes run live on one artifact (``make
+demo``): a table row and a plot per episode, and the episode statistics.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +44,14 @@ from voa_core.evaluation import (
     roman,
 )
 
-__all__ = ["ObjectResult", "EvaluationReport", "write_report", "format_number"]
+__all__ = [
+    "EvaluationReport",
+    "ObjectResult",
+    "format_number",
+    "grasp_score_at_true_pose",
+    "write_episode_report",
+    "write_report",
+]
 
 
 @dataclass
@@ -422,3 +432,86 @@ def write_report(out_dir: str | Path, rep: EvaluationReport) -> Path:
     }
     (out / "tables.json").write_text(json.dumps(_json(tables), indent=1))
     return report
+
+
+# -- the report of live episodes (make demo) ---------------------------------------------------
+def grasp_score_at_true_pose(rec: EpisodeRecord, model: ObjectModel) -> float:
+    """``Gamma[k, g]`` of the grasp the episode chose at its true pose ``k`` (NaN if unknown)."""
+    if rec.true_pose is None or rec.true_pose < 0 or rec.grasp_index < 0:
+        return math.nan
+    return float(model.grasp_scores[rec.true_pose, rec.grasp_index])
+
+
+def _episode_plot(rec: EpisodeRecord, path: Path) -> None:
+    """VOA per configuration (the chosen one highlighted) and the actor's beliefs."""
+    plt = _plt()
+    voa = [] if rec.voa is None else list(rec.voa)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
+    axes[0].bar(range(len(voa)), voa, color="tab:blue")
+    if rec.chosen_config >= 0:
+        axes[0].bar([rec.chosen_config], [voa[rec.chosen_config]], color="tab:orange")
+    axes[0].set_xlabel("sensor configuration x")
+    axes[0].set_ylabel("VOA (success probability)")
+    axes[0].set_title("VOA per configuration")
+    axes[1].plot([] if rec.prior is None else rec.prior, label="before", lw=1)
+    if rec.posterior is not None:
+        axes[1].plot(rec.posterior, label="after", lw=1)
+    if rec.true_pose is not None and rec.true_pose >= 0:
+        axes[1].axvline(rec.true_pose, color="k", ls=":", label="true (nearest)")
+    axes[1].set_xlabel("pose index")
+    axes[1].set_ylabel("belief")
+    axes[1].legend()
+    axes[1].set_title("actor belief")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write_episode_report(
+    out_dir: str | Path,
+    model: ObjectModel,
+    records: Sequence[EpisodeRecord],
+    stats: Sequence[EpisodeStats] = (),
+    bag: Path | None = None,
+) -> Path:
+    """Report of episodes run live on one artifact (``make demo``); returns ``report.md``.
+
+    Writes into ``out_dir``: ``report.md`` (one table row per episode: true pose, chosen
+    configuration, best VOA, expected success without -> with help, grasp, its score at the
+    true pose, result; the episode statistics ``stats`` as in ``voa evaluate``; a plot per
+    episode), ``<episode_id>.png`` (:func:`_episode_plot`) and ``episodes.json`` (the records,
+    NaN as null).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "episodes.json").write_text(json.dumps([_json(asdict(r)) for r in records], indent=1))
+    lines = [
+        f"# VOA-Grasp demo: {model.object_id} with the {model.sensor_type}",
+        "",
+        f"Artifact: |P| = {model.n_poses} poses, |G| = {model.n_grasps} grasps, "
+        f"|X| = {model.n_configs} sensor configurations. Bag: `{bag.name if bag else 'none'}`.",
+        "",
+        "| episode | true pose (c, yaw, x, y) | chosen x | max VOA | E[success] no help -> help "
+        "| grasp | score at true pose | result |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in records:
+        vmax = float(np.max(r.voa)) if r.voa is not None and len(r.voa) else math.nan
+        lines.append(
+            f"| {r.episode_id} | {r.true_category}, {r.true_yaw:+.2f}, {r.true_xy[0]:.3f}, "
+            f"{r.true_xy[1]:.3f} | {r.chosen_config} | {vmax:.3f} | {r.expected_without_help:.3f}"
+            f" -> {r.expected_with_help:.3f} | {r.grasp_index} | "
+            f"{grasp_score_at_true_pose(r, model):.3f}"
+            f" | {'success' if r.success else 'failed: ' + r.reason} |"
+        )
+    n_ok = sum(r.success for r in records)
+    lines += ["", f"Grasp success: {n_ok} / {len(records)}.", ""]
+    if stats:
+        lines += ["## Episode statistics", ""] + _episode_md(stats) + [""]
+    for r in records:
+        name = f"{r.episode_id}.png"
+        _episode_plot(r, out / name)
+        lines += [f"## {r.episode_id}", "", f"![{r.episode_id}]({name})", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(lines))
+    return path
