@@ -48,9 +48,10 @@ def actor_latency(model_dir: Path, repeats: int) -> None:
     from voa_actor.actor_node import scan_to_ranges
     from voa_actor.belief_tracker import ActorBelief
     from voa_actor.grasp_execution import GraspExecutor
-    from voa_actor.grasp_planning import DEFAULT_HOME_Q, GraspGeometry, plan_grasp
+    from voa_actor.grasp_planning import GraspGeometry, plan_grasp
     from voa_core.artifact import load_artifact
     from voa_core.transforms import yaw_matrix
+    from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
     from voa_drivers.ur.motion import URController
 
     model = load_artifact(model_dir)
@@ -61,9 +62,9 @@ def actor_latency(model_dir: Path, repeats: int) -> None:
         model.similarity_function("lidar_exp_norm"),
     )
     geometry = GraspGeometry(
-        yaw_matrix(0.0, -0.45, 0.0, np.pi / 2),
+        yaw_matrix(*DEFAULT_ACTOR_BASE_IN_WORLD),
         np.array([0.0, 0.0, 0.156, 0.0, 0.0, 0.0]),
-        np.array(DEFAULT_HOME_Q),
+        np.array(UR5E_HOME_Q),
     )
     executor = GraspExecutor(URController("127.0.0.1", dry_run=True), gripper=None)
     x, k = 0, 7

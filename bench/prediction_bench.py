@@ -22,11 +22,12 @@ import numpy as np
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 from voa_core.artifact import build_model, save_artifact
+from voa_core.depth_image import CameraIntrinsics
 from voa_core.depth_prediction import predict_depth
 from voa_core.lidar_prediction import predict_lidar
 from voa_core.objects import builtin_mesh
 from voa_core.poses import sample_drop_prior
-from voa_core.sensor_configs import CameraIntrinsics, lidar_ring, optical_look_at
+from voa_core.sensor_configs import lidar_ring, optical_look_at
 from voa_core.spec import load_spec
 from voa_core.stable_poses import compute_stable_poses, pose_transforms
 
@@ -66,7 +67,9 @@ def main() -> None:
     # 2. depth
     frames = tp[:16]
     for w, h in ((160, 120), (640, 480)):
-        intr = CameraIntrinsics(w * 1.25, w * 1.25, (w - 1) / 2, (h - 1) / 2, w, h)
+        intr = CameraIntrinsics(
+            width=w, height=h, fx=w * 1.25, fy=w * 1.25, cx=(w - 1) / 2, cy=(h - 1) / 2
+        )
         cam = optical_look_at([0.8, 0.25, 0.35], [0.5, 0.0, 0.04])[None]
 
         def render(backend: str, intr: CameraIntrinsics = intr, cam: np.ndarray = cam) -> None:
