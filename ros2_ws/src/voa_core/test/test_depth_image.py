@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from voa_core.depth_image import (
+    SIMILARITY_DOWNSAMPLE,
     CameraIntrinsics,
     DepthImageError,
     DepthRejectReason,
+    DownsampleMethod,
     check_intrinsics_match,
     depth_to_metres,
     downsample_depth,
@@ -115,6 +117,39 @@ def test_downsample_rejects_bad_arguments(factor, method, match) -> None:
     assert _reason(info) is DepthRejectReason.DOWNSAMPLE
     with pytest.raises(DepthImageError, match="2-d"):
         downsample_depth(np.ones(8, np.float32), 2)
+
+
+def test_downsample_default_is_the_similarity_rule_and_batches_match_single_images() -> None:
+    rng = np.random.default_rng(5)
+    batch = rng.uniform(0.3, 2.0, (2, 3, 12, 10)).astype(np.float32)
+    batch[rng.random(batch.shape) < 0.45] = 0.0
+    assert SIMILARITY_DOWNSAMPLE is DownsampleMethod.HALF_VALID_MEAN
+    for method in DownsampleMethod:
+        out = downsample_depth(batch, 3, method)
+        assert out.shape == (2, 3, 4, 3) and out.dtype == np.float32
+        for i in range(2):
+            for j in range(3):
+                np.testing.assert_array_equal(out[i, j], downsample_depth(batch[i, j], 3, method))
+    np.testing.assert_array_equal(
+        downsample_depth(batch, 3), downsample_depth(batch, 3, "half_valid_mean")
+    )
+    block = np.array([[1.0, 3.0], [0.0, 0.0]], np.float32)  # 2 of 4 valid: kept, mean 2
+    np.testing.assert_array_equal(downsample_depth(block, 2), [[2.0]])
+    block[0, 1] = 0.0  # 1 of 4 valid: invalid
+    np.testing.assert_array_equal(downsample_depth(block, 2), [[0.0]])
+
+
+def test_camera_intrinsics_validate_and_keep_the_artifact_field_order() -> None:
+    intr = CameraIntrinsics(width=160, height=90, fx=112.7, fy=112.6, cx=80.3, cy=45.1)
+    assert list(intr.to_dict()) == ["fx", "fy", "cx", "cy", "width", "height"]
+    assert CameraIntrinsics(**intr.to_dict()) == intr
+    assert intr.fovy_deg == pytest.approx(np.degrees(2 * np.arctan(45 / 112.6)))
+    half = intr.scaled(0.5)
+    assert (half.width, half.height, half.fx) == (80, 45, 112.7 / 2)
+    for bad in ({"fx": 0.0}, {"fy": -1.0}, {"width": 0}):
+        with pytest.raises(DepthImageError, match="must be") as info:
+            CameraIntrinsics(**(intr.to_dict() | bad))
+        assert _reason(info) is DepthRejectReason.CAMERA_INFO
 
 
 # --- intrinsics ---------------------------------------------------------------------------------
