@@ -42,10 +42,10 @@ world z). A candidate is kept only when all three have an inverse-kinematics sol
 actor's UR5e, solved the way the actor plans (``voa_actor.grasp_planning``): the pre-grasp
 seeded at ``home_q``, the grasp and the lift seeded at the pre-grasp solution, so the arm stays
 on the home configuration's branch. Defaults (:data:`ACTOR_ARM`, the lab and simulation
-layout): base at world (0, -0.45, 0) with yaw pi/2, ``home_q = (0, -pi/2, pi/2, -pi/2, -pi/2,
-0)`` (elbow up, tool down), TCP 0.16 m along the flange z axis (the 2F-85 / 2FG7 fingertip
-centre), ``approach_distance = 0.10`` m, ``lift_height = 0.15`` m. Without it the actor would
-be handed grasps it cannot plan.
+layout, :mod:`voa_core.ur5e_constants`): base at world (0, -0.45, 0) with yaw pi/2, ``home_q =
+(0, -pi/2, pi/2, -pi/2, -pi/2, 0)`` (elbow up, tool down), TCP 0.16 m along the flange z
+axis (the 2F-85 / 2FG7 fingertip centre), ``approach_distance = 0.10`` m, ``lift_height =
+0.15`` m. Without it the actor would be handed grasps it cannot plan.
 """
 
 from __future__ import annotations
