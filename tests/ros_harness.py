@@ -21,6 +21,7 @@ from voa_bringup.processes import (  # noqa: F401 (re-exported for the tests)
     NodeProcessError,
     python_node,
 )
+from voa_ros_common import names
 
 TIMEOUT_DISCOVERY = 20.0  # s: DDS discovery in a fresh namespace takes 0.2-4 s, with margin
 TIMEOUT_MESSAGE = 20.0  # s: first message on a topic after discovery
@@ -129,17 +130,17 @@ class RosProbe:
         from voa_interfaces.msg import Episode
         from voa_ros_common.qos import QOS_RELIABLE
 
-        pub = self.node.create_publisher(Episode, "/voa/episode", QOS_RELIABLE)
+        pub = self.node.create_publisher(Episode, names.EPISODE_TOPIC, QOS_RELIABLE)
         self.spin_until(
             lambda: pub.get_subscription_count() >= episode_readers,
             timeout,
-            f"{episode_readers} subscription(s) to /voa/episode",
+            f"{episode_readers} subscription(s) to {names.EPISODE_TOPIC}",
             processes,
         )
         self.spin_until(
-            lambda: self.node.count_subscribers("/voa/actor_belief") >= belief_readers,
+            lambda: self.node.count_subscribers(names.ACTOR_BELIEF_TOPIC) >= belief_readers,
             timeout,
-            f"{belief_readers} subscriber(s) of /voa/actor_belief",
+            f"{belief_readers} subscriber(s) of {names.ACTOR_BELIEF_TOPIC}",
             processes,
         )
         return pub

@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 from ros_harness import python_node
 
+from voa_ros_common import names
+
 pytestmark = pytest.mark.ros
 
 DATA = Path(__file__).parent / "data"
@@ -81,9 +83,9 @@ def _run_episode(probe, procs, episode_id: str):
     from voa_interfaces.msg import Episode, GraspOutcome, PoseBelief, SensorChoice
     from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
-    outcomes = probe.collect(GraspOutcome, "/voa/grasp_outcome", QOS_RELIABLE)
-    choices = probe.collect(SensorChoice, "/voa/sensor_choice", QOS_LATCHED)
-    beliefs = probe.collect(PoseBelief, "/voa/actor_belief", QOS_LATCHED)
+    outcomes = probe.collect(GraspOutcome, names.GRASP_OUTCOME_TOPIC, QOS_RELIABLE)
+    choices = probe.collect(SensorChoice, names.SENSOR_CHOICE_TOPIC, QOS_LATCHED)
+    beliefs = probe.collect(PoseBelief, names.ACTOR_BELIEF_TOPIC, QOS_LATCHED)
     # the actor on /voa/episode; the probe and the helper on /voa/actor_belief
     pub = probe.episode_publisher(
         episode_readers=1, belief_readers=2, timeout=30.0, processes=procs
@@ -243,10 +245,10 @@ def test_actor_holds_a_decision_that_arrives_before_its_episode(
             },
         ),
     )
-    outcomes = probe.collect(GraspOutcome, "/voa/grasp_outcome", QOS_RELIABLE)
-    episodes = probe.node.create_publisher(Episode, "/voa/episode", QOS_RELIABLE)
-    choices = probe.node.create_publisher(SensorChoice, "/voa/sensor_choice", QOS_LATCHED)
-    helps = probe.node.create_publisher(Assistance, "/voa/assistance", QOS_RELIABLE)
+    outcomes = probe.collect(GraspOutcome, names.GRASP_OUTCOME_TOPIC, QOS_RELIABLE)
+    episodes = probe.node.create_publisher(Episode, names.EPISODE_TOPIC, QOS_RELIABLE)
+    choices = probe.node.create_publisher(SensorChoice, names.SENSOR_CHOICE_TOPIC, QOS_LATCHED)
+    helps = probe.node.create_publisher(Assistance, names.ASSISTANCE_TOPIC, QOS_RELIABLE)
     probe.spin_until(
         lambda: (
             min(

@@ -14,13 +14,15 @@ import numpy as np
 import pytest
 from ros_harness import python_node, wait_until
 
+from voa_ros_common import names
+
 pytestmark = pytest.mark.ros
 
 DATA = Path(__file__).parent / "data"
 TIMEOUT_EPISODE = 60.0  # s: decision, placement, observation, update, planning
 TIMEOUT_ON_DISK = 10.0  # s: the recorder writes 1-s segments
-REPLAYED = ["/voa/episode", "/voa/sensor_choice", "/voa/assistance"]
-RECORDED = REPLAYED + ["/voa/actor_belief", "/voa/grasp_outcome", "/voa/sim/true_pose"]
+REPLAYED = [names.EPISODE_TOPIC, names.SENSOR_CHOICE_TOPIC, names.ASSISTANCE_TOPIC]
+RECORDED = REPLAYED + [names.ACTOR_BELIEF_TOPIC, names.GRASP_OUTCOME_TOPIC, names.TRUE_POSE_TOPIC]
 ACTOR_PARAMS = {
     "update_function": "lidar_exp_norm",
     "execution": "dry_run",
@@ -56,7 +58,7 @@ def _bag_topic_counts(bag: Path) -> Counter[str]:
 def _bag_complete(bag: Path) -> bool:
     """Every recorded topic is on disk, the actor's belief twice (prior, then updated)."""
     counts = _bag_topic_counts(bag)
-    return set(RECORDED) <= set(counts) and counts["/voa/actor_belief"] >= 2
+    return set(RECORDED) <= set(counts) and counts[names.ACTOR_BELIEF_TOPIC] >= 2
 
 
 def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, tmp_path):
@@ -103,7 +105,7 @@ def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, 
     procs = [rec, *live]
     outcomes: list = []
     live_sub = probe.node.create_subscription(
-        GraspOutcome, "/voa/grasp_outcome", outcomes.append, QOS_RELIABLE
+        GraspOutcome, names.GRASP_OUTCOME_TOPIC, outcomes.append, QOS_RELIABLE
     )
     # the actor and the recorder on both topics (the helper on /voa/actor_belief)
     pub = probe.episode_publisher(
@@ -112,14 +114,14 @@ def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, 
     # Every recorded topic: the recorder subscribed, and so did the actor or helper using it
     # (the probe cannot see matches between two other processes; this is the closest check).
     users = {
-        "/voa/episode": "voa_actor",
-        "/voa/sensor_choice": "voa_actor",
-        "/voa/assistance": "voa_actor",
-        "/voa/actor_belief": "voa_helper",
-        "/voa/sim/true_pose": "voa_predicted_sensor",
+        names.EPISODE_TOPIC: names.ACTOR_NODE,
+        names.SENSOR_CHOICE_TOPIC: names.ACTOR_NODE,
+        names.ASSISTANCE_TOPIC: names.ACTOR_NODE,
+        names.ACTOR_BELIEF_TOPIC: names.HELPER_NODE,
+        names.TRUE_POSE_TOPIC: names.PREDICTED_SENSOR_NODE,
     }
     for t in RECORDED:
-        want = {"voa_recorder", users.get(t, "voa_recorder")}
+        want = {names.RECORDER_NODE, users.get(t, names.RECORDER_NODE)}
         probe.spin_until(
             lambda t=t, want=want: (
                 want <= {i.node_name for i in probe.node.get_subscriptions_info_by_topic(t)}
@@ -135,7 +137,12 @@ def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, 
         procs,
     )
     # The recorder's subscriptions matched to the live publishers (it logs every change).
-    for t in ("/voa/grasp_outcome", "/voa/actor_belief", "/voa/sensor_choice", "/voa/assistance"):
+    for t in (
+        names.GRASP_OUTCOME_TOPIC,
+        names.ACTOR_BELIEF_TOPIC,
+        names.SENSOR_CHOICE_TOPIC,
+        names.ASSISTANCE_TOPIC,
+    ):
         pattern = re.compile(re.escape(t) + r": [1-9]\d* publisher\(s\) matched")
         probe.spin_until(
             lambda pattern=pattern: bool(pattern.search(rec.log_text())),
@@ -143,7 +150,7 @@ def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, 
             f"the recorder matched to the publisher of {t}",
             procs,
         )
-    truth = probe.node.create_publisher(TruePose, "/voa/sim/true_pose", QOS_RELIABLE)
+    truth = probe.node.create_publisher(TruePose, names.TRUE_POSE_TOPIC, QOS_RELIABLE)
     probe.spin_until(
         lambda: truth.get_subscription_count() >= 2,
         30.0,
@@ -173,27 +180,29 @@ def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, 
     r = BagReader(bag)
     recorded = {t: [m for m in r.messages() if m.topic == t] for t in RECORDED}
     assert not r.damage
-    (rec_out,) = [m.msg for m in recorded["/voa/grasp_outcome"]]
+    (rec_out,) = [m.msg for m in recorded[names.GRASP_OUTCOME_TOPIC]]
     assert rec_out.grasp_index == live_out.grasp_index
     assert rec_out.expected_score == live_out.expected_score
     np.testing.assert_array_equal(rec_out.belief, live_out.belief)
     assert live_out.assisted and live_out.config_index >= 0, "the live episode must be assisted"
-    rec_beliefs = [(m.msg.source, np.asarray(m.msg.weights)) for m in recorded["/voa/actor_belief"]]
+    rec_beliefs = [
+        (m.msg.source, np.asarray(m.msg.weights)) for m in recorded[names.ACTOR_BELIEF_TOPIC]
+    ]
     assert [s for s, _ in rec_beliefs] == ["prior", "observation"]
     from rosbags.interfaces import QosDurability
     from rosbags.rosbag2 import Reader
 
     with Reader(bag) as rr:  # the belief is recorded as offered: latched, depth 1
-        belief_conn = {c.topic: c for c in rr.connections}["/voa/actor_belief"]
+        belief_conn = {c.topic: c for c in rr.connections}[names.ACTOR_BELIEF_TOPIC]
         (qos,) = belief_conn.ext.offered_qos_profiles
         assert qos.depth == 1 and qos.durability == QosDurability.TRANSIENT_LOCAL
 
     # -- replay into a fresh actor ---------------------------------------------------------
     replay_out: list = []
     out_sub = probe.node.create_subscription(
-        GraspOutcome, "/voa/grasp_outcome", replay_out.append, QOS_RELIABLE
+        GraspOutcome, names.GRASP_OUTCOME_TOPIC, replay_out.append, QOS_RELIABLE
     )
-    replay_beliefs = probe.collect(PoseBelief, "/voa/actor_belief", QOS_LATCHED)
+    replay_beliefs = probe.collect(PoseBelief, names.ACTOR_BELIEF_TOPIC, QOS_LATCHED)
     actor = launch_node(
         "actor_replay",
         python_node("voa_actor.actor_node", params={"artifact_dir": art, **ACTOR_PARAMS}),

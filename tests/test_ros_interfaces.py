@@ -8,8 +8,12 @@ from pathlib import Path
 
 import pytest
 
+from voa_ros_common import names
+
 NODES = Path(__file__).parent / "nodes"
 sys.path.insert(0, str(NODES))
+#: The helper's service, as the minimal test server (named like the helper) offers it.
+COMPUTE_VOA = names.private_name(names.HELPER_NODE, names.COMPUTE_VOA_SERVICE)
 
 pytestmark = pytest.mark.ros
 
@@ -68,7 +72,7 @@ def test_compute_voa_across_processes(probe, launch_node) -> None:
     )
     weights = np.array([0.5, 0.3, 0.2])
     req = ComputeVoa.Request(object_id="mug", weights=list(weights), sensing_cost=0.05)
-    res = probe.call_service(ComputeVoa, "/voa_helper/compute_voa", req, processes=[server])
+    res = probe.call_service(ComputeVoa, COMPUTE_VOA, req, processes=[server])
     # Hand-worked: expected scores per grasp = [0.53, 0.35, 0.52] -> g0 = 0, 0.53 without help;
     # perfect information: 0.5*0.9 + 0.3*0.8 + 0.2*0.6 = 0.81 -> VOA = 0.28 > cost.
     assert res.success
@@ -77,5 +81,5 @@ def test_compute_voa_across_processes(probe, launch_node) -> None:
     assert res.best_index == 0
 
     bad = ComputeVoa.Request(object_id="marker", weights=list(weights))
-    res = probe.call_service(ComputeVoa, "/voa_helper/compute_voa", bad, processes=[server])
+    res = probe.call_service(ComputeVoa, COMPUTE_VOA, bad, processes=[server])
     assert not res.success and res.best_index == -1 and "mug" in res.message

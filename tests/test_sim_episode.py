@@ -14,6 +14,7 @@ import pytest
 from ros_harness import python_node, wait_until
 
 from voa_bringup.processes import TIMEOUT_SHUTDOWN
+from voa_ros_common import names
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -102,13 +103,15 @@ def _episode(probe, procs, artifact: Path, episode_id: str, seed: int):
     from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
     model = load_artifact(artifact)
-    outcomes = probe.collect(GraspOutcome, "/voa/grasp_outcome", QOS_RELIABLE)
-    choices = probe.collect(SensorChoice, "/voa/sensor_choice", QOS_LATCHED)
+    outcomes = probe.collect(GraspOutcome, names.GRASP_OUTCOME_TOPIC, QOS_RELIABLE)
+    choices = probe.collect(SensorChoice, names.SENSOR_CHOICE_TOPIC, QOS_LATCHED)
     # depth 10, not the publisher's 1: the probe must not coalesce the prior and the update
     beliefs = probe.collect(
-        PoseBelief, "/voa/actor_belief", QoSProfile(depth=10, durability=QOS_LATCHED.durability)
+        PoseBelief,
+        names.ACTOR_BELIEF_TOPIC,
+        QoSProfile(depth=10, durability=QOS_LATCHED.durability),
     )
-    truth = probe.collect(TruePose, "/voa/sim/true_pose", QOS_RELIABLE)
+    truth = probe.collect(TruePose, names.TRUE_POSE_TOPIC, QOS_RELIABLE)
     # the actor and sim_world on /voa/episode; the probe and the helper on /voa/actor_belief
     pub = probe.episode_publisher(
         episode_readers=2, belief_readers=2, timeout=60.0, processes=procs
@@ -208,7 +211,7 @@ def test_actor_stopped_mid_grasp_stops_the_arm(probe, launch_node, artifacts) ->
     from voa_core.artifact import load_artifact
 
     model = load_artifact(art)
-    pub = probe.node.create_publisher(Episode, "/voa/episode", QOS_RELIABLE)
+    pub = probe.node.create_publisher(Episode, names.EPISODE_TOPIC, QOS_RELIABLE)
     probe.spin_until(
         lambda: pub.get_subscription_count() >= 2, 60.0, "actor and sim_world", [sim, actor]
     )

@@ -13,16 +13,17 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from voa_interfaces.srv import ComputeVoa
+from voa_ros_common import names
 
 
 class MinimalComputeVoaServer(Node):
     def __init__(self) -> None:
-        super().__init__("voa_helper")
+        super().__init__(names.HELPER_NODE)
         scores = self.declare_parameter("grasp_scores", [0.0]).value
         num_grasps = self.declare_parameter("num_grasps", 1).value
         self.object_id = self.declare_parameter("object_id", "test_object").value
         self.gamma = np.asarray(scores, dtype=float).reshape(-1, int(num_grasps))
-        self.create_service(ComputeVoa, "~/compute_voa", self._on_compute_voa)
+        self.create_service(ComputeVoa, names.COMPUTE_VOA_SERVICE, self._on_compute_voa)
 
     def _on_compute_voa(self, req: ComputeVoa.Request, res: ComputeVoa.Response):
         n_poses = self.gamma.shape[0]

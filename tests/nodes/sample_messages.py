@@ -9,8 +9,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from voa_ros_common import names
 
-def _header(stamp_sec: int, frame: str = "world") -> Any:
+
+def _header(stamp_sec: int, frame: str = names.WORLD_FRAME) -> Any:
     from std_msgs.msg import Header
 
     h = Header()
@@ -38,7 +40,7 @@ def _scan() -> Any:
         return float(np.float32(v))
 
     s = LaserScan()
-    s.header = _header(7, "laser")
+    s.header = _header(7, names.LASER_FRAME)
     s.angle_min = 0.0
     s.angle_increment = f32(2 * math.pi / 360)
     s.angle_max = f32(2 * math.pi - s.angle_increment)
@@ -59,7 +61,7 @@ def _depth() -> tuple[Any, Any]:
     depth = (np.arange(h * w, dtype=np.float32).reshape(h, w) * 0.01 + 0.4).astype("<f4")
     depth[0, 0] = 0.0
     img = Image()
-    img.header = _header(8, "camera_depth_optical_frame")
+    img.header = _header(8, names.DEPTH_OPTICAL_FRAME)
     img.height, img.width = h, w
     img.encoding = "32FC1"
     img.is_bigendian = 0
