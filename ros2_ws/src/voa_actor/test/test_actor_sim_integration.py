@@ -12,6 +12,11 @@ import numpy as np
 import pytest
 
 from voa_core.ur5e_constants import UR5E_HOME_Q
+from voa_core.ur5e_kinematics import (
+    forward_kinematics,
+    matrix_to_pose_vector,
+    pose_vector_to_matrix,
+)
 from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur import MotionTimeouts, SafetyLimits, URController
 from voa_drivers.ur.motion import GraspPlan
@@ -68,12 +73,6 @@ def test_grasp_sequence_against_the_simulator(sim):
         gripper = TwoFG7Client("127.0.0.1", grip_srv.port)
         with _controller(sim, gripper=gripper) as ur:
             pre = HOME + np.array([0.2, 0.1, 0.1, -0.1, 0.0, 0.0])
-            from voa_core.ur5e_kinematics import (
-                forward_kinematics,
-                matrix_to_pose_vector,
-                pose_vector_to_matrix,
-            )
-
             tcp = pose_vector_to_matrix(LIMITS.tcp_offset)
             pose = matrix_to_pose_vector(forward_kinematics(pre) @ tcp)
             approach, lift = pose.copy(), pose.copy()

@@ -1,4 +1,5 @@
-"""Dashboard client against the fake controller and against scripted reply servers."""
+"""Dashboard client against the simulated controller (voa_sim_bridge) and against scripted
+reply servers."""
 
 from __future__ import annotations
 
@@ -14,29 +15,41 @@ from voa_drivers.errors import (
     DriverTimeout,
     ProtocolError,
 )
-from voa_drivers.ur import fake_controller as fake_mod
 from voa_drivers.ur.dashboard import DashboardClient, DashboardSafetyStatus, ProgramState
+from voa_sim_bridge.ur_controller import RuntimeState, SimulatedURController
 
 pytestmark = pytest.mark.timeout(30)
 
+#: A program that plays until stopped (simulated seconds).
+PLAYS_ON = "def voa_program():\n  sleep(600)\nend\n"
 
-def test_queries_and_actions_against_fake():
+
+def test_queries_and_actions_against_the_simulator():
     with (
-        fake_mod.FakeURController() as fake,
-        DashboardClient("127.0.0.1", fake.dashboard_port) as d,
+        SimulatedURController(script_port=None, rtde_port=None, dashboard_port=0) as sim,
+        DashboardClient("127.0.0.1", sim.dashboard_port) as d,
     ):
+        sim.submit_script('def voa_program():\n  textmsg("done")\nend\n')
+        sim.wait_program_finished(5.0)  # the last program names the programState reply
         assert d.robotmode() == "RUNNING"
         assert d.safetystatus() is DashboardSafetyStatus.NORMAL
         assert d.program_state() == ProgramState("STOPPED", "voa_program")
         assert d.is_in_remote_control() is True
         assert d.running() is False
         assert d.stop() == "Stopped"
+        sim.submit_script(PLAYS_ON)
+        sim.wait_until(lambda st: st.runtime_state == RuntimeState.PLAYING, 5.0, "PLAYING")
         assert d.pause() == "Pausing program"
         assert d.unlock_protective_stop() == "Protective stop releasing"
         assert d.close_safety_popup() == "closing safety popup"
+        sim.power_off()  # nothing can play with the arm powered off
         with pytest.raises(CommandRejected, match="Failed to execute: play"):
             d.play()
-        assert fake.dashboard_commands[:3] == ["robotmode", "safetystatus", "programState"]
+        assert sim.dashboard_server.commands_received[:3] == [
+            "robotmode",
+            "safetystatus",
+            "programState",
+        ]
     d.close()  # idempotent
 
 

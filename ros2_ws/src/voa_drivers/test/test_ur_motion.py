@@ -1,18 +1,27 @@
-"""URController against the fault-injecting fake controller on loopback sockets.
+"""URController against the simulated controller (voa_sim_bridge) on loopback sockets.
 
-Each fault must end in a clear exception and no further motion program: the fake records every
-program it receives, and the tests assert the count after the fault (also a little later, so a
-late resend would be caught).
+Faults are injected into the simulator part-way through a motion. Each fault must end in a
+clear exception and no further motion program: the simulator records every program it receives,
+and the tests assert the count after the fault (also a little later, so a late resend would be
+caught). Motions run faster than commanded (``realtime_factor``) to keep the tests short.
 """
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 
+from voa_core.ur5e_constants import UR5E_HOME_Q
+from voa_core.ur5e_kinematics import (
+    forward_kinematics,
+    matrix_to_pose_vector,
+    pose_vector_to_matrix,
+)
 from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur import (
     ConnectionLost,
@@ -28,16 +37,34 @@ from voa_drivers.ur import (
     SafetyStop,
     URController,
 )
-from voa_drivers.ur import fake_controller as fake_mod
 from voa_drivers.ur.motion import GraspPlan, estimate_duration
+from voa_drivers.ur.script_sender import LINGER_S
+from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
+from voa_sim_bridge.ur_controller import (
+    KinematicArmBackend,
+    KinematicGripperBackend,
+    SafetyMode,
+    SimulatedURController,
+)
 
 pytestmark = pytest.mark.timeout(60)
 
 
-HOME = fake_mod.HOME_Q
+HOME = np.array(UR5E_HOME_Q)
 #: Seconds to keep watching for a late (forbidden) resend after a fault.
 RESEND_WATCH_S = 0.3
 FAST = MotionTimeouts(stale=1.0, start=1.5, reconnect=1.5)
+#: Simulated seconds per wall second: motions take an eighth of their commanded time.
+QUICK = 8.0
+#: Simulation step (s): 125 Hz, the RTDE rate the driver asks for; finer steps cannot keep
+#: ahead of the wall clock at QUICK on a loaded machine.
+SIM_DT = 0.008
+#: Real time, for faults of the connections: the motion is still running when they fire.
+REAL_TIME = 1.0
+#: A 0.3-rad movej at the driver's default speed takes 4.4 s: cancelled part-way.
+SLOW = 0.25
+#: Fraction of the first motion's duration at which a fault fires.
+FAULT_AT = 0.4
 
 
 @pytest.fixture(autouse=True)
@@ -53,19 +80,55 @@ def _no_thread_leak():
     pytest.fail(f"threads leaked: {extra}")
 
 
-def _controller(fake, **kw) -> URController:
+def _sim(realtime_factor: float = QUICK, **kw) -> SimulatedURController:
+    """A simulated UR5e at HOME, every server on an ephemeral port."""
+    return SimulatedURController(
+        KinematicArmBackend(HOME),
+        script_port=0,
+        rtde_port=0,
+        dashboard_port=0,
+        dt=SIM_DT,
+        realtime_factor=realtime_factor,
+        **kw,
+    )
+
+
+def _sim_at_fault(fault: Callable[[SimulatedURController], object], **kw) -> SimulatedURController:
+    """A simulator that runs ``fault(sim)`` when its first motion is FAULT_AT done."""
+    sim = _sim(**kw)
+    sim.when_motion_reaches(FAULT_AT, lambda: fault(sim))
+    return sim
+
+
+def _gripper(object_width_mm: float | None = 30.0) -> SimulatedTwoFG7:
+    """A simulated 2FG7 (open, 39 mm) with an object of that width between its fingers."""
+    width = None if object_width_mm is None else object_width_mm / 1000.0
+    return SimulatedTwoFG7(KinematicGripperBackend(object_width=width), port=0)
+
+
+def _grip_calls(grip: SimulatedTwoFG7) -> list[tuple]:
+    """Received XML-RPC calls as ``(method, *args)``."""
+    return [(name, *args) for name, args in list(grip.calls)]
+
+
+def _controller(sim: SimulatedURController, **kw) -> URController:
     kw.setdefault("timeouts", FAST)
-    kw.setdefault("dashboard_port", fake.dashboard_port)
-    return URController("127.0.0.1", rtde_port=fake.rtde_port, script_port=fake.script_port, **kw)
+    kw.setdefault("dashboard_port", sim.dashboard_port)
+    return URController("127.0.0.1", rtde_port=sim.rtde_port, script_port=sim.script_port, **kw)
 
 
-def _assert_no_resend(fake, expected: int) -> None:
+def _dashboard_commands(sim: SimulatedURController) -> list[str]:
+    assert sim.dashboard_server is not None
+    return sim.dashboard_server.commands_received
+
+
+def _assert_no_resend(sim: SimulatedURController, expected: int) -> None:
     time.sleep(RESEND_WATCH_S)
-    assert len(fake.programs) == expected, fake.programs
+    assert len(sim.programs_received) == expected, sim.programs_received
 
 
 def test_movej_and_movel_reach_targets_and_report_states():
-    with fake_mod.FakeURController() as fake, _controller(fake, done_register=24) as ur:
+    with _sim() as sim, _controller(sim, done_register=24) as ur:
         res = ur.movej(HOME + 0.1)
         assert res.sent and res.kind == "movej"
         np.testing.assert_allclose(res.final_state.actual_q, HOME + 0.1, atol=5e-3)
@@ -74,49 +137,52 @@ def test_movej_and_movel_reach_targets_and_report_states():
         target[2] -= 0.04
         res2 = ur.movel(target)
         np.testing.assert_allclose(res2.final_state.actual_tcp_pose[:3], target[:3], atol=2e-3)
-        assert len(fake.programs) == 2
-        assert fake.programs[0].startswith("def voa_movej_1():\n")
-        assert "write_output_integer_register(24, 1)" in fake.programs[0]
-        assert fake.programs[1].rstrip().endswith("end")
+        assert len(sim.programs_received) == 2
+        assert sim.programs_received[0].startswith("def voa_movej_1():\n")
+        assert "write_output_integer_register(24, 1)" in sim.programs_received[0]
+        assert sim.programs_received[1].rstrip().endswith("end")
         # The recipe asked for the default fields plus the done register.
-        assert fake.rtde_setups[0][1][-1] == "output_int_register_24"
-        assert fake.dashboard_commands == []
+        assert sim.rtde_server.output_setups[0][1][-1] == "output_int_register_24"
+        assert _dashboard_commands(sim) == []
 
 
 def test_completion_token_continues_from_the_register_value():
-    with fake_mod.FakeURController() as fake:
-        fake.registers[24] = 41  # left by an earlier session
-        with _controller(fake, done_register=24) as ur:
+    with _sim() as sim:
+        sim.write_register("output_int_register_24", 41)  # left by an earlier session
+        with _controller(sim, done_register=24) as ur:
             res = ur.movej(HOME + 0.1)
-        assert "write_output_integer_register(24, 42)" in fake.programs[0]
+        assert "write_output_integer_register(24, 42)" in sim.programs_received[0]
         assert res.final_state.fields["output_int_register_24"] == 42
 
 
 def test_waits_for_the_program_to_end_after_reaching_the_target():
-    with fake_mod.FakeURController(end_delay=0.3) as fake, _controller(fake) as ur:
+    # The program plays on 0.3 s (wall) after the sender's linger, in which the motion ends
+    # (the simulator keeps the script connection open, as the controller does).
+    linger = (0.3 + LINGER_S) * QUICK
+    with _sim(program_end_delay=linger) as sim, _controller(sim) as ur:
         res = ur.movej(HOME + 0.1)
         assert res.final_state.runtime_state == 1  # STOPPED, not still PLAYING
         assert res.duration_s >= 0.3
         ur.movej(HOME)  # the next motion is not refused as "another program is running"
-        assert len(fake.programs) == 2
+        assert len(sim.programs_received) == 2
 
 
 def test_move_to_the_current_position_waits_for_the_program():
-    with fake_mod.FakeURController(end_delay=0.2) as fake, _controller(fake) as ur:
+    with _sim(program_end_delay=0.2 * QUICK) as sim, _controller(sim) as ur:
         ur.movej(HOME)  # already there: must still not return while the program runs
         ur.movej(HOME + 0.05)
-        assert len(fake.programs) == 2
+        assert len(sim.programs_received) == 2
 
 
 def test_running_program_is_never_replaced_blindly():
-    with fake_mod.FakeURController(fault="never_reach") as fake:
-        with _controller(fake, dashboard_port=None) as ur:
+    with _sim_at_fault(SimulatedURController.stall_motion) as sim:
+        with _controller(sim, dashboard_port=None) as ur:
             with pytest.raises(MotionTimeout):
                 ur.movej(HOME + 0.3, timeout=0.5)
             # Without a dashboard the stalled program still runs: refuse to replace it.
             with pytest.raises(RobotNotReady, match="another program is running"):
                 ur.movej(HOME)
-        _assert_no_resend(fake, 1)
+        _assert_no_resend(sim, 1)
 
 
 def test_dry_run_returns_script_without_connecting():
@@ -135,7 +201,7 @@ def test_dry_run_returns_script_without_connecting():
 
 def test_limits_checked_before_anything_is_sent():
     limits = SafetyLimits(workspace_min=[-0.9, -0.9, 0.2], workspace_max=[0.9, 0.9, 1.2])
-    with fake_mod.FakeURController() as fake, _controller(fake, limits=limits) as ur:
+    with _sim() as sim, _controller(sim, limits=limits) as ur:
         with pytest.raises(LimitViolation, match="speed"):
             ur.movej(HOME, speed=limits.max_joint_speed * 2)
         with pytest.raises(LimitViolation, match="workspace"):
@@ -146,61 +212,69 @@ def test_limits_checked_before_anything_is_sent():
             ur.movej([np.nan, -1.57, 1.57, -1.57, -1.57, 0.0])
         with pytest.raises(LimitViolation, match="unreachable"):
             ur.movel([0.0, 0.0, 1.15, 0.0, 0.0, 0.0])
-        assert fake.programs == []
+        assert sim.programs_received == []
+
+
+def _protective_stop(sim: SimulatedURController) -> None:
+    sim.trigger_protective_stop("injected by the test")
 
 
 def test_protective_stop_mid_motion_raises_and_sends_nothing_more():
-    with fake_mod.FakeURController(fault="protective_stop") as fake, _controller(fake) as ur:
+    with _sim_at_fault(_protective_stop) as sim, _controller(sim) as ur:
         with pytest.raises(ProtectiveStop, match="protective stop") as info:
             ur.movej(HOME + 0.3)
         assert info.value.safety_mode == 3
-        _assert_no_resend(fake, 1)
-        assert fake.dashboard_commands == ["stop"]
+        _assert_no_resend(sim, 1)
+        assert _dashboard_commands(sim) == ["stop"]
         # Still protectively stopped: the next motion is refused before sending.
         with pytest.raises(RobotNotReady, match="protective stop"):
             ur.movej(HOME)
-        assert len(fake.programs) == 1
+        assert len(sim.programs_received) == 1
+
+
+def _reduced_mode(sim: SimulatedURController) -> None:
+    sim.set_safety_mode(SafetyMode.REDUCED)
 
 
 def test_any_safety_mode_change_aborts():
-    with fake_mod.FakeURController(fault="safety_change") as fake, _controller(fake) as ur:
+    with _sim_at_fault(_reduced_mode) as sim, _controller(sim) as ur:
         with pytest.raises(SafetyStop, match="safety mode changed") as info:
             ur.movej(HOME + 0.3)
         assert not isinstance(info.value, ProtectiveStop)
         assert info.value.safety_mode == 2
-        _assert_no_resend(fake, 1)
+        _assert_no_resend(sim, 1)
 
 
 def test_target_never_reached_times_out():
-    with fake_mod.FakeURController(fault="never_reach") as fake, _controller(fake) as ur:
+    with _sim_at_fault(SimulatedURController.stall_motion) as sim, _controller(sim) as ur:
         t0 = time.monotonic()
         with pytest.raises(MotionTimeout, match="target not reached within 0.80 s"):
             ur.movej(HOME + 0.3, timeout=0.8)
         assert 0.8 <= time.monotonic() - t0 < 3.0
-        _assert_no_resend(fake, 1)
-        assert fake.dashboard_commands == ["stop"]
+        _assert_no_resend(sim, 1)
+        assert _dashboard_commands(sim) == ["stop"]
 
 
 def test_program_stopping_early_aborts():
-    with fake_mod.FakeURController(fault="program_stops") as fake, _controller(fake) as ur:
+    with _sim_at_fault(SimulatedURController.abort_program) as sim, _controller(sim) as ur:
         with pytest.raises(MotionAborted, match="halted before the target"):
             ur.movej(HOME + 0.3)
-        _assert_no_resend(fake, 1)
+        _assert_no_resend(sim, 1)
 
 
 class _CancelWhileMoving(threading.Thread):
-    """Cancels ``ur``'s motion 0.1 s after the fake controller started running a program (as
-    a node shutting down from another thread does); ``cancelled_at`` is the monotonic time."""
+    """Cancels ``ur``'s motion 0.1 s after the simulator started running a program (as a node
+    shutting down from another thread does); ``cancelled_at`` is the monotonic time."""
 
-    def __init__(self, ur: URController, fake) -> None:
+    def __init__(self, ur: URController, sim: SimulatedURController) -> None:
         super().__init__(name="test-canceller")
-        self.ur, self.fake = ur, fake
+        self.ur, self.sim = ur, sim
         self.cancelled_at: float | None = None
         self.start()
 
     def run(self) -> None:
         deadline = time.monotonic() + 10.0
-        while not (self.fake.programs and self.fake.runtime_state == 2):
+        while not (self.sim.programs_received and self.sim.state().runtime_state == 2):
             if time.monotonic() > deadline:
                 return  # the test then fails on the missing MotionCancelled
             time.sleep(0.005)
@@ -209,16 +283,16 @@ class _CancelWhileMoving(threading.Thread):
         self.ur.cancel_motion("operator stop")
 
 
-def _wait_for_programs(fake, n: int, timeout: float = 2.0) -> None:
+def _wait_for_programs(sim: SimulatedURController, n: int, timeout: float = 2.0) -> None:
     deadline = time.monotonic() + timeout
-    while len(fake.programs) < n and time.monotonic() < deadline:
+    while len(sim.programs_received) < n and time.monotonic() < deadline:
         time.sleep(0.01)
 
 
 def test_cancel_motion_stops_the_running_move_and_refuses_the_next():
-    # A 12-s move, cancelled from another thread while it runs.
-    with fake_mod.FakeURController(speed_scale=0.05) as fake, _controller(fake) as ur:
-        canceller = _CancelWhileMoving(ur, fake)
+    # A 4.4-s move (1.1 s simulated), cancelled from another thread while it runs.
+    with _sim(SLOW) as sim, _controller(sim) as ur:
+        canceller = _CancelWhileMoving(ur, sim)
         with pytest.raises(MotionCancelled, match="operator stop; program stopped"):
             ur.movej(HOME + 0.3)
         raised_at = time.monotonic()
@@ -226,111 +300,107 @@ def test_cancel_motion_stops_the_running_move_and_refuses_the_next():
         assert canceller.cancelled_at is not None
         # within one RTDE period and a dashboard round trip (generous for a loaded machine)
         assert raised_at - canceller.cancelled_at < 1.7
-        assert fake.dashboard_commands == ["stop"]
+        assert _dashboard_commands(sim) == ["stop"]
         moved = float(np.max(np.abs(ur.state().actual_q - HOME)))
         assert 0.0 < moved < 0.2  # stopped part-way, short of the 0.3-rad target
         with pytest.raises(MotionCancelled, match="motion refused: operator stop"):
             ur.movej(HOME)
-        _assert_no_resend(fake, 1)
+        _assert_no_resend(sim, 1)
         assert ur.motion_cancelled
         ur.resume_motion()
-        fake.speed_scale = 4.0
+        sim.realtime_factor = QUICK
         ur.movej(HOME)
-        assert len(fake.programs) == 2
+        assert len(sim.programs_received) == 2
 
 
 def test_cancel_without_dashboard_replaces_the_program_with_stopj():
-    with fake_mod.FakeURController(speed_scale=0.05) as fake:
-        with _controller(fake, dashboard_port=None) as ur:
-            canceller = _CancelWhileMoving(ur, fake)
+    with _sim(SLOW) as sim:
+        with _controller(sim, dashboard_port=None) as ur:
+            canceller = _CancelWhileMoving(ur, sim)
             with pytest.raises(MotionCancelled):
                 ur.movej(HOME + 0.3)
             canceller.join()
-            _wait_for_programs(fake, 2)  # the sender may return before the fake stores it
-            assert len(fake.programs) == 2 and "stopj(1.40000000)" in fake.programs[1]
-            assert "movej" not in fake.programs[1]
+            _wait_for_programs(sim, 2)  # the sender may return before the sim stores it
+            programs = sim.programs_received
+            assert len(programs) == 2 and "stopj(1.40000000)" in programs[1]
+            assert "movej" not in programs[1]
             deadline = time.monotonic() + 2.0
             while ur.state().runtime_state == 2 and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert ur.state().runtime_state == 1  # the move program no longer runs
-            _assert_no_resend(fake, 2)
-        assert fake.dashboard_commands == []
+            _assert_no_resend(sim, 2)
+        assert _dashboard_commands(sim) == []
 
 
 def test_cancelled_grasp_sequence_commands_nothing_after_the_cancelled_step():
     with (
-        fake_mod.FakeURController(speed_scale=0.05) as fake,
-        fake_mod.FakeTwoFG7(object_width_mm=30.0) as grip,
-        _controller(fake, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur,
+        _sim(SLOW) as sim,
+        _gripper(object_width_mm=30.0) as grip,
+        _controller(sim, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur,
     ):
-        canceller = _CancelWhileMoving(ur, fake)
+        canceller = _CancelWhileMoving(ur, sim)
         with pytest.raises(MotionCancelled) as info:
-            ur.grasp_sequence(_plan(fake))
+            ur.grasp_sequence(_plan())
         canceller.join()
         assert info.value.step == "pre_grasp"
-        _assert_no_resend(fake, 1)
-        assert [c[0] for c in grip.calls].count("twofg_grip_external") == 1  # the opening
+        _assert_no_resend(sim, 1)
+        assert [c[0] for c in _grip_calls(grip)].count("twofg_grip_external") == 1  # the opening
 
 
 def test_socket_closed_mid_program_reconnects_but_does_not_resend():
-    with fake_mod.FakeURController(fault="close_mid_program", speed_scale=1.0) as fake:
-        with _controller(fake) as ur:
+    drop = SimulatedURController.drop_connections  # RTDE and script
+    with _sim_at_fault(drop, realtime_factor=REAL_TIME) as sim:
+        with _controller(sim) as ur:
             with pytest.raises(ConnectionLost, match="not resent; RTDE reconnected"):
                 ur.movej(HOME + 0.3)
-            _assert_no_resend(fake, 1)
-            assert fake.rtde_connections == 2
+            _assert_no_resend(sim, 1)
+            assert sim.rtde_server.connections_accepted == 2
             # The reconnected stream delivers fresh state.
             assert ur.state().robot_mode == 7
 
 
 def test_garbage_rtde_packets_raise_protocol_error():
+    garbage = SimulatedURController.inject_rtde_garbage
     with (
-        fake_mod.FakeURController(fault="garbage", speed_scale=1.0) as fake,
-        _controller(fake) as ur,
+        _sim_at_fault(garbage, realtime_factor=REAL_TIME) as sim,
+        _controller(sim) as ur,
     ):
         with pytest.raises(ProtocolError, match="unknown RTDE packet type 0x42"):
             ur.movej(HOME + 0.3)
-        _assert_no_resend(fake, 1)
+        _assert_no_resend(sim, 1)
 
 
 def test_silent_rtde_stream_counts_as_lost():
+    silence = SimulatedURController.silence_rtde  # until the simulator stops
     with (
-        fake_mod.FakeURController(fault="silence", speed_scale=1.0) as fake,
-        _controller(fake) as ur,
+        _sim_at_fault(silence, realtime_factor=REAL_TIME) as sim,
+        _controller(sim) as ur,
     ):
         with pytest.raises(ConnectionLost, match="no RTDE package"):
             ur.movej(HOME + 0.3)
-        _assert_no_resend(fake, 1)
+        _assert_no_resend(sim, 1)
 
 
 def test_script_port_unreachable_sends_nothing():
-    with fake_mod.FakeURController() as fake:
+    with _sim() as sim:
         ur = URController(
-            "127.0.0.1", rtde_port=fake.rtde_port, script_port=_free_port(), dashboard_port=None
+            "127.0.0.1", rtde_port=sim.rtde_port, script_port=_free_port(), dashboard_port=None
         )
         with ur:
             with pytest.raises(Exception, match="could not connect to the script port"):
                 ur.movej(HOME + 0.1)
-        assert fake.programs == []
+        assert sim.programs_received == []
 
 
 def _free_port() -> int:
-    import socket
-
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
-def _plan(fake, width=5.0) -> GraspPlan:
+def _plan(width=5.0) -> GraspPlan:
     pre = HOME + np.array([0.2, 0.1, 0.1, -0.1, 0.0, 0.0])
     tcp = SafetyLimits().tcp_offset
-    from voa_core.ur5e_kinematics import (
-        forward_kinematics,
-        matrix_to_pose_vector,
-        pose_vector_to_matrix,
-    )
-
     pose = matrix_to_pose_vector(forward_kinematics(pre) @ pose_vector_to_matrix(tcp))
     approach = pose.copy()
     approach[2] -= 0.05
@@ -340,15 +410,15 @@ def _plan(fake, width=5.0) -> GraspPlan:
 
 
 def test_grasp_sequence_with_object_succeeds():
-    with fake_mod.FakeURController() as fake, fake_mod.FakeTwoFG7(object_width_mm=30.0) as grip:
+    with _sim() as sim, _gripper(object_width_mm=30.0) as grip:
         gripper = TwoFG7Client("127.0.0.1", grip.port)
-        with _controller(fake, gripper=gripper) as ur:
-            res = ur.grasp_sequence(_plan(fake))
+        with _controller(sim, gripper=gripper) as ur:
+            res = ur.grasp_sequence(_plan())
         assert res.success
         assert list(res.motions) == ["pre_grasp", "approach", "lift", "retreat"]
         assert res.grip_after_close.width_mm == pytest.approx(30.0)
-        assert len(fake.programs) == 4
-        grip_calls = [c for c in grip.calls if c[0] == "twofg_grip_external"]
+        assert len(sim.programs_received) == 4
+        grip_calls = [c for c in _grip_calls(grip) if c[0] == "twofg_grip_external"]
         assert grip_calls == [
             ("twofg_grip_external", 0, 39.0, 20, 50),
             ("twofg_grip_external", 0, 5.0, 40, 50),
@@ -356,31 +426,29 @@ def test_grasp_sequence_with_object_succeeds():
 
 
 def test_grasp_sequence_empty_close_is_not_success():
-    with fake_mod.FakeURController() as fake, fake_mod.FakeTwoFG7(object_width_mm=None) as grip:
-        with _controller(fake, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur:
-            res = ur.grasp_sequence(_plan(fake, width=1.0))
+    with _sim() as sim, _gripper(object_width_mm=None) as grip:
+        with _controller(sim, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur:
+            res = ur.grasp_sequence(_plan(width=1.0))
         assert not res.success
         assert res.grip_after_close is not None and not res.grip_after_close.grip_detected
-        assert len(fake.programs) == 4
+        assert len(sim.programs_received) == 4
 
 
 def test_grasp_sequence_stops_at_the_failing_step():
-    with (
-        fake_mod.FakeURController(fault="protective_stop") as fake,
-        fake_mod.FakeTwoFG7() as grip,
-    ):
-        with _controller(fake, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur:
+    with _sim_at_fault(_protective_stop) as sim, _gripper() as grip:
+        with _controller(sim, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur:
             with pytest.raises(ProtectiveStop) as info:
-                ur.grasp_sequence(_plan(fake))
+                ur.grasp_sequence(_plan())
         assert info.value.step == "pre_grasp"
-        _assert_no_resend(fake, 1)
-        assert not [c for c in grip.calls if c[0] == "twofg_grip_external" and c[2] < 39.0]
+        _assert_no_resend(sim, 1)
+        calls = _grip_calls(grip)
+        assert not [c for c in calls if c[0] == "twofg_grip_external" and c[2] < 39.0]
 
 
 def test_grasp_sequence_checks_everything_before_moving():
-    with fake_mod.FakeURController() as fake, fake_mod.FakeTwoFG7() as grip:
-        with _controller(fake, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur:
-            plan = _plan(fake)
+    with _sim() as sim, _gripper() as grip:
+        with _controller(sim, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur:
+            plan = _plan()
             bad_grip = GraspPlan(
                 plan.pre_grasp_q, plan.approach_pose, plan.lift_pose, plan.retreat_q,
                 grip_width_mm=5.0, grip_force_n=200.0,
@@ -400,8 +468,8 @@ def test_grasp_sequence_checks_everything_before_moving():
                           grip_width_mm=0.0, open_width_mm=100.0)
             )  # fmt: skip
             assert res.success
-        assert len(fake.programs) == 4
-        grips = [c for c in grip.calls if c[0] == "twofg_grip_external"]
+        assert len(sim.programs_received) == 4
+        grips = [c for c in _grip_calls(grip) if c[0] == "twofg_grip_external"]
         assert grips == [
             ("twofg_grip_external", 0, 39.0, 20, 50),
             ("twofg_grip_external", 0, 1.0, 40, 50),
@@ -409,10 +477,10 @@ def test_grasp_sequence_checks_everything_before_moving():
 
 
 def test_grasp_sequence_needs_a_gripper():
-    with fake_mod.FakeURController() as fake, _controller(fake) as ur:
+    with _sim() as sim, _controller(sim) as ur:
         with pytest.raises(RobotNotReady, match="TwoFG7Client"):
-            ur.grasp_sequence(_plan(fake))
-        assert fake.programs == []
+            ur.grasp_sequence(_plan())
+        assert sim.programs_received == []
 
 
 def test_estimate_duration_trapezoid():

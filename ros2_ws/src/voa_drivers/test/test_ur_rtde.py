@@ -1,22 +1,21 @@
-"""RTDE client: handshake against the fake controller, strict framing against scripted servers."""
+"""RTDE client: handshake against the simulated controller (voa_sim_bridge), strict framing
+against scripted servers."""
 
 from __future__ import annotations
 
 import socket
 import struct
-import sys
 import threading
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from voa_core.ur5e_constants import UR5E_HOME_Q
 from voa_drivers.errors import ConnectionFailed, ConnectionLost, DriverTimeout, ProtocolError
-from voa_drivers.ur import fake_controller as fake_mod
 from voa_drivers.ur.rtde import (
     DEFAULT_OUTPUTS,
     MessageType,
@@ -26,22 +25,32 @@ from voa_drivers.ur.rtde import (
     SafetyMode,
     encode_packet,
 )
+from voa_sim_bridge.ur_controller import KinematicArmBackend, SimulatedURController
 
 pytestmark = pytest.mark.timeout(60)
 
+HOME = np.array(UR5E_HOME_Q)
 
-# -- against the fake controller ---------------------------------------------------------------
+
+def _sim(**kw) -> SimulatedURController:
+    """A simulated UR5e at HOME serving RTDE only, on an ephemeral port."""
+    return SimulatedURController(
+        KinematicArmBackend(HOME), script_port=None, rtde_port=0, dashboard_port=None, **kw
+    )
+
+
+# -- against the simulated controller ----------------------------------------------------------
 def test_handshake_types_and_state():
-    with fake_mod.FakeURController() as fake:
-        with RTDEClient("127.0.0.1", fake.rtde_port, frequency=250.0) as c:
+    with _sim(controller_version=(5, 15, 0, 4242)) as sim:
+        with RTDEClient("127.0.0.1", sim.rtde_port, frequency=250.0) as c:
             assert str(c.controller_version) == "5.15.0.4242"
             assert c.types == ["DOUBLE", "VECTOR6D", "VECTOR6D", "INT32", "INT32", "UINT32",
                                "UINT32", "UINT32"]  # fmt: skip
-            assert fake.rtde_setups == [(250.0, list(DEFAULT_OUTPUTS))]
+            assert sim.rtde_server.output_setups == [(250.0, list(DEFAULT_OUTPUTS))]
             s = c.read(timeout=1.0)
             assert s is not None
             assert s.actual_q.shape == (6,) and s.actual_q.dtype == np.float64
-            np.testing.assert_allclose(s.actual_q, fake_mod.HOME_Q)
+            np.testing.assert_allclose(s.actual_q, HOME)
             assert s.robot_mode == RobotMode.RUNNING and s.safety_mode == SafetyMode.NORMAL
             assert not s.protective_stopped
             latest = c.read_latest(1.0)
@@ -56,37 +65,39 @@ def test_handshake_types_and_state():
 
 
 def test_text_message_in_stream_is_recorded():
-    with fake_mod.FakeURController(text_message_after_start=True) as fake:
-        with RTDEClient("127.0.0.1", fake.rtde_port) as c:
+    with _sim() as sim:
+        sim.send_rtde_text_message("hello from the simulator", source="sim", level=3)
+        with RTDEClient("127.0.0.1", sim.rtde_port) as c:
             assert c.read(1.0) is not None
-            assert c.text_messages == [(3, "fake", "hello from fake")]
+            assert c.text_messages == [(3, "sim", "hello from the simulator")]
 
 
 def test_protocol_version_refused():
-    with fake_mod.FakeURController(refuse_protocol=True) as fake:
-        c = RTDEClient("127.0.0.1", fake.rtde_port)
+    with _sim() as sim:
+        sim.refuse_rtde_protocol()
+        c = RTDEClient("127.0.0.1", sim.rtde_port)
         with pytest.raises(ProtocolError, match="refused RTDE protocol version 2"):
             c.connect()
         assert not c.connected
 
 
 def test_unknown_variable_is_reported():
-    with fake_mod.FakeURController() as fake:
-        c = RTDEClient("127.0.0.1", fake.rtde_port, variables=["actual_q", "no_such_field"])
+    with _sim() as sim:
+        c = RTDEClient("127.0.0.1", sim.rtde_port, variables=["actual_q", "no_such_field"])
         with pytest.raises(ProtocolError, match="no_such_field"):
             c.connect()
 
 
 def test_extra_register_field_and_reconnect():
-    with fake_mod.FakeURController() as fake:
-        fake.registers[3] = -7
+    with _sim() as sim:
+        sim.write_register("output_int_register_3", -7)
         names = [*DEFAULT_OUTPUTS, "output_int_register_3"]
-        with RTDEClient("127.0.0.1", fake.rtde_port, variables=names) as c:
+        with RTDEClient("127.0.0.1", sim.rtde_port, variables=names) as c:
             s = c.read(1.0)
             assert s is not None and s.fields["output_int_register_3"] == -7
             c.reconnect(timeout=2.0)
             assert c.read(1.0) is not None
-        assert fake.rtde_connections == 2
+        assert sim.rtde_server.connections_accepted == 2
 
 
 def test_connection_refused_is_connection_failed():
@@ -304,67 +315,3 @@ def test_reader_roundtrip_with_any_chunking(packets: list[tuple[int, bytes]], ch
         while (pkt := r.pop()) is not None:
             out.append(pkt)
     assert out == packets
-
-
-# -- cross-check of the fake against ur_rtde (an independent RTDE client) ----------------------
-_CROSSCHECK = r"""
-import importlib.util, json, subprocess, sys, time
-spec = importlib.util.spec_from_file_location("fake", sys.argv[1])
-fake_mod = importlib.util.module_from_spec(spec); sys.modules["fake"] = fake_mod
-spec.loader.exec_module(fake_mod)
-client = '''
-import json, time, rtde_receive
-names = ["timestamp", "actual_q", "actual_TCP_pose", "robot_mode", "safety_mode",
-         "runtime_state", "robot_status_bits", "safety_status_bits"]
-r = rtde_receive.RTDEReceiveInterface("127.0.0.1", 125.0, names)
-time.sleep(0.3)
-print(json.dumps({"q": r.getActualQ(), "tcp": r.getActualTCPPose(), "mode": r.getRobotMode(),
-                  "safety": r.getSafetyMode(), "runtime": r.getRuntimeState()}))
-r.disconnect()
-'''
-with fake_mod.FakeURController(rtde_port=30004) as fake:
-    out = subprocess.run([sys.executable, "-c", client], capture_output=True, text=True,
-                         timeout=20)
-    res = json.loads(out.stdout.strip().splitlines()[-1])
-    res["expected_tcp"] = fake.tcp_pose().tolist()
-    res["setups"] = fake.rtde_setups
-    print(json.dumps(res))
-"""
-
-
-def _namespace_available() -> bool:
-    import shutil
-    import subprocess
-
-    if shutil.which("unshare") is None:
-        return False
-    try:
-        return (
-            subprocess.run(["unshare", "-n", "true"], capture_output=True, timeout=5).returncode
-            == 0
-        )
-    except (OSError, subprocess.SubprocessError):
-        return False
-
-
-@pytest.mark.skipif(not _namespace_available(), reason="needs unshare -n (private loopback)")
-def test_fake_rtde_server_agrees_with_ur_rtde(tmp_path):
-    """ur_rtde connects to the fixed port 30004, so the fake runs in a private network namespace
-    (ur_rtde holds the GIL while connecting, so server and client are separate processes)."""
-    import json
-    import subprocess
-
-    pytest.importorskip("rtde_receive")
-    script = tmp_path / "crosscheck.py"
-    script.write_text(_CROSSCHECK)
-    fake_path = Path(fake_mod.__file__)
-    cmd = f"ip link set lo up && exec {sys.executable} {script} {fake_path}"
-    out = subprocess.run(
-        ["unshare", "-n", "sh", "-c", cmd], capture_output=True, text=True, timeout=40
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    res = json.loads(out.stdout.strip().splitlines()[-1])
-    np.testing.assert_allclose(res["q"], fake_mod.HOME_Q)
-    np.testing.assert_allclose(res["tcp"], res["expected_tcp"])
-    assert (res["mode"], res["safety"], res["runtime"]) == (7, 1, 1)
-    assert res["setups"][0][0] == 125.0

@@ -24,7 +24,7 @@ from voa_sim_bridge.ur_controller import (
     SafetyMode,
     SimulatedURController,
 )
-from voa_sim_bridge.ur_controller.controller import UNLOCK_REFUSED
+from voa_sim_bridge.ur_controller.state import UNLOCK_REFUSED
 
 pytestmark = pytest.mark.timeout(60)
 

@@ -17,6 +17,7 @@ try:
 except ImportError:  # not installed: use the source tree
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from voa_core.ur5e_kinematics import forward_kinematics, matrix_to_pose_vector
 from voa_sim_bridge.ur_controller import KinematicArmBackend, SimulatedURController
 from voa_sim_bridge.ur_controller.rtde_server import OUTPUT_TYPES, TYPE_FORMATS
 
@@ -171,8 +172,6 @@ def test_data_package_layout_and_values(client, controller):
     assert vals[11] == 0b01  # powered on, no program running
     assert vals[12] == 0b1  # normal mode
     assert vals[13:19] == (253,) * 6  # JOINT_MODE_RUNNING
-    from voa_core.ur5e_kinematics import forward_kinematics, matrix_to_pose_vector
-
     np.testing.assert_allclose(
         vals[19:25], matrix_to_pose_vector(forward_kinematics(Q_START)), atol=1e-9
     )

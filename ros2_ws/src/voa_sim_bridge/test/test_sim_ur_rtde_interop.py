@@ -96,6 +96,7 @@ def test_ur_rtde_reads_actual_q():
             assert (got["robot_mode"], got["safety_mode"], got["runtime_state"]) == (7, 1, 1)
             assert got["connected"] is True
             assert got["timestamp"] > 0.0
+            assert ctl.rtde_server.output_setups[0][0] == 125.0  # the frequency ur_rtde asked
             # move the arm with a program; the client follows the live joint state
             q_txt = ", ".join(f"{x:.6f}" for x in Q_MOVED)
             with socket.create_connection(("127.0.0.1", ctl.script_port), timeout=5.0) as s:

@@ -328,11 +328,6 @@ def test_sec_program_runs_beside_main_program(controller):
 
 def test_set_tcp_changes_the_tool_point_of_movel() -> None:
     """set_tcp (what the actor's driver sends first) moves the controlled point off tool0."""
-    import numpy as np
-
-    from voa_core import ur5e_kinematics as kin
-    from voa_sim_bridge.ur_controller import KinematicArmBackend, SimulatedURController
-
     q0 = np.array(UR5E_HOME_Q)
     with SimulatedURController(
         KinematicArmBackend(q0),

@@ -9,6 +9,7 @@ import trimesh
 from voa_core.ur5e_constants import MENAGERIE_UR5E_HOME_Q
 from voa_core.ur5e_kinematics import forward_kinematics
 from voa_sim_bridge.mujoco_backend import MuJoCoArmBackend, MuJoCoGripperBackend
+from voa_sim_bridge.ur_controller import RuntimeState, SafetyMode, SimulatedURController
 from voa_sim_bridge.ur_controller.arm_backend import ArmBackend, GripperBackend
 from voa_sim_bridge.ur_controller.trajectory import plan_movej
 from voa_sim_bridge.world import ObjectSpec, WorldConfig, build_world
@@ -168,9 +169,6 @@ def _fmt(v: np.ndarray) -> str:
 def test_simulated_controller_drives_the_mujoco_arm() -> None:
     """URScript movej through the simulated controller moves MuJoCo's joints to the target;
     a move into the table ends in a protective stop (safety mode 3, program paused)."""
-    from voa_sim_bridge.ur_controller import SimulatedURController
-    from voa_sim_bridge.ur_controller.controller import RuntimeState, SafetyMode
-
     arm = _arm()
     ctl = SimulatedURController(
         arm, script_port=None, rtde_port=None, dashboard_port=None, realtime_factor=4.0

@@ -29,6 +29,13 @@ are answered with an XML-RPC fault (:data:`FAULT_INVALID_PARAMS`, :data:`FAULT_N
 a wrong number of arguments gives the server library's fault code 1); the real Compute Box's
 behaviour on bad values is not documented (*unverified*).
 
+Fault injection (for tests of clients): :meth:`SimulatedTwoFG7.fail_calls` makes methods
+answer with an XML-RPC fault (e.g. a Compute Box firmware without the width-range calls),
+:meth:`SimulatedTwoFG7.set_device_connected` unplugs the 2FG7 (``cb_is_device_connected`` is
+False, every ``twofg_*`` call faults with :data:`FAULT_NOT_CONNECTED`) and
+:meth:`SimulatedTwoFG7.jam_busy` keeps ``twofg_get_busy`` True (fingers that never settle).
+:attr:`SimulatedTwoFG7.calls` records every call.
+
 Stroke (2FG7 datasheet, standard fingertips; *unverified* exact figures, configurable):
 external width 1-39 mm, internal width = external + 10 mm; finger closing speed at 100 % is
 ``max_speed`` (default 0.45 m/s, *unverified*).
@@ -40,6 +47,7 @@ import collections
 import logging
 import threading
 import time
+import xmlrpc.client
 from typing import Any
 from xmlrpc.server import SimpleXMLRPCRequestHandler, SimpleXMLRPCServer
 
@@ -52,6 +60,7 @@ __all__ = [
     "SPEED_RANGE",
     "FAULT_INVALID_PARAMS",
     "FAULT_NOT_CONNECTED",
+    "FAULT_INJECTED",
     "STATUS_NO_GRIP",
     "STATUS_GRIPPED",
 ]
@@ -68,6 +77,8 @@ SPEED_RANGE = (10, 100)
 FAULT_INVALID_PARAMS = -32602
 #: XML-RPC fault code for a device index with no 2FG7 on it.
 FAULT_NOT_CONNECTED = -32000
+#: XML-RPC fault code of a call made to fail by :meth:`SimulatedTwoFG7.fail_calls`.
+FAULT_INJECTED = -32500
 #: ``twofg_get_status`` value without a grip.
 STATUS_NO_GRIP = 0
 #: ``twofg_get_status`` value while an object is gripped.
@@ -132,6 +143,9 @@ class SimulatedTwoFG7:
         self._stop_evt = threading.Event()
         #: The last XML-RPC calls received, (method, args), oldest first.
         self.calls: collections.deque[tuple[str, tuple[Any, ...]]] = collections.deque(maxlen=1000)
+        self._failing: dict[str, str] = {}
+        self._device_connected = True
+        self._busy_jammed = False
 
     # --- lifecycle ---------------------------------------------------------------------
     @property
@@ -223,16 +237,38 @@ class SimulatedTwoFG7:
         def call(*args: Any) -> Any:
             with self._lock:
                 self.calls.append((name, args))
+                if name in self._failing:
+                    raise self._fault(FAULT_INJECTED, self._failing[name])
+                if not self._device_connected and name.startswith("twofg_"):
+                    raise self._fault(FAULT_NOT_CONNECTED, "no 2FG device connected")
                 return f(*args)
 
         call.__name__ = name
         return call
 
+    # --- fault injection -------------------------------------------------------------------
+    def fail_calls(self, *methods: str, text: str = "not supported") -> None:
+        """Answer every later call of ``methods`` with the XML-RPC fault
+        :data:`FAULT_INJECTED` (``text`` as its message); no argument clears the list."""
+        unknown = [m for m in methods if not m.startswith(("twofg_", "cb_"))]
+        if unknown:
+            raise ValueError(f"not 2FG7 methods: {unknown}")
+        with self._lock:
+            self._failing = dict.fromkeys(methods, text)
+
+    def set_device_connected(self, connected: bool) -> None:
+        """Plug (True) or unplug (False) the 2FG7 from its Compute Box."""
+        with self._lock:
+            self._device_connected = bool(connected)
+
+    def jam_busy(self, jammed: bool = True) -> None:
+        """While jammed, ``twofg_get_busy`` answers True whatever the fingers do."""
+        with self._lock:
+            self._busy_jammed = bool(jammed)
+
     # --- validation ------------------------------------------------------------------------
     @staticmethod
     def _fault(code: int, text: str) -> Exception:
-        import xmlrpc.client
-
         return xmlrpc.client.Fault(code, text)
 
     def _check_index(self, t_index: Any) -> None:
@@ -330,7 +366,7 @@ class SimulatedTwoFG7:
     def twofg_get_busy(self, t_index: int) -> bool:
         """True while the fingers move."""
         self._check_index(t_index)
-        return bool(self.gripper.is_busy())
+        return self._busy_jammed or bool(self.gripper.is_busy())
 
     def twofg_get_grip_detected(self, t_index: int) -> bool:
         """True when the fingers hold an object."""
@@ -346,4 +382,4 @@ class SimulatedTwoFG7:
         """True only for index 0 and the 2FG device id."""
         if isinstance(t_index, bool) or not isinstance(t_index, int):
             raise self._fault(FAULT_INVALID_PARAMS, f"t_index must be an int, got {t_index!r}")
-        return t_index == 0 and device_id == TWOFG_DEVICE_ID
+        return self._device_connected and t_index == 0 and device_id == TWOFG_DEVICE_ID

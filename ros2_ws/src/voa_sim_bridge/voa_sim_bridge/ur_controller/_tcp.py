@@ -50,6 +50,7 @@ class TcpServer(ABC):
         self._conns_lock = threading.Lock()
         self._stopping = threading.Event()
         self._port = 0
+        self._accepted = 0
 
     @property
     def port(self) -> int:
@@ -102,6 +103,7 @@ class TcpServer(ABC):
                     conn.close()
                     break
                 self._conns[conn] = t
+                self._accepted += 1
                 self._handlers = {h for h in self._handlers if h.is_alive()}
                 self._handlers.add(t)
             t.start()
@@ -129,6 +131,24 @@ class TcpServer(ABC):
         """Number of open client connections."""
         with self._conns_lock:
             return len(self._conns)
+
+    @property
+    def connections_accepted(self) -> int:
+        """Client connections accepted since :meth:`start` (open or closed)."""
+        with self._conns_lock:
+            return self._accepted
+
+    def drop_connections(self) -> int:
+        """Shut every open client connection down (the peer sees the connection close; the
+        listener stays, so clients can reconnect); returns how many were dropped."""
+        with self._conns_lock:
+            conns = list(self._conns)
+        for conn in conns:
+            try:
+                conn.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+        return len(conns)
 
     def stop(self) -> None:
         """Close everything and join every thread; safe to call twice."""

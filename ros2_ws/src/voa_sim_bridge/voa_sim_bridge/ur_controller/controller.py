@@ -15,8 +15,12 @@
   :class:`~.rtde_server.RTDEServer` (30004) and :class:`~.dashboard_server.DashboardServer`
   (29999). Pass ``None`` as a port to leave that server out.
 
+* fault injection for tests of clients (see the class's Notes).
+
 Everything is guarded by one lock (``self._cond``); servers read snapshots and call the public
-methods, so they need no locking of their own.
+methods of :class:`~.ports.ControllerPort`, so they need no locking of their own and never
+import this module. The enums and :class:`ControllerState` live in :mod:`.state` (re-exported
+here).
 """
 
 from __future__ import annotations
@@ -30,14 +34,28 @@ import urllib.parse
 import xmlrpc.client
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from enum import IntEnum
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ._tcp import JOIN_TIMEOUT
+from voa_core.ur5e_kinematics import forward_kinematics, matrix_to_pose_vector
+
+from ._tcp import JOIN_TIMEOUT, TcpServer
 from .arm_backend import ArmBackend, KinematicArmBackend
+from .dashboard_server import DashboardServer
+from .faults import RTDE_GARBAGE, RTDEFaults
+from .rtde_server import RTDEServer
+from .script_server import ScriptServer
+from .state import (
+    MOTION_SAFETY_MODES,
+    UNLOCK_REFUSED,
+    ControllerState,
+    LogEntry,
+    RobotMode,
+    RuntimeState,
+    SafetyMode,
+)
 from .trajectory import JointTrajectory
 from .urscript_interpreter import (
     Program,
@@ -60,125 +78,6 @@ __all__ = [
 
 _LOG = logging.getLogger("voa_sim_bridge.ur_controller")
 
-#: Dashboard text when ``unlock protective stop`` comes too early.
-UNLOCK_REFUSED = (
-    "Cannot unlock protective stop until 5s after occurrence. Always inspect cause of "
-    "protective stop before unlocking"
-)
-
-
-class RobotMode(IntEnum):
-    """RTDE ``robot_mode`` values."""
-
-    NO_CONTROLLER = -1
-    DISCONNECTED = 0
-    CONFIRM_SAFETY = 1
-    BOOTING = 2
-    POWER_OFF = 3
-    POWER_ON = 4
-    IDLE = 5
-    BACKDRIVE = 6
-    RUNNING = 7
-    UPDATING_FIRMWARE = 8
-
-
-class SafetyMode(IntEnum):
-    """RTDE ``safety_mode`` values (the dashboard's ``safetystatus`` names)."""
-
-    NORMAL = 1
-    REDUCED = 2
-    PROTECTIVE_STOP = 3
-    RECOVERY = 4
-    SAFEGUARD_STOP = 5
-    SYSTEM_EMERGENCY_STOP = 6
-    ROBOT_EMERGENCY_STOP = 7
-    VIOLATION = 8
-    FAULT = 9
-    VALIDATE_JOINT_ID = 10
-    UNDEFINED_SAFETY_MODE = 11
-    AUTOMATIC_MODE_SAFEGUARD_STOP = 12
-    SYSTEM_THREE_POSITION_ENABLING_STOP = 13
-
-
-class RuntimeState(IntEnum):
-    """RTDE ``runtime_state`` values."""
-
-    STOPPING = 0
-    STOPPED = 1
-    PLAYING = 2
-    PAUSING = 3
-    PAUSED = 4
-    RESUMING = 5
-
-
-@dataclass(frozen=True)
-class ControllerState:
-    """One tick's snapshot; arrays are (6,) float in controller units (rad, m, axis-angle).
-
-    Attributes
-    ----------
-    timestamp : float
-        Simulated seconds since the controller started (RTDE ``timestamp``).
-    actual_q, actual_qd, target_q, target_qd : (6,) float
-        Measured and reference joint angles (rad) and speeds (rad/s).
-    actual_tcp_pose, target_tcp_pose : (6,) float
-        TCP pose in the base frame, ``[x, y, z, rx, ry, rz]`` (m, rad).
-    actual_tcp_speed : (6,) float
-        TCP linear (m/s) and angular (rad/s) velocity in the base frame.
-    robot_mode, safety_mode, runtime_state : int
-        See :class:`RobotMode`, :class:`SafetyMode`, :class:`RuntimeState`.
-    speed_scaling : float
-        1.0 unless an RTDE client sets ``speed_slider_fraction``; reported only (motions are
-        not slowed).
-    program_name : str or None
-        Name of the running / paused main program.
-    """
-
-    timestamp: float
-    actual_q: NDArray[np.float64]
-    actual_qd: NDArray[np.float64]
-    target_q: NDArray[np.float64]
-    target_qd: NDArray[np.float64]
-    actual_tcp_pose: NDArray[np.float64]
-    target_tcp_pose: NDArray[np.float64]
-    actual_tcp_speed: NDArray[np.float64]
-    robot_mode: int
-    safety_mode: int
-    runtime_state: int
-    speed_scaling: float
-    program_name: str | None
-
-    @property
-    def robot_status_bits(self) -> int:
-        """Bit 0 power on, bit 1 program running (bits 2, 3: teach / power button, never)."""
-        power = self.robot_mode >= RobotMode.POWER_ON
-        running = self.runtime_state == RuntimeState.PLAYING
-        return int(power) | (int(running) << 1)
-
-    @property
-    def safety_status_bits(self) -> int:
-        """Bit 0 normal, 1 reduced, 2 protective stopped, 3 recovery, 4 safeguard stopped, 5
-        system e-stop, 6 robot e-stop, 7 e-stopped, 8 violation, 9 fault, 10 stopped due to
-        safety."""
-        m = self.safety_mode
-        bits = {1: 0, 2: 1, 3: 2, 4: 3, 5: 4, 6: 5, 7: 6, 8: 8, 9: 9}
-        out = 1 << bits[m] if m in bits else 0
-        if m in (6, 7):
-            out |= 1 << 7
-        if m in (3, 5, 6, 7, 8, 9):
-            out |= 1 << 10
-        return out
-
-
-@dataclass(frozen=True)
-class LogEntry:
-    """A controller log line (what PolyScope's log tab would show)."""
-
-    timestamp: float
-    level: str
-    source: str
-    text: str
-
 
 class _TimeoutTransport(xmlrpc.client.Transport):
     def __init__(self, timeout: float) -> None:
@@ -199,8 +98,6 @@ class _Run:
 
 
 def _rotvec(r: NDArray[np.float64]) -> NDArray[np.float64]:
-    from voa_core.ur5e_kinematics import matrix_to_pose_vector
-
     m = np.eye(4)
     m[:3, :3] = r
     return matrix_to_pose_vector(m)[3:]
@@ -232,6 +129,35 @@ class SimulatedURController:
         Hosts programs may reach through ``rpc_factory`` (loopback only by default).
     steppers : list of callables, optional
         Extra ``f(dt)`` called every tick under the lock (e.g. a gripper backend's ``step``).
+    serial_number : str
+        Answered to the dashboard's ``get serial number``.
+    program_end_delay : float
+        Simulated seconds a main program stays PLAYING after its last statement (0: it ends at
+        once). A real program still decelerates when its target is already within the client's
+        tolerance; clients must wait for the end, not for the position.
+
+    Attributes
+    ----------
+    programs_received : list of str
+        Every program text submitted (script port or :meth:`submit_script`), in order,
+        including those that failed to compile.
+    registers : dict
+        Register table: RTDE inputs written by clients and ``output_int_register_<n>`` written
+        by programs (``write_output_integer_register``), read back by the RTDE outputs.
+
+    Notes
+    -----
+    Fault injection (for tests of clients; one line each, details in each method):
+    :meth:`when_motion_reaches` runs a fault when the next motion is part-way;
+    :meth:`trigger_protective_stop`; :meth:`set_safety_mode` (REDUCED without a stop);
+    :meth:`stall_motion` (the arm never reaches its target, the program keeps playing);
+    :meth:`abort_program` (the program ends early, as after a runtime error);
+    :meth:`drop_connections` (the servers close their client connections);
+    :meth:`inject_rtde_garbage`, :meth:`silence_rtde` / :meth:`resume_rtde`,
+    :meth:`refuse_rtde_protocol`, :meth:`send_rtde_text_message` (RTDE stream faults);
+    ``program_end_delay`` and a settable :attr:`realtime_factor` (slow or fast programs).
+    Records for assertions: :attr:`programs_received`, ``dashboard_server.commands_received``,
+    ``rtde_server.output_setups``, ``<server>.connections_accepted``.
     """
 
     def __init__(
@@ -250,13 +176,17 @@ class SimulatedURController:
         rpc_allowed_hosts: tuple[str, ...] = ("127.0.0.1", "localhost"),
         steppers: list[Callable[[float], None]] | None = None,
         serial_number: str = "20205500001",
+        program_end_delay: float = 0.0,
     ) -> None:
         if dt <= 0 or realtime_factor <= 0:
             raise ValueError("dt and realtime_factor must be > 0")
+        if program_end_delay < 0:
+            raise ValueError("program_end_delay must be >= 0")
         self.arm: ArmBackend = KinematicArmBackend() if arm is None else arm
         self.host = host
         self.dt = float(dt)
-        self.realtime_factor = float(realtime_factor)
+        self._realtime_factor = float(realtime_factor)
+        self.program_end_delay = float(program_end_delay)
         self.controller_version = tuple(int(v) for v in controller_version)
         self.unlock_delay = float(unlock_delay)
         self.rpc_timeout = float(rpc_timeout)
@@ -283,41 +213,40 @@ class SimulatedURController:
         self.registers: dict[str, Any] = {}
         self.speed_slider_fraction = 1.0
         self._tcp_prev: NDArray[np.float64] | None = None
+        self.programs_received: list[str] = []
+        self.rtde_faults = RTDEFaults()
+        # The motion being followed, (simulated start time, duration s), and the faults
+        # waiting for it to reach a fraction of its duration.
+        self._motion: tuple[float, float] | None = None
+        self._motion_faults: list[tuple[float, Callable[[], object]]] = []
+        self._stalled = False
         self._state = self._make_state()
         self._clock: threading.Thread | None = None
         self._stop_evt = threading.Event()
         self._started = False
         self._ports = {"script": script_port, "rtde": rtde_port, "dashboard": dashboard_port}
-        self.script_server: Any = None
-        self.rtde_server: Any = None
-        self.dashboard_server: Any = None
+        self.script_server: ScriptServer | None = None
+        self.rtde_server: RTDEServer | None = None
+        self.dashboard_server: DashboardServer | None = None
 
     # --- lifecycle ---------------------------------------------------------------------
     def start(self) -> SimulatedURController:
         """Start the clock and the servers; returns ``self``."""
-        from .dashboard_server import DashboardServer
-        from .rtde_server import RTDEServer
-        from .script_server import ScriptServer
-
         if self._started:
             raise RuntimeError("controller already started")
         self._started = True
         self._clock = threading.Thread(target=self._clock_loop, name="ur-sim-clock", daemon=True)
         self._clock.start()
-        servers = []
         try:
             if self._ports["script"] is not None:
                 self.script_server = ScriptServer(self, self.host, self._ports["script"])
                 self.script_server.start()
-                servers.append(self.script_server)
             if self._ports["rtde"] is not None:
                 self.rtde_server = RTDEServer(self, self.host, self._ports["rtde"])
                 self.rtde_server.start()
-                servers.append(self.rtde_server)
             if self._ports["dashboard"] is not None:
                 self.dashboard_server = DashboardServer(self, self.host, self._ports["dashboard"])
                 self.dashboard_server.start()
-                servers.append(self.dashboard_server)
         except Exception:
             self.stop()
             raise
@@ -346,20 +275,41 @@ class SimulatedURController:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
+    def _server(self, name: str) -> TcpServer:
+        srv = {
+            "script": self.script_server,
+            "rtde": self.rtde_server,
+            "dashboard": self.dashboard_server,
+        }[name]
+        if srv is None:
+            raise RuntimeError(f"the {name} server is not running (not started, or port None)")
+        return srv
+
     @property
     def script_port(self) -> int:
         """Bound URScript port."""
-        return int(self.script_server.port)
+        return int(self._server("script").port)
 
     @property
     def rtde_port(self) -> int:
         """Bound RTDE port."""
-        return int(self.rtde_server.port)
+        return int(self._server("rtde").port)
 
     @property
     def dashboard_port(self) -> int:
         """Bound dashboard port."""
-        return int(self.dashboard_server.port)
+        return int(self._server("dashboard").port)
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated seconds per wall-clock second; settable while running (> 0)."""
+        return self._realtime_factor
+
+    @realtime_factor.setter
+    def realtime_factor(self, factor: float) -> None:
+        if not factor > 0:
+            raise ValueError(f"realtime_factor must be > 0, got {factor}")
+        self._realtime_factor = float(factor)
 
     def threads(self) -> list[threading.Thread]:
         """Alive threads of the simulated controllers in this process (names ``ur-*``), for
@@ -368,10 +318,9 @@ class SimulatedURController:
 
     # --- clock ---------------------------------------------------------------------------
     def _clock_loop(self) -> None:
-        period = self.dt / self.realtime_factor
         next_wall = time.monotonic()
         while not self._stop_evt.is_set():
-            next_wall += period
+            next_wall += self.dt / self._realtime_factor
             now = time.monotonic()
             if next_wall > now:
                 if self._stop_evt.wait(next_wall - now):
@@ -379,22 +328,36 @@ class SimulatedURController:
             elif now - next_wall > 0.1:
                 next_wall = now  # far behind (loaded machine): drop wall time, keep stepping
             with self._cond:
-                self._tick()
+                due = self._tick()
+            # Outside the lock: a fault may stop the program, which joins its thread.
+            for fault in due:
+                try:
+                    fault()
+                except Exception:
+                    _LOG.exception("injected fault %r failed", fault)
 
-    def _tick(self) -> None:
-        reason = self.arm.step(self.dt)
+    def _tick(self) -> list[Callable[[], object]]:
+        """One control cycle; returns the motion faults now due (run after the lock)."""
+        reason = None if self._stalled else self.arm.step(self.dt)
         for f in self._steppers:
             f(self.dt)
         self._ticks += 1
         self._sim_time = self._ticks * self.dt
         if reason is not None:
             self._protective_stop_locked(reason)
+        due: list[Callable[[], object]] = []
+        if self._motion is not None:
+            t0, duration = self._motion
+            progress = 1.0 if duration <= 0 else (self._sim_time - t0) / duration
+            due = [f for frac, f in self._motion_faults if progress >= frac]
+            self._motion_faults = [(frac, f) for frac, f in self._motion_faults if progress < frac]
+            if not self.arm.is_moving():
+                self._motion = None
         self._state = self._make_state()
         self._cond.notify_all()
+        return due
 
     def _make_state(self) -> ControllerState:
-        from voa_core.ur5e_kinematics import forward_kinematics, matrix_to_pose_vector
-
         q = self.arm.joint_positions()
         q_ref = self.arm.target_joint_positions()
         tcp = np.asarray(self.arm.tcp, dtype=np.float64)
@@ -513,6 +476,8 @@ class SimulatedURController:
         URScriptCompileError
             If the program is outside the supported subset (nothing of it runs; logged).
         """
+        with self._cond:
+            self.programs_received.append(text)
         try:
             prog = compile_program(text)
         except URScriptCompileError as exc:
@@ -535,12 +500,11 @@ class SimulatedURController:
             old = self._main
             if old is not None:
                 old.token.cancelled.set()
-            self._interrupts += 1
-            self.arm.hold()
+            self._interrupt_locked()
             blocked = None
             if self._robot_mode != RobotMode.RUNNING:
                 blocked = f"robot mode {RobotMode(self._robot_mode).name}"
-            elif self._safety_mode != SafetyMode.NORMAL:
+            elif self._safety_mode not in MOTION_SAFETY_MODES:
                 blocked = f"safety mode {SafetyMode(self._safety_mode).name}"
             if blocked is not None:
                 # The old program is gone all the same: the new script replaced it.
@@ -577,6 +541,8 @@ class SimulatedURController:
         kind = "Secondary program" if run.program.kind == "sec" else "Program"
         try:
             run.program.run(self, run.token)
+            if run.program.kind == "def" and self.program_end_delay > 0:
+                self.sim_sleep(self.program_end_delay, run.token)
         except ProgramCancelled:
             pass
         except URScriptRuntimeError as exc:
@@ -591,8 +557,19 @@ class SimulatedURController:
                     self._main = None
                     self._runtime_state = RuntimeState.STOPPED
                     if run.token.cancelled.is_set() or self.arm.is_moving():
-                        self.arm.hold()
+                        self._hold_locked()
                 self._cond.notify_all()
+
+    def _hold_locked(self) -> None:
+        """Stop the arm where it is (a stall ends with the motion it froze)."""
+        self.arm.hold()
+        self._stalled = False
+        self._motion = None
+
+    def _interrupt_locked(self) -> None:
+        """Stop the arm and make a running motion re-plan (pause, stop, replacement, p-stop)."""
+        self._interrupts += 1
+        self._hold_locked()
 
     def program_running(self) -> bool:
         """True while a main program is playing."""
@@ -619,7 +596,7 @@ class SimulatedURController:
     def _runnable_locked(self) -> bool:
         return (
             self._runtime_state == RuntimeState.PLAYING
-            and self._safety_mode == SafetyMode.NORMAL
+            and self._safety_mode in MOTION_SAFETY_MODES
             and self._robot_mode == RobotMode.RUNNING
         )
 
@@ -646,6 +623,7 @@ class SimulatedURController:
                 if self._interrupts != epoch or not self._runnable_locked():
                     continue
                 self.arm.follow_trajectory(traj)
+                self._motion = (self._sim_time, float(traj.duration))
                 while True:
                     token.check()
                     if self._stop_evt.is_set():
@@ -693,11 +671,49 @@ class SimulatedURController:
             )
         return xmlrpc.client.ServerProxy(url, transport=_TimeoutTransport(self.rpc_timeout))
 
+    def stop_arm(self) -> None:
+        """``stopj`` / ``stopl``: bring the arm to a standstill (idealised as instantaneous)."""
+        with self._cond:
+            if self.arm.is_moving():
+                self._interrupt_locked()
+            self._cond.notify_all()
+
+    def write_register(self, name: str, value: Any) -> None:
+        """A program output register, e.g. ``output_int_register_24`` (read back over RTDE)."""
+        with self._cond:
+            self.registers[name] = value
+            self._cond.notify_all()
+
+    # --- what the servers use (ControllerPort) ------------------------------------------------
+    def notify_waiters(self) -> None:
+        """Wake every thread blocked in :meth:`wait_for_state` or :meth:`wait_until`."""
+        with self._cond:
+            self._cond.notify_all()
+
+    def read_registers(self) -> dict[str, Any]:
+        """A copy of :attr:`registers`."""
+        with self._cond:
+            return dict(self.registers)
+
+    def update_registers(self, mutate: Callable[[dict[str, Any]], None]) -> None:
+        """Run ``mutate(registers)`` under the lock (an atomic read-modify-write)."""
+        with self._cond:
+            mutate(self.registers)
+            self._cond.notify_all()
+
+    def set_speed_slider_fraction(self, fraction: float) -> None:
+        """The speed slider (0..1) reported as ``speed_scaling``; motions are not slowed."""
+        with self._cond:
+            self.speed_slider_fraction = float(np.clip(fraction, 0.0, 1.0))
+
     # --- dashboard-level operations ---------------------------------------------------------
     def play(self) -> bool:
         """Resume the paused program, or restart the last one; False if impossible."""
         with self._cond:
-            if self._safety_mode != SafetyMode.NORMAL or self._robot_mode != RobotMode.RUNNING:
+            if (
+                self._safety_mode not in MOTION_SAFETY_MODES
+                or self._robot_mode != RobotMode.RUNNING
+            ):
                 return False
             if self._main is not None and self._runtime_state == RuntimeState.PAUSED:
                 self._runtime_state = RuntimeState.PLAYING
@@ -717,8 +733,7 @@ class SimulatedURController:
             if self._main is None or self._runtime_state != RuntimeState.PLAYING:
                 return False
             self._runtime_state = RuntimeState.PAUSED
-            self._interrupts += 1
-            self.arm.hold()
+            self._interrupt_locked()
             self._cond.notify_all()
             return True
 
@@ -730,8 +745,7 @@ class SimulatedURController:
                 run.token.cancelled.set()
             self._main = None
             self._runtime_state = RuntimeState.STOPPED
-            self._interrupts += 1
-            self.arm.hold()
+            self._interrupt_locked()
             self._cond.notify_all()
         if run is not None and run.thread is not threading.current_thread():
             run.thread.join(1.0)
@@ -747,8 +761,7 @@ class SimulatedURController:
         self._safety_mode = SafetyMode.PROTECTIVE_STOP
         self._pstop_wall = time.monotonic()
         self._pstop_reason = reason
-        self._interrupts += 1
-        self.arm.hold()
+        self._interrupt_locked()
         if self._main is not None:
             self._runtime_state = RuntimeState.PAUSED
         self._cond.notify_all()
@@ -796,3 +809,87 @@ class SimulatedURController:
         with self._cond:
             prog = self._main.program if self._main else self._last_program
             return RuntimeState(self._runtime_state), prog.name if prog else "<unnamed>"
+
+    # --- fault injection (tests of clients) ----------------------------------------------------
+    def when_motion_reaches(self, fraction: float, fault: Callable[[], object]) -> None:
+        """Call ``fault()`` once, when the next motion has run ``fraction`` of its duration.
+
+        The fault runs on the clock thread right after the tick that got there, outside the
+        controller lock, so it may call any method here (e.g. ``ctl.when_motion_reaches(0.4,
+        ctl.stall_motion)``). Several faults may wait at once; each fires once. A zero-length
+        motion counts as complete at its first tick.
+        """
+        if not 0.0 <= fraction <= 1.0:
+            raise ValueError(f"fraction must be in [0, 1], got {fraction}")
+        with self._cond:
+            self._motion_faults.append((float(fraction), fault))
+
+    def set_safety_mode(self, mode: SafetyMode) -> None:
+        """Enter NORMAL or REDUCED as the safety system would; motion goes on (REDUCED only
+        tightens limits, which the simulation does not model). For a stop use
+        :meth:`trigger_protective_stop`."""
+        mode = SafetyMode(mode)
+        if mode not in MOTION_SAFETY_MODES:
+            raise ValueError(f"{mode.name} stops the robot: use trigger_protective_stop")
+        with self._cond:
+            if self._safety_mode == SafetyMode.PROTECTIVE_STOP:
+                raise RuntimeError("in a protective stop: unlock it first")
+            if mode != self._safety_mode:
+                self.log("WARNING", f"Safety mode changed to {mode.name}", "Safety")
+            self._safety_mode = mode
+            self._cond.notify_all()
+
+    def stall_motion(self) -> None:
+        """Freeze the arm where it is while the program keeps waiting for its target: the
+        motion never ends and the program stays PLAYING until it is paused, stopped, replaced
+        or protectively stopped (the whole backend stands still, including a MuJoCo world).
+        No effect while the arm is still."""
+        with self._cond:
+            if self.arm.is_moving():
+                self._stalled = True
+                self.log("WARNING", "Motion stalled (injected fault)", "Controller")
+
+    def abort_program(self, reason: str = "injected fault") -> None:
+        """End the main program at once, as a runtime exception would: the arm stops, runtime
+        state STOPPED, the reason is logged."""
+        with self._cond:
+            name = self._main.program.name if self._main is not None else None
+        if name is not None:
+            self.log("ERROR", f"Runtime exception in program '{name}': {reason}", "URControl")
+        self.stop_program()
+
+    def drop_connections(self, *servers: str) -> int:
+        """Close the open client connections of ``servers`` (``"script"``, ``"rtde"``,
+        ``"dashboard"``; default script and RTDE), as a network fault would. Programs and
+        motion go on; the servers keep listening. Returns how many connections were closed."""
+        names = servers or ("script", "rtde")
+        unknown = set(names) - {"script", "rtde", "dashboard"}
+        if unknown:
+            raise ValueError(f"unknown servers {sorted(unknown)}")
+        return sum(self._server(n).drop_connections() for n in names)
+
+    def inject_rtde_garbage(self, data: bytes = RTDE_GARBAGE) -> None:
+        """Every RTDE client streaming now receives ``data`` (by default a package of an
+        unknown type, 0x42) once, in place of its next data package."""
+        self.rtde_faults.inject_garbage(data)
+
+    def silence_rtde(self, seconds: float | None = None) -> None:
+        """RTDE sends no data packages for ``seconds`` of wall time (``None``: until
+        :meth:`resume_rtde`); connections stay open and requests are still answered."""
+        self.rtde_faults.silence(seconds)
+
+    def resume_rtde(self) -> None:
+        """End :meth:`silence_rtde`."""
+        self.rtde_faults.resume()
+
+    def refuse_rtde_protocol(self, refuse: bool = True) -> None:
+        """Answer every RTDE ``REQUEST_PROTOCOL_VERSION`` with "not accepted" (or accept
+        again with ``refuse=False``)."""
+        self.rtde_faults.refuse_protocol = bool(refuse)
+
+    def send_rtde_text_message(
+        self, message: str, source: str = "Controller", level: int = 3
+    ) -> None:
+        """Every RTDE client, streaming now or starting later, receives this text message
+        (level 0 exception, 1 error, 2 warning, 3 info) once, before its next data package."""
+        self.rtde_faults.add_text_message(message, source, level)

@@ -41,12 +41,11 @@ anything else                   ``could not understand: '<command>'``
 from __future__ import annotations
 
 import socket
-from typing import TYPE_CHECKING
+import threading
 
 from ._tcp import TcpServer
-
-if TYPE_CHECKING:
-    from .controller import SimulatedURController
+from .ports import ControllerPort
+from .state import UNLOCK_REFUSED, RobotMode, RuntimeState, SafetyMode
 
 __all__ = ["DashboardServer", "BANNER"]
 
@@ -55,11 +54,19 @@ BANNER = "Connected: Universal Robots Dashboard Server"
 
 
 class DashboardServer(TcpServer):
-    """Dashboard text protocol on ``host:port`` for a controller."""
+    """Dashboard text protocol on ``host:port`` for a controller.
 
-    def __init__(self, controller: SimulatedURController, host: str, port: int) -> None:
+    Attributes
+    ----------
+    commands_received : list of str
+        Every command line received (stripped), in arrival order over all connections.
+    """
+
+    def __init__(self, controller: ControllerPort, host: str, port: int) -> None:
         super().__init__(host, port, "ur-dashboard")
         self.controller = controller
+        self.commands_received: list[str] = []
+        self._record_lock = threading.Lock()
 
     def handle(self, conn: socket.socket, addr: tuple) -> None:
         conn.sendall((BANNER + "\n").encode())
@@ -74,6 +81,8 @@ class DashboardServer(TcpServer):
                 command = raw.decode("utf-8", "replace").strip()
                 if not command:
                     continue
+                with self._record_lock:
+                    self.commands_received.append(command)
                 reply, close = self.reply(command)
                 conn.sendall((reply + "\n").encode())
                 if close:
@@ -81,8 +90,6 @@ class DashboardServer(TcpServer):
 
     def reply(self, command: str) -> tuple[str, bool]:
         """The reply line for ``command`` and whether to close the connection."""
-        from .controller import UNLOCK_REFUSED, RobotMode, RuntimeState, SafetyMode
-
         ctl = self.controller
         cmd = " ".join(command.split())
         low = cmd.lower()

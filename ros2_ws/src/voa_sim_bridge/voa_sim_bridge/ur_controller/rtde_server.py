@@ -24,7 +24,9 @@ client already set up ``IN_USE``; either makes the recipe invalid (id 0), as doe
 frequency outside (0, 500] Hz. Output recipe ids count from 1 per connection (the latest valid
 recipe is the one streamed); input recipe ids count from 1 per controller. After ``S`` the
 server sends one data package per ``1/frequency`` s of simulated time (the controller's 500 Hz
-cycle is the finest grain; a slow client gets the most recent state, never a backlog). Types:
+cycle is the finest grain; a slow client gets the most recent state, never a backlog); with a
+``realtime_factor`` above 1 also no more than ``frequency`` packages per wall-clock second, each
+with the newest state, so a client paced for the real controller keeps up. Types:
 ``BOOL`` and ``UINT8`` 1 byte, ``UINT32``/``INT32`` 4, ``UINT64``/``DOUBLE`` 8, ``VECTOR3D`` 24,
 ``VECTOR6D`` 48, ``VECTOR6INT32``/``VECTOR6UINT32`` 24.
 """
@@ -35,15 +37,14 @@ import logging
 import socket
 import struct
 import threading
+import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
-
-import numpy as np
+from typing import Any
 
 from ._tcp import JOIN_TIMEOUT, TcpServer, recv_exact
-
-if TYPE_CHECKING:
-    from .controller import ControllerState, SimulatedURController
+from .faults import RTDEFaults
+from .ports import ControllerPort
+from .state import ControllerState
 
 __all__ = [
     "RTDEServer",
@@ -87,7 +88,7 @@ TYPE_FORMATS = {
     "VECTOR6UINT32": "6I",
 }
 
-_Getter = Callable[["ControllerState", dict[str, Any]], Any]
+_Getter = Callable[[ControllerState, dict[str, Any]], Any]
 _ZERO6 = (0.0,) * 6
 _ZERO3 = (0.0,) * 3
 
@@ -286,6 +287,10 @@ class _Connection:
         self.closed = threading.Event()
         self.send_lock = threading.Lock()
         self.sender: threading.Thread | None = None
+        # Fault cursors: injected garbage is for the connections open when it was injected,
+        # queued text messages are for every connection.
+        self.garbage_seen = server.controller.rtde_faults.garbage_count()
+        self.texts_seen = 0
 
     def send(self, data: bytes) -> None:
         with self.send_lock:
@@ -300,11 +305,23 @@ class _Connection:
 
 
 class RTDEServer(TcpServer):
-    """RTDE on ``host:port`` for a :class:`~.controller.SimulatedURController`."""
+    """RTDE on ``host:port`` for a controller (a :class:`~.ports.ControllerPort`).
 
-    def __init__(self, controller: SimulatedURController, host: str, port: int) -> None:
+    The faults in ``controller.rtde_faults`` (:class:`~.faults.RTDEFaults`) are applied to the
+    stream: withheld data packages, garbage instead of a package, queued text messages, refused
+    protocol versions.
+
+    Attributes
+    ----------
+    output_setups : list of (float, list of str)
+        ``(frequency Hz, field names)`` of every ``CONTROL_PACKAGE_SETUP_OUTPUTS`` received, in
+        order (protocol 1 requests record 125 Hz), valid or not.
+    """
+
+    def __init__(self, controller: ControllerPort, host: str, port: int) -> None:
         super().__init__(host, port, "ur-rtde")
         self.controller = controller
+        self.output_setups: list[tuple[float, list[str]]] = []
         self._input_owner: dict[str, _Connection] = {}
         self._next_input_id = 1
         self._lock = threading.Lock()
@@ -331,8 +348,7 @@ class RTDEServer(TcpServer):
         finally:
             c.closed.set()
             c.started.clear()
-            with self.controller._cond:
-                self.controller._cond.notify_all()
+            self.controller.notify_waiters()
             if c.sender is not None:
                 c.sender.join(JOIN_TIMEOUT)
             with self._lock:
@@ -343,6 +359,7 @@ class RTDEServer(TcpServer):
     def _dispatch(self, c: _Connection, cmd: int, payload: bytes) -> None:
         if cmd == Cmd.REQUEST_PROTOCOL_VERSION:
             ok = len(payload) == 2 and struct.unpack(">H", payload)[0] in (1, 2)
+            ok = ok and not self.controller.rtde_faults.refuse_protocol
             if ok:
                 c.protocol = struct.unpack(">H", payload)[0]
             c.send(pack(cmd, struct.pack(">B", int(ok))))
@@ -365,8 +382,7 @@ class RTDEServer(TcpServer):
         elif cmd == Cmd.CONTROL_PACKAGE_PAUSE:
             c.started.clear()
             if c.sender is not None:
-                with self.controller._cond:
-                    self.controller._cond.notify_all()
+                self.controller.notify_waiters()
                 c.sender.join(JOIN_TIMEOUT)
                 c.sender = None
             c.send(pack(cmd, struct.pack(">B", 1)))
@@ -387,6 +403,8 @@ class RTDEServer(TcpServer):
         else:
             frequency, text = 125.0, payload
         names = _split_names(text)
+        with self._lock:
+            self.output_setups.append((float(frequency), list(names)))
         types = [OUTPUT_TYPES.get(n, "NOT_FOUND") for n in names]
         valid = (
             bool(names)
@@ -445,9 +463,7 @@ class RTDEServer(TcpServer):
         self._apply_inputs(values)
 
     def _apply_inputs(self, values: dict[str, Any]) -> None:
-        ctl = self.controller
-        with ctl._cond:
-            regs = ctl.registers
+        def write(regs: dict[str, Any]) -> None:
             for n, v in values.items():
                 if n.startswith("input_bit_registers"):
                     lo = 0 if n.endswith("0_to_31") else 32
@@ -455,13 +471,15 @@ class RTDEServer(TcpServer):
                         regs[f"input_bit_register_{lo + i}"] = bool((int(v) >> i) & 1)
                 else:
                     regs[n] = v
-            if "speed_slider_fraction" in values and int(values.get("speed_slider_mask", 1)) & 1:
-                ctl.speed_slider_fraction = float(np.clip(values["speed_slider_fraction"], 0, 1))
             if "standard_digital_output" in values:
                 mask = int(values.get("standard_digital_output_mask", 0xFF))
                 bits = int(regs.get("_digital_output_bits", 0))
                 bits = (bits & ~mask) | (int(values["standard_digital_output"]) & mask)
                 regs["_digital_output_bits"] = bits
+
+        self.controller.update_registers(write)
+        if "speed_slider_fraction" in values and int(values.get("speed_slider_mask", 1)) & 1:
+            self.controller.set_speed_slider_fraction(float(values["speed_slider_fraction"]))
 
     def _text_in(self, c: _Connection, payload: bytes) -> None:
         try:
@@ -486,21 +504,43 @@ class RTDEServer(TcpServer):
         period = 1.0 / recipe.frequency
         state = ctl.state()
         next_t = state.timestamp
+        next_wall = time.monotonic()
+        faults = ctl.rtde_faults
         while c.started.is_set() and not c.closed.is_set() and not self.stopping:
-            if state.timestamp + 1e-9 >= next_t:
-                with ctl._cond:
-                    regs = dict(ctl.registers)
+            now = time.monotonic()
+            # Faster than real time the rate is capped in wall time too: a client paced for
+            # the real controller's stream is not flooded (each package has the newest state).
+            wall_due = ctl.realtime_factor <= 1.0 or now >= next_wall
+            if state.timestamp + 1e-9 >= next_t and wall_due:
                 try:
-                    c.send(pack(Cmd.DATA_PACKAGE, recipe.pack(state, regs)))
+                    self._send_due(c, recipe, state, faults)
                 except OSError:
                     break
                 next_t += period
                 if next_t < state.timestamp:  # too slow: skip to the present, no backlog
                     next_t = state.timestamp + period
+                next_wall = max(next_wall + period, now + 0.5 * period)
             new = ctl.wait_for_state(state.timestamp, 0.2)
             if new is not None:
                 state = new
 
+    def _send_due(
+        self, c: _Connection, recipe: _Recipe, state: ControllerState, faults: RTDEFaults
+    ) -> None:
+        """The package due now: queued text messages first, then garbage or the data
+        package, unless the stream is silenced."""
+        if faults.silenced():
+            return
+        texts = faults.text_messages_since(c.texts_seen)
+        for message, source, level in texts:
+            c.send_text(message, source, level)
+        c.texts_seen += len(texts)
+        garbage = faults.garbage_since(c.garbage_seen)
+        if garbage:
+            c.garbage_seen += 1
+            c.send(garbage[0])
+            return
+        c.send(pack(Cmd.DATA_PACKAGE, recipe.pack(state, self.controller.read_registers())))
+
     def _on_stop(self) -> None:
-        with self.controller._cond:
-            self.controller._cond.notify_all()
+        self.controller.notify_waiters()

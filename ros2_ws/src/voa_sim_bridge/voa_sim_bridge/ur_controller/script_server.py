@@ -16,13 +16,10 @@ PolyScope shows them.
 from __future__ import annotations
 
 import socket
-from typing import TYPE_CHECKING
 
 from ._tcp import TcpServer
+from .ports import ControllerPort
 from .urscript_interpreter import URScriptCompileError
-
-if TYPE_CHECKING:
-    from .controller import SimulatedURController
 
 __all__ = ["ScriptServer", "ScriptFramer"]
 
@@ -70,7 +67,7 @@ class ScriptFramer:
 class ScriptServer(TcpServer):
     """Accepts URScript on ``host:port`` for a controller."""
 
-    def __init__(self, controller: SimulatedURController, host: str, port: int) -> None:
+    def __init__(self, controller: ControllerPort, host: str, port: int) -> None:
         super().__init__(host, port, "ur-script")
         self.controller = controller
 

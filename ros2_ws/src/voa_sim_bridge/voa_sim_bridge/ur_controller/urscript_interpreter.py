@@ -9,6 +9,9 @@ Supported (what the actor's driver emits), one statement per line, any indentati
 * ``set_tcp(pose)`` -- the active TCP, ``p[x, y, z, rx, ry, rz]`` in ``tool0`` (m, axis-angle
   rad); used by ``movel``, pose targets of ``movej`` and ``actual_TCP_pose`` (and kept after the
   program ends, as on the controller);
+* ``stopj(a)`` -- stop the arm (rad/s^2; the simulation's stops are instantaneous);
+* ``write_output_integer_register(n, value)`` -- ``n`` 0..47, ``value`` a 32-bit integer,
+  read back over RTDE as ``output_int_register_<n>``;
 * ``sleep(t)`` (s, simulated time);
 * ``textmsg(s1[, s2])`` -- writes ``s1`` followed by ``s2`` to the controller log;
 * assignments ``[local|global] name = expression`` with expressions made of numbers, strings,
@@ -25,8 +28,8 @@ like the controller does, and the error is logged in the controller's style::
     Compile error: <reason> (program 'name', line 3: popup("hi"))
 
 Positional arguments follow the URScript signatures (``movej(q, a, v, t, r)``). The blend radius
-``r`` is accepted and ignored (every move stops at its target). ``sec`` programs may not move or
-sleep (compile error), as on the controller.
+``r`` is accepted and ignored (every move stops at its target). ``sec`` programs may not move,
+stop the arm or sleep (compile error), as on the controller.
 """
 
 from __future__ import annotations
@@ -57,6 +60,7 @@ __all__ = [
     "compile_program",
     "MOVEJ_DEFAULTS",
     "MOVEL_DEFAULTS",
+    "OUTPUT_INT_REGISTERS",
 ]
 
 #: URScript defaults (a rad/s^2, v rad/s, t s, r m) of movej.
@@ -144,6 +148,12 @@ class ProgramHost(Protocol):
 
     def rpc_proxy(self, url: str) -> Any:
         """An XML-RPC client for ``url`` (raise URScriptRuntimeError if unreachable)."""
+
+    def stop_arm(self) -> None:
+        """Bring the arm to a standstill (``stopj``)."""
+
+    def write_register(self, name: str, value: Any) -> None:
+        """Set the output register ``name`` (e.g. ``output_int_register_3``)."""
 
 
 # --- expressions --------------------------------------------------------------------------
@@ -297,6 +307,38 @@ class _Sleep(_Statement):
         if s < 0:
             raise URScriptRuntimeError(f"sleep: negative time {s}")
         host.sim_sleep(s, token)
+
+
+@dataclass(frozen=True)
+class _Stopj(_Statement):
+    acceleration: _Expr
+
+    def run(self, host: ProgramHost, env: dict[str, Any], token: ProgramToken) -> None:
+        a = float(self.acceleration.evaluate(env))
+        if not a > 0:
+            raise URScriptRuntimeError(f"stopj: acceleration must be > 0, got {a}")
+        host.stop_arm()
+
+
+#: Indices of ``output_int_register_<n>`` on e-Series.
+OUTPUT_INT_REGISTERS = range(48)
+_INT32 = (-(2**31), 2**31 - 1)
+
+
+@dataclass(frozen=True)
+class _WriteIntRegister(_Statement):
+    index: _Expr
+    value: _Expr
+
+    def run(self, host: ProgramHost, env: dict[str, Any], token: ProgramToken) -> None:
+        n, v = self.index.evaluate(env), self.value.evaluate(env)
+        if isinstance(n, bool) or not isinstance(n, int) or n not in OUTPUT_INT_REGISTERS:
+            raise URScriptRuntimeError(f"write_output_integer_register: bad register {n!r}")
+        if isinstance(v, bool) or not isinstance(v, int) or not _INT32[0] <= v <= _INT32[1]:
+            raise URScriptRuntimeError(
+                f"write_output_integer_register: value must be a 32-bit integer, got {v!r}"
+            )
+        host.write_register(f"output_int_register_{n}", v)
 
 
 def _to_text(v: Any) -> str:
@@ -543,6 +585,14 @@ def _compile_statement(
             raise ValueError("sleep is not allowed in a secondary program")
         args = _call_args(call, fname, names, ("t",), 1)
         return _Sleep(line_no, source, args["t"])
+    if fname == "stopj":
+        if kind == "sec":
+            raise ValueError("stopj is not allowed in a secondary program")
+        args = _call_args(call, fname, names, ("a",), 1)
+        return _Stopj(line_no, source, args["a"])
+    if fname == "write_output_integer_register":
+        args = _call_args(call, fname, names, ("n", "value"), 2)
+        return _WriteIntRegister(line_no, source, args["n"], args["value"])
     if fname == "set_tcp":
         args = _call_args(call, fname, names, ("pose",), 1)
         return _SetTcp(line_no, source, args["pose"])
