@@ -40,18 +40,16 @@ def main() -> None:
     args = ap.parse_args()
     budget = 1.0 if args.quick else 2.0
 
+    from voa_core.depth_image import CameraIntrinsics
     from voa_core.objects import builtin_mesh
     from voa_core.stable_poses import compute_stable_poses
     from voa_sim_bridge.grasp_trials import TrialModel, TrialParams, run_grasp_trials
     from voa_sim_bridge.mujoco_backend import MuJoCoArmBackend
+    from voa_sim_bridge.mujoco_base import mujoco
+    from voa_sim_bridge.scene import build_world
+    from voa_sim_bridge.scene_object import ObjectSpec
     from voa_sim_bridge.sim_sensors import SimDepthCamera, SimLidar
-    from voa_sim_bridge.world import (
-        CameraIntrinsics,
-        ObjectSpec,
-        WorldConfig,
-        build_world,
-        mujoco,
-    )
+    from voa_sim_bridge.world_config import WorldConfig
 
     mesh = builtin_mesh("mug")
     sp = compute_stable_poses(mesh)

@@ -18,7 +18,9 @@ from voa_sim_bridge.drop import (
     rest_descriptor,
     settle,
 )
-from voa_sim_bridge.world import ObjectSpec, WorldConfig, build_world
+from voa_sim_bridge.scene import build_world
+from voa_sim_bridge.scene_object import ObjectSpec
+from voa_sim_bridge.world_config import WorldConfig
 
 
 def _world(mesh: trimesh.Trimesh):

@@ -9,8 +9,10 @@ import trimesh
 
 from voa_core.depth_image import CameraIntrinsics
 from voa_core.objects import builtin_mesh
+from voa_sim_bridge.scene import build_world
+from voa_sim_bridge.scene_object import ObjectSpec
 from voa_sim_bridge.sim_sensors import SimDepthCamera
-from voa_sim_bridge.world import ObjectSpec, WorldConfig, build_world
+from voa_sim_bridge.world_config import WorldConfig
 
 K = CameraIntrinsics(width=160, height=120, fx=150.0, fy=140.0, cx=70.0, cy=65.0)
 

@@ -12,8 +12,10 @@ from voa_core.lidar_prediction import predict_lidar
 from voa_core.objects import builtin_mesh
 from voa_core.poses import PoseSet
 from voa_core.stable_poses import compute_stable_poses, pose_transforms
+from voa_sim_bridge.scene import build_world
+from voa_sim_bridge.scene_object import ObjectSpec
 from voa_sim_bridge.sim_sensors import LidarParams, SimLidar, lds01_beam_angles
-from voa_sim_bridge.world import ObjectSpec, WorldConfig, build_world
+from voa_sim_bridge.world_config import WorldConfig
 
 
 def _laser(x: float, y: float, z: float, yaw: float = 0.0) -> np.ndarray:

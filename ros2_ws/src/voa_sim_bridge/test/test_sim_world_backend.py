@@ -9,10 +9,12 @@ import trimesh
 from voa_core.ur5e_constants import MENAGERIE_UR5E_HOME_Q
 from voa_core.ur5e_kinematics import forward_kinematics
 from voa_sim_bridge.mujoco_backend import MuJoCoArmBackend, MuJoCoGripperBackend
+from voa_sim_bridge.scene import build_world
+from voa_sim_bridge.scene_object import ObjectSpec
 from voa_sim_bridge.ur_controller import RuntimeState, SafetyMode, SimulatedURController
 from voa_sim_bridge.ur_controller.arm_backend import ArmBackend, GripperBackend
 from voa_sim_bridge.ur_controller.trajectory import plan_movej
-from voa_sim_bridge.world import ObjectSpec, WorldConfig, build_world
+from voa_sim_bridge.world_config import WorldConfig
 
 HOME = np.array(MENAGERIE_UR5E_HOME_Q)
 

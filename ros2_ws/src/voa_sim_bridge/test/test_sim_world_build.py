@@ -12,16 +12,11 @@ import trimesh
 
 from voa_core.depth_image import CameraIntrinsics
 from voa_core.ur5e_kinematics import forward_kinematics
-from voa_sim_bridge.world import (
-    SIM_DEPTH_CAMERA,
-    ObjectSpec,
-    TwoFG7Params,
-    WorldConfig,
-    build_world,
-    matrix_to_pos_quat,
-    pos_quat_to_matrix,
-    tcp_offset,
-)
+from voa_sim_bridge.grippers import TwoFG7Params, tcp_offset
+from voa_sim_bridge.mujoco_base import matrix_to_pos_quat, pos_quat_to_matrix
+from voa_sim_bridge.scene import build_world
+from voa_sim_bridge.scene_object import ObjectSpec, convex_decomposition
+from voa_sim_bridge.world_config import SIM_DEPTH_CAMERA, WorldConfig
 
 
 def _box() -> trimesh.Trimesh:
@@ -174,8 +169,6 @@ def test_menagerie_offsets_without_dh_patch_are_within_2mm() -> None:
 
 def test_convex_decomposition_reports_failure_instead_of_hanging() -> None:
     pytest.importorskip("coacd")
-    from voa_sim_bridge.world import convex_decomposition
-
     mesh = trimesh.creation.annulus(r_min=0.02, r_max=0.04, height=0.03)
     with pytest.raises(ValueError, match="timed out"):
         convex_decomposition(mesh, timeout=0.05)  # the child cannot even start in 50 ms

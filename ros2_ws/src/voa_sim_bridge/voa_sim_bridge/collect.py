@@ -8,7 +8,7 @@ observation, and write it with the true pose into a dataset bag (the format and 
 Observation backends
 --------------------
 ``mujoco`` (default)
-    The MuJoCo world of :mod:`voa_sim_bridge.world` with the artifact's mesh: the lidar by
+    The MuJoCo world of :mod:`voa_sim_bridge.scene` with the artifact's mesh: the lidar by
     ``mj_multiRay`` (:class:`voa_sim_bridge.sim_sensors.SimLidar`, the artifact's beam count and
     range limits, table hits as the artifact's ``sensor.table``), the depth camera by offscreen
     rendering (:class:`~voa_sim_bridge.sim_sensors.SimDepthCamera`, the artifact's intrinsics,
@@ -67,8 +67,10 @@ class MujocoObserver:
         placement_xy: float = 0.0,
         placement_yaw: float = 0.0,
     ) -> None:
-        from voa_sim_bridge import world as w
+        from voa_sim_bridge.scene import build_world
+        from voa_sim_bridge.scene_object import ObjectSpec
         from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
+        from voa_sim_bridge.world_config import WorldConfig
 
         if noise_std < 0 or placement_xy < 0 or placement_yaw < 0:
             raise ValueError("noise_std, placement_xy and placement_yaw must be >= 0")
@@ -81,9 +83,9 @@ class MujocoObserver:
             cam = model.intrinsics
             if cam is None:
                 raise ValueError("depth artifact without intrinsics")
-        self.world = w.build_world(
-            w.WorldConfig(
-                obj=w.ObjectSpec(model.mesh),
+        self.world = build_world(
+            WorldConfig(
+                obj=ObjectSpec(model.mesh),
                 arm=False,
                 gripper=None,
                 camera=cam,

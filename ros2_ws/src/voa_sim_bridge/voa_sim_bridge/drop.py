@@ -21,7 +21,7 @@ import trimesh
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-from voa_sim_bridge.world import SimWorld
+from voa_sim_bridge.sim_world import SimWorld
 
 __all__ = [
     "TruePose",

@@ -53,16 +53,12 @@ import trimesh
 from numpy.typing import ArrayLike, NDArray
 
 from voa_sim_bridge.drop import pose_to_transform
-from voa_sim_bridge.world import (
-    ObjectSpec,
-    SimWorld,
-    TwoFG7Params,
-    WorldConfig,
-    build_world,
-    convex_decomposition,
-    matrix_to_pos_quat,
-    mujoco,
-)
+from voa_sim_bridge.grippers import TwoFG7Params
+from voa_sim_bridge.mujoco_base import matrix_to_pos_quat, mujoco
+from voa_sim_bridge.scene import build_world
+from voa_sim_bridge.scene_object import ObjectSpec, convex_decomposition
+from voa_sim_bridge.sim_world import SimWorld
+from voa_sim_bridge.world_config import WorldConfig
 
 __all__ = [
     "MuJoCoProvider",

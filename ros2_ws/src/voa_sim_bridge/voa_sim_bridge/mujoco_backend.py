@@ -1,8 +1,9 @@
 """MuJoCo backends for the simulated UR controller and the simulated 2FG7.
 
 :class:`MuJoCoArmBackend` implements :class:`~voa_sim_bridge.ur_controller.arm_backend.ArmBackend`
-on the Menagerie UR5e of a :class:`~voa_sim_bridge.world.SimWorld`; :class:`MuJoCoGripperBackend`
-implements :class:`~voa_sim_bridge.ur_controller.arm_backend.GripperBackend` on its gripper.
+on the Menagerie UR5e of a :class:`~voa_sim_bridge.sim_world.SimWorld`;
+:class:`MuJoCoGripperBackend` implements
+:class:`~voa_sim_bridge.ur_controller.arm_backend.GripperBackend` on its gripper.
 
 Kinematics. The world builder puts the Menagerie UR5e's link offsets on UR's DH values
 (``WorldConfig.exact_dh``); its ``base`` body frame is then the controller's ``base`` frame and
@@ -37,9 +38,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from voa_core import ur5e_kinematics as kin
+from voa_sim_bridge.mujoco_base import mujoco, pos_quat_to_matrix
+from voa_sim_bridge.sim_world import SimWorld
 from voa_sim_bridge.ur_controller.arm_backend import JOINT_NAMES
 from voa_sim_bridge.ur_controller.trajectory import JointTrajectory, plan_movej
-from voa_sim_bridge.world import SimWorld, mujoco, pos_quat_to_matrix
 
 __all__ = ["MuJoCoArmBackend", "MuJoCoGripperBackend", "world_lock"]
 

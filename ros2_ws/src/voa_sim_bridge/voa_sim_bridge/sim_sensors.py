@@ -34,13 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from voa_sim_bridge.world import (
-    GROUP_OBJECT,
-    GROUP_ROBOT_VISUAL,
-    GROUP_TABLE,
-    SimWorld,
-    mujoco,
-)
+from voa_sim_bridge.mujoco_base import GROUP_OBJECT, GROUP_ROBOT_VISUAL, GROUP_TABLE, mujoco
+from voa_sim_bridge.sim_world import SimWorld
 
 __all__ = [
     "LidarParams",

@@ -85,7 +85,7 @@ def collision_parts(model: ObjectModel, mode: str) -> tuple[str, Any]:
     mesh = model.mesh
     if mode == "hull" or (mode == "auto" and mesh.is_convex):
         return "hull", None
-    from voa_sim_bridge.world import convex_decomposition
+    from voa_sim_bridge.scene_object import convex_decomposition
 
     key = hashlib.sha256(
         np.ascontiguousarray(mesh.vertices).tobytes() + np.ascontiguousarray(mesh.faces).tobytes()
@@ -113,7 +113,7 @@ def collision_parts(model: ObjectModel, mode: str) -> tuple[str, Any]:
 def sim_gripper(model: ObjectModel) -> tuple[str, Any, np.ndarray]:
     """The simulated gripper for an artifact's gripper model: kind, parameters, and the TCP
     in the flange (``tool0``) frame as a (4, 4) transform (the actor's ``tcp_offset``)."""
-    from voa_sim_bridge.world import TwoFG7Params, tcp_offset
+    from voa_sim_bridge.grippers import TwoFG7Params, tcp_offset
 
     kind = "2f85" if model.gripper.name.startswith("robotiq") else "2fg7"
     params = TwoFG7Params.from_gripper_model(model.gripper) if kind == "2fg7" else TwoFG7Params()
@@ -126,10 +126,12 @@ class SimWorldNode(Node):
     def __init__(self) -> None:
         super().__init__(names.SIM_WORLD_NODE)
         from voa_sim_bridge.mujoco_backend import MuJoCoArmBackend, MuJoCoGripperBackend
+        from voa_sim_bridge.scene import build_world
+        from voa_sim_bridge.scene_object import ObjectSpec
         from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
         from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
         from voa_sim_bridge.ur_controller import SimulatedURController
-        from voa_sim_bridge.world import ObjectSpec, WorldConfig, build_world
+        from voa_sim_bridge.world_config import WorldConfig
 
         p = self.declare_parameter
         path = p("artifact_dir", "", _desc("object-model artifact folder")).value
