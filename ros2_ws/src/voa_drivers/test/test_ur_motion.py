@@ -65,6 +65,8 @@ REAL_TIME = 1.0
 SLOW = 0.25
 #: Fraction of the first motion's duration at which a fault fires.
 FAULT_AT = 0.4
+#: Wall seconds a lagging simulation clock may make up at full speed (SimulatedURController).
+CLOCK_CATCH_UP_S = 0.1
 
 
 @pytest.fixture(autouse=True)
@@ -157,8 +159,9 @@ def test_completion_token_continues_from_the_register_value():
 
 def test_waits_for_the_program_to_end_after_reaching_the_target():
     # The program plays on 0.3 s (wall) after the sender's linger, in which the motion ends
-    # (the simulator keeps the script connection open, as the controller does).
-    linger = (0.3 + LINGER_S) * QUICK
+    # (the simulator keeps the script connection open, as the controller does), plus what the
+    # simulation clock may catch up after a lag.
+    linger = (0.3 + LINGER_S + CLOCK_CATCH_UP_S) * QUICK
     with _sim(program_end_delay=linger) as sim, _controller(sim) as ur:
         res = ur.movej(HOME + 0.1)
         assert res.final_state.runtime_state == 1  # STOPPED, not still PLAYING

@@ -371,14 +371,16 @@ class RTDEServer(TcpServer):
             self._setup_inputs(c, payload)
         elif cmd == Cmd.CONTROL_PACKAGE_START:
             ok = c.output is not None or bool(c.inputs)
-            if ok and not c.started.is_set():
+            starting = ok and not c.started.is_set()
+            if starting:
                 c.started.set()
-                if c.output is not None and (c.sender is None or not c.sender.is_alive()):
-                    c.sender = threading.Thread(
-                        target=self._send_loop, args=(c,), name="ur-rtde-send", daemon=True
-                    )
-                    c.sender.start()
+            # The reply precedes the first data package (or text message) of the stream.
             c.send(pack(cmd, struct.pack(">B", int(ok))))
+            if starting and c.output is not None and (c.sender is None or not c.sender.is_alive()):
+                c.sender = threading.Thread(
+                    target=self._send_loop, args=(c,), name="ur-rtde-send", daemon=True
+                )
+                c.sender.start()
         elif cmd == Cmd.CONTROL_PACKAGE_PAUSE:
             c.started.clear()
             if c.sender is not None:
