@@ -157,6 +157,11 @@ class TcpServer(ABC):
         self._stopping.set()
         if self._listener is not None:
             try:
+                # Wakes the accept thread at once (Linux); close alone waits for its poll.
+                self._listener.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+            try:
                 self._listener.close()
             except OSError:
                 pass
