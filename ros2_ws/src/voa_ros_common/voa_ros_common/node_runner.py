@@ -4,19 +4,25 @@
 
     rclpy.init(args)                      # SignalHandlerOptions.NO with stop_on_signal
     node = node_factory()                 # startup_errors -> logged, exit code 1
-    executor.spin()                       # or the stop-request loop, or run(node)
+    executor.spin_once(timeout) until shutdown or a stop request   # or run(node)
     # KeyboardInterrupt / ExternalShutdownException end the spin normally (exit code 0)
     node.destroy_node(); rclpy.try_shutdown()   # always, also after an error
 
 Any other exception propagates (traceback, non-zero exit of the console script) after the same
 cleanup.
+
+The executor spins in steps of at most :data:`STOP_POLL_SECONDS` rather than in one
+``executor.spin()``: rclpy's SIGINT handler shuts the context down from its own thread, and a
+wait without a timeout can miss that (the process then hangs until killed), or a wait set built
+in that instant fails with ``RCLError`` (ros2/rclpy#1166). Both are the shutdown the signal
+asked for, so both end the spin with exit code 0.
 """
 
 from __future__ import annotations
 
 import signal
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from types import FrameType
 from typing import Any, TypeVar
 
@@ -27,6 +33,7 @@ from rclpy.executors import (
     MultiThreadedExecutor,
     SingleThreadedExecutor,
 )
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -39,7 +46,7 @@ NodeT = TypeVar("NodeT", bound=Node)
 EXIT_OK = 0
 #: Exit code of a node whose construction raised one of ``startup_errors``.
 EXIT_STARTUP_FAILED = 1
-#: s: longest wait of the executor between two checks of a requested stop (``stop_on_signal``).
+#: s: longest wait of the executor between two checks for a shutdown or a requested stop.
 STOP_POLL_SECONDS = 0.05
 #: Signals that request a stop with ``stop_on_signal``.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -49,10 +56,21 @@ def _make_executor(threads: int) -> Executor:
     return SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
 
 
+def _spin(executor: Executor, stop_requested: threading.Event) -> None:
+    """Spin until the context is shut down or a stop is requested (see the module docstring)."""
+    while rclpy.ok() and not stop_requested.is_set():
+        try:
+            executor.spin_once(timeout_sec=STOP_POLL_SECONDS)
+        except _rclpy.RCLError:
+            if rclpy.ok():
+                raise
+            return  # the context went down under the wait set: an external shutdown
+
+
 def run_node(
     node_factory: Callable[[], NodeT],
     *,
-    args: Sequence[str] | None = None,
+    args: list[str] | None = None,
     executor_threads: int = 1,
     stop_on_signal: bool = False,
     startup_errors: tuple[type[Exception], ...] = (),
@@ -65,7 +83,7 @@ def run_node(
     ----------
     node_factory : callable
         Builds the node (after ``rclpy.init``), e.g. the node class.
-    args : sequence of str, optional
+    args : list of str, optional
         Command-line arguments for ``rclpy.init`` (``--ros-args ...``); None = ``sys.argv``.
     executor_threads : int
         1: a ``SingleThreadedExecutor``; more: a ``MultiThreadedExecutor`` with that many
@@ -95,20 +113,20 @@ def run_node(
     if executor_threads < 1:
         raise ValueError(f"executor_threads must be >= 1, got {executor_threads}")
     stop_requested = threading.Event()
-    previous_handlers: dict[int, Any] = {}
-    if stop_on_signal:
+    previous_handlers: dict[signal.Signals, Any] = {}
 
-        def request_stop(signum: int, frame: FrameType | None) -> None:
-            stop_requested.set()
+    def request_stop(signum: int, frame: FrameType | None) -> None:
+        stop_requested.set()
 
-        # Installed before init, so a signal during startup is a stop request too.
-        for sig in STOP_SIGNALS:
-            previous_handlers[sig] = signal.signal(sig, request_stop)
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    else:
-        rclpy.init(args=args)
     node: NodeT | None = None
     try:
+        if stop_on_signal:
+            # Installed before init, so a signal during startup is a stop request too.
+            for sig in STOP_SIGNALS:
+                previous_handlers[sig] = signal.signal(sig, request_stop)
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        else:
+            rclpy.init(args=args)
         try:
             node = node_factory()
         except startup_errors as exc:
@@ -120,11 +138,7 @@ def run_node(
         else:
             executor = _make_executor(executor_threads)
             executor.add_node(node)
-            if stop_on_signal:
-                while not stop_requested.is_set() and rclpy.ok():
-                    executor.spin_once(timeout_sec=STOP_POLL_SECONDS)
-            else:
-                executor.spin()
+            _spin(executor, stop_requested)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
