@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import threading
+
 import mujoco
 import numpy as np
 import pytest
 import trimesh
 
 from voa_core.depth_image import CameraIntrinsics
+from voa_core.depth_prediction import predict_depth
 from voa_core.objects import builtin_mesh
+from voa_core.stable_poses import compute_stable_poses
 from voa_sim_bridge.scene import build_world
 from voa_sim_bridge.scene_object import ObjectSpec
 from voa_sim_bridge.sim_sensors import SimDepthCamera
@@ -120,8 +124,6 @@ def test_renderer_lifetime_and_errors() -> None:
 
 
 def test_renders_from_other_threads_like_a_ros_executor() -> None:
-    import threading
-
     w = _box_world()
     pose = _looking_down(0.0, 0.0, 0.6)
     results: list[object] = []
@@ -148,9 +150,6 @@ def test_renders_from_other_threads_like_a_ros_executor() -> None:
 
 def test_simulated_and_predicted_depth_agree() -> None:
     """MuJoCo rendering vs voa_core's ray-cast prediction of the same pose and camera."""
-    from voa_core.depth_prediction import predict_depth
-    from voa_core.stable_poses import compute_stable_poses
-
     mesh = builtin_mesh("mug")
     sp = compute_stable_poses(mesh)
     t_obj = sp.transforms[0].copy()

@@ -5,7 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+import yaml
 
+from voa_core.artifact import build_model, load_artifact, save_artifact
+from voa_core.grasps import get_gripper
+from voa_core.spec import load_spec
+from voa_sim_bridge.cli_grasp_scores import main
 from voa_sim_bridge.grasp_trials import (
     TrialModel,
     TrialParams,
@@ -13,6 +18,7 @@ from voa_sim_bridge.grasp_trials import (
     run_grasp_trials,
     run_trial,
     trial_seed,
+    trial_setup,
 )
 
 #: tcp pointing down (approach along -world z), closing along world y.
@@ -157,9 +163,6 @@ def _tr(x: float, y: float, z: float) -> np.ndarray:
 
 def test_convex_decomposition_lets_fingers_grip_a_wall_inside_the_hull() -> None:
     pytest.importorskip("coacd")
-    from voa_core.grasps import get_gripper
-    from voa_sim_bridge.grasp_trials import trial_setup
-
     mesh = _u_channel()
     st, _ = trimesh.poses.compute_stable_poses(mesh)
     up = int(np.argmax(st[:, 2, 2]))  # resting on its base, walls up
@@ -182,12 +185,6 @@ def test_convex_decomposition_lets_fingers_grip_a_wall_inside_the_hull() -> None
 
 
 def test_cli_writes_the_matrix_into_the_artifact(tmp_path) -> None:
-    import yaml
-
-    from voa_core.artifact import build_model, load_artifact, save_artifact
-    from voa_core.spec import load_spec
-    from voa_sim_bridge.cli_grasp_scores import main
-
     spec = {
         "object": {"builtin": "endstop_holder"},
         "table_z": 0.0,
