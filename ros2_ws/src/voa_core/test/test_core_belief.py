@@ -10,7 +10,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from voa_core.belief import as_belief, bayes_update, bayes_update_rows, uniform
+from voa_core.belief import (
+    as_belief,
+    bayes_update,
+    bayes_update_log,
+    bayes_update_rows,
+    bayes_update_rows_log,
+    scaled_likelihood,
+    uniform,
+)
 
 
 def test_hand_worked_update() -> None:
@@ -111,3 +119,55 @@ def test_as_belief_and_uniform() -> None:
     with pytest.raises(ValueError, match="expected 1"):
         as_belief([0.5, 0.6], normalise=False)
     np.testing.assert_allclose(as_belief([0.5, 0.5], normalise=False), [0.5, 0.5])
+
+
+# ------------------------------------------------------------------------------- log space
+
+
+def test_log_update_equals_linear_update_where_both_are_representable() -> None:
+    rng = np.random.default_rng(3)
+    prior = rng.dirichlet(np.ones(7))
+    prior[4] = 0.0
+    lik = rng.uniform(size=(6, 7)) * (rng.uniform(size=(6, 7)) < 0.7)
+    lik[5] = 0.0
+    lik[3, [0, 1, 2, 3, 5, 6]] = 0.0  # only the zero-prior pose can explain observation 3
+    with np.errstate(divide="ignore"):
+        log_lik = np.log(lik) + 5.0  # a constant offset cancels
+    rows = bayes_update_rows_log(prior, log_lik)
+    lin = bayes_update_rows(prior, lik)
+    np.testing.assert_allclose(rows.posterior, lin.posterior, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(rows.degenerate, lin.degenerate)
+    assert rows.degenerate.tolist() == [False, False, False, True, False, True]
+    np.testing.assert_allclose(rows.log_evidence, lin.log_evidence + 5.0, rtol=1e-12)
+    for i in range(6):
+        one = bayes_update_log(prior, log_lik[i])
+        np.testing.assert_array_equal(one.posterior, rows.posterior[i])
+        assert one.degenerate == rows.degenerate[i]
+    np.testing.assert_array_equal(rows.posterior[3], as_belief(prior))
+
+
+def test_log_update_far_below_linear_underflow() -> None:
+    """Log-likelihoods -2000, -2001, -2003: exp() is 0 for all three, the posterior is
+    (1, e^-1, e^-3) / (1 + e^-1 + e^-3)."""
+    log_lik = np.array([-2000.0, -2001.0, -2003.0])
+    assert bayes_update(uniform(3), np.exp(log_lik)).degenerate
+    r = bayes_update_log(uniform(3), log_lik)
+    z = 1 + math.exp(-1) + math.exp(-3)
+    np.testing.assert_allclose(r.posterior, [1 / z, math.exp(-1) / z, math.exp(-3) / z])
+    assert not r.degenerate
+    assert r.log_evidence == pytest.approx(-2000.0 + math.log(z / 3))
+    np.testing.assert_allclose(
+        scaled_likelihood(log_lik[None]), [[1.0, math.exp(-1), math.exp(-3)]], rtol=1e-15
+    )
+    np.testing.assert_array_equal(scaled_likelihood(np.full((1, 3), -np.inf)), 0.0)
+
+
+@pytest.mark.parametrize(
+    ("log_lik", "match"),
+    [([0.0, np.nan], "NaN"), ([0.0, np.inf], r"\+inf"), ([0.0], "shape"), (["a", "b"], "numeric")],
+)
+def test_log_update_bad_input(log_lik, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        bayes_update_log([0.5, 0.5], log_lik)
+    with pytest.raises(ValueError, match=match if match != "shape" else r"\(m, 2\)"):
+        bayes_update_rows_log([0.5, 0.5], [log_lik])

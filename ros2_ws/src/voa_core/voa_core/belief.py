@@ -9,6 +9,15 @@ Degenerate update convention (used everywhere in ``voa_core``): when every prior
 likelihood is exactly 0 the observation is impossible under the model, the update is undefined,
 and the posterior is the prior, unchanged, with ``degenerate = True`` (never NaN, never a silent
 uniform belief).
+
+Log space: a likelihood that is an exponential (tau2, tau3) can underflow to 0 for every pose
+while its ratios are perfectly defined. :func:`bayes_update_log` and
+:func:`bayes_update_rows_log` take ``log_likelihood`` (natural log, ``-inf`` allowed, e.g.
+:meth:`voa_core.similarity.Similarity.log_matrix`) and normalise with log-sum-exp, so an update is
+degenerate only when the likelihood is exactly 0 (``-inf``) for every pose with prior weight.
+:func:`scaled_likelihood` converts log rows to linear rows scaled to a maximum of 1 for the
+matrix API (:mod:`voa_core.voa` and :func:`bayes_update_rows`), which is invariant to a positive
+factor per row.
 """
 
 from __future__ import annotations
@@ -25,7 +34,10 @@ __all__ = [
     "BayesRowsResult",
     "as_belief",
     "bayes_update",
+    "bayes_update_log",
     "bayes_update_rows",
+    "bayes_update_rows_log",
+    "scaled_likelihood",
     "uniform",
 ]
 
@@ -224,3 +236,116 @@ def bayes_update_rows(prior: ArrayLike, likelihood_rows: ArrayLike) -> BayesRows
     with np.errstate(divide="ignore"):
         log_ev = np.where(degenerate, -np.inf, np.log(safe))
     return BayesRowsResult(posterior=post, degenerate=degenerate, log_evidence=log_ev)
+
+
+def _as_log_likelihood(log_likelihood: ArrayLike, name: str) -> NDArray[np.float64]:
+    arr = np.asarray(log_likelihood)
+    if arr.dtype == np.bool_ or not np.issubdtype(arr.dtype, np.number):
+        raise ValueError(f"{name} must be a numeric array, got dtype {arr.dtype}")
+    arr = arr.astype(np.float64, copy=False)
+    if np.any(np.isnan(arr)):
+        raise ValueError(f"{name} contains NaN")
+    if np.any(arr == np.inf):
+        raise ValueError(f"{name} contains +inf (a likelihood is finite)")
+    return arr
+
+
+def _log_normalise(
+    log_prior: NDArray[np.float64], log_lik: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]:
+    """Posterior rows, degenerate flags and log evidence of ``log_lik`` (..., n) by log-sum-exp."""
+    joint = log_lik + log_prior
+    mx = joint.max(axis=-1, keepdims=True)
+    degenerate = mx[..., 0] == -np.inf
+    shifted = np.exp(joint - np.where(np.isfinite(mx), mx, 0.0))
+    total = shifted.sum(axis=-1, keepdims=True)
+    safe = np.where(total > 0.0, total, 1.0)
+    post = shifted / safe
+    with np.errstate(divide="ignore"):
+        log_ev = np.where(degenerate, -np.inf, mx[..., 0] + np.log(safe[..., 0]))
+    return post, degenerate, log_ev
+
+
+def bayes_update_log(prior: ArrayLike, log_likelihood: ArrayLike) -> BayesResult:
+    """Bayes' rule with a log-likelihood, normalised in log space (log-sum-exp).
+
+    Parameters
+    ----------
+    prior : array_like, shape (n,)
+        Prior belief (non-negative, finite, positive sum; renormalised).
+    log_likelihood : array_like, shape (n,)
+        Natural log of the unnormalised likelihood per pose; ``-inf`` = likelihood 0, NaN and
+        ``+inf`` are rejected. Any constant offset cancels.
+
+    Returns
+    -------
+    BayesResult
+        Equal to ``bayes_update(prior, exp(log_likelihood))`` whenever that does not underflow;
+        degenerate (posterior = prior) only when every pose with prior weight has
+        ``log_likelihood = -inf``. ``log_evidence`` is in the units of ``exp(log_likelihood)``.
+
+    Raises
+    ------
+    ValueError
+        On NaN or +inf entries, a bad prior, or shapes that differ.
+    """
+    p = as_belief(prior, name="prior")
+    ll = _as_log_likelihood(log_likelihood, "log_likelihood")
+    if ll.shape != p.shape:
+        raise ValueError(f"log_likelihood shape {ll.shape} does not match prior shape {p.shape}")
+    with np.errstate(divide="ignore"):
+        log_p = np.log(p)
+    post, deg, log_ev = _log_normalise(log_p, ll)
+    if bool(deg):
+        return BayesResult(posterior=p, degenerate=True, log_evidence=-math.inf)
+    return BayesResult(posterior=post, degenerate=False, log_evidence=float(log_ev))
+
+
+def bayes_update_rows_log(prior: ArrayLike, log_likelihood_rows: ArrayLike) -> BayesRowsResult:
+    """Vectorised :func:`bayes_update_log` for ``m`` independent observations.
+
+    Parameters
+    ----------
+    prior : array_like, shape (n,)
+    log_likelihood_rows : array_like, shape (m, n)
+        Row ``i``: natural-log likelihood of observation ``i`` under every pose, e.g.
+        ``sim.log_matrix(observations, predicted)``.
+
+    Returns
+    -------
+    BayesRowsResult
+    """
+    p = as_belief(prior, name="prior")
+    ll = _as_log_likelihood(log_likelihood_rows, "log_likelihood_rows")
+    if ll.ndim != 2 or ll.shape[1] != p.shape[0]:
+        raise ValueError(f"log_likelihood_rows must have shape (m, {p.shape[0]}), got {ll.shape}")
+    with np.errstate(divide="ignore"):
+        log_p = np.log(p)
+    post, deg, log_ev = _log_normalise(log_p[None, :], ll)
+    post[deg] = p
+    return BayesRowsResult(posterior=post, degenerate=deg, log_evidence=log_ev)
+
+
+def scaled_likelihood(log_likelihood_rows: ArrayLike) -> NDArray[np.float64]:
+    """Linear likelihood rows from log rows, each scaled so its maximum is 1.
+
+    Bayes' rule (and so the VOA and every chosen grasp) is unchanged by a positive factor per
+    observation, so these rows can replace ``exp(log_likelihood_rows)``, which may underflow to
+    all zeros. Entries far below a row's maximum (more than ~745 in log units) still round to
+    0: they carry no weight next to the maximum anyway.
+
+    Parameters
+    ----------
+    log_likelihood_rows : array_like, shape (..., n)
+        Natural-log likelihoods, ``-inf`` allowed.
+
+    Returns
+    -------
+    ndarray, same shape, float64 in [0, 1]
+        Rows whose entries are all ``-inf`` stay all 0 (a degenerate update).
+    """
+    ll = _as_log_likelihood(log_likelihood_rows, "log_likelihood_rows")
+    if ll.ndim == 0 or ll.shape[-1] == 0:
+        raise ValueError(f"log_likelihood_rows must have a non-empty last axis, got {ll.shape}")
+    mx = ll.max(axis=-1, keepdims=True)
+    return np.exp(ll - np.where(np.isfinite(mx), mx, 0.0))
