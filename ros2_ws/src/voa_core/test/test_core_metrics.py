@@ -45,25 +45,32 @@ def test_delta_and_delta_star_hand_worked() -> None:
 
 
 def test_delta_star_zero_division_rules() -> None:
-    """Initial grasp already optimal at every pose: 0/0 -> zero_division (default 1.0);
-    score lost where nothing was possible -> NaN."""
+    """Initial grasp already optimal at every pose: nothing to gain, delta* is undefined (NaN,
+    "-" in tables), never a silent 1.0; a number only on request."""
     gamma = np.array([[1.0, 0.2], [0.7, 0.7]])
     b = np.array([0.5, 0.5])
-    assert delta_star(b, gamma, 0, 0) == 1.0
-    assert delta_star(b, gamma, 0, [0, 1]) == 1.0  # pose 1: both grasps equal, nothing lost
+    assert math.isnan(delta_star(b, gamma, 0, 0))
+    assert math.isnan(delta_star(b, gamma, 0, [0, 1]))  # pose 1: both grasps equal
     assert delta_star(b, gamma, 0, 0, zero_division=0.0) == 0.0
-    assert math.isnan(delta_star(b, gamma, 0, [1, 0]))
-    # Zero weight on the pose where something could be gained: still 0/0.
-    assert delta_star([1.0, 0.0], np.array([[1.0, 0.0], [0.0, 1.0]]), 0, [0, 0]) == 1.0
+    assert math.isnan(delta_star(b, gamma, 0, [1, 0]))  # score lost where nothing was possible
+    assert math.isnan(delta_star(b, gamma, 0, [1, 0], zero_division=0.0))
+    # Zero weight on the pose where something could be gained: still nothing to gain.
+    assert math.isnan(delta_star([1.0, 0.0], np.array([[1.0, 0.0], [0.0, 1.0]]), 0, [0, 0]))
 
 
 def test_advantage() -> None:
+    """A = delta*(x*) / mean delta*; A = 0 when the mean is 0 (no configuration helps, the
+    paper's 0.00 rows); NaN when a delta* is undefined."""
     assert advantage([0.2, 0.0, 0.1, 0.1], 0) == pytest.approx(0.2 / 0.1)
-    assert advantage([0.0, 0.0], 1) == 1.0
-    assert advantage([0.0, 0.0], 1, zero_division=0.0) == 0.0
-    assert math.isnan(advantage([0.5, -0.5], 0))
+    assert advantage([0.2, 0.0, 0.1, 0.1], 1) == 0.0
+    assert advantage([0.0, 0.0, 0.0], 0) == 0.0
+    assert advantage([0.0, 0.0], 1) == 0.0
+    assert advantage([0.5, -0.5], 0) == 0.0  # mean 0: the rule applies to the mean
+    assert advantage([0.3, -0.1], 1) == pytest.approx(-0.1 / 0.1)
+    assert math.isnan(advantage([0.1, np.nan], 0))
+    assert math.isnan(advantage([np.nan, np.nan], 1))
     with pytest.raises(ValueError):
-        advantage([0.1, np.nan], 0)
+        advantage([0.1, np.inf], 0)
     with pytest.raises(ValueError):
         advantage([0.1], 1)
     with pytest.raises(ValueError):
@@ -86,12 +93,25 @@ def test_evaluate_configurations_flask() -> None:
     np.testing.assert_allclose(ev.delta, [0.2, 0.0], atol=1e-12)
     np.testing.assert_allclose(ev.delta_star, [1.0, 0.0], atol=1e-12)
     assert ev.advantage == pytest.approx(2.0)
+    assert ev.assist
+    # No VOA above the cost: x* is still argmax VOA (lowest index on the tie), A is reported
+    # for it, and only the assist flag says the helper would not assist.
     none = evaluate_configurations(U4, FLASK, stack, [0.0, 0.0])
-    assert none.chosen is None and math.isnan(none.advantage)
+    assert none.chosen == 0 and not none.assist
+    assert none.advantage == pytest.approx(2.0)
+    later = evaluate_configurations(U4, FLASK, stack, [-0.2, -0.1])
+    assert later.chosen == 1 and not later.assist and later.advantage == 0.0
+    costly = evaluate_configurations(U4, FLASK, stack, voa, cost=0.5)
+    assert costly.chosen == 0 and not costly.assist
+    # g_i optimal everywhere: delta* undefined for every configuration, A undefined.
+    flat = evaluate_configurations(U4, np.ones((4, 2)), stack, [0.0, 0.0])
+    assert np.isnan(flat.delta_star).all() and math.isnan(flat.advantage)
     with pytest.raises(ValueError, match="voa_values"):
         evaluate_configurations(U4, FLASK, stack, [0.1])
     with pytest.raises(ValueError, match="S_real"):
         evaluate_configurations(U4, FLASK, stack[0], [0.1])
+    with pytest.raises(ValueError, match="S_real"):
+        evaluate_configurations(U4, FLASK, stack[:0], np.zeros(0))
 
 
 @pytest.mark.parametrize(

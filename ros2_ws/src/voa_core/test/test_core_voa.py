@@ -13,6 +13,7 @@ from voa_core.voa import (
     best_grasp,
     choose_assistance,
     chosen_grasps,
+    max_voa_configuration,
     value_of_assistance,
     value_of_assistance_general,
     voa_all,
@@ -170,6 +171,21 @@ def test_choose_assistance_cost_and_ties() -> None:
     assert choose_assistance([0.1, 0.3, 0.3], cost=[0.0, 0.25, 0.1]) == 2
     assert choose_assistance([0.0, -0.1]) is None
     assert choose_assistance([]) is None
+
+
+def test_max_voa_configuration_is_argmax_whatever_the_sign() -> None:
+    """x* for the evaluation: argmax VOA, lowest index on ties (incl. rounding-level ties),
+    also when no VOA is positive (choose_assistance then says None)."""
+    assert max_voa_configuration([0.1, 0.3, 0.3]) == 1
+    assert max_voa_configuration([0.0, 0.0, 0.0]) == 0
+    assert max_voa_configuration([-0.2, -0.1, -0.1]) == 1
+    assert choose_assistance([-0.2, -0.1, -0.1]) is None
+    third = 1.0 / 3.0
+    assert max_voa_configuration([0.1, third, 1.0 - 2.0 * third]) == 1  # 1e-17 apart: a tie
+    assert max_voa_configuration([0.1, 0.3, 0.3 + 1e-9]) == 2
+    for bad in ([], [[0.1]], [0.1, np.nan], [np.inf]):
+        with pytest.raises(ValueError):
+            max_voa_configuration(bad)
 
 
 def test_chosen_grasps_with_real_observations() -> None:

@@ -22,6 +22,13 @@ x1 sees (A, B, C) + 3 mm; x2 sees C + 3 mm everywhere.
   delta = (0 - 1 + 1) / 3 = 0, delta* = 0. x1: delta = 1/3, delta* = 1. x2: 0, 0.
   A = delta*(x0) / mean(0, 1, 0) = 0.
 - predicted: delta*(x) = (1, 1, 0), delta(x*) = 1/3, delta*(x*) = 1, A = 1 / (2/3) = 1.5.
+
+tau2 / tau3 are too weak to change the grasp here. tau2 on the 4-beam scans: a 0.1 m offset is
+a distance of 0.2 m (omega 0.82), 0.2 m one of 0.4 m (omega 0.67). The sharpest update, the
+observation C from x1, gives the posterior (0.67, 0.82, 1) / 2.49 and E[g0] = 0.60 > E[g1] =
+0.40: g_i stays. So VOA(x) = 0 for every x, x* = 0 (lowest index), no assistance, and
+delta = delta* = 0 for every x: A = 0 (mean delta* 0), the same from table_two and from
+metrics.evaluate_configurations (one rule for x*).
 Table I (lidar, mm): x0 per pose (3, 100, 3) -> mean 35.33, min 3, max 100; x1 and x2 all 3.
 """
 
@@ -267,9 +274,32 @@ def test_complete_grid_agrees_with_metrics_evaluate_configurations(hand_bag: Pat
         row = _row(table_two(model, ds, update_functions=[name]), name, "real")
         np.testing.assert_allclose(row.delta_per_config, ref.delta, atol=1e-12)
         np.testing.assert_allclose(row.delta_star_per_config, ref.delta_star, atol=1e-12)
-        if ref.chosen is not None:
-            assert row.chosen == ref.chosen
-            assert row.advantage == pytest.approx(ref.advantage, nan_ok=True)
+        np.testing.assert_allclose(row.voa, 0.0, atol=1e-12)
+        assert row.chosen == ref.chosen == 0
+        assert not row.assist and not ref.assist
+        assert row.advantage == ref.advantage == 0.0
+        np.testing.assert_allclose(row.delta_star_per_config, 0.0, atol=1e-12)
+
+
+def test_nothing_to_gain_gives_undefined_delta_star(hand_bag: Path, tmp_path: Path) -> None:
+    """Grasp 0 succeeds at every pose: g_i is optimal everywhere, the achievable gain is 0, so
+    delta* is NaN for every configuration ("-" in the report), never a silent 1.0, and A is
+    NaN; delta itself is 0."""
+    model = hand_model()
+    model.grasp_scores = np.array([[1.0, 0.0], [1.0, 0.5], [1.0, 1.0]])
+    rows = table_two(model, load_dataset(hand_bag, model))
+    for r in rows:
+        np.testing.assert_allclose(r.delta_per_config, 0.0, atol=1e-12)
+        assert np.isnan(r.delta_star_per_config).all() and np.isnan(r.delta_star)
+        assert np.isnan(r.advantage)
+    art = save_artifact(tmp_path / "art", model)
+    out = tmp_path / "eval"
+    args = ["evaluate", str(hand_bag), "--out", str(out), "--artifact", str(art), "--quiet"]
+    assert voa_main(args) == 0
+    md = (out / "report.md").read_text()
+    assert (
+        "| handmade | tau1 | lidar_equivalence | I (VOA<=0) | 0.00 | - | - | 0.00 | - | - |" in md
+    )
 
 
 def test_missing_observations_use_the_observed_true_poses(tmp_path: Path) -> None:

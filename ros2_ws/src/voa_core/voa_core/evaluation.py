@@ -27,9 +27,12 @@ Table II (per object and update function tau1-tau6 applicable to the sensor)
     prediction were perfect). ``delta(x)`` and ``delta_star(x)`` average over the true poses
     observed from ``x`` weighted by ``beta`` renormalised over them (all poses for a complete
     dataset; :func:`voa_core.metrics.delta`, :func:`~voa_core.metrics.delta_star`), and
-    ``A = delta_star(x*) / mean_x delta_star(x)`` (:func:`~voa_core.metrics.advantage`; NaN if
-    some ``delta_star`` is NaN). The table reports ``delta(x*)``, ``delta_star(x*)`` and ``A``;
-    the average row is the NaN-ignoring mean over objects.
+    ``A = delta_star(x*) / mean_x delta_star(x)`` (:func:`~voa_core.metrics.advantage`). Zero
+    denominators as the paper prints them: ``delta_star`` is NaN (``-``) where no gain was
+    achievable, ``A`` is 0 where no configuration helps (mean delta* 0) and NaN if some
+    ``delta_star`` is NaN. ``x*`` follows :func:`voa_core.voa.max_voa_configuration`, the same
+    rule as :func:`voa_core.metrics.evaluate_configurations`. The table reports ``delta(x*)``,
+    ``delta_star(x*)`` and ``A``; the average row is the NaN-ignoring mean over objects.
 
 Episode bags (``/voa/episode``, ``/voa/sensor_choice``, ``/voa/actor_belief``,
 ``/voa/grasp_outcome``, optionally ``/voa/sim/true_pose``) give success rates with and without
@@ -58,7 +61,7 @@ from voa_core.artifact import ObjectModel, array_hashes
 from voa_core.bags import BagDamage, BagReader
 from voa_core.belief import as_belief
 from voa_core.depth_prediction import downsample_depth
-from voa_core.voa import best_grasp, chosen_grasps, voa_all
+from voa_core.voa import best_grasp, chosen_grasps, max_voa_configuration, voa_all
 
 __all__ = [
     "ASSISTANCE_TOPIC",
@@ -539,7 +542,7 @@ def table_two(
     for name in names:
         s_pred = predicted_similarity(model, name)
         voa = voa_all(prior, gamma, s_pred)
-        chosen = int(np.argmax(voa))
+        chosen = max_voa_configuration(voa)
         for variant in variants:
             if variant == "real":
                 if dataset is None:
@@ -551,7 +554,7 @@ def table_two(
             d = np.array([r[0] for r in res])
             ds = np.array([r[1] for r in res])
             gf = np.stack([r[2] for r in res])
-            adv = _metrics.advantage(ds, chosen) if np.all(np.isfinite(ds)) else math.nan
+            adv = _metrics.advantage(ds, chosen)
             out.append(
                 TableIIRow(
                     model.object_id,

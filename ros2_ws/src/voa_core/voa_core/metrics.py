@@ -9,13 +9,16 @@ configuration::
     delta_star = delta / E_{p~beta}[Gamma(g*(p), p) - Gamma(g_i, p)]
     advantage  = delta_star(x*) / mean_{x'} delta_star(x')
 
-Undefined ratios (documented choice, sklearn-style ``zero_division``): a denominator within
-:data:`ZERO_ATOL` of 0 with a numerator also within it (0/0) returns ``zero_division``, default
-**1.0**: for delta*, the no-help grasp was already optimal at every possible pose and the help
-lost nothing, so the actor ended at the optimum (100 % of the achievable gain); for the
-advantage, choosing by VOA did exactly as well as choosing at random. A zero denominator with a
-non-zero numerator (e.g. help that *lost* score where nothing could be gained) returns NaN:
-there is no meaningful ratio, and ``delta`` itself reports the loss.
+``x*`` is always ``argmax_x VOA_x`` (:func:`voa_core.voa.max_voa_configuration`, lowest index on
+ties), whether or not its VOA beats the sensing cost: the measures evaluate the VOA choice
+itself; whether the helper would assist is reported separately (``assist``).
+
+Zero denominators (within :data:`ZERO_ATOL`), as the paper's tables print them:
+
+* delta* with no achievable gain (``g_i`` is already optimal at every pose with weight) is
+  undefined: **NaN** (``-`` in tables), never a silent 1.0 or 0.0;
+* the advantage is **0** when ``mean_x delta_star(x) = 0`` (no configuration helps: the paper's
+  0.00 rows), and NaN when some ``delta_star`` is NaN (the mean is undefined).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from voa_core.belief import as_belief
 from voa_core.similarity import depth_masks, lidar_returns
-from voa_core.voa import _as_scores, best_grasp, chosen_grasps
+from voa_core.voa import _as_scores, best_grasp, chosen_grasps, max_voa_configuration
 
 __all__ = [
     "ZERO_ATOL",
@@ -58,12 +61,6 @@ def _grasp_index(g: ArrayLike, n_poses: int, n_grasps: int, name: str) -> NDArra
     if np.any(arr < 0) or np.any(arr >= n_grasps):
         raise ValueError(f"{name} holds a grasp index outside [0, {n_grasps})")
     return arr.astype(np.int64)
-
-
-def _ratio(num: float, den: float, zero_division: float) -> float:
-    if abs(den) <= ZERO_ATOL:
-        return float(zero_division) if abs(num) <= ZERO_ATOL else math.nan
-    return num / den
 
 
 def delta(
@@ -99,7 +96,7 @@ def delta_star(
     g_initial: ArrayLike,
     g_final: ArrayLike,
     *,
-    zero_division: float = 1.0,
+    zero_division: float = math.nan,
 ) -> float:
     """Fraction of the achievable gain realised: ``delta / E_p[Gamma(g*(p), p) - Gamma(g_i, p)]``.
 
@@ -108,7 +105,8 @@ def delta_star(
     belief, grasp_scores, g_initial, g_final
         As in :func:`delta`. ``g*(p) = argmax_g Gamma[p, g]``.
     zero_division : float
-        Value for 0/0 (no achievable gain and none lost), default 1.0; see the module notes.
+        Value when nothing could be gained and nothing was lost (0/0); default NaN (undefined,
+        see the module notes). A caller that wants a number there must ask for it.
 
     Returns
     -------
@@ -121,36 +119,47 @@ def delta_star(
     gi = _grasp_index(g_initial, n, g, "g_initial")
     num = delta(b, gamma, gi, g_final)
     den = float(b @ (gamma.max(axis=1) - gamma[np.arange(n), gi]))
-    return _ratio(num, den, zero_division)
+    if abs(den) <= ZERO_ATOL:
+        return float(zero_division) if abs(num) <= ZERO_ATOL else math.nan
+    return num / den
 
 
-def advantage(delta_star_values: ArrayLike, chosen: int, *, zero_division: float = 1.0) -> float:
+def advantage(delta_star_values: ArrayLike, chosen: int) -> float:
     """Advantage of choosing by VOA: ``delta_star[chosen] / mean(delta_star)``.
 
     Parameters
     ----------
     delta_star_values : array_like, shape (X,)
-        delta* of every candidate configuration (finite).
+        delta* of every candidate configuration (finite or NaN).
     chosen : int
         Index of the configuration chosen by VOA (``x*``).
-    zero_division : float
-        Value for 0/0 (VOA choice as good as random), default 1.0.
 
     Returns
     -------
     float
-        NaN when the mean is 0 but ``delta_star[chosen]`` is not.
+        0.0 when the mean is within :data:`ZERO_ATOL` of 0 (no configuration helps); NaN when
+        any ``delta_star`` is NaN.
+
+    Raises
+    ------
+    ValueError
+        On a non-1-D or empty input, an infinite value or a bad index.
     """
     v = np.asarray(delta_star_values, dtype=np.float64)
     if v.ndim != 1 or v.size == 0:
         raise ValueError(f"delta_star_values must be a non-empty 1-D array, got shape {v.shape}")
-    if not np.all(np.isfinite(v)):
-        raise ValueError("delta_star_values contains NaN or inf")
+    if np.any(np.isinf(v)):
+        raise ValueError("delta_star_values contains inf")
     if isinstance(chosen, bool) or not isinstance(chosen, (int, np.integer)):
         raise ValueError(f"chosen must be an integer index, got {chosen!r}")
     if not 0 <= chosen < v.size:
         raise ValueError(f"chosen={chosen} outside [0, {v.size})")
-    return _ratio(float(v[chosen]), float(v.mean()), zero_division)
+    if np.any(np.isnan(v)):
+        return math.nan
+    mean = float(v.mean())
+    if abs(mean) <= ZERO_ATOL:
+        return 0.0
+    return float(v[chosen]) / mean
 
 
 @dataclass(frozen=True)
@@ -165,18 +174,23 @@ class ConfigurationEvaluation:
         ``g_f(p)`` per configuration and true pose (after the real observation).
     delta : ndarray, shape (X,), float64
     delta_star : ndarray, shape (X,), float64
-    chosen : int or None
-        ``x*`` (from the VOA values), None if none exceeds the cost.
+        NaN where no gain was achievable (see the module notes).
+    chosen : int
+        ``x* = argmax_x VOA_x`` (:func:`voa_core.voa.max_voa_configuration`), whether or not
+        it beats the cost.
     advantage : float
-        ``advantage(delta_star, chosen)``; NaN when ``chosen`` is None.
+        ``advantage(delta_star, chosen)``.
+    assist : bool
+        ``VOA(x*) > cost``: whether the helper would assist (reported apart from ``x*``).
     """
 
     initial_grasp: int
     final_grasp: NDArray[np.int64]
     delta: NDArray[np.float64]
     delta_star: NDArray[np.float64]
-    chosen: int | None
+    chosen: int
     advantage: float
+    assist: bool
 
 
 def evaluate_configurations(
@@ -186,7 +200,6 @@ def evaluate_configurations(
     voa_values: ArrayLike,
     *,
     cost: float = 0.0,
-    zero_division: float = 1.0,
 ) -> ConfigurationEvaluation:
     """delta, delta* per configuration and the advantage of the max-VOA choice.
 
@@ -199,40 +212,30 @@ def evaluate_configurations(
         ``S_real[x, k, j] = omega(O_hat(p_j, x), O_real(p_k, x))``: the real observation for
         true pose ``k`` against the prediction for hypothesis ``j``.
     voa_values : array_like, shape (X,)
-        Predicted VOA per configuration (chooses ``x*``).
-    cost, zero_division : float
-        As in :func:`voa_core.voa.choose_assistance` and :func:`delta_star`.
+        Predicted VOA per configuration (chooses ``x*``), X >= 1.
+    cost : float
+        Sensing cost (success-probability units) for the ``assist`` flag only.
 
     Returns
     -------
     ConfigurationEvaluation
     """
-    from voa_core.voa import choose_assistance
-
     gamma = _as_scores(grasp_scores)
     n = gamma.shape[0]
     b = as_belief(belief, n)
     s = np.asarray(S_real)
-    if s.ndim != 3 or s.shape[1:] != (n, n):
-        raise ValueError(f"S_real must have shape (X, {n}, {n}), got {s.shape}")
+    if s.ndim != 3 or s.shape[1:] != (n, n) or s.shape[0] == 0:
+        raise ValueError(f"S_real must have shape (X >= 1, {n}, {n}), got {s.shape}")
     v = np.asarray(voa_values, dtype=np.float64)
     if v.shape != (s.shape[0],):
         raise ValueError(f"voa_values must have shape ({s.shape[0]},), got {v.shape}")
     gi, _ = best_grasp(b, gamma)
-    gf = (
-        np.stack([chosen_grasps(b, gamma, s_x)[0] for s_x in s])
-        if s.shape[0]
-        else np.zeros((0, n), dtype=np.int64)
-    )
+    gf = np.stack([chosen_grasps(b, gamma, s_x)[0] for s_x in s])
     d = np.array([delta(b, gamma, gi, g) for g in gf])
-    ds = np.array([delta_star(b, gamma, gi, g, zero_division=zero_division) for g in gf])
-    chosen = choose_assistance(v, cost)
-    adv = (
-        math.nan
-        if chosen is None or not np.all(np.isfinite(ds))
-        else advantage(ds, chosen, zero_division=zero_division)
-    )
-    return ConfigurationEvaluation(gi, gf, d, ds, chosen, adv)
+    ds = np.array([delta_star(b, gamma, gi, g) for g in gf])
+    chosen = max_voa_configuration(v)
+    adv = advantage(ds, chosen)
+    return ConfigurationEvaluation(gi, gf, d, ds, chosen, adv, bool(v[chosen] > cost))
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,7 @@ __all__ = [
     "VoaDetails",
     "best_grasp",
     "choose_assistance",
+    "max_voa_configuration",
     "chosen_grasps",
     "value_of_assistance",
     "value_of_assistance_general",
@@ -629,6 +630,38 @@ def value_of_assistance_general(
         n_samples=int(n_samples),
         degenerate_fraction=float(w @ degs.reshape(per_pose.shape).mean(axis=1)),
     )
+
+
+def max_voa_configuration(voa_values: ArrayLike) -> int:
+    """``x* = argmax_x VOA_x``, the lowest index among values within :data:`TIE_ATOL` of the
+    maximum: the one rule for ``x*`` wherever delta, delta* or the advantage are reported
+    (:mod:`voa_core.metrics`, :mod:`voa_core.evaluation`), whether or not ``VOA(x*)`` beats the
+    sensing cost. Whether the helper assists is a separate decision
+    (:func:`choose_assistance`).
+
+    The tolerance makes configurations with equal VOA up to summation order (matrix products of
+    different configurations round differently) tie, so the lowest index wins.
+
+    Parameters
+    ----------
+    voa_values : array_like, shape (X,)
+        VOA per configuration (finite), X >= 1.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        On NaN/inf, a non-1-D or an empty input.
+    """
+    v = np.asarray(voa_values, dtype=np.float64)
+    if v.ndim != 1 or v.size == 0:
+        raise ValueError(f"voa_values must be a non-empty 1-D array (X,), got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError("voa_values must be finite")
+    return int(_argmax_tol(v[None, :], 1.0)[0])
 
 
 def choose_assistance(voa_values: ArrayLike, cost: ArrayLike = 0.0) -> int | None:
