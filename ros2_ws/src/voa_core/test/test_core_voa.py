@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -33,6 +35,19 @@ FLASK = np.array(
         [0.8, 0.1, 0.5, 0.3],
     ]
 )
+
+
+def argmax_grasp_loop(weights, gamma) -> int:
+    """Literal g_max: expected score of every grasp by a sum over poses, the first maximum."""
+    n_p, n_g = len(gamma), len(gamma[0])
+    best, best_q = 0, -math.inf
+    for g in range(n_g):
+        q = 0.0
+        for p in range(n_p):
+            q += float(weights[p]) * float(gamma[p][g])
+        if q > best_q:
+            best, best_q = g, q
+    return best
 
 
 def block_similarity(labels: np.ndarray) -> np.ndarray:
@@ -259,9 +274,11 @@ def test_voa_zero_when_uninformative(prob) -> None:
 def test_voa_identity_is_perfect_information_gain(prob) -> None:
     belief, gamma = prob
     b = belief / belief.sum()
-    g0, _ = best_grasp(b, gamma)
-    perfect = float(b @ gamma.max(axis=1) - b @ gamma[:, g0])
-    n = b.shape[0]
+    n, n_g = gamma.shape
+    g0 = argmax_grasp_loop(b, gamma)
+    perfect = 0.0
+    for p in range(n):
+        perfect += b[p] * (max(gamma[p, g] for g in range(n_g)) - gamma[p, g0])
     assert value_of_assistance(b, gamma, np.eye(n)) == pytest.approx(perfect, abs=1e-9)
 
 
@@ -331,10 +348,10 @@ def test_general_monte_carlo_converges_to_exact_discrete_value() -> None:
     gamma = np.array([[0.9, 0.1], [0.2, 0.7], [0.3, 0.6]])
     b_h = np.array([0.5, 0.3, 0.2])
     b_a = np.array([0.4, 0.4, 0.2])
-    g0, _ = best_grasp(b_a, gamma)
-    g_o = [best_grasp(conf[:, o] * b_a, gamma)[0] for o in range(3)]
+    g0 = argmax_grasp_loop(b_a, gamma)
+    g_o = [argmax_grasp_loop([conf[j, o] * b_a[j] for j in range(3)], gamma) for o in range(3)]
     exact = sum(b_h[p] * conf[p, o] * gamma[p, g_o[o]] for p in range(3) for o in range(3))
-    exact -= float(b_h @ gamma[:, g0])
+    exact -= sum(b_h[p] * gamma[p, g0] for p in range(3))
 
     def sample(idx: np.ndarray, r: np.random.Generator) -> np.ndarray:
         u = r.uniform(size=idx.shape[0])
@@ -349,6 +366,48 @@ def test_general_monte_carlo_converges_to_exact_discrete_value() -> None:
         b_h, b_a, gamma, sample, lambda o: conf[:, o].T, n_samples=4000, seed=1
     )
     assert again.voa == res.voa  # seeded: reproducible
+
+
+def test_general_stderr_is_undefined_with_one_sample() -> None:
+    rng = np.random.default_rng(8)
+    n = 6
+    b = rng.dirichlet(np.ones(n))
+    gamma = rng.uniform(size=(n, 3))
+    s = rng.uniform(size=(n, n))
+    res = value_of_assistance_general(
+        b, b, gamma, lambda idx, r: idx.copy(), lambda obs: s[obs], n_samples=1, seed=0
+    )
+    assert math.isnan(res.stderr)
+    assert res.voa == pytest.approx(value_of_assistance(b, gamma, s), abs=1e-12)
+    two = value_of_assistance_general(
+        b, b, gamma, lambda idx, r: idx.copy(), lambda obs: s[obs], n_samples=2, seed=0
+    )
+    assert two.stderr == 0.0  # a deterministic sampler: no spread
+
+
+def test_general_with_log_likelihoods_far_below_underflow() -> None:
+    """Log-likelihoods -1000 - 5 * |p - o| (o = the true pose index): exp() is 0 everywhere,
+    so the linear form keeps the prior (VOA 0); in log space the actor identifies the pose and
+    the VOA is the perfect-information gain."""
+    gamma = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
+    b = np.array([0.4, 0.3, 0.2, 0.1])
+    idx = np.arange(4)
+
+    def log_lik(obs: np.ndarray) -> np.ndarray:
+        return -1000.0 - 5.0 * np.abs(obs[:, None] - idx[None, :]).astype(np.float64)
+
+    perfect = 0.0
+    g0 = argmax_grasp_loop(b, gamma)
+    for p in range(4):
+        perfect += b[p] * (max(gamma[p]) - gamma[p, g0])
+    res = value_of_assistance_general(
+        b, b, gamma, lambda i, r: i.copy(), log_lik, n_samples=2, log_likelihood=True
+    )
+    assert res.voa == pytest.approx(perfect, abs=1e-12) and res.degenerate_fraction == 0.0
+    lin = value_of_assistance_general(
+        b, b, gamma, lambda i, r: i.copy(), lambda o: np.exp(log_lik(o)), n_samples=2
+    )
+    assert lin.voa == 0.0 and lin.degenerate_fraction == pytest.approx(1.0)
 
 
 def test_general_rejects_bad_callables() -> None:

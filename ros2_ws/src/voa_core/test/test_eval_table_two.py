@@ -184,9 +184,8 @@ def write_hand_bag(path: Path, storage: str, *, real=REAL, skip=()) -> Path:
             for x in range(3):
                 if (x, k) in skip:
                     continue
-                scan = T["sensor_msgs/msg/LaserScan"](
-                    ranges=np.full(N_BEAMS, real[x][k], np.float32), **scan0
-                )
+                ranges = np.broadcast_to(np.asarray(real[x][k], np.float32), (N_BEAMS,))
+                scan = T["sensor_msgs/msg/LaserScan"](ranges=ranges.copy(), **scan0)
                 a = T["voa_interfaces/msg/Assistance"](
                     header=hdr,
                     episode_id=eid,
@@ -300,6 +299,32 @@ def test_nothing_to_gain_gives_undefined_delta_star(hand_bag: Path, tmp_path: Pa
     assert (
         "| handmade | tau1 | lidar_equivalence | I (VOA<=0) | 0.00 | - | - | 0.00 | - | - |" in md
     )
+
+
+def test_tau3_with_a_small_sigma_does_not_underflow_on_real_observations(tmp_path: Path) -> None:
+    """tau3 with sigma = 0.02 m, and from x1 the real scans miss beam 3 (inf where every
+    prediction has a return): each likelihood is exp(-(1 + d^2) / 0.0008) <= exp(-1250), 0 in
+    linear space for every pose. In log space the true pose is exp(-(0.1 - 0.003)^2 * 3 /
+    0.0008) ~ e^-35 ahead of the next, so every pose is recognised from x1: g_f = (0, 0, 1),
+    delta(x1) = 1/3, delta*(x1) = 1, as without the missing beam (not the degenerate keep-the-
+    prior update: delta 0)."""
+    model = hand_model()
+    model.similarity_params = {"lidar_gaussian": {"sigma": 0.02}}
+    real = [list(r) for r in REAL]
+    real[1] = [np.array([v, v, v, np.inf]) for v in REAL[1]]
+    ds = load_dataset(write_hand_bag(tmp_path / "miss", "mcap", real=real), model)
+    row = _row(table_two(model, ds, update_functions=["lidar_gaussian"]), "lidar_gaussian", "real")
+    np.testing.assert_array_equal(row.final_grasp[1], [0, 0, 1])
+    assert row.delta_per_config[1] == pytest.approx(1 / 3)
+    assert row.delta_star_per_config[1] == pytest.approx(1.0)
+    from voa_core.evaluation import real_likelihood, real_similarity
+
+    s_lin, _ = real_similarity(model, ds, "lidar_gaussian")
+    assert np.all(s_lin[1] == 0.0)  # omega itself underflows
+    lik, observed = real_likelihood(model, ds, "lidar_gaussian")
+    assert observed.all()
+    np.testing.assert_allclose(lik[1].max(axis=1), 1.0)
+    np.testing.assert_array_equal(lik[1].argmax(axis=1), [0, 1, 2])
 
 
 def test_missing_observations_use_the_observed_true_poses(tmp_path: Path) -> None:

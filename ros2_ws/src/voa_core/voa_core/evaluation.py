@@ -22,7 +22,8 @@ Table II (per object and update function tau1-tau6 applicable to the sensor)
     lowest index on ties), taken even when no VOA is positive (the paper's protocol; the
     ``assist`` column says whether ``VOA(x*) > 0``). For every configuration ``x``, ``g_f(p)``
     is the actor's grasp after the observation of true pose ``p`` from ``x``: the *real*
-    observation (variant ``real``; likelihoods ``omega(O_hat(p_j, x), O_real(p, x))``), or the
+    observation (variant ``real``; likelihoods ``omega(O_hat(p_j, x), O_real(p, x))``, from
+    ``log omega`` scaled per row, so tau3 with a small sigma does not underflow), or the
     *predicted* one (variant ``predicted``: the artifact's matrix, i.e. the evaluation as if the
     prediction were perfect). ``delta(x)`` and ``delta_star(x)`` average over the true poses
     observed from ``x`` weighted by ``beta`` renormalised over them (all poses for a complete
@@ -59,7 +60,7 @@ from voa_core import metrics as _metrics
 from voa_core import similarity as _similarity
 from voa_core.artifact import ObjectModel, array_hashes
 from voa_core.bags import BagDamage, BagReader
-from voa_core.belief import as_belief
+from voa_core.belief import as_belief, scaled_likelihood
 from voa_core.depth_prediction import downsample_depth
 from voa_core.voa import best_grasp, chosen_grasps, max_voa_configuration, voa_all
 
@@ -82,6 +83,9 @@ __all__ = [
     "load_dataset",
     "load_episodes",
     "pose_set_id",
+    "predicted_similarity",
+    "real_likelihood",
+    "real_similarity",
     "roman",
     "table_one",
     "table_two",
@@ -465,29 +469,50 @@ def predicted_similarity(model: ObjectModel, name: str) -> NDArray[np.float64]:
     return np.stack([fn.matrix(src[x], src[x]) for x in range(model.n_configs)])
 
 
+def _real_log_similarity(
+    model: ObjectModel, dataset: Dataset, name: str
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """(X, P, P) ``log omega(O_hat(p_j, x), O_real(p_k, x))`` (unobserved rows ``-inf``) and
+    the (X, P) observed mask; cached on the dataset (callers must not modify them)."""
+    key = f"real_log_similarity/{name}"
+    if key not in dataset._cache:
+        fn = _similarity_for(model, name)
+        pred = model.similarity_input()
+        real = dataset.observations
+        if model.sensor_type == "depth" and model.downsample > 1:
+            real = downsample_depth(real, model.downsample)
+        n = model.n_poses
+        out = np.full((model.n_configs, n, n), -np.inf)
+        for x in range(model.n_configs):
+            ks = np.flatnonzero(dataset.observed[x])
+            if ks.size:
+                out[x, ks] = fn.log_matrix(real[x, ks], pred[x])
+        dataset._cache[key] = (out, dataset.observed.copy())
+    log_s, observed = dataset._cache[key]
+    return log_s, observed
+
+
 def real_similarity(
     model: ObjectModel, dataset: Dataset, name: str
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """(X, P, P) ``S[x, k, j] = omega(O_hat(p_j, x), O_real(p_k, x))`` (rows: actual
     observations, columns: predicted) and the (X, P) mask of rows that were observed
-    (unobserved rows are 0)."""
-    key = f"real_similarity/{name}"
-    if key in dataset._cache:
-        s_cached, obs_cached = dataset._cache[key]
-        return s_cached.copy(), obs_cached.copy()
-    fn = _similarity_for(model, name)
-    pred = model.similarity_input()
-    real = dataset.observations
-    if model.sensor_type == "depth" and model.downsample > 1:
-        real = downsample_depth(real, model.downsample)
-    n = model.n_poses
-    out = np.zeros((model.n_configs, n, n))
-    for x in range(model.n_configs):
-        ks = np.flatnonzero(dataset.observed[x])
-        if ks.size:
-            out[x, ks] = fn.matrix(real[x, ks], pred[x])
-    dataset._cache[key] = (out, dataset.observed.copy())
-    return out.copy(), dataset.observed.copy()
+    (unobserved rows are 0). For Bayes updates use :func:`real_likelihood`: ``omega`` of an
+    exponential similarity (tau3 with a small sigma) can underflow to 0 for every pose."""
+    log_s, observed = _real_log_similarity(model, dataset, name)
+    return np.exp(log_s), observed.copy()
+
+
+def real_likelihood(
+    model: ObjectModel, dataset: Dataset, name: str
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The actor's likelihood rows of the real observations, from ``log omega`` scaled per row
+    to a maximum of 1 (:func:`voa_core.belief.scaled_likelihood`): the same posteriors as
+    :func:`real_similarity` wherever that does not underflow, and a row is all 0 (a degenerate
+    update) only when ``omega`` is exactly 0 for every pose. Returns (X, P, P) and the (X, P)
+    observed mask (unobserved rows 0)."""
+    log_s, observed = _real_log_similarity(model, dataset, name)
+    return scaled_likelihood(log_s), observed.copy()
 
 
 def _per_config(
@@ -547,7 +572,7 @@ def table_two(
             if variant == "real":
                 if dataset is None:
                     continue
-                s, rows = real_similarity(model, dataset, name)
+                s, rows = real_likelihood(model, dataset, name)
             else:
                 s, rows = s_pred, np.ones((model.n_configs, model.n_poses), dtype=bool)
             res = [_per_config(prior, gamma, s[x], rows[x]) for x in range(model.n_configs)]

@@ -37,6 +37,7 @@ from voa_core.evaluation import (
     TableIRow,
     average_rows,
     predicted_similarity,
+    real_likelihood,
     real_similarity,
     roman,
 )
@@ -173,7 +174,7 @@ def _beliefs(res: ObjectResult, row: TableIIRow, path: Path, n_show: int = 4) ->
     prior = prior / prior.sum()
     x = row.chosen
     if res.dataset is not None:
-        s, obs = real_similarity(res.model, res.dataset, row.update_function)
+        s, obs = real_likelihood(res.model, res.dataset, row.update_function)
         ks = np.flatnonzero(obs[x])
     else:
         s = predicted_similarity(res.model, row.update_function)

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from voa_core.belief import _as_likelihood, as_belief
+from voa_core.belief import _as_likelihood, as_belief, scaled_likelihood
 
 __all__ = [
     "DEFAULT_MAX_CHUNK_BYTES",
@@ -528,7 +528,8 @@ class GeneralVoaResult:
     voa : float
         Estimate of ``E_{p~beta_h} E_{o~P_h(.|p)} [Gamma[p, g(o)]] - E_{p~beta_h} Gamma[p, g0]``.
     stderr : float
-        Standard error of the estimate (stratified over poses).
+        Standard error of the estimate (stratified over poses); NaN with ``n_samples = 1``
+        (one sample per pose gives no variance estimate).
     n_samples : int
         Observations drawn per pose with positive helper weight.
     degenerate_fraction : float
@@ -551,6 +552,7 @@ def value_of_assistance_general(
     seed: int | np.random.Generator | None = None,
     *,
     max_batch: int = 4096,
+    log_likelihood: bool = False,
 ) -> GeneralVoaResult:
     """General VOA (paper's Definition of VOA): different beliefs, stochastic observations.
 
@@ -569,13 +571,18 @@ def value_of_assistance_general(
         array-like whose first axis has length ``m`` (e.g. ``(m, 360)`` lidar scans).
     actor_likelihood : callable ``(observations) -> (m, P)``
         The actor's (unnormalised) likelihood ``P_a(o_i | p_j, x)``, finite and >= 0, e.g.
-        ``lambda o: sim.matrix(o, predicted)``.
+        ``lambda o: sim.matrix(o, predicted)``; with ``log_likelihood=True`` its natural log
+        (``-inf`` allowed), e.g. ``lambda o: sim.log_matrix(o, predicted)``.
     n_samples : int
         Observations per pose, >= 1.
     seed : int or numpy.random.Generator, optional
         Seeds the generator passed to ``sample_observation``.
     max_batch : int
         Maximum number of observations sampled and scored per call (bounds memory).
+    log_likelihood : bool
+        ``actor_likelihood`` returns log-likelihoods; each row is shifted by its maximum before
+        ``exp`` (:func:`voa_core.belief.scaled_likelihood`), so likelihoods that would underflow
+        in linear space (tau3 with a small sigma) still update the belief.
 
     Returns
     -------
@@ -610,7 +617,12 @@ def value_of_assistance_general(
             raise ValueError(
                 f"sample_observation returned {len(obs)} observations for {idx.shape[0]} poses"
             )
-        lik = _as_likelihood(actor_likelihood(obs), name="actor_likelihood output")
+        raw = actor_likelihood(obs)
+        lik = (
+            scaled_likelihood(raw)
+            if log_likelihood
+            else _as_likelihood(raw, name="actor_likelihood output")
+        )
         if lik.shape != (idx.shape[0], n):
             raise ValueError(
                 f"actor_likelihood must return shape ({idx.shape[0]}, {n}), got {lik.shape}"
@@ -621,9 +633,12 @@ def value_of_assistance_general(
     per_pose = gains.reshape(poses.shape[0], int(n_samples))
     w = beta_h[poses]
     mean = per_pose.mean(axis=1)
-    var = per_pose.var(axis=1, ddof=1) if n_samples > 1 else np.zeros(poses.shape[0])
     voa = float(w @ mean)
-    stderr = float(math.sqrt(float((w**2) @ (var / float(n_samples)))))
+    if n_samples > 1:
+        var = per_pose.var(axis=1, ddof=1)
+        stderr = float(math.sqrt(float((w**2) @ (var / float(n_samples)))))
+    else:
+        stderr = math.nan
     return GeneralVoaResult(
         voa=voa,
         stderr=stderr,
