@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from voa_core.pose_sets import explicit_pose_set, sampled_pose_set
 from voa_core.poses import (
     AUTHORS_COV_XY,
     AUTHORS_KAPPA,
+    DEFAULT_COV_XY,
     PoseSet,
     drop_prior_density,
     sample_drop_prior,
@@ -114,11 +116,60 @@ def test_sampling_is_seeded_and_matches_the_prior() -> None:
     assert abs(np.exp(1j * c1).mean()) == pytest.approx(i1(8.0) / i0(8.0), abs=0.01)
 
 
-def test_defaults_are_the_authors_values() -> None:
+def test_one_default_position_covariance_in_m2() -> None:
+    """The authors' constants stay available; the default position covariance is 1e-4 m^2
+    (10 mm std per axis) for poses, pose_sets and the spec alike."""
+    from voa_core.spec import parse_spec
+
     assert AUTHORS_KAPPA == 0.001
     np.testing.assert_array_equal(AUTHORS_COV_XY, 0.15 * np.eye(2))
+    np.testing.assert_array_equal(DEFAULT_COV_XY, 1e-4 * np.eye(2))
     ps = sample_drop_prior([1.0], [0.0, 0.0], 5000, seed=0)
-    assert np.var(ps.x) == pytest.approx(0.15, rel=0.08)
+    assert np.var(ps.x) == pytest.approx(1e-4, rel=0.08)
+    assert np.var(ps.y) == pytest.approx(1e-4, rel=0.08)
+    ps2 = sampled_pose_set([1.0], [0.0, 0.0], 5000, seed=0)
+    np.testing.assert_array_equal(ps2.x, ps.x)
+    authors = sample_drop_prior([1.0], [0.0, 0.0], 5000, seed=0, cov_xy=AUTHORS_COV_XY)
+    assert np.var(authors.x) == pytest.approx(0.15, rel=0.08)
+    spec = parse_spec(
+        {
+            "object": {"builtin": "mug"},
+            "gripper": {"name": "robotiq_2f85"},
+            "pose_set": {"mode": "sampled", "n": 8},
+            "sensor": {"type": "lidar"},
+        }
+    )
+    np.testing.assert_array_equal(spec.data["pose_set"]["cov_xy"], DEFAULT_COV_XY)
+    assert spec.data["pose_set"]["kappa"] == AUTHORS_KAPPA
+
+
+def test_explicit_drop_prior_honours_mu_yaw() -> None:
+    """Two poses at yaw 0 and pi, kappa 3: von Mises weights exp(3 cos(yaw - mu_yaw)), i.e.
+    1 / (1 + e^6) = 0.0025 and e^6 / (1 + e^6) = 0.9975 with mu_yaw = pi, the other way round
+    with mu_yaw = 0."""
+    poses = [
+        {"category": 0, "yaw": 0.0, "x": 0.5, "y": 0.0},
+        {"category": 0, "yaw": math.pi, "x": 0.5, "y": 0.0},
+    ]
+    small = 1.0 / (1.0 + math.exp(6.0))
+    kw = {"prior": "drop", "category_probs": [1.0], "drop_point_xy": [0.5, 0.0], "kappa": 3.0}
+    flipped = explicit_pose_set(poses, 1, mu_yaw=math.pi, **kw)
+    np.testing.assert_allclose(flipped.weights, [small, 1.0 - small], rtol=1e-12)
+    np.testing.assert_allclose(explicit_pose_set(poses, 1, **kw).weights, [1 - small, small])
+    quarter = explicit_pose_set(poses, 1, mu_yaw=math.pi / 2, **kw)
+    np.testing.assert_allclose(quarter.weights, [0.5, 0.5], rtol=1e-12)
+
+
+def test_explicit_pose_set_rejects_parameters_that_do_not_apply() -> None:
+    poses = [{"category": 0, "yaw": 0.0, "x": 0.5, "y": 0.0}]
+    for prior in ("uniform", "given"):
+        for kw in ({"mu_yaw": 1.0}, {"kappa": 3.0}, {"cov_xy": 1e-4}):
+            with pytest.raises(ValueError, match=f"^{next(iter(kw))}: only for prior 'drop'"):
+                explicit_pose_set(poses, 1, prior=prior, **kw)
+    with pytest.raises(ValueError, match=r"^poses\[0\]\.weight: only for prior 'given'"):
+        explicit_pose_set([{**poses[0], "weight": 2.0}], 1)
+    with pytest.raises(ValueError, match="unknown prior"):
+        explicit_pose_set(poses, 1, prior="flat")
 
 
 def test_density_matches_scipy() -> None:

@@ -133,6 +133,63 @@ def test_explicit_pose_missing_field() -> None:
         parse_spec(d)
 
 
+EXPLICIT = {
+    "mode": "explicit",
+    "poses": [
+        {"category": 0, "yaw": 0.0, "x": 0.5, "y": 0.0},
+        {"category": 0, "yaw": 3.141592653589793, "x": 0.5, "y": 0.0},
+    ],
+}
+
+
+@pytest.mark.parametrize(
+    ("pose_set", "pattern"),
+    [
+        (
+            {**EXPLICIT, "mu_yaw": 1.0},
+            r"^pose_set\.mu_yaw: only for mode 'sampled' or prior 'drop'",
+        ),
+        ({**EXPLICIT, "kappa": 3.0}, r"^pose_set\.kappa: only for mode 'sampled' or prior 'drop'"),
+        ({**EXPLICIT, "prior": "given", "cov_xy": 1e-4}, r"^pose_set\.cov_xy: only for mode"),
+        ({**EXPLICIT, "n": 4}, r"^pose_set\.n: only for mode 'sampled'"),
+        ({**EXPLICIT, "prior": "drop", "seed": 1}, r"^pose_set\.seed: only for mode 'sampled'"),
+        (
+            {"mode": "sampled", "n": 4, "prior": "drop"},
+            r"^pose_set\.prior: only for mode 'explicit'",
+        ),
+        ({"mode": "sampled", "n": 4, "poses": []}, r"^pose_set\.poses: only for mode 'explicit'"),
+        (
+            {**EXPLICIT, "poses": [{**EXPLICIT["poses"][0], "weight": 1.0}]},
+            r"^pose_set\.poses\[0\]\.weight: only for prior 'given'",
+        ),
+    ],
+)
+def test_pose_set_keys_that_do_not_apply_are_errors(pose_set: dict, pattern: str) -> None:
+    with pytest.raises(SpecError, match=pattern):
+        parse_spec(_with("pose_set", pose_set))
+
+
+def test_explicit_drop_prior_spec_honours_mu_yaw() -> None:
+    """pose_set: explicit, prior: drop, mu_yaw: pi, kappa: 3 -> the pose at yaw pi carries
+    e^6 / (1 + e^6) = 0.9975 of the weight (it was weighted around yaw 0)."""
+    import math
+
+    import numpy as np
+
+    from voa_core.artifact import _pose_set
+    from voa_core.stable_poses import StablePoses
+
+    spec = parse_spec(
+        _with("pose_set", {**EXPLICIT, "prior": "drop", "mu_yaw": math.pi, "kappa": 3.0})
+    )
+    assert spec.data["pose_set"]["mu_yaw"] == math.pi
+    ps = _pose_set(spec, StablePoses(np.eye(4)[None], np.array([1.0])))
+    big = math.exp(6.0) / (1.0 + math.exp(6.0))
+    np.testing.assert_allclose(ps.weights, [1.0 - big, big], rtol=1e-12)
+    uniform = parse_spec(_with("pose_set", EXPLICIT)).data["pose_set"]
+    assert not {"mu_yaw", "kappa", "cov_xy"} & set(uniform)
+
+
 def test_missing_sections_and_yaml(tmp_path: Path) -> None:
     d = copy.deepcopy(BASE)
     del d["sensor"]

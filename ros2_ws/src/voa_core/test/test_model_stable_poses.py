@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import trimesh
@@ -31,6 +33,33 @@ def test_box_six_faces() -> None:
     heights = sorted(round(float(t[2, 3]), 6) for t in st.transforms)
     # Each face pair rests the centre at half of an extent.
     assert heights == [0.015, 0.015, 0.03, 0.03, 0.05, 0.05]
+
+
+def rectangle_solid_angle(p: float, q: float, d: float) -> float:
+    """Solid angle (sr) of a p x q rectangle seen from a point on its normal through its
+    centre, at distance d: Omega = 4 arctan(p q / (2 d sqrt(4 d^2 + p^2 + q^2))) (split the
+    rectangle into four p/2 x q/2 corner rectangles, each subtending
+    arctan((p/2)(q/2) / (d sqrt(d^2 + (p/2)^2 + (q/2)^2))))."""
+    return 4.0 * math.atan(p * q / (2.0 * d * math.sqrt(4.0 * d * d + p * p + q * q)))
+
+
+@pytest.mark.parametrize("extents", [(0.10, 0.06, 0.03), (0.05, 0.05, 0.05), (0.2, 0.02, 0.01)])
+def test_box_face_probabilities_are_solid_angles(extents) -> None:
+    """Quasi-static drop: a face's probability is the solid angle it subtends from the centre
+    of mass over 4 pi. For a box resting on the face normal to axis k the COM is at height
+    e_k / 2 and the face spans the other two extents."""
+    e = list(extents)
+    per_axis = []
+    for k in range(3):
+        p, q = (e[i] for i in range(3) if i != k)
+        per_axis.append(rectangle_solid_angle(p, q, e[k] / 2) / (4 * math.pi))
+    # The six faces cover the sphere (a check of the formula, independent of trimesh).
+    assert 2 * sum(per_axis) == pytest.approx(1.0, abs=1e-12)
+    expect = {round(e[k] / 2, 9): per_axis[k] for k in range(3)}  # equal heights: equal values
+    st = compute_stable_poses(trimesh.creation.box(e), merge=False)
+    assert len(st) == 6
+    for t, prob in zip(st.transforms, st.probabilities, strict=True):
+        assert prob == pytest.approx(expect[round(float(t[2, 3]), 9)], abs=1e-9)
 
 
 def test_cylinder_ends_plus_one_side() -> None:

@@ -217,8 +217,9 @@ def _pose_set(spec: Spec, st: StablePoses) -> PoseSet:
             prior=ps["prior"],
             category_probs=st.probabilities,
             drop_point_xy=spec.drop_point,
-            kappa=ps["kappa"],
-            cov_xy=ps["cov_xy"],
+            mu_yaw=ps.get("mu_yaw"),
+            kappa=ps.get("kappa"),
+            cov_xy=ps.get("cov_xy"),
         )
     except ValueError as exc:
         raise SpecError(f"pose_set.{exc}") from exc

@@ -9,9 +9,16 @@ Drop prior (appendix A)::
     beta(c, yaw, x, y) = P(c) * vonMises(yaw; mu_yaw[c], kappa[c]) * N((x, y); mu[c], Sigma[c])
 
 ``mu[c]`` is the drop point, ``Sigma[c]`` (m^2) grows with drop height. The authors' code used
-``kappa = 0.001`` (almost uniform yaw) and ``Sigma = 0.15 * I`` m^2 around the drop point; these
-are the defaults here (:data:`AUTHORS_KAPPA`, :data:`AUTHORS_COV_XY`). Note that ``0.15 m^2`` is a
-standard deviation of about 0.39 m per axis: pass a smaller ``cov_xy`` for low drops.
+``kappa = 0.001`` (almost uniform yaw) and ``Sigma = 0.15 * I`` around the drop point
+(:data:`AUTHORS_KAPPA`, :data:`AUTHORS_COV_XY`).
+
+Defaults: ``kappa = 0.001`` (the authors' value) and ``Sigma = 1e-4 * I`` **m^2**
+(:data:`DEFAULT_COV_XY`: 10 mm standard deviation per axis), one value for every function here,
+:mod:`voa_core.pose_sets` and the spec files. ``0.15 * I`` read as m^2 is a standard deviation of
+0.39 m per axis: most such poses would be off a lab table, inside the lidar ring (0.4 m radius)
+or out of the camera's view, so it cannot be the default of a system that predicts
+observations around the drop point. 10 mm is the spread of a low drop onto a point (the shipped
+specs use 5 mm, ``2.5e-5`` m^2); pass :data:`AUTHORS_COV_XY` to reproduce the authors' prior.
 
 Weights convention: a set *sampled from the prior itself* represents the prior by its empirical
 distribution, so its weights are uniform (``1/n``). An explicit list of poses (e.g. hand-placed lab
@@ -31,6 +38,7 @@ from scipy.special import i0e
 __all__ = [
     "AUTHORS_COV_XY",
     "AUTHORS_KAPPA",
+    "DEFAULT_COV_XY",
     "PoseSet",
     "drop_prior_density",
     "sample_drop_prior",
@@ -43,6 +51,9 @@ AUTHORS_KAPPA = 0.001
 #: Position covariance used by the authors' code, m^2 (0.15 * identity).
 AUTHORS_COV_XY: NDArray[np.float64] = 0.15 * np.eye(2)
 AUTHORS_COV_XY.setflags(write=False)
+#: Default position covariance of the drop prior, m^2 (10 mm std per axis; module docstring).
+DEFAULT_COV_XY: NDArray[np.float64] = 1e-4 * np.eye(2)
+DEFAULT_COV_XY.setflags(write=False)
 
 
 def wrap_angle(angle: ArrayLike) -> NDArray[np.float64]:
@@ -282,7 +293,7 @@ def sample_drop_prior(
     *,
     mu_yaw: ArrayLike = 0.0,
     kappa: ArrayLike = AUTHORS_KAPPA,
-    cov_xy: ArrayLike = AUTHORS_COV_XY,
+    cov_xy: ArrayLike = DEFAULT_COV_XY,
     seed: int | np.random.Generator | None = None,
 ) -> PoseSet:
     """Sample ``n`` poses from the drop prior ``P(c) vonMises(yaw) N(xy)``.
@@ -302,8 +313,8 @@ def sample_drop_prior(
         Von Mises concentration per category (>= 0; 0 is uniform yaw). Default 0.001, the
         authors' value.
     cov_xy : array_like, shape (2, 2) or (C, 2, 2)
-        Position covariance, **m^2**, symmetric positive definite. Default ``0.15 * I`` m^2, the
-        authors' value (std ~0.39 m per axis).
+        Position covariance, **m^2**, symmetric positive definite. Default
+        :data:`DEFAULT_COV_XY` ``= 1e-4 * I`` m^2 (10 mm std per axis).
     seed : int or numpy.random.Generator, optional
         Seed for ``numpy.random.default_rng`` (or a generator to draw from).
 
@@ -336,7 +347,7 @@ def drop_prior_density(
     *,
     mu_yaw: ArrayLike = 0.0,
     kappa: ArrayLike = AUTHORS_KAPPA,
-    cov_xy: ArrayLike = AUTHORS_COV_XY,
+    cov_xy: ArrayLike = DEFAULT_COV_XY,
 ) -> NDArray[np.float64]:
     """Drop-prior density at the poses of ``pose_set`` (its weights are ignored).
 
@@ -382,7 +393,7 @@ def weight_by_drop_prior(
     proposal_density: ArrayLike | None = None,
     mu_yaw: ArrayLike = 0.0,
     kappa: ArrayLike = AUTHORS_KAPPA,
-    cov_xy: ArrayLike = AUTHORS_COV_XY,
+    cov_xy: ArrayLike = DEFAULT_COV_XY,
 ) -> PoseSet:
     """Give an explicit pose list the drop prior as (importance) weights.
 

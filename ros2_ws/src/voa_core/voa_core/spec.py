@@ -21,13 +21,13 @@ Schema (all lengths in metres, angles in radians, frames ``world`` = table surfa
       max_width: 0.08            # optional overrides of any GripperModel field
     pose_set:
       mode: sampled              # sampled | explicit
-      n: 256                     # sampled: size, seed, prior parameters
+      n: 256                     # sampled only: size and seed
       seed: 0
-      mu_yaw: 0.0
-      kappa: 0.001
-      cov_xy: 1.0e-4             # m^2: a number (isotropic) or a 2 x 2 matrix
-      poses: [{category: 0, yaw: 0.0, x: 0.5, y: 0.0}]   # explicit
-      prior: uniform             # explicit: uniform | given | drop
+      mu_yaw: 0.0                # drop-prior parameters: mode sampled, or explicit with
+      kappa: 0.001               #   prior: drop (an error with any other pose-set kind)
+      cov_xy: 1.0e-4             # m^2: a number (isotropic) or a 2 x 2 matrix; default 1e-4
+      poses: [{category: 0, yaw: 0.0, x: 0.5, y: 0.0}]   # explicit only (weight: given only)
+      prior: uniform             # explicit only: uniform | given | drop
     grasps:
       mode: generated            # generated | explicit
       at: pose_set               # generated: pose_set (first n_poses poses) | categories
@@ -106,6 +106,7 @@ import yaml
 from . import similarity as _similarity
 from .grasps import GRIPPERS, ArmReach, GripperModel, get_gripper
 from .objects import BUILTIN_OBJECTS
+from .poses import AUTHORS_KAPPA, DEFAULT_COV_XY
 from .sensor_configs import CameraIntrinsics, REALSENSE_D4XX_1280x720
 
 __all__ = ["SpecError", "Spec", "load_spec", "parse_spec", "SENSOR_TYPES", "shipped_spec_path"]
@@ -299,20 +300,30 @@ def _cov(v: Any, path: str) -> list[list[float]]:
     return a.tolist()
 
 
+_PRIOR_KEYS = ("mu_yaw", "kappa", "cov_xy")
+
+
 def _pose_set(v: Any) -> dict[str, Any]:
+    """Normalised ``pose_set``. Every key must apply to the chosen kind (a key that would be
+    ignored is an error): ``n``, ``seed`` only for ``sampled``; ``poses``, ``prior`` only for
+    ``explicit``; the drop-prior parameters for ``sampled`` and ``explicit`` with
+    ``prior: drop``; a pose's ``weight`` only with ``prior: given``."""
     p = "pose_set"
-    d = _map(v, p, ("mode", "n", "seed", "mu_yaw", "kappa", "cov_xy", "poses", "prior"))
+    d = _map(v, p, ("mode", "n", "seed", "poses", "prior") + _PRIOR_KEYS)
     mode = _choice(d, "mode", p, ("sampled", "explicit"), "sampled", "pose set mode")
     out: dict[str, Any] = {"mode": mode}
-    out["kappa"] = _num(d, "kappa", p, 0.001, lo=0.0)
-    out["cov_xy"] = _cov(d.get("cov_xy", 1e-4), f"{p}.cov_xy")
     if mode == "sampled":
-        if "poses" in d:
-            raise SpecError(f"{p}.poses: only for mode 'explicit'")
+        for k in ("poses", "prior"):
+            if k in d:
+                raise SpecError(f"{p}.{k}: only for mode 'explicit'")
         out["n"] = _int(d, "n", p, None, lo=1)
         out["seed"] = _int(d, "seed", p, 0)
-        out["mu_yaw"] = _num(d, "mu_yaw", p, 0.0)
+        uses_prior = True
     else:
+        for k in ("n", "seed"):
+            if k in d:
+                raise SpecError(f"{p}.{k}: only for mode 'sampled'")
+        prior = _choice(d, "prior", p, ("uniform", "given", "drop"), "uniform", "prior")
         poses = d.get("poses")
         if not isinstance(poses, list) or not poses:
             raise SpecError(f"{p}.poses: expected a non-empty list of {{category, yaw, x, y}}")
@@ -321,8 +332,25 @@ def _pose_set(v: Any) -> dict[str, Any]:
             _int(qm, "category", f"{p}.poses[{i}]")
             for k in ("yaw", "x", "y"):
                 _num(qm, k, f"{p}.poses[{i}]")
+            if "weight" in qm:
+                if prior != "given":
+                    raise SpecError(
+                        f"{p}.poses[{i}].weight: only for prior 'given' (prior is {prior!r})"
+                    )
+                _num(qm, "weight", f"{p}.poses[{i}]", lo=0.0)
         out["poses"] = [dict(q) for q in poses]
-        out["prior"] = _choice(d, "prior", p, ("uniform", "given", "drop"), "uniform", "prior")
+        out["prior"] = prior
+        uses_prior = prior == "drop"
+        if not uses_prior:
+            for k in _PRIOR_KEYS:
+                if k in d:
+                    raise SpecError(
+                        f"{p}.{k}: only for mode 'sampled' or prior 'drop' (prior is {prior!r})"
+                    )
+    if uses_prior:
+        out["mu_yaw"] = _num(d, "mu_yaw", p, 0.0)
+        out["kappa"] = _num(d, "kappa", p, AUTHORS_KAPPA, lo=0.0)
+        out["cov_xy"] = _cov(d.get("cov_xy", float(DEFAULT_COV_XY[0, 0])), f"{p}.cov_xy")
     return out
 
 
