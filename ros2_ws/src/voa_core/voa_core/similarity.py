@@ -598,15 +598,22 @@ class DepthSsimStructure(DepthSimilarity):
     def _blur(self, stack: NDArray[np.float64]) -> NDArray[np.float64]:
         """Gaussian-window mean of each image of an ``(H, W, m)`` float64 stack (same shape)."""
         k = (self.window, self.window)
+
+        def blur(part: NDArray[np.float64]) -> NDArray[np.float64]:
+            res = cv2.GaussianBlur(
+                np.ascontiguousarray(part),
+                k,
+                self.window_sigma,
+                sigmaY=self.window_sigma,
+                borderType=cv2.BORDER_REFLECT,
+            )
+            return np.asarray(res, dtype=np.float64).reshape(part.shape)
+
+        if stack.shape[2] <= _CV_MAX_CHANNELS:
+            return blur(stack)
         out = np.empty_like(stack)
         for s in range(0, stack.shape[2], _CV_MAX_CHANNELS):
-            part = np.ascontiguousarray(stack[:, :, s : s + _CV_MAX_CHANNELS])
-            res = cv2.GaussianBlur(
-                part, k, self.window_sigma, sigmaY=self.window_sigma, borderType=cv2.BORDER_REFLECT
-            )
-            out[:, :, s : s + _CV_MAX_CHANNELS] = np.asarray(res, dtype=np.float64).reshape(
-                part.shape
-            )
+            out[:, :, s : s + _CV_MAX_CHANNELS] = blur(stack[:, :, s : s + _CV_MAX_CHANNELS])
         return out
 
     def _local_moments(
@@ -653,15 +660,22 @@ class DepthSsimStructure(DepthSimilarity):
         # ~5 float64 (H, W, step) temporaries per chunk of hypotheses.
         step = max(1, min(db.shape[0], CHUNK_BYTES // max(1, 40 * h * w)))
         for i in range(da.shape[0]):
-            a = astack[:, :, i : i + 1]
+            a = np.ascontiguousarray(astack[:, :, i : i + 1])
             mu_a, sd_a = mu_a_all[:, :, i : i + 1], sd_a_all[:, :, i : i + 1]
             for s in range(0, db.shape[0], step):
                 sl = slice(s, s + step)
-                sab = sd_a * sd_b[:, :, sl]
-                cov = self._blur(a * bstack[:, :, sl]) - mu_a * mu_b[:, :, sl]
-                np.clip(cov, -sab, sab, out=cov)
-                smap = (cov + c) / (sab + c)
-                out[i, sl] = smap.mean(axis=(0, 1))
+                # In place: this loop is the cost of tau4 (one blur per pair of images).
+                cov = self._blur(a * bstack[:, :, sl])
+                tmp = np.multiply(mu_a, mu_b[:, :, sl])
+                cov -= tmp
+                np.multiply(sd_a, sd_b[:, :, sl], out=tmp)
+                np.minimum(cov, tmp, out=cov)
+                tmp *= -1.0
+                np.maximum(cov, tmp, out=cov)
+                cov += c
+                tmp -= c  # -(sd_a sd_b + c)
+                cov /= tmp
+                out[i, sl] = -cov.mean(axis=(0, 1))
         return np.clip(out, 0.0, 1.0)
 
 
