@@ -11,6 +11,11 @@ streamed  |X|=64, |P|=4096, |G|=32: the dense float32 stack would be 4.3 GB; ``v
           (``--memmap``, a temporary file). Measured in a fresh subprocess: peak traced heap
           (tracemalloc) and peak RSS (``VmHWM``). Target: < 1 GB. Pages of a read-only memmap
           are released after each chunk (madvise), so they do not accumulate in the RSS.
+similarity (informational, no target) the similarity matrices the tests only check for
+          correctness: tau1-tau3 of 200 full 360-beam scans against the bare Gram product
+          ``A @ B.T`` (float64), and tau4 (both forms) of 64 x 64 depth images of 45 x 80 px
+          against the floor of the windowed form, one float64 Gaussian blur of the 64-image
+          stack per row.
 
 Usage::
 
@@ -100,6 +105,44 @@ def case_matmul(quick: bool) -> dict[str, float]:
     }
 
 
+def case_similarity(quick: bool) -> dict[str, float]:
+    import cv2
+
+    from voa_core import similarity as sim
+
+    rng = np.random.default_rng(5)
+    scans = rng.uniform(0.5, 1.0, (200, 360))
+    scans[1::2] = scans[0::2] + rng.uniform(-0.01, 0.01, (100, 360))
+    scans[:, 100:] = np.inf
+    fin = np.where(np.isfinite(scans), scans, 0.0)
+    t_gram = best_time(lambda: fin @ fin.T, 20)
+    out: dict[str, float] = {"t_gram_s": t_gram}
+    for name, kw in [
+        ("lidar_equivalence", {}),
+        ("lidar_exp_norm", {}),
+        ("lidar_gaussian", {"sigma": 0.02}),
+    ]:
+        fn = sim.get(name, **kw)
+        out[f"t_{name}_s"] = best_time(lambda fn=fn: fn.matrix(scans, scans), 3)
+    n = 16 if quick else 64
+    imgs = np.zeros((n, 45, 80))
+    for k in range(n):
+        r0, c0 = 10 + k % 7, 20 + k % 11
+        imgs[k, r0 : r0 + 20, c0 : c0 + 30] = 0.5 + 0.002 * rng.standard_normal((20, 30))
+    stack = np.ascontiguousarray(np.moveaxis(imgs, 0, -1))
+
+    def floor() -> None:
+        for _ in range(n):
+            cv2.GaussianBlur(stack, (11, 11), 1.5, sigmaY=1.5, borderType=cv2.BORDER_REFLECT)
+
+    out["n_depth"] = n
+    out["t_blur_floor_s"] = best_time(floor, 3)
+    for form in ("local", "global"):
+        fn = sim.get("depth_ssim_structure", form=form)
+        out[f"t_tau4_{form}_s"] = best_time(lambda fn=fn: fn.matrix(imgs, imgs), 3)
+    return out
+
+
 def streamed_worker(n_x: int, memmap_path: str | None) -> dict[str, float | str]:
     """Runs in a fresh subprocess so ``ru_maxrss`` reflects this case only."""
     n_p, n_g = 4096, 32
@@ -180,7 +223,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smaller |X| for a fast run")
     ap.add_argument("--memmap", action="store_true", help="also stream from a memmap file")
-    ap.add_argument("--case", choices=["all", "loop", "matmul", "streamed"], default="all")
+    ap.add_argument(
+        "--case", choices=["all", "loop", "matmul", "streamed", "similarity"], default="all"
+    )
     ap.add_argument("--worker", choices=["streamed"], help=argparse.SUPPRESS)
     ap.add_argument("--n-x", type=int, default=64, help=argparse.SUPPRESS)
     ap.add_argument("--file", default=None, help=argparse.SUPPRESS)
@@ -226,6 +271,17 @@ def main(argv: list[str] | None = None) -> int:
                 f"({r['t_per_config_s']:.2f} s/config), peak heap {r['peak_traced_GB']:.3f} GB, "
                 f"peak RSS {r['peak_rss_GB']:.3f} GB (target < 1 GB) {'PASS' if good else 'FAIL'}"
             )
+    if a.case in ("all", "similarity"):
+        r = case_similarity(a.quick)
+        g = r["t_gram_s"]
+        print(
+            f"[similarity] 200 x 360-beam scans: Gram product {1e3 * g:.2f} ms; tau1 "
+            f"{r['t_lidar_equivalence_s'] / g:.1f}x, tau2 {r['t_lidar_exp_norm_s'] / g:.1f}x, "
+            f"tau3 {r['t_lidar_gaussian_s'] / g:.1f}x of it. tau4 {r['n_depth']} x "
+            f"{r['n_depth']} images 45 x 80: blur floor {r['t_blur_floor_s']:.3f} s; local "
+            f"{r['t_tau4_local_s']:.3f} s ({r['t_tau4_local_s'] / r['t_blur_floor_s']:.1f}x), "
+            f"global {1e3 * r['t_tau4_global_s']:.1f} ms (informational)"
+        )
     return 0 if ok else 1
 
 
