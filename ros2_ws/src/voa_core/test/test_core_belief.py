@@ -60,12 +60,17 @@ def test_rows_match_single_updates() -> None:
     assert rows.degenerate.tolist() == [False, False, True, False, False]
 
 
+# Exact zeros or values >= 1e-6: prior-weighted products never underflow in linear space (that
+# regime is the log-space update's, tested below), so the degenerate flag is exact here.
+WEIGHTS = st.just(0.0) | st.floats(1e-6, 1e3)
+
+
 @settings(max_examples=80, deadline=None)
 @given(
     st.integers(1, 12).flatmap(
         lambda n: st.tuples(
-            hnp.arrays(np.float64, n, elements=st.floats(0, 1e3)).filter(lambda a: a.sum() > 0),
-            hnp.arrays(np.float64, n, elements=st.floats(0, 1e3)),
+            hnp.arrays(np.float64, n, elements=WEIGHTS).filter(lambda a: a.sum() > 0),
+            hnp.arrays(np.float64, n, elements=WEIGHTS),
         )
     )
 )
@@ -76,11 +81,10 @@ def test_posterior_is_a_distribution(pair) -> None:
     assert r.posterior.sum() == pytest.approx(1.0)
     # Support never grows: a pose with zero prior stays at zero.
     assert np.all(r.posterior[prior == 0] == 0)
-    if not r.degenerate:
-        # Scaling the likelihood does not change the posterior.
-        np.testing.assert_allclose(
-            bayes_update(prior, 7.0 * lik).posterior, r.posterior, atol=1e-12
-        )
+    # Scaling the likelihood changes neither the posterior nor the degenerate flag.
+    scaled = bayes_update(prior, 7.0 * lik)
+    assert scaled.degenerate == r.degenerate
+    np.testing.assert_allclose(scaled.posterior, r.posterior, atol=1e-12)
 
 
 @pytest.mark.parametrize(
