@@ -22,6 +22,7 @@ import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
+from std_msgs.msg import Header
 
 from voa_core.artifact import load_artifact
 from voa_interfaces.msg import TruePose
@@ -29,6 +30,7 @@ from voa_interfaces.srv import PlaceSensor
 from voa_ros_common import names
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_RELIABLE, QOS_SENSOR
+from voa_sim_bridge.sensor_messages import depth_messages, scan_message
 
 #: Faults the stand-in can inject into its lidar scans, for robustness tests of the consumers.
 FAULTS = ("none", "nan_ranges", "wrong_beam_count", "no_return", "wrong_increment")
@@ -87,10 +89,6 @@ class PredictedSensorNode(Node):
         return res
 
     def _publish(self) -> None:
-        from std_msgs.msg import Header
-
-        from voa_sim_bridge.sensor_messages import depth_messages, scan_message
-
         with self._lock:
             x, k = self.config, self.true_index
         if x < 0:

@@ -22,6 +22,7 @@ The controller's clock thread steps the physics in real time; every other MuJoCo
 
 from __future__ import annotations
 
+import hashlib
 import sys
 import threading
 from typing import Any
@@ -31,6 +32,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
+from std_msgs.msg import Header
 
 from voa_core.artifact import ObjectModel, load_artifact
 from voa_core.poses import wrap_angle
@@ -41,6 +43,16 @@ from voa_ros_common import names
 from voa_ros_common.conversions import matrix_to_pose_msg, pose_msg_to_matrix
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_RELIABLE, QOS_SENSOR
+from voa_sim_bridge.drop import DropResult, classify_pose, drop_object, place_object, settle
+from voa_sim_bridge.grippers import TwoFG7Params, tcp_offset
+from voa_sim_bridge.mujoco_backend import MuJoCoArmBackend, MuJoCoGripperBackend
+from voa_sim_bridge.scene import build_world
+from voa_sim_bridge.scene_object import ObjectSpec, convex_decomposition
+from voa_sim_bridge.sensor_messages import depth_messages, scan_message
+from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
+from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
+from voa_sim_bridge.ur_controller import SimulatedURController
+from voa_sim_bridge.world_config import WorldConfig
 
 #: Scales of the nearest-pose search: 1 cm of position weighs like 0.2 rad of yaw.
 NEAREST_POSITION_SCALE_M = 0.01
@@ -78,15 +90,11 @@ def collision_parts(model: ObjectModel, mode: str) -> tuple[str, Any]:
     a mug's cavity would be solid and grasps across its wall impossible); the parts are cached
     as ``collision_coacd.npz`` in the artifact folder, keyed by the mesh's hash.
     """
-    import hashlib
-
     if mode not in ("auto", "hull", "coacd"):
         raise ValueError(f"collision must be auto, hull or coacd, got {mode!r}")
     mesh = model.mesh
     if mode == "hull" or (mode == "auto" and mesh.is_convex):
         return "hull", None
-    from voa_sim_bridge.scene_object import convex_decomposition
-
     key = hashlib.sha256(
         np.ascontiguousarray(mesh.vertices).tobytes() + np.ascontiguousarray(mesh.faces).tobytes()
     ).hexdigest()[:16]
@@ -113,8 +121,6 @@ def collision_parts(model: ObjectModel, mode: str) -> tuple[str, Any]:
 def sim_gripper(model: ObjectModel) -> tuple[str, Any, np.ndarray]:
     """The simulated gripper for an artifact's gripper model: kind, parameters, and the TCP
     in the flange (``tool0``) frame as a (4, 4) transform (the actor's ``tcp_offset``)."""
-    from voa_sim_bridge.grippers import TwoFG7Params, tcp_offset
-
     kind = "2f85" if model.gripper.name.startswith("robotiq") else "2fg7"
     params = TwoFG7Params.from_gripper_model(model.gripper) if kind == "2fg7" else TwoFG7Params()
     return kind, params, tcp_offset(kind, params)
@@ -125,14 +131,6 @@ class SimWorldNode(Node):
 
     def __init__(self) -> None:
         super().__init__(names.SIM_WORLD_NODE)
-        from voa_sim_bridge.mujoco_backend import MuJoCoArmBackend, MuJoCoGripperBackend
-        from voa_sim_bridge.scene import build_world
-        from voa_sim_bridge.scene_object import ObjectSpec
-        from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
-        from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
-        from voa_sim_bridge.ur_controller import SimulatedURController
-        from voa_sim_bridge.world_config import WorldConfig
-
         p = self.declare_parameter
         path = p("artifact_dir", "", _desc("object-model artifact folder")).value
         host = p("controller_host", "127.0.0.1", _desc("bind address (loopback only)")).value
@@ -329,10 +327,6 @@ class SimWorldNode(Node):
         return res
 
     def _publish_sensor(self) -> None:
-        from std_msgs.msg import Header
-
-        from voa_sim_bridge.sensor_messages import depth_messages, scan_message
-
         now = self.get_clock().now()
         if self.lidar is not None:
             with self.lock:
@@ -359,8 +353,6 @@ class SimWorldNode(Node):
 
     # -- drops --------------------------------------------------------------------------------
     def _on_episode(self, msg: Episode) -> None:
-        from voa_sim_bridge.drop import drop_object
-
         if msg.object_id != self.model.object_id:
             self.get_logger().error(
                 f"episode {msg.episode_id} is for {msg.object_id!r}; this world holds "
@@ -409,8 +401,6 @@ class SimWorldNode(Node):
         by its weights (seeded); the object then falls, settles and is classified like any
         drop.
         """
-        from voa_sim_bridge.drop import DropResult, classify_pose, place_object, settle
-
         ps = self.model.pose_set
         rng = np.random.default_rng(seed)
         k = int(rng.choice(len(ps), p=np.asarray(ps.weights)))
