@@ -17,12 +17,6 @@ import numpy as np
 import pytest
 
 from voa_core.ur5e_constants import UR5E_HOME_Q
-from voa_core.ur5e_kinematics import (
-    forward_kinematics,
-    matrix_to_pose_vector,
-    pose_vector_to_matrix,
-)
-from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur import (
     ConnectionLost,
     LimitViolation,
@@ -37,7 +31,7 @@ from voa_drivers.ur import (
     SafetyStop,
     URController,
 )
-from voa_drivers.ur.motion import GraspPlan, estimate_duration
+from voa_drivers.ur.motion import estimate_duration
 from voa_drivers.ur.script_sender import LINGER_S
 from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
 from voa_sim_bridge.ur_controller import (
@@ -335,21 +329,6 @@ def test_cancel_without_dashboard_replaces_the_program_with_stopj():
         assert _dashboard_commands(sim) == []
 
 
-def test_cancelled_grasp_sequence_commands_nothing_after_the_cancelled_step():
-    with (
-        _sim(SLOW) as sim,
-        _gripper(object_width_mm=30.0) as grip,
-        _controller(sim, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur,
-    ):
-        canceller = _CancelWhileMoving(ur, sim)
-        with pytest.raises(MotionCancelled) as info:
-            ur.grasp_sequence(_plan())
-        canceller.join()
-        assert info.value.step == "pre_grasp"
-        _assert_no_resend(sim, 1)
-        assert [c[0] for c in _grip_calls(grip)].count("twofg_grip_external") == 1  # the opening
-
-
 def test_socket_closed_mid_program_reconnects_but_does_not_resend():
     drop = SimulatedURController.drop_connections  # RTDE and script
     with _sim_at_fault(drop, realtime_factor=REAL_TIME) as sim:
@@ -399,91 +378,6 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _plan(width=5.0) -> GraspPlan:
-    pre = HOME + np.array([0.2, 0.1, 0.1, -0.1, 0.0, 0.0])
-    tcp = SafetyLimits().tcp_offset
-    pose = matrix_to_pose_vector(forward_kinematics(pre) @ pose_vector_to_matrix(tcp))
-    approach = pose.copy()
-    approach[2] -= 0.05
-    lift = pose.copy()
-    lift[2] += 0.03
-    return GraspPlan(pre, approach, lift, HOME, grip_width_mm=width)
-
-
-def test_grasp_sequence_with_object_succeeds():
-    with _sim() as sim, _gripper(object_width_mm=30.0) as grip:
-        gripper = TwoFG7Client("127.0.0.1", grip.port)
-        with _controller(sim, gripper=gripper) as ur:
-            res = ur.grasp_sequence(_plan())
-        assert res.success
-        assert list(res.motions) == ["pre_grasp", "approach", "lift", "retreat"]
-        assert res.grip_after_close.width_mm == pytest.approx(30.0)
-        assert len(sim.programs_received) == 4
-        grip_calls = [c for c in _grip_calls(grip) if c[0] == "twofg_grip_external"]
-        assert grip_calls == [
-            ("twofg_grip_external", 0, 39.0, 20, 50),
-            ("twofg_grip_external", 0, 5.0, 40, 50),
-        ]
-
-
-def test_grasp_sequence_empty_close_is_not_success():
-    with _sim() as sim, _gripper(object_width_mm=None) as grip:
-        with _controller(sim, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur:
-            res = ur.grasp_sequence(_plan(width=1.0))
-        assert not res.success
-        assert res.grip_after_close is not None and not res.grip_after_close.grip_detected
-        assert len(sim.programs_received) == 4
-
-
-def test_grasp_sequence_stops_at_the_failing_step():
-    with _sim_at_fault(_protective_stop) as sim, _gripper() as grip:
-        with _controller(sim, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur:
-            with pytest.raises(ProtectiveStop) as info:
-                ur.grasp_sequence(_plan())
-        assert info.value.step == "pre_grasp"
-        _assert_no_resend(sim, 1)
-        calls = _grip_calls(grip)
-        assert not [c for c in calls if c[0] == "twofg_grip_external" and c[2] < 39.0]
-
-
-def test_grasp_sequence_checks_everything_before_moving():
-    with _sim() as sim, _gripper() as grip:
-        with _controller(sim, gripper=TwoFG7Client("127.0.0.1", grip.port)) as ur:
-            plan = _plan()
-            bad_grip = GraspPlan(
-                plan.pre_grasp_q, plan.approach_pose, plan.lift_pose, plan.retreat_q,
-                grip_width_mm=5.0, grip_force_n=200.0,
-            )  # fmt: skip
-            with pytest.raises(LimitViolation, match="force"):
-                ur.grasp_sequence(bad_grip)
-            low_lift = plan.lift_pose.copy()
-            low_lift[2] = -0.5
-            bad_lift = GraspPlan(
-                plan.pre_grasp_q, plan.approach_pose, low_lift, plan.retreat_q, grip_width_mm=5.0
-            )
-            with pytest.raises(LimitViolation, match="workspace"):
-                ur.grasp_sequence(bad_lift)
-            # A close "to 0 mm" is clamped to the fully-closed width, not refused.
-            res = ur.grasp_sequence(
-                GraspPlan(plan.pre_grasp_q, plan.approach_pose, plan.lift_pose, plan.retreat_q,
-                          grip_width_mm=0.0, open_width_mm=100.0)
-            )  # fmt: skip
-            assert res.success
-        assert len(sim.programs_received) == 4
-        grips = [c for c in _grip_calls(grip) if c[0] == "twofg_grip_external"]
-        assert grips == [
-            ("twofg_grip_external", 0, 39.0, 20, 50),
-            ("twofg_grip_external", 0, 1.0, 40, 50),
-        ]
-
-
-def test_grasp_sequence_needs_a_gripper():
-    with _sim() as sim, _controller(sim) as ur:
-        with pytest.raises(RobotNotReady, match="TwoFG7Client"):
-            ur.grasp_sequence(_plan())
-        assert sim.programs_received == []
 
 
 def test_estimate_duration_trapezoid():

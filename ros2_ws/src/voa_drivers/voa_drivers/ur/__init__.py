@@ -2,7 +2,7 @@
 
 Modules: :mod:`.errors` (exception tree), :mod:`.urscript` (program builder),
 :mod:`.script_sender` (port 30002), :mod:`.rtde` (RTDE protocol v2 client, port 30004),
-:mod:`.dashboard` (port 29999), :mod:`.safety` (limits), :mod:`.motion` (movej / movel / grasp).
+:mod:`.dashboard` (port 29999), :mod:`.safety` (limits), :mod:`.motion` (movej / movel).
 """
 
 from ..errors import (
@@ -23,8 +23,6 @@ from ..errors import (
 )
 from .dashboard import DashboardClient, ProgramState
 from .motion import (
-    GraspPlan,
-    GraspResult,
     MotionResult,
     MotionTimeouts,
     MotionTolerances,
@@ -41,8 +39,6 @@ __all__ = [
     "ConnectionLost",
     "DashboardClient",
     "DriverTimeout",
-    "GraspPlan",
-    "GraspResult",
     "GripperError",
     "LimitViolation",
     "MotionAborted",

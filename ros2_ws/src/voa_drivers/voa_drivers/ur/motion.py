@@ -1,4 +1,5 @@
-"""Motion primitives for the UR5e actor arm: movej, movel and a grasp sequence.
+"""Motion primitives of a UR5e arm: movej and movel (the grasp task is the actor's:
+:mod:`voa_actor.grasp_execution`).
 
 Every motion is one URScript program (``set_tcp`` + the move, optionally a completion token
 written to an output integer register) sent on the script port, then watched over RTDE until
@@ -29,8 +30,8 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, TypeVar, cast
+from dataclasses import dataclass
+from typing import Any, TypeVar, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -71,16 +72,11 @@ from .rtde import (
 from .safety import LINEAR_PATH_STEP_M, SafetyLimits
 from .script_sender import SECONDARY_PORT, ScriptSender
 
-if TYPE_CHECKING:  # the gripper module imports this package; annotations only
-    from ..twofg7 import GripResult, TwoFG7Client
-
 __all__ = [
     "URController",
     "MotionTolerances",
     "MotionTimeouts",
     "MotionResult",
-    "GraspPlan",
-    "GraspResult",
     "estimate_duration",
 ]
 
@@ -181,56 +177,6 @@ class MotionResult:
     final_state: RobotState | None = None
 
 
-@dataclass(frozen=True)
-class GraspPlan:
-    """Targets of one grasp: pre-grasp (joints), approach (TCP pose), close, lift, retreat.
-
-    Attributes
-    ----------
-    pre_grasp_q : (6,) float
-        Joint configuration above the object (rad), reached with movej.
-    approach_pose : (6,) float
-        TCP pose at the grasp (m, axis-angle rad, base frame), reached with movel.
-    lift_pose : (6,) float
-        TCP pose after lifting (movel).
-    retreat_q : (6,) float
-        Joint configuration to retreat to (movej).
-    grip_width_mm, grip_force_n, grip_speed_pct : float
-        2FG7 close command; the width is the target the fingers close towards (mm).
-    open_width_mm : float or None
-        Opening before the approach (mm); None = the gripper's maximum width.
-    """
-
-    pre_grasp_q: NDArray[np.float64]
-    approach_pose: NDArray[np.float64]
-    lift_pose: NDArray[np.float64]
-    retreat_q: NDArray[np.float64]
-    grip_width_mm: float
-    grip_force_n: float = 40.0
-    grip_speed_pct: float = 50.0
-    open_width_mm: float | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("pre_grasp_q", "approach_pose", "lift_pose", "retreat_q"):
-            arr = np.asarray(getattr(self, name), dtype=np.float64)
-            if arr.shape != (6,) or not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name} must be 6 finite numbers")
-            object.__setattr__(self, name, arr)
-
-
-@dataclass(frozen=True)
-class GraspResult:
-    """Outcome of :meth:`URController.grasp_sequence`.
-
-    ``success`` is True when the grip held after the close and still after the lift.
-    """
-
-    success: bool
-    grip_after_close: GripResult | None
-    grip_after_lift: GripResult | None
-    motions: dict[str, MotionResult] = field(default_factory=dict)
-
-
 _F = TypeVar("_F", bound=Callable[..., Any])
 
 
@@ -278,8 +224,6 @@ class URController:
         30002 and 30004 by default.
     dashboard_port : int or None
         29999 to send ``stop`` after faults; None = no dashboard.
-    gripper : TwoFG7Client, optional
-        Needed by :meth:`grasp_sequence`.
     rtde_frequency : float
         RTDE output rate (Hz).
     dry_run : bool
@@ -321,7 +265,6 @@ class URController:
         script_port: int = SECONDARY_PORT,
         rtde_port: int = RTDE_PORT,
         dashboard_port: int | None = DASHBOARD_PORT,
-        gripper: TwoFG7Client | None = None,
         rtde_frequency: float = 125.0,
         dry_run: bool = False,
         dry_run_output: Callable[[str], None] | None = None,
@@ -340,7 +283,6 @@ class URController:
         self.limits = limits if limits is not None else SafetyLimits()
         self.dry_run = bool(dry_run)
         self.dry_run_output = dry_run_output
-        self.gripper = gripper
         self.tolerances = tolerances
         self.timeouts = timeouts
         self.allow_replace_running = allow_replace_running
@@ -385,7 +327,7 @@ class URController:
         self.close()
 
     def connect(self) -> None:
-        """Open RTDE (and the dashboard, the gripper if given). No-op in dry-run."""
+        """Open RTDE (and the dashboard). No-op in dry-run."""
         if self.dry_run:
             return
         self._rtde.connect()
@@ -402,16 +344,12 @@ class URController:
             except VoaDriverError:
                 self._rtde.close()
                 raise
-        if self.gripper is not None and self.gripper.model is None:
-            self.gripper.connect()
 
     def close(self) -> None:
         """Close every connection (idempotent)."""
         self._rtde.close()
         if self._dashboard is not None:
             self._dashboard.close()
-        if self.gripper is not None:
-            self.gripper.close()
 
     # -- cancellation (any thread) -----------------------------------------------------------
     def cancel_motion(self, reason: str = "cancelled") -> None:
@@ -799,78 +737,3 @@ class URController:
                     mismatch * 1000,
                 )
         return result
-
-    # -- grasp -------------------------------------------------------------------------------
-    @_locked
-    def grasp_sequence(
-        self,
-        plan: GraspPlan,
-        *,
-        joint_speed: float | None = None,
-        tool_speed: float | None = None,
-    ) -> GraspResult:
-        """Open, pre-grasp (movej), approach (movel), close (2FG7), lift (movel), retreat (movej).
-
-        Before anything moves, every target is checked against the limits (joint limits, the
-        workspace box, speed caps) and the gripper command against the gripper model; the
-        close and open widths are first clamped into the model's width range (closing "to
-        0 mm" means closing until contact). Any driver error stops the sequence: no later step is
-        commanded, and the exception (with the failing step in ``exc.step`` and a note)
-        propagates. A failed grip (no object) is not an error: the arm still lifts and retreats
-        and ``success`` is False.
-        """
-        motions: dict[str, MotionResult] = {}
-        grip_close: GripResult | None = None
-        grip_lift: GripResult | None = None
-        use_gripper = not self.dry_run
-        if use_gripper and self.gripper is None:
-            raise RobotNotReady("grasp_sequence needs a TwoFG7Client (gripper=...)")
-        jv = self.defaults["joint_speed"] if joint_speed is None else joint_speed
-        tv = self.defaults["tool_speed"] if tool_speed is None else tool_speed
-        for q in (plan.pre_grasp_q, plan.retreat_q):
-            self.limits.check_movej(q, jv, self.defaults["joint_acc"])
-        for pose in (plan.approach_pose, plan.lift_pose):
-            self.limits.check_movel(pose, tv, self.defaults["tool_acc"])
-        close_w = open_w = 0.0
-        if use_gripper:
-            assert self.gripper is not None
-            if self.gripper.model is None:
-                self.gripper.connect()
-            model = self.gripper.model
-            assert model is not None
-            lo, hi = model.min_width_mm, model.max_width_mm
-            close_w = float(np.clip(plan.grip_width_mm, lo, hi))
-            open_w = (
-                hi if plan.open_width_mm is None else float(np.clip(plan.open_width_mm, lo, hi))
-            )
-            self.gripper.validate(close_w, plan.grip_force_n, plan.grip_speed_pct)
-            self.gripper.validate(open_w, plan.grip_force_n, plan.grip_speed_pct)
-        step = "open"
-        try:
-            if use_gripper:
-                assert self.gripper is not None
-                self.raise_if_cancelled()
-                self.gripper.release(open_w, plan.grip_speed_pct)
-            step = "pre_grasp"
-            motions[step] = self.movej(plan.pre_grasp_q, speed=joint_speed)
-            step = "approach"
-            motions[step] = self.movel(plan.approach_pose, speed=tool_speed)
-            step = "close"
-            if use_gripper:
-                assert self.gripper is not None
-                self.raise_if_cancelled()
-                grip_close = self.gripper.grip(close_w, plan.grip_force_n, plan.grip_speed_pct)
-            step = "lift"
-            motions[step] = self.movel(plan.lift_pose, speed=tool_speed)
-            if use_gripper:
-                assert self.gripper is not None
-                grip_lift = self.gripper.status()
-            step = "retreat"
-            motions[step] = self.movej(plan.retreat_q, speed=joint_speed)
-        except VoaDriverError as exc:
-            exc.step = step  # type: ignore[attr-defined]
-            if hasattr(exc, "add_note"):
-                exc.add_note(f"grasp_sequence stopped at step '{step}'")
-            raise
-        success = bool(grip_close and grip_close.success and grip_lift and grip_lift.success)
-        return GraspResult(success, grip_close, grip_lift, motions)

@@ -1,4 +1,5 @@
-"""The UR5e and 2FG7 drivers against the simulated controller and gripper of voa_sim_bridge.
+"""The UR5e driver against the simulated controller of voa_sim_bridge (the grasp with the 2FG7:
+``voa_actor/test/test_grasp_execution.py``).
 
 The simulated controller is written independently from the same protocol facts; these tests
 check that the two sides agree on the wire (RTDE handshake and types, script port, dashboard,
@@ -12,14 +13,7 @@ import numpy as np
 import pytest
 
 from voa_core.ur5e_constants import UR5E_HOME_Q
-from voa_core.ur5e_kinematics import (
-    forward_kinematics,
-    matrix_to_pose_vector,
-    pose_vector_to_matrix,
-)
-from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur import MotionTimeouts, SafetyLimits, URController
-from voa_drivers.ur.motion import GraspPlan
 
 sim_ur = pytest.importorskip("voa_sim_bridge.ur_controller")
 sim_grip = pytest.importorskip("voa_sim_bridge.twofg7_server")
@@ -65,26 +59,3 @@ def test_movej_movel_and_dashboard_against_the_simulator(sim):
         assert ur.dashboard is not None
         assert ur.dashboard.robotmode() == "RUNNING"
         assert ur.dashboard.program_state().state == "STOPPED"
-
-
-def test_grasp_sequence_against_the_simulator(sim):
-    grip_srv = sim_grip.SimulatedTwoFG7(port=0).start()
-    try:
-        gripper = TwoFG7Client("127.0.0.1", grip_srv.port)
-        with _controller(sim, gripper=gripper) as ur:
-            pre = HOME + np.array([0.2, 0.1, 0.1, -0.1, 0.0, 0.0])
-            tcp = pose_vector_to_matrix(LIMITS.tcp_offset)
-            pose = matrix_to_pose_vector(forward_kinematics(pre) @ tcp)
-            approach, lift = pose.copy(), pose.copy()
-            approach[2] -= 0.04
-            lift[2] += 0.02
-            assert gripper.model is not None
-            plan = GraspPlan(pre, approach, lift, HOME, grip_width_mm=gripper.model.min_width_mm)
-            res = ur.grasp_sequence(plan)
-        assert list(res.motions) == ["pre_grasp", "approach", "lift", "retreat"]
-        np.testing.assert_allclose(res.motions["retreat"].final_state.actual_q, HOME, atol=5e-3)
-        # Nothing between the fingers: the close ends at the minimum width without a grip.
-        assert res.grip_after_close is not None and not res.grip_after_close.success
-        assert not res.success
-    finally:
-        grip_srv.stop()
