@@ -21,7 +21,7 @@ from voa_bringup.processes import (  # noqa: F401 (re-exported for the tests)
     NodeProcessError,
     python_node,
 )
-from voa_ros_common import names
+from voa_core import names
 
 TIMEOUT_DISCOVERY = 20.0  # s: DDS discovery in a fresh namespace takes 0.2-4 s, with margin
 TIMEOUT_MESSAGE = 20.0  # s: first message on a topic after discovery

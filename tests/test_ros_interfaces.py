@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from voa_ros_common import names
+from voa_core import names
 
 NODES = Path(__file__).parent / "nodes"
 sys.path.insert(0, str(NODES))

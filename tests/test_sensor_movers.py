@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from ros_harness import python_node
 
-from voa_ros_common import names
+from voa_core import names
 
 pytestmark = pytest.mark.ros
 

@@ -12,8 +12,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from voa_core import names
 from voa_interfaces.srv import ComputeVoa
-from voa_ros_common import names
 
 
 class MinimalComputeVoaServer(Node):

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from voa_ros_common import names
+from voa_core import names
 
 
 def _header(stamp_sec: int, frame: str = names.WORLD_FRAME) -> Any:

@@ -37,7 +37,8 @@ from rclpy.node import Node
 from voa_actor.belief_tracker import ActorBelief, ObservationRejected, RejectReason
 from voa_actor.grasp_execution import GraspExecutor
 from voa_actor.grasp_planning import GraspGeometry, plan_grasp
-from voa_core.artifact import ObjectModel, load_artifact
+from voa_core import names
+from voa_core.artifact import ObjectModel, load_artifact, pose_set_id
 from voa_core.depth_image import DepthImageError, depth_to_metres, downsample_depth
 from voa_core.transforms import yaw_matrix
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
@@ -45,7 +46,6 @@ from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur.motion import URController
 from voa_drivers.ur.safety import SafetyLimits
 from voa_interfaces.msg import Assistance, Episode, GraspOutcome, PoseBelief, SensorChoice
-from voa_ros_common import names
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 
@@ -439,14 +439,6 @@ class ActorNode(Node):
         if self._gripper is not None:
             self._gripper.close()
         super().destroy_node()
-
-
-def pose_set_id(model: ObjectModel) -> str:
-    """Content hash of the pose set, so beliefs can be matched to the artifact they index."""
-    import hashlib
-
-    h = hashlib.sha256(np.ascontiguousarray(model.pose_set.as_array()).tobytes())
-    return h.hexdigest()[:16]
 
 
 def main(args: list[str] | None = None) -> int:

@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 
 from voa_bringup.processes import NodeLauncher, python_node
+from voa_core import names
 from voa_core.evaluation import EpisodeRecord, episode_stats
 from voa_core.report import grasp_score_at_true_pose, write_episode_report
-from voa_ros_common import names
 
 TIMEOUT_START = 60.0  # s: nodes up and discovered
 TIMEOUT_EPISODE = 150.0  # s: drop, decision, placement, observation, grasp execution

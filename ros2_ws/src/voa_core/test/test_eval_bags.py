@@ -17,6 +17,7 @@ from voa_core.bags import (
     voa_type_definitions,
 )
 from voa_core.cli import main as voa_main
+from voa_core.names import EPISODE_TOPIC
 
 
 def _sibling(name: str):
@@ -73,12 +74,12 @@ def test_round_trip(tmp_path: Path, storage: str) -> None:
     path = tmp_path / "b"
     with BagWriter(path, storage, ts, {"k": "v"}) as w:
         for i in range(5):
-            w.write("/voa/episode", "voa_interfaces/msg/Episode", 100 + i, _episode(ts, i))
+            w.write(EPISODE_TOPIC, "voa_interfaces/msg/Episode", 100 + i, _episode(ts, i))
     r = BagReader(path)
     got = [(t, s, m.episode_id) for t, s, m in r.messages()]
-    assert got == [("/voa/episode", 100 + i, f"ep-{i}") for i in range(5)]
+    assert got == [(EPISODE_TOPIC, 100 + i, f"ep-{i}") for i in range(5)]
     assert not r.damage and r.custom_data() == {"k": "v"}
-    assert r.topics() == {"/voa/episode": "voa_interfaces/msg/Episode"}
+    assert r.topics() == {EPISODE_TOPIC: "voa_interfaces/msg/Episode"}
     # rosbags' own reader opens it too
     from rosbags.highlevel import AnyReader
 
@@ -90,7 +91,7 @@ def test_bag_definitions_are_used_without_installed_types(tmp_path: Path) -> Non
     ts = make_typestore()
     path = tmp_path / "b"
     with BagWriter(path, "mcap", ts) as w:
-        w.write("/voa/episode", "voa_interfaces/msg/Episode", 1, _episode(ts, 1))
+        w.write(EPISODE_TOPIC, "voa_interfaces/msg/Episode", 1, _episode(ts, 1))
     r = BagReader(path, msg_dir=tmp_path / "nowhere")  # no .msg files there
     (m,) = list(r.messages())
     assert m.msg.episode_id == "ep-1"
@@ -100,11 +101,11 @@ def _segmented(path: Path, n: int, per_segment: int = 4) -> SegmentedBagWriter:
     clock = [0.0]
     ts = make_typestore()
     w = SegmentedBagWriter(path, segment_seconds=1.0, clock=lambda: clock[0])
-    w.add_topic("/voa/episode", "voa_interfaces/msg/Episode")
+    w.add_topic(EPISODE_TOPIC, "voa_interfaces/msg/Episode")
     for i in range(n):
         clock[0] = i / per_segment + 1e-9
         w.write(
-            "/voa/episode",
+            EPISODE_TOPIC,
             1000 + i,
             ts.serialize_cdr(_episode(ts, i), "voa_interfaces/msg/Episode"),
         )
@@ -145,7 +146,7 @@ def test_close_lists_a_segment_whose_metadata_update_was_interrupted(tmp_path: P
 
     with Reader(tmp_path / "seg") as rr:
         assert rr.message_count == 3
-        assert [c.topic for c in rr.connections] == ["/voa/episode"]
+        assert [c.topic for c in rr.connections] == [EPISODE_TOPIC]
 
 
 def test_truncated_mcap_names_file_and_offset_and_keeps_the_prefix(tmp_path: Path) -> None:
@@ -172,7 +173,7 @@ def test_corrupt_chunk_is_skipped_and_reading_resumes(tmp_path: Path) -> None:
     path = tmp_path / "b"
     with BagWriter(path, "mcap", ts) as w:
         for i in range(3):
-            w.write("/voa/episode", "voa_interfaces/msg/Episode", 10 + i, _episode(ts, i))
+            w.write(EPISODE_TOPIC, "voa_interfaces/msg/Episode", 10 + i, _episode(ts, i))
     f = path / "b.mcap"
     data = bytearray(f.read_bytes())
     # the chunk record (opcode 0x06) follows the 8-byte magic and the header record

@@ -24,6 +24,13 @@ import pytest
 
 from voa_core.bags import BagWriter, make_typestore
 from voa_core.evaluation import episode_stats, load_episodes
+from voa_core.names import (
+    ACTOR_BELIEF_TOPIC,
+    EPISODE_TOPIC,
+    GRASP_OUTCOME_TOPIC,
+    SENSOR_CHOICE_TOPIC,
+    TRUE_POSE_TOPIC,
+)
 
 
 def _hand_model():
@@ -60,7 +67,7 @@ def _write(path: Path) -> Path:
         for eid, voa, cfg, assisted, g, executed, success, post, k in episodes:
             t += 10
             w.write(
-                "/voa/episode",
+                EPISODE_TOPIC,
                 "voa_interfaces/msg/Episode",
                 t,
                 T["voa_interfaces/msg/Episode"](
@@ -74,7 +81,7 @@ def _write(path: Path) -> Path:
             )
             if k is not None:
                 w.write(
-                    "/voa/sim/true_pose",
+                    TRUE_POSE_TOPIC,
                     "voa_interfaces/msg/TruePose",
                     t + 1,
                     T["voa_interfaces/msg/TruePose"](
@@ -90,7 +97,7 @@ def _write(path: Path) -> Path:
                     ),
                 )
             w.write(
-                "/voa/actor_belief",
+                ACTOR_BELIEF_TOPIC,
                 "voa_interfaces/msg/PoseBelief",
                 t + 2,
                 T["voa_interfaces/msg/PoseBelief"](
@@ -103,7 +110,7 @@ def _write(path: Path) -> Path:
                 ),
             )
             w.write(
-                "/voa/sensor_choice",
+                SENSOR_CHOICE_TOPIC,
                 "voa_interfaces/msg/SensorChoice",
                 t + 3,
                 T["voa_interfaces/msg/SensorChoice"](
@@ -123,7 +130,7 @@ def _write(path: Path) -> Path:
                 ),
             )
             w.write(
-                "/voa/grasp_outcome",
+                GRASP_OUTCOME_TOPIC,
                 "voa_interfaces/msg/GraspOutcome",
                 t + 4,
                 T["voa_interfaces/msg/GraspOutcome"](

@@ -45,8 +45,6 @@ from voa_core.artifact import ObjectModel, save_artifact
 from voa_core.bags import voa_type_definitions
 from voa_core.cli import main as voa_main
 from voa_core.evaluation import (
-    DATASET_OBSERVATION_TOPIC,
-    TRUE_POSE_TOPIC,
     average_rows,
     load_dataset,
     predicted_similarity,
@@ -56,6 +54,7 @@ from voa_core.evaluation import (
 from voa_core.grasps import GraspSet, GripperModel
 from voa_core.lidar_prediction import LidarModel
 from voa_core.metrics import evaluate_configurations
+from voa_core.names import DATASET_OBSERVATION_TOPIC, TRUE_POSE_TOPIC
 from voa_core.poses import PoseSet
 from voa_core.stable_poses import StablePoses
 from voa_core.voa import voa_all

@@ -167,6 +167,13 @@ class ObjectModel:
         return _similarity.get(name, **self.similarity_params[name])
 
 
+def pose_set_id(model: ObjectModel) -> str:
+    """Content hash of the pose set (``PoseBelief.pose_set_id``): 16 hex digits, so a belief can
+    be matched to the artifact whose poses it weighs."""
+    h = hashlib.sha256(np.ascontiguousarray(model.pose_set.as_array()).tobytes())
+    return h.hexdigest()[:16]
+
+
 def _progress(total: int, enabled: bool, desc: str) -> Any:
     from tqdm import tqdm
 

@@ -52,11 +52,7 @@ def add_parser(subparsers: Any) -> None:
 def _bag_kind(path: Path) -> tuple[set[str], dict[str, Any], tuple[str, str] | None]:
     """Topics, dataset description and the (object id, sensor type) of the first observation."""
     from voa_core.bags import BagReader
-    from voa_core.evaluation import (
-        ASSISTANCE_TOPIC,
-        DATASET_INFO_TOPIC,
-        DATASET_OBSERVATION_TOPIC,
-    )
+    from voa_core.names import ASSISTANCE_TOPIC, DATASET_INFO_TOPIC, DATASET_OBSERVATION_TOPIC
 
     r = BagReader(path)
     topics = set(r.topics())
@@ -124,15 +120,18 @@ def evaluate(
     """
     from voa_core.artifact import ObjectModel, load_artifact
     from voa_core.evaluation import (
-        ASSISTANCE_TOPIC,
-        DATASET_OBSERVATION_TOPIC,
-        TRUE_POSE_TOPIC,
         artifact_hash,
         episode_stats,
         load_dataset,
         load_episodes,
         table_one,
         table_two,
+    )
+    from voa_core.names import (
+        ASSISTANCE_TOPIC,
+        DATASET_OBSERVATION_TOPIC,
+        GRASP_OUTCOME_TOPIC,
+        TRUE_POSE_TOPIC,
     )
     from voa_core.report import EvaluationReport, ObjectResult, write_report
 
@@ -148,7 +147,7 @@ def evaluate(
     notes: list[str] = []
     for b in bag_paths:
         topics, info, first = _bag_kind(b)
-        if "/voa/grasp_outcome" in topics:
+        if GRASP_OUTCOME_TOPIC in topics:
             episode_bags.append(b)
         is_dataset = DATASET_OBSERVATION_TOPIC in topics or (
             ASSISTANCE_TOPIC in topics and TRUE_POSE_TOPIC in topics

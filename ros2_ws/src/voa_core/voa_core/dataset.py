@@ -11,18 +11,18 @@ together with the true pose. :func:`write_dataset` runs the protocol with any
 Format
 ------
 ``metadata.yaml`` ``custom_data["voa_dataset"]`` and, first in the bag, a ``std_msgs/String``
-on :data:`~voa_core.evaluation.DATASET_INFO_TOPIC` (``/voa/dataset/info``) hold the same YAML
+on :data:`~voa_core.names.DATASET_INFO_TOPIC` (``/voa/dataset/info``) hold the same YAML
 mapping: ``format: voa_dataset``, ``version: 1``, ``object_id``, ``sensor_type``,
 ``artifact_dir``, ``artifact_hash`` (:func:`voa_core.evaluation.artifact_hash`),
-``pose_set_id`` (:func:`voa_core.evaluation.pose_set_id`), ``n_poses``, ``n_configs``,
+``pose_set_id`` (:func:`voa_core.artifact.pose_set_id`), ``n_poses``, ``n_configs``,
 ``backend``, ``noise_std``, ``placement_xy_std``, ``placement_yaw_std``, ``seed``. Then per pose
 ``k`` (episode id :func:`dataset_episode_id`, ``<object>-dataset-k<k:05d>``):
 
-- :data:`~voa_core.evaluation.TRUE_POSE_TOPIC` (``/voa/sim/true_pose``)
+- :data:`~voa_core.names.TRUE_POSE_TOPIC` (``/voa/sim/true_pose``)
   ``voa_interfaces/TruePose``: ``nearest_pose_index = k``, category, and the yaw, x, y and
   full object pose in ``world`` where the object actually was (pose ``k`` of the pose set,
   plus the placement error if any);
-- per configuration ``x``, :data:`~voa_core.evaluation.DATASET_OBSERVATION_TOPIC`
+- per configuration ``x``, :data:`~voa_core.names.DATASET_OBSERVATION_TOPIC`
   (``/voa/dataset/observation``) ``voa_interfaces/Assistance``: ``config_index = x``, the
   sensor pose, and the observation (``scan``: REP 117 ranges, m; or ``depth`` 32FC1 m,
   0 = invalid, with ``camera_info``).
@@ -42,15 +42,12 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from voa_core.artifact import ObjectModel
+from voa_core.artifact import ObjectModel, pose_set_id
 from voa_core.bags import BagWriter, make_typestore
 from voa_core.evaluation import (
-    DATASET_INFO_TOPIC,
-    DATASET_OBSERVATION_TOPIC,
-    TRUE_POSE_TOPIC,
     artifact_hash,
-    pose_set_id,
 )
+from voa_core.names import DATASET_INFO_TOPIC, DATASET_OBSERVATION_TOPIC, TRUE_POSE_TOPIC
 
 __all__ = [
     "DATASET_FORMAT_VERSION",

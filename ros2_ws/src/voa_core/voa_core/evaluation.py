@@ -58,19 +58,25 @@ from numpy.typing import NDArray
 
 from voa_core import metrics as _metrics
 from voa_core import similarity as _similarity
-from voa_core.artifact import ObjectModel, array_hashes
+from voa_core.artifact import ObjectModel, array_hashes, pose_set_id
 from voa_core.bags import BagDamage, BagReader
 from voa_core.belief import as_belief, scaled_likelihood
 from voa_core.depth_image import depth_to_metres, downsample_depth
+from voa_core.names import (
+    ACTOR_BELIEF_TOPIC,
+    ASSISTANCE_TOPIC,
+    DATASET_INFO_TOPIC,
+    DATASET_OBSERVATION_TOPIC,
+    EPISODE_TOPIC,
+    GRASP_OUTCOME_TOPIC,
+    SENSOR_CHOICE_TOPIC,
+    TRUE_POSE_TOPIC,
+)
 from voa_core.voa import best_grasp, chosen_grasps, max_voa_configuration, voa_all
 
 __all__ = [
-    "ASSISTANCE_TOPIC",
-    "DATASET_INFO_TOPIC",
-    "DATASET_OBSERVATION_TOPIC",
     "EPISODE_TOPICS",
     "TAU_LABELS",
-    "TRUE_POSE_TOPIC",
     "Dataset",
     "EpisodeRecord",
     "EpisodeStats",
@@ -81,7 +87,6 @@ __all__ = [
     "episode_stats",
     "load_dataset",
     "load_episodes",
-    "pose_set_id",
     "predicted_similarity",
     "real_likelihood",
     "real_similarity",
@@ -91,15 +96,12 @@ __all__ = [
     "update_functions_for",
 ]
 
-DATASET_OBSERVATION_TOPIC = "/voa/dataset/observation"
-DATASET_INFO_TOPIC = "/voa/dataset/info"
-TRUE_POSE_TOPIC = "/voa/sim/true_pose"
-ASSISTANCE_TOPIC = "/voa/assistance"
+#: Topics of an episode recording that :func:`load_episodes` reads.
 EPISODE_TOPICS = (
-    "/voa/episode",
-    "/voa/sensor_choice",
-    "/voa/actor_belief",
-    "/voa/grasp_outcome",
+    EPISODE_TOPIC,
+    SENSOR_CHOICE_TOPIC,
+    ACTOR_BELIEF_TOPIC,
+    GRASP_OUTCOME_TOPIC,
     TRUE_POSE_TOPIC,
 )
 #: Paper labels of the update functions, in :func:`voa_core.similarity.names` order.
@@ -129,12 +131,6 @@ def roman(i: int) -> str:
             out += s
             n -= v
     return out
-
-
-def pose_set_id(model: ObjectModel) -> str:
-    """Content hash of the pose set (as ``PoseBelief.pose_set_id``): 16 hex digits."""
-    h = hashlib.sha256(np.ascontiguousarray(model.pose_set.as_array()).tobytes())
-    return h.hexdigest()[:16]
 
 
 def artifact_hash(model: ObjectModel) -> str:
@@ -693,9 +689,9 @@ def load_episodes(
             r = recs.setdefault(eid, EpisodeRecord(eid, bag=path))
             if getattr(msg, "object_id", ""):
                 r.object_id = str(msg.object_id)
-            if topic == "/voa/episode":
+            if topic == EPISODE_TOPIC:
                 r.seed = int(msg.seed)
-            elif topic == "/voa/sensor_choice":
+            elif topic == SENSOR_CHOICE_TOPIC:
                 r.voa = np.asarray(msg.voa, dtype=np.float64)
                 r.chosen_config = int(msg.config_index)
                 r.update_function = str(msg.update_function)
@@ -703,12 +699,12 @@ def load_episodes(
                 r.expected_without_help = float(msg.expected_score_without_help)
                 r.expected_with_help = float(msg.expected_score_with_help)
                 r.decision_time_s = float(msg.decision_time)
-            elif topic == "/voa/actor_belief":
+            elif topic == ACTOR_BELIEF_TOPIC:
                 w = np.asarray(msg.weights, dtype=np.float64)
                 if msg.source == "prior":
                     r.prior = w
                 r.posterior = w
-            elif topic == "/voa/grasp_outcome":
+            elif topic == GRASP_OUTCOME_TOPIC:
                 r.has_outcome = True
                 r.assisted, r.executed = bool(msg.assisted), bool(msg.executed)
                 r.success, r.grasp_index = bool(msg.success), int(msg.grasp_index)

@@ -25,6 +25,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
+from voa_core import names
 from voa_core.depth_image import (
     CameraIntrinsics,
     DepthImageError,
@@ -36,7 +37,6 @@ from voa_core.depth_image import (
 )
 from voa_drivers.errors import DriverOperationError, VoaDriverError
 from voa_drivers.realsense import RealSenseDepthSource
-from voa_ros_common import names
 from voa_ros_common.conversions import (
     camera_info_msg_from_intrinsics,
     depth_from_image_msg,

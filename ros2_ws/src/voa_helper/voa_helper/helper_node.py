@@ -29,6 +29,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from visualization_msgs.msg import Marker, MarkerArray
 
+from voa_core import names
 from voa_core.artifact import ObjectModel, load_artifact
 from voa_helper.planner import VoaDecision, VoaPlanner
 from voa_helper.sensor_movers import (
@@ -42,7 +43,6 @@ from voa_helper.sensor_movers import (
 )
 from voa_interfaces.msg import Assistance, PoseBelief, SensorChoice
 from voa_interfaces.srv import ComputeVoa
-from voa_ros_common import names
 from voa_ros_common.conversions import matrix_to_pose_msg
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR

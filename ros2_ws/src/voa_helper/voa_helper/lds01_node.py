@@ -19,9 +19,9 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
+from voa_core import names
 from voa_drivers.errors import DriverOperationError, VoaDriverError
 from voa_drivers.lds01.driver import Lds01Driver
-from voa_ros_common import names
 from voa_ros_common.conversions import laser_scan_to_msg
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_SENSOR

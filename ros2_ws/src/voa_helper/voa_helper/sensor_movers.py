@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from voa_ros_common import names
+from voa_core import names
 
 __all__ = [
     "MOVER_NAMES",
@@ -88,7 +88,7 @@ class SimulatedMover(SensorMover):
     node : rclpy.node.Node
         The helper node; its executor must be spinning in another thread.
     service : str
-        Service name, default :data:`voa_ros_common.names.PLACE_SENSOR_SERVICE`.
+        Service name, default :data:`voa_core.names.PLACE_SENSOR_SERVICE`.
     """
 
     name = "simulated"

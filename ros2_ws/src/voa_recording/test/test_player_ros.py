@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from ros_harness import python_node, wait_until
 
-from voa_ros_common import names
+from voa_core import names
 
 pytestmark = pytest.mark.ros
 

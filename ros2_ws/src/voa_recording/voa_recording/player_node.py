@@ -28,9 +28,9 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from voa_core import names
 from voa_core.bags import BagReader, RawMessage
 from voa_recording.recorder_node import known_qos, message_class
-from voa_ros_common import names
 from voa_ros_common.node_runner import run_node
 
 __all__ = ["PlayerNode", "parse_remaps", "main"]

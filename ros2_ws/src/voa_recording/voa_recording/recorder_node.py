@@ -39,8 +39,8 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
+from voa_core import names
 from voa_core.bags import SegmentedBagWriter, make_typestore
-from voa_ros_common import names
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED
 

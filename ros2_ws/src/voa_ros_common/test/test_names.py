@@ -1,4 +1,4 @@
-"""The graph's names (voa_ros_common.names): valid ROS names, unique, values as used today."""
+"""The graph's names (voa_core.names): valid ROS names, unique, values as used today."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from rclpy.validate_full_topic_name import validate_full_topic_name
 from rclpy.validate_node_name import validate_node_name
 from rclpy.validate_topic_name import validate_topic_name
 
-from voa_ros_common import names
+from voa_core import names
 
 TOPICS = {n: getattr(names, n) for n in names.__all__ if n.endswith("_TOPIC")}
 SERVICES = {n: getattr(names, n) for n in names.__all__ if n.endswith("_SERVICE")}
@@ -70,6 +70,8 @@ VALUES = {
     "SENSOR_GOAL_TOPIC": "/voa/sensor_goal",
     "SENSOR_ARRIVED_TOPIC": "/voa/sensor_arrived",
     "ASSISTANCE_TOPIC": "/voa/assistance",
+    "DATASET_INFO_TOPIC": "/voa/dataset/info",
+    "DATASET_OBSERVATION_TOPIC": "/voa/dataset/observation",
     "GRASP_OUTCOME_TOPIC": "/voa/grasp_outcome",
     "MARKERS_TOPIC": "/voa/markers",
     "TRUE_POSE_TOPIC": "/voa/sim/true_pose",

@@ -9,13 +9,13 @@ import pytest
 from builtin_interfaces.msg import Time
 
 from voa_core.laser_scan import LaserScanData
+from voa_core.names import LASER_FRAME
 from voa_ros_common.conversions import (
     laser_scan_from_msg,
     laser_scan_to_msg,
     time_msg_from_seconds,
     time_msg_to_seconds,
 )
-from voa_ros_common.names import LASER_FRAME
 
 
 def test_time_roundtrip_and_rounding() -> None:

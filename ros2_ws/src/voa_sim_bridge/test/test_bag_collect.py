@@ -10,20 +10,17 @@ import numpy as np
 import pytest
 import yaml
 
-from voa_core.artifact import load_artifact
+from voa_core.artifact import load_artifact, pose_set_id
 from voa_core.bags import BagReader
 from voa_core.cli import main as voa_main
 from voa_core.dataset import PredictedObserver, dataset_episode_id, write_dataset
 from voa_core.evaluation import (
-    DATASET_INFO_TOPIC,
-    DATASET_OBSERVATION_TOPIC,
-    TRUE_POSE_TOPIC,
     artifact_hash,
     load_dataset,
-    pose_set_id,
     table_one,
     table_two,
 )
+from voa_core.names import DATASET_INFO_TOPIC, DATASET_OBSERVATION_TOPIC, TRUE_POSE_TOPIC
 from voa_sim_bridge.collect import make_observer
 
 SPEC = Path(__file__).resolve().parents[4] / "tests" / "data" / "mug_lidar_small.yaml"

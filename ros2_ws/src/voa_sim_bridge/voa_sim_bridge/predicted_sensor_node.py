@@ -24,10 +24,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import Header
 
+from voa_core import names
 from voa_core.artifact import load_artifact
 from voa_interfaces.msg import TruePose
 from voa_interfaces.srv import PlaceSensor
-from voa_ros_common import names
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_RELIABLE, QOS_SENSOR
 from voa_sim_bridge.sensor_messages import depth_messages, scan_message

@@ -15,12 +15,12 @@ from numpy.typing import ArrayLike
 
 from voa_core.depth_image import CameraIntrinsics
 from voa_core.laser_scan import LaserScanData
+from voa_core.names import LASER_FRAME
 from voa_ros_common.conversions import (
     camera_info_msg_from_intrinsics,
     depth_to_image_msg,
     laser_scan_to_msg,
 )
-from voa_ros_common.names import LASER_FRAME
 
 __all__ = ["depth_messages", "scan_message"]
 

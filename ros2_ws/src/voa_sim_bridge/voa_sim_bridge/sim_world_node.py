@@ -34,12 +34,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import Header
 
+from voa_core import names
 from voa_core.artifact import ObjectModel, load_artifact
 from voa_core.poses import wrap_angle
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_interfaces.msg import Episode, TruePose
 from voa_interfaces.srv import PlaceSensor
-from voa_ros_common import names
 from voa_ros_common.conversions import matrix_to_pose_msg, pose_msg_to_matrix
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_RELIABLE, QOS_SENSOR

@@ -6,6 +6,10 @@ nodes (``lds01_driver``, ``depth_camera``) default to relative names, as ROS dri
 namespace or a remap places them; in the root namespace ``lds01_driver`` publishes
 :data:`SCAN_TOPIC`. Private services (``~/...``) resolve under their node's name; their full
 name is :func:`private_name`. TF frame names follow tf2: no leading slash.
+
+Plain strings, in ``voa_core`` because the bag and dataset formats (:mod:`voa_core.evaluation`,
+:mod:`voa_core.dataset`) read recordings by these topic names; the nodes take them from here
+too, so a recording and its reader can never disagree.
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ __all__ = [
     "DEPTH_CAMERA_OUTPUT_INFO_TOPIC",
     "DEPTH_CAMERA_OUTPUT_IMAGE_TOPIC",
     "DEPTH_IMAGE_TOPIC",
+    "DATASET_INFO_TOPIC",
+    "DATASET_OBSERVATION_TOPIC",
     "DEPTH_OPTICAL_FRAME",
     "EPISODE_TOPIC",
     "GRASP_OUTCOME_TOPIC",
@@ -79,6 +85,10 @@ SENSOR_GOAL_TOPIC = f"{VOA_NAMESPACE}/sensor_goal"
 SENSOR_ARRIVED_TOPIC = f"{VOA_NAMESPACE}/sensor_arrived"
 #: ``voa_interfaces/Assistance``: the helper's observation for the actor.
 ASSISTANCE_TOPIC = f"{VOA_NAMESPACE}/assistance"
+#: ``std_msgs/String`` (YAML): dataset bags' configuration (``voa collect``).
+DATASET_INFO_TOPIC = f"{VOA_NAMESPACE}/dataset/info"
+#: ``voa_interfaces/Assistance``: dataset bags' observation of every pose x configuration.
+DATASET_OBSERVATION_TOPIC = f"{VOA_NAMESPACE}/dataset/observation"
 #: ``voa_interfaces/GraspOutcome``: the actor's grasp result.
 GRASP_OUTCOME_TOPIC = f"{VOA_NAMESPACE}/grasp_outcome"
 #: ``visualization_msgs/MarkerArray`` (latched): the VOA of every configuration, for RViz.
