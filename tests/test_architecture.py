@@ -9,12 +9,13 @@ Rules (docs/architecture.md, "Packages"):
 - no node package imports another node package, and the simulator never imports the drivers;
 - every ``voa_*`` package, ROS package and third-party module a package imports is declared in
   its ``package.xml`` (``exec_depend`` / ``depend``; ``test_depend`` for its tests), and every
-  third-party module of its library code in its pip metadata (``install_requires`` of setup.py).
+  third-party module of its library code in its pip metadata (``install_requires`` of setup.cfg).
 """
 
 from __future__ import annotations
 
 import ast
+import configparser
 import re
 import sys
 import xml.etree.ElementTree as ET
@@ -171,14 +172,21 @@ def _declared(pkg: str) -> tuple[set[str], set[str]]:
     return run, test
 
 
+def _setup_cfg(pkg: str) -> configparser.ConfigParser:
+    cfg = configparser.ConfigParser(interpolation=None)
+    cfg.read(SRC / pkg / "setup.cfg")
+    return cfg
+
+
+def _cfg_list(value: str) -> list[str]:
+    return [v.strip() for v in value.strip().splitlines() if v.strip()]
+
+
 def _pip_requirements(pkg: str) -> set[str]:
-    """Distribution names in setup.py's ``install_requires`` (normalised)."""
-    tree = ast.parse((SRC / pkg / "setup.py").read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.keyword) and node.arg == "install_requires":
-            names = {re.split(r"[<>=!~\[; ]", ast.literal_eval(e))[0] for e in node.value.elts}
-            return {n.lower().replace("_", "-") for n in names}
-    return set()
+    """Distribution names in setup.cfg's ``install_requires`` (normalised)."""
+    reqs = _cfg_list(_setup_cfg(pkg).get("options", "install_requires", fallback=""))
+    names = {re.split(r"[<>=!~\[; ]", r)[0] for r in reqs}
+    return {n.lower().replace("_", "-") for n in names}
 
 
 def _fmt(where: list[str]) -> str:
@@ -245,13 +253,11 @@ def test_every_import_is_declared_in_package_xml(pkg):
     for i in all_imports():
         if i.package != pkg or i.module == pkg or is_stdlib(i.module):
             continue
-        if i.in_tests and i.module in TEST_HARNESS:
+        if (i.in_tests and i.module in TEST_HARNESS) or i.module in OPTIONAL:
             continue
         if i.module in WORKSPACE or is_ros(i.module):
             key = i.module
         elif i.module in THIRD_PARTY:
-            if i.module in OPTIONAL:
-                continue
             key = THIRD_PARTY[i.module][0]
         else:
             missing[f"{i.module} (unknown third-party module: add it to THIRD_PARTY)"].append(
@@ -280,7 +286,7 @@ def test_every_third_party_import_is_in_the_pip_metadata(pkg):
             and THIRD_PARTY[i.module][1] not in required
         }
     )
-    assert not missing, f"{pkg}/setup.py install_requires lacks {missing}"
+    assert not missing, f"{pkg}/setup.cfg install_requires lacks {missing}"
 
 
 # -- the checks themselves, on small graphs -----------------------------------------------------
@@ -315,12 +321,8 @@ def launched_executables(launch_file: Path) -> list[tuple[str, str]]:
 
 
 def console_scripts(pkg: str) -> set[str]:
-    tree = ast.parse((SRC / pkg / "setup.py").read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.keyword) and node.arg == "entry_points":
-            eps = ast.literal_eval(node.value)
-            return {e.split("=")[0].strip() for e in eps.get("console_scripts", [])}
-    return set()
+    value = _setup_cfg(pkg).get("options.entry_points", "console_scripts", fallback="")
+    return {e.split("=")[0].strip() for e in _cfg_list(value)}
 
 
 LAUNCH_FILES = sorted(LAUNCH_DIR.glob("*.launch.py"))
@@ -333,7 +335,7 @@ def test_launch_files_start_declared_executables(launch_file):
     run, _ = _declared("voa_bringup")
     for pkg, exe in started:
         assert pkg in run, f"{launch_file.name} starts {pkg} but voa_bringup does not depend on it"
-        assert exe in console_scripts(pkg), f"{pkg} has no executable {exe!r} (setup.py)"
+        assert exe in console_scripts(pkg), f"{pkg} has no executable {exe!r} (setup.cfg)"
 
 
 def test_the_lab_launch_needs_no_simulator():

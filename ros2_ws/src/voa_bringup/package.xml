@@ -6,12 +6,18 @@
   <description>Launch files and parameter YAML of VOA-Grasp for the lab and for simulation.</description>
   <maintainer email="voa-grasp@example.org">VOA-Grasp team</maintainer>
   <license>BSD-3-Clause</license>
+  <exec_depend>voa_actor</exec_depend>
+  <exec_depend>voa_core</exec_depend>
+  <exec_depend>voa_helper</exec_depend>
+  <exec_depend>voa_interfaces</exec_depend>
+  <exec_depend>voa_recording</exec_depend>
+  <exec_depend>voa_ros_common</exec_depend>
+  <exec_depend>voa_sim_bridge</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <exec_depend>voa_helper</exec_depend>
-  <exec_depend>voa_actor</exec_depend>
-  <exec_depend>voa_sim_bridge</exec_depend>
-  <exec_depend>voa_recording</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -6,11 +6,13 @@
   <description>VOA-Grasp bag recorder and player nodes (rosbag2 mcap), usable in the lab without the simulator.</description>
   <maintainer email="voa-grasp@example.org">VOA-Grasp team</maintainer>
   <license>BSD-3-Clause</license>
-  <exec_depend>rclpy</exec_depend>
   <exec_depend>voa_core</exec_depend>
   <exec_depend>voa_ros_common</exec_depend>
-  <exec_depend>voa_interfaces</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <test_depend>voa_interfaces</test_depend>
+  <test_depend>std_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

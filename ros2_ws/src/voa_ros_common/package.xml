@@ -6,12 +6,12 @@
   <description>ROS 2 conventions shared by every VOA-Grasp node package: QoS profiles, topic and frame names, message to numpy conversions, the node main() runner.</description>
   <maintainer email="voa-grasp@example.org">VOA-Grasp team</maintainer>
   <license>BSD-3-Clause</license>
-  <exec_depend>rclpy</exec_depend>
   <exec_depend>voa_core</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
