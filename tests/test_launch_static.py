@@ -7,7 +7,9 @@ module with ``main()``, and every parameter its YAML files set must be declared 
 from __future__ import annotations
 
 import ast
+import configparser
 import re
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
@@ -23,13 +25,17 @@ DECLARED = re.compile(r"""(?:declare_parameter|_param|\bp)\(\s*["']([A-Za-z_][A-
 
 
 def _console_scripts(package: str) -> dict[str, str]:
-    tree = ast.parse((SRC / package / "setup.py").read_text())
-    scripts: dict[str, str] = {}
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Constant) and isinstance(node.value, str) and " = " in node.value:
-            name, target = (s.strip() for s in node.value.split("=", 1))
-            scripts[name] = target
-    return scripts
+    """``name -> module:function`` of a package's console scripts (setup.cfg)."""
+    cfg = configparser.ConfigParser(interpolation=None)
+    cfg.read(SRC / package / "setup.cfg")
+    value = cfg.get("options.entry_points", "console_scripts", fallback="")
+    pairs = (line.split("=", 1) for line in value.strip().splitlines() if "=" in line)
+    return {name.strip(): target.strip() for name, target in pairs}
+
+
+def _exec_depends(package: str) -> set[str]:
+    root = ET.parse(SRC / package / "package.xml").getroot()
+    return {e.text.strip() for t in ("depend", "exec_depend") for e in root.iter(t) if e.text}
 
 
 def _launch_nodes(path: Path) -> list[dict[str, str]]:
@@ -75,6 +81,18 @@ def test_every_launched_node_exists_and_takes_its_parameters(launch_file: str) -
             declared = set(DECLARED.findall(by_name[node_name])) | IMPLICIT
             unknown = set(body["ros__parameters"]) - declared
             assert not unknown, f"{y.name}: {node_name} does not declare {sorted(unknown)}"
+
+
+@pytest.mark.parametrize("launch_file", ["sim.launch.py", "lab.launch.py"])
+def test_voa_bringup_depends_on_every_package_it_launches(launch_file: str) -> None:
+    launched = {n["package"] for n in _launch_nodes(BRINGUP / "launch" / launch_file)}
+    assert launched <= _exec_depends("voa_bringup")
+
+
+def test_the_lab_launch_needs_no_simulator() -> None:
+    launched = {n["package"] for n in _launch_nodes(BRINGUP / "launch" / "lab.launch.py")}
+    assert "voa_recording" in launched  # recording works in the lab
+    assert "voa_sim_bridge" not in launched
 
 
 def test_node_names_in_yaml_are_launched_somewhere() -> None:
