@@ -533,20 +533,27 @@ class RTDEClient:
             if self._sock is None:
                 raise ConnectionLost(f"RTDE socket to {self.host}:{self.port} is closed")
             remaining = deadline - time.monotonic()
-            if remaining <= 0:
+            if remaining <= 0 or not self._receive(remaining, 65536):
                 return None
-            try:
-                ready, _, _ = select.select([self._sock], [], [], remaining)
-                if not ready:
-                    return None
-                data = self._sock.recv(65536)
-            except OSError as exc:
-                self.close()
-                raise ConnectionLost(f"RTDE connection to {self.host}:{self.port} dropped") from exc
-            if not data:
-                self.close()
-                raise ConnectionLost(f"RTDE peer {self.host}:{self.port} closed the connection")
-            self._reader.feed(data)
+
+    def _receive(self, wait: float, size: int) -> int:
+        """Feed what arrives within ``wait`` seconds (at most ``size`` bytes) to the packet
+        reader; returns the number of bytes (0: nothing came). Raises :class:`ConnectionLost`
+        (socket closed) when the connection drops or the peer closes it."""
+        assert self._sock is not None
+        try:
+            ready, _, _ = select.select([self._sock], [], [], wait)
+            data = self._sock.recv(size) if ready else None
+        except OSError as exc:
+            self.close()
+            raise ConnectionLost(f"RTDE connection to {self.host}:{self.port} dropped") from exc
+        if data is None:
+            return 0
+        if not data:
+            self.close()
+            raise ConnectionLost(f"RTDE peer {self.host}:{self.port} closed the connection")
+        self._reader.feed(data)
+        return len(data)
 
     def _handle_text(self, payload: bytes) -> None:
         try:
@@ -657,20 +664,8 @@ class RTDEClient:
         most a part of them), so reading only what is buffered here would return old state.
         """
         moved = 0
-        while self._sock is not None:
-            try:
-                ready, _, _ = select.select([self._sock], [], [], 0.0)
-                if not ready:
-                    return moved
-                data = self._sock.recv(DRAIN_CHUNK)
-            except OSError as exc:
-                self.close()
-                raise ConnectionLost(f"RTDE connection to {self.host}:{self.port} dropped") from exc
-            if not data:
-                self.close()
-                raise ConnectionLost(f"RTDE peer {self.host}:{self.port} closed the connection")
-            self._reader.feed(data)
-            moved += len(data)
+        while self._sock is not None and (n := self._receive(0.0, DRAIN_CHUNK)):
+            moved += n
         return moved
 
     def read_latest(self, timeout: float = 0.5) -> RobotState | None:
