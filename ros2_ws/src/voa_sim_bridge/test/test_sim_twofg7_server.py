@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import http.client
+import socket
 import sys
 import threading
 import time
@@ -28,6 +30,24 @@ from voa_sim_bridge.ur_controller import KinematicGripperBackend
 pytestmark = pytest.mark.timeout(60)
 
 TIMEOUT_MOTION = 5.0
+#: Client-side socket timeout of a normal call (s): far above a loopback call's duration.
+CLIENT_TIMEOUT_S = 3.0
+#: How long a test waits on a silent connection before failing (s).
+HALF_OPEN_WATCH_S = 10.0
+
+
+class _TimeoutTransport(xmlrpc.client.Transport):
+    """XML-RPC transport with a socket timeout, so a blocked server fails the test instead of
+    hanging it."""
+
+    def __init__(self, timeout: float) -> None:
+        super().__init__()
+        self._timeout = timeout
+
+    def make_connection(self, host: str) -> http.client.HTTPConnection:
+        conn = super().make_connection(host)
+        conn.timeout = self._timeout
+        return conn
 
 
 def _wait_idle(proxy, timeout: float = TIMEOUT_MOTION) -> None:
@@ -194,3 +214,50 @@ def test_kinematic_gripper_validation():
         g.command(0.01, 40, 0.0, True)
     with pytest.raises(ValueError):
         g.step(0.0)
+
+
+def _half_open(port: int) -> socket.socket:
+    """A client that connects, sends the start of a request and then stays silent."""
+    s = socket.create_connection(("127.0.0.1", port), timeout=HALF_OPEN_WATCH_S)
+    s.sendall(
+        b"POST /RPC2 HTTP/1.0\r\nContent-Type: text/xml\r\nContent-Length: 400\r\n\r\n"
+        b"<?xml version='1.0'?><methodCall><methodName>twofg_get_busy"
+    )
+    return s
+
+
+def test_a_silent_half_open_client_does_not_block_other_clients(gripper) -> None:
+    with SimulatedTwoFG7(gripper, port=0, connection_timeout=30.0) as srv:
+        silent = _half_open(srv.port)
+        try:
+            # The old single-threaded server read the silent client's body first: this call got
+            # no answer within its client timeout (socket.timeout).
+            proxy = xmlrpc.client.ServerProxy(
+                srv.url, transport=_TimeoutTransport(CLIENT_TIMEOUT_S)
+            )
+            assert proxy.twofg_get_max_external_width(0) == pytest.approx(39.0)
+            assert proxy.twofg_get_busy(0) is False
+        finally:
+            silent.close()
+
+
+def test_a_silent_connection_is_closed_after_the_connection_timeout(gripper) -> None:
+    with SimulatedTwoFG7(gripper, port=0, connection_timeout=0.2) as srv:
+        silent = _half_open(srv.port)
+        try:
+            # The server gives up on the silent client: it answers the cut-short request with
+            # an HTTP 500 and closes the connection (the end of the stream arrives well before
+            # the watch timeout; the old server never answered: socket.timeout).
+            received = b""
+            while chunk := silent.recv(1024):
+                received += chunk
+            assert received.startswith(b"HTTP/1.0 500")
+        finally:
+            silent.close()
+        proxy = xmlrpc.client.ServerProxy(srv.url, transport=_TimeoutTransport(CLIENT_TIMEOUT_S))
+        assert proxy.twofg_get_busy(0) is False
+
+
+def test_connection_timeout_must_be_positive(gripper) -> None:
+    with pytest.raises(ValueError, match="connection_timeout"):
+        SimulatedTwoFG7(gripper, port=0, connection_timeout=0.0)

@@ -36,6 +36,11 @@ False, every ``twofg_*`` call faults with :data:`FAULT_NOT_CONNECTED`) and
 :meth:`SimulatedTwoFG7.jam_busy` keeps ``twofg_get_busy`` True (fingers that never settle).
 :attr:`SimulatedTwoFG7.calls` records every call.
 
+Connections: bound to loopback only; every client connection is served in its own thread with
+a socket timeout (``connection_timeout``, default :data:`CONNECTION_TIMEOUT_S`), so a client
+that connects and stays silent, or stops mid-request, neither blocks the other clients nor
+holds a thread for longer than the timeout.
+
 Stroke (2FG7 datasheet, standard fingertips; *unverified* exact figures, configurable):
 external width 1-39 mm, internal width = external + 10 mm; finger closing speed at 100 % is
 ``max_speed`` (default 0.45 m/s, *unverified*).
@@ -45,6 +50,7 @@ from __future__ import annotations
 
 import collections
 import logging
+import socketserver
 import threading
 import time
 import xmlrpc.client
@@ -54,6 +60,7 @@ from xmlrpc.server import SimpleXMLRPCRequestHandler, SimpleXMLRPCServer
 from .ur_controller.arm_backend import GripperBackend, KinematicGripperBackend
 
 __all__ = [
+    "CONNECTION_TIMEOUT_S",
     "SimulatedTwoFG7",
     "TWOFG_DEVICE_ID",
     "FORCE_RANGE",
@@ -84,6 +91,10 @@ STATUS_NO_GRIP = 0
 #: ``twofg_get_status`` value while an object is gripped.
 STATUS_GRIPPED = 2
 
+#: Default per-connection socket timeout (s): a client that connects and then stays silent
+#: (a half-open connection, a request cut short) is dropped after this long.
+CONNECTION_TIMEOUT_S = 5.0
+
 _STEP_PERIOD = 0.005
 _JOIN_TIMEOUT = 5.0
 
@@ -95,10 +106,16 @@ class _QuietHandler(SimpleXMLRPCRequestHandler):
         _LOG.debug("%s - %s", self.address_string(), format % args)
 
 
-class _Server(SimpleXMLRPCServer):
-    """Serves one request at a time (HTTP/1.0: one request per connection)."""
+class _Server(socketserver.ThreadingMixIn, SimpleXMLRPCServer):
+    """One thread per connection (HTTP/1.0: one request per connection), so a slow or silent
+    client cannot hold up the others; each connection's socket times out (the handler's
+    ``timeout``, set per server in :meth:`SimulatedTwoFG7.start`)."""
 
     allow_reuse_address = True
+    # Handler threads end by themselves (request done or socket timeout): stop() need not
+    # wait for a silent client.
+    daemon_threads = True
+    block_on_close = False
 
 
 class SimulatedTwoFG7:
@@ -117,6 +134,10 @@ class SimulatedTwoFG7:
     drive_backend : bool
         If True the server steps the gripper in its own thread every 5 ms of wall time; set
         False when a simulation clock steps it (e.g. ``SimulatedURController.add_stepper``).
+    connection_timeout : float
+        Socket timeout (s) of every client connection: a connection that sends nothing (or
+        stops mid-request) for this long is closed. Other clients are served meanwhile, each
+        connection in its own thread; the gripper state is shared under one lock.
     """
 
     def __init__(
@@ -127,11 +148,15 @@ class SimulatedTwoFG7:
         port: int = 41414,
         max_speed: float = 0.45,
         drive_backend: bool = True,
+        connection_timeout: float = CONNECTION_TIMEOUT_S,
     ) -> None:
         if host not in ("127.0.0.1", "localhost"):
             raise ValueError(f"the simulated 2FG7 binds loopback only, got {host!r}")
         if max_speed <= 0:
             raise ValueError("max_speed must be > 0")
+        if not connection_timeout > 0:
+            raise ValueError(f"connection_timeout must be > 0 s, got {connection_timeout!r}")
+        self.connection_timeout = float(connection_timeout)
         self.gripper: GripperBackend = KinematicGripperBackend() if gripper is None else gripper
         self.host = host
         self.max_speed = float(max_speed)
@@ -164,9 +189,12 @@ class SimulatedTwoFG7:
         """Bind and serve in background threads; returns ``self``."""
         if self._server is not None:
             raise RuntimeError("already started")
+        # A handler class per server carries this server's timeout (StreamRequestHandler sets
+        # it on the connection's socket in setup()).
+        handler = type("_Handler", (_QuietHandler,), {"timeout": self.connection_timeout})
         srv = _Server(
             (self.host, self._requested_port),
-            requestHandler=_QuietHandler,
+            requestHandler=handler,
             logRequests=False,
             allow_none=False,
         )
