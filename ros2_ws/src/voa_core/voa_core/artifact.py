@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import hashlib
 import time
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -73,6 +75,7 @@ from .stable_poses import (
 
 __all__ = [
     "SCHEMA_VERSION",
+    "ArtifactError",
     "ObjectModel",
     "build_model",
     "save_artifact",
@@ -566,70 +569,301 @@ def save_artifact(directory: str | Path, model: ObjectModel) -> Path:
     return d
 
 
+class ArtifactError(ValueError):
+    """A malformed or incomplete artifact folder, naming the file and the field.
+
+    Attributes
+    ----------
+    path : Path
+        The offending file (or the artifact folder when the folder itself is wrong).
+    field : str or None
+        The key in ``model.yaml`` (dotted, e.g. ``similarity.lidar_exp_norm.file``) or the
+        array name in ``arrays.npz``; None when the whole file is unreadable.
+    problem : str
+        What is wrong, one line.
+    """
+
+    def __init__(self, path: str | Path, field: str | None, problem: str) -> None:
+        self.path = Path(path)
+        self.field = field
+        # One line whatever the underlying library wrote (YAML errors span several lines).
+        self.problem = " ".join(str(problem).split())
+        where = f"{self.path}" if field is None else f"{self.path}: {field}"
+        super().__init__(f"{where}: {self.problem}")
+
+
+#: Arrays of ``arrays.npz``: dtype kind ('f' float, 'i' integer, or an exact dtype name) and
+#: shape, with letters for the sizes (C, P, G, X from ``model.yaml`` ``sizes``; ``obs`` = the
+#: observation shape of the sensor model). Optional arrays are checked when present.
+_ARRAYS: dict[str, tuple[str, tuple[Any, ...]]] = {
+    "stable_transforms": ("f", ("C", 4, 4)),
+    "stable_probabilities": ("f", ("C",)),
+    "pose_category": ("i", ("P",)),
+    "pose_yaw": ("f", ("P",)),
+    "pose_x": ("f", ("P",)),
+    "pose_y": ("f", ("P",)),
+    "pose_weights": ("f", ("P",)),
+    "pose_transforms": ("f", ("P", 4, 4)),
+    "grasp_poses": ("f", ("G", 4, 4)),
+    "grasp_widths": ("f", ("G",)),
+    "grasp_categories": ("i", ("G",)),
+    "grasp_scores": ("f", ("P", "G")),
+    "sensor_poses": ("f", ("X", 4, 4)),
+    "observations": ("float32", ("X", "P", "obs")),
+    "poi": ("f", (3,)),
+}
+_OPTIONAL_ARRAYS: dict[str, tuple[str, tuple[Any, ...]]] = {
+    "sensor_joints": ("f", ("X", 6)),
+    "sensor_scores": ("f", ("X",)),
+    "similarity_observations": ("float32", ("X", "P", "sim_obs")),
+}
+_SIZE_KEYS = {"C": "categories", "P": "poses", "G": "grasps", "X": "configs"}
+
+
+def _meta_field(meta: dict[str, Any], key: str, types: Any, yaml_path: Path) -> Any:
+    if key not in meta:
+        raise ArtifactError(yaml_path, key, "missing")
+    value = meta[key]
+    # bool is an int in Python, but never a valid size, count or coordinate here.
+    if isinstance(value, bool) or not isinstance(value, types):
+        raise ArtifactError(yaml_path, key, f"has type {type(value).__name__}")
+    return value
+
+
+def _read_meta(d: Path) -> dict[str, Any]:
+    path = d / "model.yaml"
+    try:
+        meta = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ArtifactError(path, None, f"invalid YAML: {exc}") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ArtifactError(path, None, f"unreadable: {exc}") from exc
+    if not isinstance(meta, dict):
+        raise ArtifactError(path, None, f"must be a mapping, got {type(meta).__name__}")
+    version = meta.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise ArtifactError(
+            path, "schema_version", f"{version!r} unsupported (this code reads {SCHEMA_VERSION})"
+        )
+    return meta
+
+
+def _read_arrays(d: Path) -> dict[str, NDArray[Any]]:
+    path = d / "arrays.npz"
+    key: str | None = None
+    try:
+        with np.load(path) as z:
+            a: dict[str, NDArray[Any]] = {}
+            for key in z.files:
+                a[key] = z[key]
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, zlib.error) as exc:
+        # A truncated or corrupt zip (BadZipFile), a member cut short (EOFError, ValueError)
+        # or pickled objects (ValueError: never loaded).
+        raise ArtifactError(path, key, f"unreadable: {type(exc).__name__}: {exc}") from exc
+    return a
+
+
+def _check_array(
+    path: Path, name: str, arr: NDArray[Any], kind: str, shape: tuple[Any, ...], sizes: dict
+) -> None:
+    ok_dtype = (
+        arr.dtype.kind in ("i", "u")
+        if kind == "i"
+        else (arr.dtype.kind == "f" if kind == "f" else arr.dtype == np.dtype(kind))
+    )
+    if not ok_dtype:
+        want = {"i": "an integer dtype", "f": "a float dtype"}.get(kind, kind)
+        raise ArtifactError(path, name, f"dtype {arr.dtype}, expected {want}")
+    want_shape: list[int] = []
+    for dim in shape:
+        if isinstance(dim, int):
+            want_shape.append(dim)
+        elif isinstance(sizes.get(dim), tuple):
+            want_shape.extend(sizes[dim])
+        elif dim in sizes:
+            want_shape.append(int(sizes[dim]))
+        else:  # the first array that has this size defines it
+            sizes[dim] = int(arr.shape[len(want_shape)]) if arr.ndim > len(want_shape) else -1
+            want_shape.append(sizes[dim])
+    if tuple(arr.shape) != tuple(want_shape):
+        raise ArtifactError(path, name, f"shape {arr.shape}, expected {tuple(want_shape)}")
+
+
+def _observation_shape(meta: dict[str, Any], yaml_path: Path) -> tuple[int, ...]:
+    sensor = meta["sensor_type"]
+    if sensor == "lidar":
+        lidar = _meta_field(meta, "lidar", dict, yaml_path)
+        n = lidar.get("n_beams")
+        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+            raise ArtifactError(yaml_path, "lidar.n_beams", f"must be a positive int, got {n!r}")
+        return (n,)
+    intr = _meta_field(meta, "intrinsics", dict, yaml_path)
+    h, w = intr.get("height"), intr.get("width")
+    if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in (h, w)):
+        raise ArtifactError(yaml_path, "intrinsics", f"height {h!r} / width {w!r} not positive")
+    return (int(h), int(w))
+
+
+def _similarity_file(d: Path, name: str, info: Any, yaml_path: Path) -> Path:
+    field_name = f"similarity.{name}"
+    if not isinstance(info, dict) or not isinstance(info.get("file"), str):
+        raise ArtifactError(yaml_path, f"{field_name}.file", "missing or not a string")
+    if not isinstance(info.get("params"), dict):
+        raise ArtifactError(yaml_path, f"{field_name}.params", "missing or not a mapping")
+    rel = Path(info["file"])
+    root = d.resolve()
+    target = (d / rel).resolve()
+    # A matrix is read only from inside the artifact folder: an entry that points elsewhere
+    # (absolute, '..', a symlink out) is refused, not followed.
+    if rel.is_absolute() or not target.is_relative_to(root):
+        raise ArtifactError(
+            yaml_path, f"{field_name}.file", f"{info['file']!r} points outside the artifact {d}"
+        )
+    if not target.is_file():
+        raise ArtifactError(target, None, f"missing (model.yaml {field_name}.file)")
+    return target
+
+
 def load_artifact(directory: str | Path, *, mmap: bool = True) -> ObjectModel:
     """Load an artifact folder; similarity matrices are memory-mapped unless ``mmap=False``.
 
+    Every file and field is checked before use: ``model.yaml`` parses to a mapping with the
+    supported ``schema_version`` and the keys the loader reads, every array of ``arrays.npz``
+    is present with the documented dtype and a shape consistent with ``sizes`` and the sensor
+    model, each similarity matrix is a float32 ``(X, P, P)`` file inside the folder.
+
     Raises
     ------
-    ValueError
-        Missing files or an unsupported ``schema_version``.
+    ArtifactError
+        (a ``ValueError``) naming the file and the field: a missing file, invalid YAML, an
+        unsupported ``schema_version``, a missing or wrong-typed field, a missing array, a
+        wrong shape or dtype, a truncated or corrupt ``arrays.npz`` or ``.npy``, a similarity
+        entry pointing outside the folder, an unreadable mesh.
     """
     d = Path(directory)
+    if not d.is_dir():
+        raise ArtifactError(d, None, "not an object-model artifact (no such folder)")
     for f in ("model.yaml", "arrays.npz", "mesh.ply"):
         if not (d / f).is_file():
-            raise ValueError(f"{d}: not an object-model artifact (missing {f})")
-    meta = yaml.safe_load((d / "model.yaml").read_text())
-    if meta.get("schema_version") != SCHEMA_VERSION:
-        raise ValueError(
-            f"{d}: schema_version {meta.get('schema_version')!r} unsupported "
-            f"(this code reads {SCHEMA_VERSION})"
-        )
-    with np.load(d / "arrays.npz") as z:
-        a = {k: z[k] for k in z.files}
-    mesh = trimesh.load(str(d / "mesh.ply"), force="mesh", process=False)
-    if not isinstance(mesh, trimesh.Trimesh):
-        raise ValueError(f"{d}: mesh.ply holds no triangle mesh")
-    sims = {
-        n: np.load(d / info["file"], mmap_mode="r" if mmap else None)
-        for n, info in meta["similarity"].items()
-    }
-    g = meta["gripper"]
-    lidar = (
-        None
-        if meta["lidar"] is None
-        else LidarModel(
-            n_beams=meta["lidar"]["n_beams"],
-            angle_min=meta["lidar"]["angle_min"],
-            range_min=meta["lidar"]["range_min"],
-            range_max=meta["lidar"]["range_max"],
-        )
-    )
-    intr = None if meta["intrinsics"] is None else CameraIntrinsics(**meta["intrinsics"])
-    return ObjectModel(
-        object_id=meta["object_id"],
-        spec=meta["spec"],
-        mesh=mesh,
-        stable=StablePoses(a["stable_transforms"], a["stable_probabilities"]),
-        pose_set=PoseSet(
+            raise ArtifactError(d / f, None, f"not an object-model artifact (missing {f})")
+    yaml_path = d / "model.yaml"
+    meta = _read_meta(d)
+    object_id = _meta_field(meta, "object_id", str, yaml_path)
+    sensor_type = _meta_field(meta, "sensor_type", str, yaml_path)
+    if sensor_type not in ("lidar", "depth"):
+        raise ArtifactError(yaml_path, "sensor_type", f"{sensor_type!r} is not lidar or depth")
+    spec = _meta_field(meta, "spec", dict, yaml_path)
+    g = _meta_field(meta, "gripper", dict, yaml_path)
+    provider = _meta_field(meta, "grasp_provider", dict, yaml_path)
+    similarity_meta = _meta_field(meta, "similarity", dict, yaml_path)
+    table_z = float(_meta_field(meta, "table_z", (int, float), yaml_path))
+    downsample = _meta_field(meta, "downsample", int, yaml_path)
+    if downsample < 1:
+        raise ArtifactError(yaml_path, "downsample", f"must be >= 1, got {downsample}")
+    sizes_meta = meta.get("sizes", {})
+    if not isinstance(sizes_meta, dict):
+        raise ArtifactError(yaml_path, "sizes", "must be a mapping")
+    sizes: dict[str, Any] = {}
+    for letter, key in _SIZE_KEYS.items():
+        if key in sizes_meta:
+            v = sizes_meta[key]
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise ArtifactError(yaml_path, f"sizes.{key}", f"must be an int >= 0, got {v!r}")
+            sizes[letter] = v
+    sizes["obs"] = _observation_shape(meta, yaml_path)
+    if sensor_type == "depth":
+        h, w = sizes["obs"]
+        sizes["sim_obs"] = (h // downsample, w // downsample) if downsample > 1 else (h, w)
+
+    npz = d / "arrays.npz"
+    a = _read_arrays(d)
+    for name, (kind, shape) in _ARRAYS.items():
+        if name not in a:
+            raise ArtifactError(npz, name, "missing array")
+        _check_array(npz, name, a[name], kind, shape, sizes)
+    for name, (kind, shape) in _OPTIONAL_ARRAYS.items():
+        if name in a:
+            _check_array(npz, name, a[name], kind, shape, sizes)
+    if sensor_type == "depth" and "sensor_joints" not in a:
+        raise ArtifactError(npz, "sensor_joints", "missing array (a depth artifact needs it)")
+
+    try:
+        mesh = trimesh.load(str(d / "mesh.ply"), force="mesh", process=False)
+    except Exception as exc:  # trimesh raises assorted types for a corrupt file
+        raise ArtifactError(d / "mesh.ply", None, f"unreadable: {exc}") from exc
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise ArtifactError(d / "mesh.ply", None, "holds no triangle mesh")
+
+    n_x, n_p = int(a["sensor_poses"].shape[0]), int(a["pose_category"].shape[0])
+    sims: dict[str, NDArray[np.float32]] = {}
+    for n, info in similarity_meta.items():
+        path = _similarity_file(d, str(n), info, yaml_path)
+        try:
+            s_arr = np.load(path, mmap_mode="r" if mmap else None)
+        except (OSError, EOFError, ValueError) as exc:
+            raise ArtifactError(path, None, f"unreadable: {type(exc).__name__}: {exc}") from exc
+        if s_arr.dtype != np.float32 or s_arr.shape != (n_x, n_p, n_p):
+            raise ArtifactError(
+                path,
+                None,
+                f"{s_arr.dtype} {s_arr.shape}, expected float32 {(n_x, n_p, n_p)} "
+                f"(model.yaml similarity.{n})",
+            )
+        sims[str(n)] = s_arr
+
+    try:
+        gripper = GripperModel(**g)
+    except (TypeError, ValueError) as exc:
+        raise ArtifactError(yaml_path, "gripper", str(exc)) from exc
+    lidar = None
+    if sensor_type == "lidar" or meta.get("lidar") is not None:
+        lm = _meta_field(meta, "lidar", dict, yaml_path)
+        try:
+            lidar = LidarModel(
+                n_beams=lm["n_beams"],
+                angle_min=lm["angle_min"],
+                range_min=lm["range_min"],
+                range_max=lm["range_max"],
+            )
+        except KeyError as exc:
+            raise ArtifactError(yaml_path, f"lidar.{exc.args[0]}", "missing") from exc
+    intr = None
+    if meta.get("intrinsics") is not None:
+        try:
+            intr = CameraIntrinsics(**meta["intrinsics"])
+        except (TypeError, ValueError) as exc:
+            raise ArtifactError(yaml_path, "intrinsics", str(exc)) from exc
+    try:
+        stable = StablePoses(a["stable_transforms"], a["stable_probabilities"])
+        pose_set = PoseSet(
             a["pose_category"], a["pose_yaw"], a["pose_x"], a["pose_y"], a["pose_weights"]
-        ),
+        )
+        grasps = GraspSet(a["grasp_poses"], a["grasp_widths"], a["grasp_categories"])
+    except ValueError as exc:
+        raise ArtifactError(npz, None, f"inconsistent arrays: {exc}") from exc
+    return ObjectModel(
+        object_id=object_id,
+        spec=spec,
+        mesh=mesh,
+        stable=stable,
+        pose_set=pose_set,
         pose_transforms=a["pose_transforms"],
-        grasps=GraspSet(a["grasp_poses"], a["grasp_widths"], a["grasp_categories"]),
-        gripper=GripperModel(**g),
+        grasps=grasps,
+        gripper=gripper,
         grasp_scores=a["grasp_scores"],
-        sensor_type=meta["sensor_type"],
+        sensor_type=sensor_type,
         sensor_poses=a["sensor_poses"],
         observations=a["observations"],
         similarity=sims,
-        similarity_params={n: info["params"] for n, info in meta["similarity"].items()},
+        similarity_params={str(n): info["params"] for n, info in similarity_meta.items()},
         poi=a["poi"],
-        table_z=float(meta["table_z"]),
+        table_z=table_z,
         lidar=lidar,
         intrinsics=intr,
-        downsample=int(meta["downsample"]),
+        downsample=downsample,
         similarity_observations=a.get("similarity_observations"),
         sensor_joints=a.get("sensor_joints"),
         sensor_scores=a.get("sensor_scores"),
-        grasp_provider=meta["grasp_provider"],
+        grasp_provider=provider,
         path=d,
     )

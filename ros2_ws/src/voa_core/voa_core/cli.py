@@ -7,6 +7,9 @@ Built-in subcommands:
 - ``voa show DIR``: print a summary of an artifact and write PNG plots (``--plots DIR``,
   default ``DIR/plots``).
 
+Exit status: 0 on success; 2 for bad input (a spec, mesh or malformed artifact: one line
+``voa COMMAND: error: FILE: FIELD: problem`` on stderr); 1 for other value errors.
+
 Adding a subcommand: create a module ``voa_core/cli_<name>.py`` that defines
 ``add_parser(subparsers) -> None``; it must call ``subparsers.add_parser(...)`` and
 ``set_defaults(func=handler)`` where ``handler(args) -> int`` returns the exit code. Such
@@ -113,12 +116,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    from .artifact import ArtifactError
     from .objects import MeshError
     from .spec import SpecError
 
     try:
         return int(args.func(args))
-    except (SpecError, MeshError) as exc:
+    except (SpecError, MeshError, ArtifactError) as exc:
+        # Bad input files: one line naming the file (and the field), exit status 2.
         print(f"voa {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except (ValueError, FileNotFoundError) as exc:
