@@ -9,6 +9,7 @@ import pytest
 from voa_core.bags import (
     BagCorruptError,
     BagReader,
+    BagWriteError,
     BagWriter,
     SegmentedBagWriter,
     find_msg_dir,
@@ -240,3 +241,190 @@ def test_voa_evaluate_on_a_truncated_bag_reports_and_evaluates_the_rest(
     assert "Damaged bags" in md and str(seg1) in md
     # 8 messages = TruePose k0, 3 obs, TruePose k1, 3 obs: poses 0 and 1 were evaluated
     assert "| I | 2 |" in md
+
+
+# --- CRCs ----------------------------------------------------------------------------------
+def _mcap_crcs(f: Path) -> tuple[list[tuple[int, int, int]], tuple[int, int], tuple[int, int]]:
+    """(chunk offset, declared crc, crc32 of its records) per chunk, (declared, actual) of the
+    data section and of the summary, parsed here independently of voa_core.bags."""
+    import zlib
+
+    data = f.read_bytes()
+    pos, chunks = 8, []
+    while data[pos] != 0x0F:
+        length = int.from_bytes(data[pos + 1 : pos + 9], "little")
+        if data[pos] == 0x06:
+            b = pos + 9
+            crc = int.from_bytes(data[b + 24 : b + 28], "little")
+            clen = int.from_bytes(data[b + 28 : b + 32], "little")
+            assert data[b + 32 : b + 32 + clen] == b""  # uncompressed: records as they are
+            rlen = int.from_bytes(data[b + 32 : b + 40], "little")
+            chunks.append((pos, crc, zlib.crc32(data[b + 40 : b + 40 + rlen])))
+        pos += 9 + length
+    data_end = (int.from_bytes(data[pos + 9 : pos + 13], "little"), zlib.crc32(data[:pos]))
+    footer = len(data) - 8 - 29
+    assert data[footer] == 0x02
+    start = int.from_bytes(data[footer + 9 : footer + 17], "little")
+    summary = (
+        int.from_bytes(data[footer + 25 : footer + 29], "little"),
+        zlib.crc32(data[start : footer + 25]),
+    )
+    return chunks, data_end, summary
+
+
+def _three_episodes(tmp_path: Path, segmented: bool) -> Path:
+    ts = make_typestore()
+    path = tmp_path / "b"
+    if segmented:
+        with SegmentedBagWriter(path, segment_seconds=100.0) as sw:
+            sw.add_topic(EPISODE_TOPIC, "voa_interfaces/msg/Episode")
+            for i in range(3):
+                sw.write(
+                    EPISODE_TOPIC,
+                    10 + i,
+                    ts.serialize_cdr(_episode(ts, i), "voa_interfaces/msg/Episode"),
+                )
+        return path / "b_0.mcap"
+    with BagWriter(path, "mcap", ts) as w:
+        for i in range(3):
+            w.write(EPISODE_TOPIC, "voa_interfaces/msg/Episode", 10 + i, _episode(ts, i))
+    return path / "b.mcap"
+
+
+@pytest.mark.parametrize("segmented", [False, True])
+def test_written_mcap_files_carry_every_crc_and_rosbags_reads_them(
+    tmp_path: Path, segmented: bool
+) -> None:
+    f = _three_episodes(tmp_path, segmented)
+    chunks, data_end, summary = _mcap_crcs(f)
+    assert chunks and all(crc != 0 and crc == actual for _, crc, actual in chunks)
+    assert data_end[0] != 0 and data_end[0] == data_end[1]
+    assert summary[0] != 0 and summary[0] == summary[1]
+    r = BagReader(f.parent)
+    assert [m.msg.episode_id for m in r.messages()] == ["ep-0", "ep-1", "ep-2"]
+    assert not r.damage
+    from rosbags.rosbag2 import Reader
+
+    with Reader(f.parent) as rr:  # the standard reader verifies the chunk CRC and reads them
+        assert len(list(rr.messages())) == 3
+
+
+@pytest.mark.parametrize("segmented", [False, True])
+def test_a_flipped_payload_byte_is_reported_with_file_and_offset(
+    tmp_path: Path, segmented: bool
+) -> None:
+    f = _three_episodes(tmp_path, segmented)
+    data = bytearray(f.read_bytes())
+    at = data.index(b"ep-1")
+    data[at + 3] ^= 0x01  # "ep-1" -> "ep-0": still a well-formed message
+    f.write_bytes(bytes(data))
+    ((chunk, _, _),) = _mcap_crcs(f)[0]
+    r = BagReader(f.parent)
+    assert list(r.messages()) == []  # the chunk is skipped, never read back altered
+    (d,) = r.damage
+    assert d.path == f and d.offset == chunk and "CRC mismatch" in d.reason
+    assert f"{f.name}: corrupt chunk" in str(d) and f"byte offset {chunk}" in str(d)
+    with pytest.raises(BagCorruptError, match="CRC mismatch"):
+        list(read_bag(f.parent))
+    from rosbags.rosbag2 import Reader
+
+    with Reader(f.parent) as rr, pytest.raises(Exception, match="checksum mismatch"):
+        list(rr.messages())
+
+
+def test_corrupt_records_outside_the_chunks_and_summary_are_reported(tmp_path: Path) -> None:
+    f = _three_episodes(tmp_path, segmented=False)
+    data = bytearray(f.read_bytes())
+    # the library string of the header record (before the chunk): outside every chunk
+    at = data.index(b"rosbags-")
+    data[at] ^= 0x20
+    footer = len(data) - 8 - 29
+    start = int.from_bytes(data[footer + 9 : footer + 17], "little")
+    data[start + 20] ^= 0xFF  # a byte of the summary section
+    f.write_bytes(bytes(data))
+    r = BagReader(f)
+    assert [m.msg.episode_id for m in r.messages()] == ["ep-0", "ep-1", "ep-2"]
+    reasons = [d.reason for d in r.damage]
+    assert len(reasons) == 2, reasons
+    assert "data section CRC mismatch" in reasons[0]
+    assert "summary section CRC mismatch" in reasons[1] and r.damage[1].offset == start
+
+
+# --- write errors --------------------------------------------------------------------------
+_FULL_DISK_SCRIPT = r"""
+import json, resource, signal, sys
+from voa_core.bags import BagWriteError, SegmentedBagWriter, make_typestore
+ts = make_typestore()
+clock = [0.0]
+w = SegmentedBagWriter(sys.argv[1], segment_seconds=1.0, clock=lambda: clock[0])
+w.add_topic("/voa/test/blob", "std_msgs/msg/String")
+# Without SIGXFSZ ignored, the kernel kills the process; ignored, write() fails with EFBIG.
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[2]), int(sys.argv[2])))
+def payload(n):
+    return ts.serialize_cdr(ts.types["std_msgs/msg/String"](data="x" * n), "std_msgs/msg/String")
+accepted = 0
+try:
+    for i in range(100):
+        clock[0] = i / 10  # 10 messages per segment
+        # RLIMIT_FSIZE limits each file: the third segment's messages are larger
+        w.write("/voa/test/blob", 1000 + i, payload(1000 if i < 20 else 5000))
+        accepted += 1
+    w.close()
+    print(json.dumps({"error": None}))
+except BagWriteError as exc:
+    w.close()
+    print(json.dumps({"error": str(exc), "lost": exc.messages_lost,
+                      "written": exc.messages_written, "accepted": accepted}))
+"""
+
+
+def test_segmented_writer_on_a_full_disk_keeps_what_was_written(tmp_path: Path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    bag = tmp_path / "full"
+    # segments 0 and 1 (10 x 1 kB, ~13 kB) fit under the per-file limit, segment 2 (50 kB) not
+    limit = 30_000
+    run = subprocess.run(
+        [sys.executable, "-c", _FULL_DISK_SCRIPT, str(bag), str(limit)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    assert out["error"] is not None and "File too large" in out["error"], out
+    assert out["written"] == 20 and out["lost"] == 10 and out["accepted"] == 30
+    assert f"{out['lost']} messages lost" in out["error"]
+    assert sorted(p.name for p in bag.iterdir()) == ["full_0.mcap", "full_1.mcap", "metadata.yaml"]
+    r = BagReader(bag)
+    assert len(list(r.messages())) == 20 and not r.damage
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as rr:
+        assert rr.message_count == 20 and len(list(rr.messages())) == 20
+
+
+def test_segmented_writer_raises_the_failure_again_and_close_keeps_the_bag(
+    tmp_path: Path,
+) -> None:
+    w = _segmented(tmp_path / "seg", 6)  # one segment of 4 written, 2 buffered
+
+    def no_space(tmp: Path, buf: list) -> None:
+        (tmp).mkdir()
+        (tmp / f"{tmp.name}.mcap").write_bytes(b"partial")
+        raise OSError(28, "No space left on device")
+
+    w._write_segment_file = no_space  # type: ignore[method-assign]
+    with pytest.raises(BagWriteError, match="2 messages lost, 4 messages written") as info:
+        w.flush()
+    assert info.value.messages_lost == 2 and w.failure is info.value
+    assert not (tmp_path / "seg" / ".segment_tmp").exists()
+    with pytest.raises(BagWriteError):
+        w.write(EPISODE_TOPIC, 1, b"")
+    w.close()
+    r = BagReader(tmp_path / "seg")
+    assert [m.msg.episode_id for m in r.messages()] == [f"ep-{i}" for i in range(4)]
+    assert not r.damage

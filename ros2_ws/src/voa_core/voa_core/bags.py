@@ -20,7 +20,12 @@ storage files without metadata (e.g. a recorder killed before writing it), or a 
 ``.mcap`` / ``.db3`` file. MCAP files are read record by record from the start (header,
 schemas, channels, messages and chunks; the summary section is not needed), so a truncated or
 corrupt file still yields every message before the damage, and a chunk whose length is intact
-but whose content is corrupt is skipped and reading resumes at the next record. Every problem
+but whose content is corrupt is skipped and reading resumes at the next record. CRCs are
+verified where the file has them (non-zero, as the MCAP specification allows 0 for "not
+computed"): each chunk's ``uncompressed_crc`` (a chunk whose records do not match is skipped:
+a flipped payload byte never reads back as a valid message), the data-end record's
+``data_section_crc`` (reported when no chunk explained the mismatch: a corrupt record outside
+the chunks) and the footer's ``summary_crc`` (the index a standard reader uses). Every problem
 is recorded as a :class:`BagDamage` naming the file and the byte offset (sqlite3: the row id),
 in :attr:`BagReader.damage`; :meth:`BagReader.check` raises :class:`BagCorruptError` listing
 them. With ``strict=True`` the first damage raises at once (after the messages before it were
@@ -34,7 +39,11 @@ Writing
 -------
 :class:`BagWriter` wraps rosbags' ``Writer`` (mcap by default, version 9 metadata as Jazzy
 writes it) and serialises message objects with the typestore; :func:`write_bag` writes an
-iterable of messages at once.
+iterable of messages at once. rosbags leaves every MCAP CRC 0; both writers fill them in when
+a file is finished (:func:`seal_mcap`: chunk, data-section and summary CRCs), so the standard
+readers (rosbags, the mcap library) verify them too. A write that fails (a full disk, an I/O
+error) raises :class:`BagWriteError` saying how many messages were lost; what was written
+before stays readable and no temporary file is left behind.
 """
 
 from __future__ import annotations
@@ -47,7 +56,7 @@ import sqlite3
 import sys
 import time
 import zlib
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Generator, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -61,12 +70,14 @@ __all__ = [
     "BagDamage",
     "BagMessage",
     "BagReader",
+    "BagWriteError",
     "BagWriter",
     "RawMessage",
     "SegmentedBagWriter",
     "find_msg_dir",
     "make_typestore",
     "read_bag",
+    "seal_mcap",
     "voa_type_definitions",
     "write_bag",
 ]
@@ -78,6 +89,8 @@ VOA_PACKAGE = "voa_interfaces"
 
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
 _OP_DATA_END = 0x0F
+#: Footer record: opcode, length, summary_start, summary_offset_start, summary_crc.
+_FOOTER_RECORD_LEN = 1 + 8 + 8 + 8 + 4
 _STORAGE_SUFFIXES = (".mcap", ".db3")
 
 
@@ -467,10 +480,35 @@ class BagReader:
             return
         schemas: dict[int, tuple[str, str, str]] = {}
         channels: dict[int, _Channel] = {}
+        damage_before = len(self.damage)
         try:
-            yield from self._records(path, data, len(MCAP_MAGIC), len(data), schemas, channels, 0)
+            reached_end = yield from self._records(
+                path, data, len(MCAP_MAGIC), len(data), schemas, channels, 0, damage_before
+            )
         except _Stop:
             return
+        if reached_end:
+            self._check_summary_crc(path, data)
+
+    def _check_summary_crc(self, path: Path, data: bytes) -> None:
+        """Verify the footer's ``summary_crc`` (bytes from the summary start through the
+        footer's ``summary_offset_start`` field), if the file has a footer and a CRC."""
+        footer = len(data) - len(MCAP_MAGIC) - _FOOTER_RECORD_LEN
+        if footer < len(MCAP_MAGIC) or data[footer] != _OP_FOOTER:
+            return
+        summary_start = int.from_bytes(data[footer + 9 : footer + 17], "little")
+        crc = int.from_bytes(data[footer + 25 : footer + 29], "little")
+        if not crc or not len(MCAP_MAGIC) <= summary_start <= footer:
+            return
+        actual = zlib.crc32(data[summary_start : footer + 25])
+        if actual != crc:
+            self._damage(
+                path,
+                summary_start,
+                f"summary section CRC mismatch (crc32 0x{actual:08x}, footer declares "
+                f"0x{crc:08x}): the index standard readers use is corrupt; the messages were "
+                "read from the data section",
+            )
 
     def _records(
         self,
@@ -481,9 +519,14 @@ class BagReader:
         schemas: dict[int, tuple[str, str, str]],
         channels: dict[int, _Channel],
         chunk_offset: int,
-    ) -> Iterator[RawMessage]:
+        damage_before: int = 0,
+    ) -> Generator[RawMessage, None, bool]:
         """Records of ``buf[pos:end]``; ``chunk_offset`` > 0 inside a chunk (offsets reported
-        are then that of the chunk plus the position inside its uncompressed records)."""
+        are then that of the chunk plus the position inside its uncompressed records).
+
+        Returns True when the data-end record (or the footer) was reached; ``damage_before``
+        is the length of :attr:`damage` when the file's reading began (a data-section CRC
+        mismatch is reported only if no damage of this file explained it)."""
         in_chunk = chunk_offset > 0
         while pos < end:
             where = chunk_offset if in_chunk else pos
@@ -510,8 +553,20 @@ class BagReader:
             body = _Cursor(buf, body_start, body_start + length)
             next_pos = body_start + length
             try:
-                if op == _OP_FOOTER or (op == _OP_DATA_END and not in_chunk):
-                    return
+                if op == _OP_DATA_END and not in_chunk:
+                    crc = body.u32()
+                    actual = zlib.crc32(buf[:pos])
+                    if crc and actual != crc and len(self.damage) == damage_before:
+                        self._damage(
+                            path,
+                            pos,
+                            f"data section CRC mismatch (crc32 0x{actual:08x}, the data-end "
+                            f"record declares 0x{crc:08x}): a record outside the chunks is "
+                            "corrupt",
+                        )
+                    return True
+                if op == _OP_FOOTER:
+                    return True
                 if op == _OP_SCHEMA:
                     sid = body.u16()
                     name, enc = body.string(), body.string()
@@ -552,8 +607,12 @@ class BagReader:
                             raise ValueError(
                                 f"uncompressed size {len(raw)} differs from the declared {size}"
                             )
-                        if crc and zlib.crc32(raw) != crc:
-                            raise ValueError("CRC mismatch")
+                        actual = zlib.crc32(raw)
+                        if crc and actual != crc:
+                            raise ValueError(
+                                f"CRC mismatch: its records have crc32 0x{actual:08x}, the "
+                                f"chunk declares 0x{crc:08x}"
+                            )
                     except Exception as exc:  # zstd/lz4 errors come in several types
                         self._damage(path, where, f"corrupt chunk, skipped ({exc})")
                     else:
@@ -568,6 +627,7 @@ class BagReader:
             self._damage(
                 path, end, "truncated: the file ends without the MCAP data-end record and footer"
             )
+        return False
 
     def _sqlite(self, path: Path) -> Iterator[RawMessage]:
         last = 0
@@ -695,6 +755,96 @@ def read_bag(
 # --------------------------------------------------------------------------------------------
 # writing
 # --------------------------------------------------------------------------------------------
+class BagWriteError(OSError):
+    """Writing a bag failed (a full disk, an I/O error, too little free space).
+
+    Everything written before stays readable (finished files and the ``metadata.yaml``
+    listing them); the messages that were not written are counted.
+
+    Attributes
+    ----------
+    path : Path
+        The bag directory.
+    messages_lost : int
+        Messages accepted by the writer that are not in the bag.
+    messages_written : int
+        Messages in the bag's finished files.
+    """
+
+    def __init__(
+        self, path: Path, reason: str, *, messages_lost: int, messages_written: int
+    ) -> None:
+        super().__init__(
+            f"{path}: {reason}; {messages_lost} messages lost, {messages_written} messages "
+            "written before stay readable"
+        )
+        self.path = path
+        self.messages_lost = messages_lost
+        self.messages_written = messages_written
+
+
+def seal_mcap(path: str | Path) -> None:
+    """Fill in the CRCs of a finished MCAP file in place (rosbags' writer leaves them 0).
+
+    Writes each chunk's ``uncompressed_crc`` (crc32 of its uncompressed records), then the
+    data-end record's ``data_section_crc`` (crc32 of every byte before that record, magic
+    included, after the chunk CRCs were set) and the footer's ``summary_crc`` (from the
+    summary start through the footer's ``summary_offset_start`` field), as the MCAP
+    specification defines them. One chunk is held in memory at a time.
+
+    Raises
+    ------
+    ValueError
+        The file is not a complete MCAP file (no data-end record or footer).
+    OSError
+        Reading or writing the file failed.
+    """
+    path = Path(path)
+    with path.open("r+b") as f:
+        magic = f.read(len(MCAP_MAGIC))
+        if magic != MCAP_MAGIC:
+            raise ValueError(f"{path}: not an MCAP file")
+        data_crc = zlib.crc32(magic)
+        pos = len(MCAP_MAGIC)
+        while True:
+            f.seek(pos)
+            head = f.read(9)
+            if len(head) < 9:
+                raise ValueError(f"{path}: no data-end record (the file is not finished)")
+            op, length = head[0], int.from_bytes(head[1:9], "little")
+            if op == _OP_DATA_END:
+                f.seek(pos + 9)
+                f.write(data_crc.to_bytes(4, "little"))
+                break
+            body = bytearray(f.read(length))
+            if len(body) != length:
+                raise ValueError(f"{path}: record at byte offset {pos} runs past the end")
+            if op == _OP_CHUNK:
+                c = _Cursor(bytes(body), 24)  # start, end, uncompressed size (u64 each)
+                size = int.from_bytes(body[16:24], "little")
+                c.u32()
+                compression = c.string()
+                records = c.take(c.u64())
+                crc = zlib.crc32(_decompress(records, compression, size))
+                body[24:28] = crc.to_bytes(4, "little")
+                f.seek(pos + 9 + 24)
+                f.write(body[24:28])
+            data_crc = zlib.crc32(body, zlib.crc32(head, data_crc))
+            pos += 9 + length
+        f.seek(0, os.SEEK_END)
+        footer = f.tell() - len(MCAP_MAGIC) - _FOOTER_RECORD_LEN
+        f.seek(footer)
+        rec = f.read(_FOOTER_RECORD_LEN)
+        if footer <= pos or rec[0] != _OP_FOOTER:
+            raise ValueError(f"{path}: no footer record before the closing magic")
+        summary_start = int.from_bytes(rec[9:17], "little")
+        if summary_start:  # 0: the file has no summary section (nothing to protect)
+            f.seek(summary_start)
+            summary_crc = zlib.crc32(f.read(footer + 25 - summary_start))
+            f.seek(footer + 25)
+            f.write(summary_crc.to_bytes(4, "little"))
+
+
 @dataclass
 class BagWriter:
     """Write a rosbag2 bag with rosbags' ``Writer`` (context manager).
@@ -753,10 +903,14 @@ class BagWriter:
         self._writer.write(self.connection(topic, msgtype), int(timestamp), data)
 
     def close(self) -> None:
-        """Finish the storage file and write ``metadata.yaml`` (idempotent)."""
+        """Finish the storage file, fill in its CRCs (mcap) and write ``metadata.yaml``
+        (idempotent)."""
         if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+            writer, self._writer = self._writer, None
+            storage_file = Path(writer.storage.path)
+            writer.close()
+            if self.storage == "mcap":
+                seal_mcap(storage_file)
 
     def __enter__(self) -> BagWriter:
         return self
@@ -791,6 +945,13 @@ class SegmentedBagWriter:
     included) therefore leaves a bag that every rosbag2 reader opens, missing only the
     messages of the unfinished segment: at most ``segment_seconds`` of recording. This is the
     layout of a split rosbag2 bag (``ros2 bag record --max-bag-duration``).
+
+    Each file gets its CRCs (:func:`seal_mcap`) before the rename. When writing a segment or
+    the metadata fails (a full disk: ``ENOSPC`` / ``EFBIG``, an I/O error), the temporary
+    files are removed, the bag keeps every earlier segment and a ``metadata.yaml`` listing
+    them, and :class:`BagWriteError` reports how many messages were lost; the writer is then
+    failed (:attr:`failure`): further writes raise the same error, :meth:`close` only retries
+    the metadata.
 
     Parameters
     ----------
@@ -830,7 +991,18 @@ class SegmentedBagWriter:
         self._types: dict[str, tuple[str, str]] = {}
         self.files: list[dict[str, Any]] = []
         self._closed = False
+        self.failure: BagWriteError | None = None
         self._write_metadata()
+
+    @property
+    def messages_written(self) -> int:
+        """Messages in the finished segment files."""
+        return sum(int(f["message_count"]) for f in self.files)
+
+    @property
+    def messages_buffered(self) -> int:
+        """Messages accepted but not yet written (lost if the process dies now)."""
+        return len(self._buffer)
 
     def add_topic(self, topic: str, msgtype: str, qos: Sequence[Any] = ()) -> None:
         """Declare a topic (its type must be known to the typestore); idempotent per topic.
@@ -856,6 +1028,8 @@ class SegmentedBagWriter:
 
     def write(self, topic: str, timestamp: int, data: bytes) -> None:
         """Buffer one serialised message of a declared topic (receive time ``timestamp`` ns)."""
+        if self.failure is not None:
+            raise self.failure
         if self._closed:
             raise ValueError("writer is closed")
         if topic not in self._topics:
@@ -878,15 +1052,52 @@ class SegmentedBagWriter:
         """Write the buffered messages as the next segment file now (no-op when empty).
 
         Returns True if a segment (and with it ``metadata.yaml``) was written.
-        """
-        from rosbags.rosbag2 import StoragePlugin, Writer
 
+        Raises
+        ------
+        BagWriteError
+            The segment or the metadata could not be written (see the class docstring).
+        """
+        if self.failure is not None:
+            raise self.failure
         buf, self._buffer = self._buffer, []
         self._segment_start = None
         if not buf:
             return False
         buf.sort(key=lambda m: m[2])
         tmp = self.path / ".segment_tmp"
+        name = f"{self.path.name}_{len(self.files)}.mcap"
+        try:
+            self._write_segment_file(tmp, buf)
+            os.replace(tmp / f"{tmp.name}.mcap", self.path / name)
+        except OSError as exc:
+            shutil.rmtree(tmp, ignore_errors=True)  # frees the space the partial file took
+            raise self._fail(f"writing segment {name} failed ({exc})", len(buf)) from exc
+        start = buf[0][2]
+        record = {
+            "path": name,
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "duration": {"nanoseconds": buf[-1][2] - start},
+            "message_count": len(buf),
+        }
+        # Book the renamed file at once: if anything below is interrupted (an exception, a
+        # KeyboardInterrupt), close() still lists it in the final metadata.yaml.
+        self.files.append(record)
+        for topic, _, _, _ in buf:
+            self._topics[topic]["count"] += 1
+        shutil.rmtree(tmp, ignore_errors=True)
+        try:
+            self._write_metadata()
+        except OSError as exc:
+            # The segment is on disk and complete; readers that scan the directory (BagReader)
+            # find it, the previous metadata.yaml still lists every earlier one.
+            raise self._fail(f"updating metadata.yaml failed ({exc})", 0) from exc
+        return True
+
+    def _write_segment_file(self, tmp: Path, buf: list[tuple[str, str, int, bytes]]) -> None:
+        """Write ``buf`` as one complete, sealed mcap file ``tmp/<tmp.name>.mcap``."""
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
         if tmp.exists():
             shutil.rmtree(tmp)
         w = Writer(tmp, version=Writer.VERSION_LATEST, storage_plugin=StoragePlugin.MCAP)
@@ -904,25 +1115,22 @@ class SegmentedBagWriter:
                         offered_qos_profiles=self._topics[topic]["qos"],
                     )
                 w.write(conns[topic], ts, data)
-        finally:
-            w.close()
-        name = f"{self.path.name}_{len(self.files)}.mcap"
-        start = buf[0][2]
-        record = {
-            "path": name,
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "duration": {"nanoseconds": buf[-1][2] - start},
-            "message_count": len(buf),
-        }
-        os.replace(tmp / f"{tmp.name}.mcap", self.path / name)
-        # Book the renamed file at once: if anything below is interrupted (an exception, a
-        # KeyboardInterrupt), close() still lists it in the final metadata.yaml.
-        self.files.append(record)
-        for topic, _, _, _ in buf:
-            self._topics[topic]["count"] += 1
-        shutil.rmtree(tmp)
-        self._write_metadata()
-        return True
+        except BaseException:
+            if w.storage is not None:
+                w.storage.abort()  # close the file without writing more into it
+            raise
+        w.close()
+        seal_mcap(tmp / f"{tmp.name}.mcap")
+
+    def _fail(self, reason: str, lost: int) -> BagWriteError:
+        """Mark the writer failed; the error counts ``lost`` plus anything still buffered."""
+        lost += len(self._buffer)
+        self._buffer = []
+        self._segment_start = None
+        self.failure = BagWriteError(
+            self.path, reason, messages_lost=lost, messages_written=self.messages_written
+        )
+        return self.failure
 
     def _write_metadata(self) -> None:
         from rosbags.rosbag2.metadata import dump_qos_v9
@@ -960,21 +1168,42 @@ class SegmentedBagWriter:
             "ros_distro": "jazzy",
         }
         tmp = self.path / "metadata.yaml.tmp"
-        tmp.write_text(
-            yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False), "utf8"
-        )
-        os.replace(tmp, self.path / "metadata.yaml")
+        try:
+            tmp.write_text(
+                yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False), "utf8"
+            )
+            os.replace(tmp, self.path / "metadata.yaml")
+        except BaseException:
+            tmp.unlink(missing_ok=True)  # the previous metadata.yaml stays in place
+            raise
 
     def close(self) -> None:
         """Write the last segment and the final ``metadata.yaml`` (idempotent).
 
         The metadata is rewritten even when there is nothing left to flush, so a bag whose
-        previous metadata update was interrupted is complete after ``close``.
+        previous metadata update was interrupted is complete after ``close``. After a failure
+        only that metadata rewrite is tried (an error of it is not raised again: the failure
+        was reported).
+
+        Raises
+        ------
+        BagWriteError
+            Writing the last segment or the metadata failed (the writer is closed anyway).
         """
-        if not self._closed:
-            if not self.flush():
+        if self._closed:
+            return
+        self._closed = True
+        if self.failure is not None:
+            try:
                 self._write_metadata()
-            self._closed = True
+            except OSError:
+                pass  # still failing: the earlier metadata.yaml lists every earlier segment
+            return
+        if not self.flush():
+            try:
+                self._write_metadata()
+            except OSError as exc:
+                raise self._fail(f"updating metadata.yaml failed ({exc})", 0) from exc
 
     def __enter__(self) -> SegmentedBagWriter:
         return self
