@@ -48,6 +48,7 @@ from voa_drivers.ur.safety import SafetyLimits
 from voa_interfaces.msg import Assistance, Episode, GraspOutcome, PoseBelief, SensorChoice
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
+from voa_ros_common.tf import JointStatePublisher, TfPublisher, arm_base_transforms, ur_joint_reader
 
 EXECUTION_MODES = ("dry_run", "ur")
 #: Relative tolerance on a LaserScan's angle_min / angle_increment against the artifact's.
@@ -218,6 +219,15 @@ class ActorNode(Node):
             QOS_RELIABLE,
             callback_group=self._cb,
         )
+        # /tf_static: world -> base_link -> base of this arm; /joint_states from RTDE once the
+        # arm is connected (the node connects on the first grasp).
+        self.tf = TfPublisher(self)
+        self.tf.set_static(arm_base_transforms(self.geometry.base_in_world, "", self.tf.now()))
+        self._joint_states: JointStatePublisher | None = None
+        if self._controller is not None:
+            self._joint_states = JointStatePublisher(
+                self, ur_joint_reader(self._controller, lambda: self._connected)
+            )
         self._inbox = _EpisodeInbox()
         self._inbox_lock = threading.Lock()
         self._early: OrderedDict[str, _EpisodeInbox] = OrderedDict()
@@ -429,6 +439,8 @@ class ActorNode(Node):
 
     def destroy_node(self) -> None:
         self._episodes.put(None)
+        if self._joint_states is not None:
+            self._joint_states.close()
         if self._controller is not None:
             # Ctrl-C mid-grasp must stop the arm, not wait for the sequence to finish.
             self._controller.cancel_motion("actor node shutting down")

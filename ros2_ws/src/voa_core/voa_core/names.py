@@ -32,6 +32,13 @@ __all__ = [
     "DEPTH_OPTICAL_FRAME",
     "EPISODE_TOPIC",
     "GRASP_OUTCOME_TOPIC",
+    "CAMERA_ARM_PREFIX",
+    "JOINT_STATES_TOPIC",
+    "OBJECT_ML_FRAME",
+    "TF_STATIC_TOPIC",
+    "TF_TOPIC",
+    "UR_JOINT_NAMES",
+    "arm_base_frame",
     "HELPER_NODE",
     "LASER_FRAME",
     "LDS01_NODE",
@@ -129,6 +136,34 @@ WORLD_FRAME = "world"
 LASER_FRAME = "laser"
 #: The depth camera's optical frame (z forward, x right, y down; REP 103 optical convention).
 DEPTH_OPTICAL_FRAME = "camera_depth_optical_frame"
+
+
+#: The most likely object pose of the latest actor belief (the helper publishes it on ``/tf``).
+OBJECT_ML_FRAME = "object_ml"
+#: ``tf2_msgs/TFMessage``: moving frames (the placed sensor, ``object_ml``).
+TF_TOPIC = "/tf"
+#: ``tf2_msgs/TFMessage`` (TRANSIENT_LOCAL): the arm bases and the fixed sensor mounts.
+TF_STATIC_TOPIC = "/tf_static"
+#: ``sensor_msgs/JointState`` of the arms, from RTDE.
+JOINT_STATES_TOPIC = "/joint_states"
+#: Frame and joint-name prefix of the helper's camera arm (as ur_description's ``tf_prefix``):
+#: the actor arm is unprefixed (``base_link``, ``shoulder_pan_joint``), the camera arm's frames
+#: and joints start with this, so both arms share ``/tf`` and ``/joint_states``.
+CAMERA_ARM_PREFIX = "camera_arm_"
+#: The UR joint names (ur_description), in RTDE's ``actual_q`` order.
+UR_JOINT_NAMES = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+
+
+def arm_base_frame(prefix: str = "") -> str:
+    """The ``base_link`` frame of the arm with frame prefix ``prefix`` ("" = the actor arm)."""
+    return f"{prefix}base_link"
 
 
 def private_name(node_name: str, name: str) -> str:

@@ -27,10 +27,11 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from voa_core import names
 from voa_core.artifact import ObjectModel, load_artifact
+from voa_helper.markers import build_markers
 from voa_helper.planner import VoaDecision, VoaPlanner
 from voa_helper.sensor_movers import (
     MOVER_NAMES,
@@ -46,6 +47,14 @@ from voa_interfaces.srv import ComputeVoa
 from voa_ros_common.conversions import matrix_to_pose_msg
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR
+from voa_ros_common.tf import (
+    JointStatePublisher,
+    TfPublisher,
+    arm_base_transforms,
+    placement_matrix,
+    transform_msg,
+    ur_joint_reader,
+)
 
 
 def _desc(text: str) -> ParameterDescriptor:
@@ -110,6 +119,7 @@ class HelperNode(Node):
         )
         self.pub_goal = self.create_publisher(PoseStamped, names.SENSOR_GOAL_TOPIC, QOS_RELIABLE)
         self.pub_markers = self.create_publisher(MarkerArray, names.MARKERS_TOPIC, QOS_LATCHED)
+        self._setup_tf()
         self.pub_assist = self.create_publisher(Assistance, names.ASSISTANCE_TOPIC, QOS_RELIABLE)
         self.create_subscription(
             PoseBelief,
@@ -146,6 +156,12 @@ class HelperNode(Node):
         self.mover = self._make_mover(
             mover_name.value, place_service, arrival_topic, arm_host, arm_script, arm_rtde, arm_dash
         )
+        self._joint_states: JointStatePublisher | None = None
+        if isinstance(self.mover, CameraArmMover):
+            ctrl = self.mover.controller
+            self._joint_states = JointStatePublisher(
+                self, ur_joint_reader(ctrl, lambda: ctrl.rtde.connected), names.CAMERA_ARM_PREFIX
+            )
         self._episodes: queue.Queue[PoseBelief | None] = queue.Queue()
         self._handled: set[str] = set()
         self._worker = threading.Thread(target=self._run_episodes, name="helper-episodes")
@@ -195,6 +211,7 @@ class HelperNode(Node):
             self._latest = (time.monotonic(), msg, self._camera_info)
 
     def _on_belief(self, msg: PoseBelief) -> None:
+        self._show_belief(msg)
         if msg.source != "prior" or msg.episode_id in self._handled:
             return
         self._handled.add(msg.episode_id)
@@ -249,7 +266,7 @@ class HelperNode(Node):
         decision = self.planner.decide(np.asarray(belief_msg.weights, dtype=np.float64))
         self.decisions += 1
         self._publish_choice(belief_msg, decision)
-        self._publish_markers(decision)
+        self._publish_markers(decision=decision)
         if not decision.assist:
             self.get_logger().info(
                 f"episode {ep}: max VOA {decision.voa.max():.4f} <= cost {self.sensing_cost}: "
@@ -268,6 +285,7 @@ class HelperNode(Node):
             self.get_logger().error(f"episode {ep}: sensor mover failed: {moved.message}")
             return
         arrived = time.monotonic()
+        self._show_sensor(pose if moved.reached is None else moved.reached)
         obs = self._next_observation(arrived + self.settle_time, self.observation_timeout)
         if obs is None:
             self.get_logger().error(
@@ -327,24 +345,54 @@ class HelperNode(Node):
                 msg.sensor_pose = matrix_to_pose_msg(self.model.sensor_poses[decision.config_index])
         self.pub_choice.publish(msg)
 
-    def _publish_markers(self, decision: VoaDecision) -> None:
-        arr = MarkerArray()
-        voa = decision.voa
-        span = float(np.ptp(voa)) if voa.size else 0.0
-        for x, pose in enumerate(self.model.sensor_poses):
-            m = Marker()
-            m.header.frame_id = names.WORLD_FRAME
-            m.ns = "voa_configs"
-            m.id = x
-            m.type = Marker.ARROW
-            m.action = Marker.ADD
-            m.pose = matrix_to_pose_msg(pose)
-            m.scale.x, m.scale.y, m.scale.z = 0.08, 0.012, 0.012
-            level = 0.0 if span == 0 else float((voa[x] - voa.min()) / span)
-            m.color.r, m.color.g, m.color.b, m.color.a = 1.0 - level, level, 0.2, 1.0
-            if decision.config_index == x:
-                m.scale.x, m.color.b = 0.14, 1.0
-            arr.markers.append(m)
+    # -- TF and markers ---------------------------------------------------------------------
+    def _setup_tf(self) -> None:
+        """``/tf_static`` (the camera arm's base for a depth artifact) and the marker state."""
+        self.tf = TfPublisher(self)
+        self.sensor_frame = (
+            names.LASER_FRAME if self.model.sensor_type == "lidar" else names.DEPTH_OPTICAL_FRAME
+        )
+        self._marker_lock = threading.Lock()
+        self._marker_weights: np.ndarray | None = None
+        self._marker_decision: VoaDecision | None = None
+        arm = (self.model.spec.get("sensor") or {}).get("arm")
+        if self.model.sensor_type == "depth" and arm is not None:
+            x, y, z = (float(v) for v in arm["base_xyz"])
+            base = placement_matrix(x, y, z, float(arm["base_yaw"]))
+            self.tf.set_static(arm_base_transforms(base, names.CAMERA_ARM_PREFIX, self.tf.now()))
+
+    def _show_sensor(self, pose: np.ndarray) -> None:
+        """``world -> laser`` / ``camera_depth_optical_frame`` on ``/tf``: the placed sensor."""
+        t = transform_msg(names.WORLD_FRAME, self.sensor_frame, pose, self.tf.now())
+        self.tf.set_moving([t])
+
+    def _show_belief(self, msg: PoseBelief) -> None:
+        """``world -> object_ml`` and the belief markers of a belief over this artifact's poses."""
+        if msg.object_id != self.model.object_id or len(msg.weights) != self.model.n_poses:
+            return
+        w = np.asarray(msg.weights, dtype=np.float64)
+        if not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+            self.get_logger().warning(f"episode {msg.episode_id}: invalid belief weights")
+            return
+        ml = int(np.argmax(w))
+        t = transform_msg(
+            names.WORLD_FRAME, names.OBJECT_ML_FRAME, self.model.pose_transforms[ml], self.tf.now()
+        )
+        self.tf.set_moving([t])
+        self._publish_markers(weights=w)
+
+    def _publish_markers(
+        self, weights: np.ndarray | None = None, decision: VoaDecision | None = None
+    ) -> None:
+        # One latched array holds the latest belief and decision (a late RViz gets both).
+        with self._marker_lock:
+            if weights is not None:
+                self._marker_weights = weights
+            if decision is not None:
+                self._marker_decision = decision
+            arr = build_markers(
+                self.model, self._marker_weights, self._marker_decision, self.tf.now()
+            )
         self.pub_markers.publish(arr)
 
     def destroy_node(self) -> None:
@@ -352,6 +400,8 @@ class HelperNode(Node):
         self.mover.cancel()  # a sensor arm mid-move stops instead of finishing the move
         if self._worker.is_alive():
             self._worker.join(timeout=5.0)
+        if self._joint_states is not None:
+            self._joint_states.close()
         self.mover.close()
         super().destroy_node()
 

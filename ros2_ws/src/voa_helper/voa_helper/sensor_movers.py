@@ -263,6 +263,11 @@ class CameraArmMover(SensorMover):
             raise ValueError(f"joint_configs must be (X, 6), got {self._q.shape}")
         self._controller = controller
 
+    @property
+    def controller(self) -> Any:
+        """The arm's driver (the helper reads its joint states for ``/joint_states``)."""
+        return self._controller
+
     def move_to(self, config_index: int, pose: NDArray[np.float64], timeout: float) -> MoveResult:
         if not 0 <= config_index < self._q.shape[0]:
             return MoveResult(False, f"configuration {config_index} has no joint angles")
