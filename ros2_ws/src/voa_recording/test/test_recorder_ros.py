@@ -1,9 +1,12 @@
-"""The ``recorder`` node over DDS (private netns): clean stop, and SIGKILL losing <= 1 s."""
+"""The ``recorder`` node over DDS (private netns): clean stop, SIGKILL losing <= 1 s, a full
+disk (a real file-size limit) and too little free space."""
 
 from __future__ import annotations
 
 import os
+import re
 import signal
+import subprocess
 import time
 from pathlib import Path
 
@@ -105,3 +108,137 @@ def test_sigkill_loses_at_most_the_last_second(probe, launch_node, tmp_path: Pat
 
     with Reader(bag) as r:
         assert r.message_count == len(got)
+
+
+# The recorder under a real file-size limit: RLIMIT_FSIZE bounds every file the process
+# writes (as root too); SIGXFSZ ignored, so write() fails with EFBIG instead of killing it.
+_LIMITED_RECORDER = (
+    "import resource, signal, sys\n"
+    "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+    "limit = int(sys.argv.pop(1))\n"
+    "resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))\n"
+    "from voa_recording.recorder_node import main\n"
+    "sys.exit(main())\n"
+)
+FILE_SIZE_LIMIT = 200_000  # bytes: 1-s segments of small messages fit, of large ones not
+TIMEOUT_EXIT = 30.0  # s: the recorder exiting after the failed write
+
+
+def test_full_disk_closes_the_bag_logs_the_loss_and_exits_nonzero(
+    probe, launch_node, tmp_path: Path
+) -> None:
+    bag = tmp_path / "full"
+    argv = python_node(
+        "voa_recording.recorder_node",
+        params={"output": str(bag), "topics": [TOPIC], "discovery_period": 0.2},
+    )
+    argv[1:3] = ["-c", _LIMITED_RECORDER, str(FILE_SIZE_LIMIT)]  # instead of "-m module"
+    rec = launch_node("recorder", argv)
+    pub, String = _publisher(probe, rec)
+    i = 0
+    # small messages until two segments are on disk, then 20 kB ones: a segment over the limit
+    wait_until_two = time.monotonic() + TIMEOUT_ON_DISK
+    while len(list(bag.glob("*.mcap"))) < 2:
+        assert time.monotonic() < wait_until_two, "two segments were expected on disk"
+        pub.publish(String(data=f"{i}:" + "s" * 100))
+        i += 1
+        probe.spin(PUBLISH_PERIOD)
+    end = time.monotonic() + TIMEOUT_EXIT
+    while rec.alive():
+        assert time.monotonic() < end, "the recorder did not exit after the failed write"
+        pub.publish(String(data=f"{i}:" + "L" * 20_000))
+        i += 1
+        probe.spin(PUBLISH_PERIOD)
+    code = rec.popen.wait(10.0)
+    launch_node.processes.remove(rec)  # failed on purpose: not a crash
+    log = rec.log_text()
+    assert code == 2, log[-3000:]
+    m = re.search(
+        r"recording failed, the bag is closed: .*File too large.*; (\d+) messages lost, "
+        r"(\d+) messages written before stay readable",
+        log,
+    )
+    assert m, log[-3000:]
+    lost, written = int(m.group(1)), int(m.group(2))
+    assert lost > 0
+    assert not (bag / ".segment_tmp").exists() and not (bag / "metadata.yaml.tmp").exists()
+    from voa_core.bags import BagReader
+
+    r = BagReader(bag)
+    got = [int(msg.msg.data.split(":")[0]) for msg in r.messages([TOPIC])]
+    assert not r.damage, r.damage
+    assert len(got) == written >= 2 and got == list(range(len(got)))
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as rr:  # metadata.yaml lists every segment written
+        assert rr.message_count == written
+
+
+def test_too_little_free_space_refuses_to_start(tmp_path: Path) -> None:
+    from voa_recording.recorder_node import free_mb
+
+    bag = tmp_path / "nospace"
+    need = free_mb(tmp_path) * 10 + 1e6
+    argv = python_node(
+        "voa_recording.recorder_node",
+        params={"output": str(bag), "topics": [TOPIC], "min_free_mb": need},
+    )
+    run = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    out = run.stdout + run.stderr
+    assert run.returncode == 1, out
+    assert "recorder cannot start" in out and "min_free_mb is" in out, out
+    assert not bag.exists()
+
+
+# The recorder with the free space it sees falling below min_free_mb once two segments are on
+# disk: a real disk cannot be filled here, so shutil.disk_usage is replaced in that process.
+_SHRINKING_DISK_RECORDER = (
+    "import pathlib, shutil, sys\n"
+    "real, bag = shutil.disk_usage, pathlib.Path(sys.argv.pop(1))\n"
+    "def usage(path):\n"
+    "    full = bag.is_dir() and len(list(bag.glob('*.mcap'))) >= 2\n"
+    "    return real(path)._replace(free=10**6) if full else real(path)\n"
+    "shutil.disk_usage = usage\n"
+    "from voa_recording.recorder_node import main\n"
+    "sys.exit(main())\n"
+)
+
+
+def test_free_space_below_min_free_mb_stops_with_every_message_written(
+    probe, launch_node, tmp_path: Path
+) -> None:
+    bag = tmp_path / "shrinking"
+    argv = python_node(
+        "voa_recording.recorder_node",
+        params={
+            "output": str(bag),
+            "topics": [TOPIC],
+            "discovery_period": 0.2,
+            "min_free_mb": 50.0,
+        },
+    )
+    argv[1:3] = ["-c", _SHRINKING_DISK_RECORDER, str(bag)]
+    rec = launch_node("recorder", argv)
+    pub, String = _publisher(probe, rec)
+    i = 0
+    end = time.monotonic() + TIMEOUT_EXIT
+    while rec.alive():
+        assert time.monotonic() < end, "the recorder did not stop on low free space"
+        pub.publish(String(data=str(i)))
+        i += 1
+        probe.spin(PUBLISH_PERIOD)
+    code = rec.popen.wait(10.0)
+    launch_node.processes.remove(rec)  # stopped on purpose: not a crash
+    log = rec.log_text()
+    assert code == 2, log[-3000:]
+    m = re.search(
+        r"recording stopped: 1\.0 MB free .* below min_free_mb 50; the bag is "
+        r"closed with (\d+) messages .*0 messages lost",
+        log,
+    )
+    assert m, log[-3000:]
+    from voa_core.bags import BagReader
+
+    r = BagReader(bag)
+    got = [int(msg.msg.data) for msg in r.messages([TOPIC])]
+    assert not r.damage and got and got == list(range(len(got))) and len(got) == int(m.group(1))

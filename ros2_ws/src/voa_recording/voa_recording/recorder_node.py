@@ -19,15 +19,29 @@ write. The bag timestamp of a message is its middleware receive time (``received
 the message info, system clock, ns), as in ``ros2 bag record``, so the recorded order is the
 order of arrival even when the executor handles several pending messages at once.
 
+Disk space and write errors: the recorder refuses to start (exit code 1) when the file
+system of ``output`` has less than ``min_free_mb`` free, and checks it again at every poll
+(each ``min(0.1, segment_seconds / 4)`` s). When the free space falls below it, the recorder
+writes what it buffered (that margin is what ``min_free_mb`` keeps), closes the bag and exits
+with :data:`voa_ros_common.node_runner.EXIT_NODE_FAILED` (2). When a write fails (a full disk,
+a file-size limit, an I/O error) the bag is closed likewise: every finished segment stays
+readable and listed in ``metadata.yaml``, no temporary file is left, the error log says how
+many messages were lost, and the exit code is 2; it is 2 too when the final write at a stop
+fails. Never a silent loss.
+
 Parameters: ``output`` (str, bag directory; default ``voa_<UTC time>``), ``topics`` (string
-array), ``segment_seconds`` (s), ``discovery_period`` (s), ``storage`` (``mcap`` only).
+array), ``segment_seconds`` (s), ``discovery_period`` (s), ``storage`` (``mcap`` only),
+``min_free_mb`` (MB = 10^6 bytes; default 100).
 """
 
 from __future__ import annotations
 
+import errno
 import fnmatch
+import shutil
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -40,14 +54,15 @@ from rclpy.qos import (
 )
 
 from voa_core import names
-from voa_core.bags import SegmentedBagWriter, make_typestore
-from voa_ros_common.node_runner import run_node
+from voa_core.bags import BagWriteError, SegmentedBagWriter, make_typestore
+from voa_ros_common.node_runner import EXIT_NODE_FAILED, EXIT_OK, NodeFailed, run_node
 from voa_ros_common.qos import QOS_LATCHED
 
 __all__ = [
     "DEFAULT_TOPICS",
     "KNOWN_TOPICS",
     "RecorderNode",
+    "free_mb",
     "known_qos",
     "main",
     "message_class",
@@ -147,6 +162,15 @@ def message_class(msgtype: str) -> Any:
         raise ValueError(f"message type {msgtype} not installed ({exc})") from exc
 
 
+def free_mb(path: str | Path) -> float:
+    """Free space (MB = 10^6 bytes, for unprivileged writers) of the file system holding
+    ``path``, or its nearest existing ancestor (the bag directory may not exist yet)."""
+    p = Path(path).absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return shutil.disk_usage(p).free / 1e6
+
+
 def _desc(text: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=text)
 
@@ -165,8 +189,19 @@ class RecorderNode(Node):
         seg = float(p("segment_seconds", 1.0, _desc("s per bag file (max loss on kill)")).value)
         period = float(p("discovery_period", 0.5, _desc("s between topic discoveries")).value)
         storage = p("storage", "mcap", _desc("storage plugin: mcap")).value
+        self.min_free_mb = float(
+            p("min_free_mb", 100.0, _desc("MB free below which recording stops")).value
+        )
         if storage != "mcap":
             raise ValueError(f"storage {storage!r} unsupported: the recorder writes mcap")
+        if not self.min_free_mb >= 0.0:
+            raise ValueError(f"min_free_mb must be >= 0, got {self.min_free_mb}")
+        free = free_mb(output)
+        if free < self.min_free_mb:
+            raise OSError(
+                errno.ENOSPC,
+                f"only {free:.1f} MB free for {output}, min_free_mb is {self.min_free_mb:g}",
+            )
         self.typestore = make_typestore()
         self.writer = SegmentedBagWriter(output, segment_seconds=seg, typestore=self.typestore)
         self._subs: dict[str, Any] = {}
@@ -176,7 +211,7 @@ class RecorderNode(Node):
             if self._wanted(topic):
                 self._subscribe(topic, typ, known_qos(topic))
         self.create_timer(period, self._discover)
-        self.create_timer(min(0.1, seg / 4), self.writer.poll)
+        self.create_timer(min(0.1, seg / 4), self._poll)
         self.get_logger().info(
             f"recording {self.patterns} into {self.writer.path} ({seg} s segments)"
         )
@@ -222,9 +257,39 @@ class RecorderNode(Node):
 
         def on_message(data: bytes, info: Any) -> None:
             ts = int(info.get("received_timestamp", 0)) if isinstance(info, dict) else 0
-            self.writer.write(topic, ts if ts > 0 else self.get_clock().now().nanoseconds, data)
+            try:
+                self.writer.write(topic, ts if ts > 0 else self.get_clock().now().nanoseconds, data)
+            except BagWriteError as exc:
+                self._fail(exc)
 
         return on_message
+
+    def _poll(self) -> None:
+        """Write a due segment; stop recording when free space falls below ``min_free_mb``."""
+        free = free_mb(self.writer.path)
+        if free < self.min_free_mb:
+            buffered = self.writer.messages_buffered
+            try:
+                self.writer.close()  # writes the buffered messages into the kept margin
+            except BagWriteError as exc:
+                self._fail(exc)
+            self.get_logger().error(
+                f"recording stopped: {free:.1f} MB free on the disk of {self.writer.path}, "
+                f"below min_free_mb {self.min_free_mb:g}; the bag is closed with "
+                f"{self.writer.messages_written} messages (the last {buffered} written now), "
+                "0 messages lost"
+            )
+            raise NodeFailed(f"free space below min_free_mb ({free:.1f} MB)")
+        try:
+            self.writer.poll()
+        except BagWriteError as exc:
+            self._fail(exc)
+
+    def _fail(self, exc: BagWriteError) -> None:
+        """Log the lost messages, close what can be closed and end the node (exit code 2)."""
+        self.writer.close()  # after a failure: only retries metadata.yaml, never raises
+        self.get_logger().error(f"recording failed, the bag is closed: {exc}")
+        raise NodeFailed(str(exc)) from exc
 
     def _adapted_qos(self, topic: str) -> QoSProfile:
         infos = self.get_publishers_info_by_topic(topic)
@@ -257,10 +322,13 @@ class RecorderNode(Node):
             self._subscribe(topic, types[0], None)
 
     def destroy_node(self) -> None:
-        self.writer.close()
+        try:
+            self.writer.close()
+        except BagWriteError as exc:  # the last segment at a stop: reported, exit code 2
+            self.get_logger().error(f"recording failed at the stop, the bag is closed: {exc}")
         self.get_logger().info(
-            f"wrote {self.writer.path}: {sum(f['message_count'] for f in self.writer.files)} "
-            f"messages in {len(self.writer.files)} files"
+            f"wrote {self.writer.path}: {self.writer.messages_written} messages in "
+            f"{len(self.writer.files)} files"
         )
         super().destroy_node()
 
@@ -270,7 +338,22 @@ def main(args: list[str] | None = None) -> int:
     # SIGINT and SIGTERM only *request* the stop, which is taken between two callbacks: a
     # KeyboardInterrupt raised inside a callback could strike between the rename of a finished
     # segment and the metadata rewrite.
-    return run_node(RecorderNode, args=args, stop_on_signal=True)
+    nodes: list[RecorderNode] = []
+
+    def make_node() -> RecorderNode:
+        nodes.append(RecorderNode())
+        return nodes[-1]
+
+    code = run_node(
+        make_node,
+        args=args,
+        stop_on_signal=True,
+        startup_errors=(OSError, ValueError),
+        logger_name=names.RECORDER_NODE,
+    )
+    if code == EXIT_OK and nodes and nodes[0].writer.failure is not None:
+        return EXIT_NODE_FAILED  # the final write at the stop failed (logged by destroy_node)
+    return code
 
 
 if __name__ == "__main__":

@@ -8,8 +8,10 @@
     # KeyboardInterrupt / ExternalShutdownException end the spin normally (exit code 0)
     node.destroy_node(); rclpy.try_shutdown()   # always, also after an error
 
-Any other exception propagates (traceback, non-zero exit of the console script) after the same
-cleanup.
+A node that cannot go on (its reader thread died, its bag cannot be written) raises
+:class:`NodeFailed` from a callback: logged as an error, the same cleanup, exit code
+:data:`EXIT_NODE_FAILED`, so a launch ``respawn`` or an operator sees it. Any other exception
+propagates (traceback, non-zero exit of the console script) after the same cleanup.
 
 The executor spins in steps of at most :data:`STOP_POLL_SECONDS` rather than in one
 ``executor.spin()``: rclpy's SIGINT handler shuts the context down from its own thread, and a
@@ -38,7 +40,14 @@ from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-__all__ = ["EXIT_OK", "EXIT_STARTUP_FAILED", "STOP_POLL_SECONDS", "run_node"]
+__all__ = [
+    "EXIT_NODE_FAILED",
+    "EXIT_OK",
+    "EXIT_STARTUP_FAILED",
+    "STOP_POLL_SECONDS",
+    "NodeFailed",
+    "run_node",
+]
 
 NodeT = TypeVar("NodeT", bound=Node)
 
@@ -46,10 +55,16 @@ NodeT = TypeVar("NodeT", bound=Node)
 EXIT_OK = 0
 #: Exit code of a node whose construction raised one of ``startup_errors``.
 EXIT_STARTUP_FAILED = 1
+#: Exit code of a node that ran and then failed (:class:`NodeFailed` raised by a callback).
+EXIT_NODE_FAILED = 2
 #: s: longest wait of the executor between two checks for a shutdown or a requested stop.
 STOP_POLL_SECONDS = 0.05
 #: Signals that request a stop with ``stop_on_signal``.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class NodeFailed(RuntimeError):
+    """Raised by a node's callback when the node cannot continue (the message says why)."""
 
 
 def _make_executor(threads: int) -> Executor:
@@ -108,7 +123,7 @@ def run_node(
     Returns
     -------
     int
-        :data:`EXIT_OK` or :data:`EXIT_STARTUP_FAILED`.
+        :data:`EXIT_OK`, :data:`EXIT_STARTUP_FAILED` or :data:`EXIT_NODE_FAILED`.
     """
     if executor_threads < 1:
         raise ValueError(f"executor_threads must be >= 1, got {executor_threads}")
@@ -119,6 +134,7 @@ def run_node(
         stop_requested.set()
 
     node: NodeT | None = None
+    exit_code = EXIT_OK
     try:
         if stop_on_signal:
             # Installed before init, so a signal during startup is a stop request too.
@@ -141,10 +157,14 @@ def run_node(
             _spin(executor, stop_requested)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except NodeFailed as exc:
+        name = logger_name or getattr(node_factory, "__name__", "node")
+        get_logger(name).error(f"{name} failed: {exc}")
+        exit_code = EXIT_NODE_FAILED
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous_handlers.items():
             signal.signal(sig, handler)
-    return EXIT_OK
+    return exit_code
