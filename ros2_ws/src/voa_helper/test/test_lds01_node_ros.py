@@ -149,3 +149,48 @@ def test_main_exits_nonzero_on_missing_port(tmp_path: Path) -> None:
     run = subprocess.run(argv, capture_output=True, text=True, timeout=60)
     assert run.returncode == 1
     assert str(tmp_path / "absent") in run.stdout + run.stderr
+
+
+# The node on a serial port whose read raises an error the driver does not handle (a bug in
+# the driver or pyserial, not a lost port): injected into that process only.
+_BROKEN_SERIAL_NODE = """
+import sys
+import serial
+
+real_factory = serial.serial_for_url
+
+
+class BrokenRead:
+    def __init__(self, ser):
+        self.__dict__["_ser"] = ser
+
+    def __getattr__(self, name):
+        return getattr(self._ser, name)
+
+    def __setattr__(self, name, value):
+        setattr(self._ser, name, value)
+
+    def read(self, size=1):
+        raise RuntimeError("injected reader fault")
+
+
+serial.serial_for_url = lambda url, **kw: BrokenRead(real_factory(url, **kw))
+from voa_helper.lds01_node import main
+
+sys.exit(main())
+"""
+
+
+def test_a_dead_reader_thread_logs_an_error_and_exits_nonzero() -> None:
+    import subprocess
+    import sys
+
+    argv = [sys.executable, "-c", _BROKEN_SERIAL_NODE, "--ros-args", "-p", "port:=loop://"]
+    try:
+        run = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"the node kept running with a dead reader thread: {exc.stdout!r}")
+    out = run.stdout + run.stderr
+    assert run.returncode == 2, out
+    assert "LDS-01 reader died: RuntimeError('injected reader fault')" in out, out
+    assert "lds01_driver failed" in out, out

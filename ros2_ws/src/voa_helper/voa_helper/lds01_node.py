@@ -6,6 +6,12 @@ A thin adapter around :class:`voa_drivers.lds01.Lds01Driver`: a reader thread ca
 ``driver.read()`` and publishes each revolution with sensor QoS (BEST_EFFORT). Angles and beam
 order are the official ``hls_lfcd_lds_driver``'s; range values follow REP 117 (+inf for no
 return, where the official driver publishes 0.0). See :mod:`voa_drivers.lds01.scan`.
+
+The driver itself rides out a lost port (it reopens it with backoff). Anything else that ends
+the reader thread (an unexpected error of the driver or of the serial layer) is logged as an
+error and the process exits with code 2 (:class:`voa_ros_common.reader_thread.ReaderThread`):
+a node that stays alive publishing nothing would hide the fault; a launch ``respawn`` restarts
+an exited one.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from voa_drivers.lds01.driver import Lds01Driver
 from voa_ros_common.conversions import laser_scan_to_msg
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_SENSOR
+from voa_ros_common.reader_thread import ReaderThread
 
 READ_TIMEOUT_S = 0.5  # one driver.read() wait; bounds shutdown latency
 JOIN_TIMEOUT_S = 2.0  # wait for the reader thread at shutdown
@@ -82,9 +89,8 @@ class Lds01Node(Node):
         )
         self.publisher = self.create_publisher(LaserScan, topic, QOS_SENSOR)
         self.scans_published = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="lds01_reader", daemon=True)
-        self._thread.start()
+        self.reader = ReaderThread(self, "LDS-01 reader", self._run)
+        self.reader.start()
         self.get_logger().info(
             f"LDS-01 on {self.port} -> '{self.publisher.topic_name}' (frame '{self.frame_id}', "
             f"REP 117 ranges: +inf = no return, -inf = too close)"
@@ -94,27 +100,28 @@ class Lds01Node(Node):
         self.declare_parameter(name, default, ParameterDescriptor(description=description))
         return self.get_parameter(name).value
 
-    def _run(self) -> None:
-        while not self._stop.is_set():
+    def _run(self, stop: threading.Event) -> None:
+        """Reader loop: publish every revolution until ``stop`` (an error ends the node)."""
+        while not stop.is_set():
             try:
                 scan = self.driver.read(timeout=READ_TIMEOUT_S)
             except DriverOperationError:
-                break  # closed
+                if stop.is_set():
+                    return  # closed by destroy_node
+                raise
             if scan is None:
                 continue
             try:
                 self.publisher.publish(laser_scan_to_msg(scan, self.frame_id))
                 self.scans_published += 1
             except Exception:
-                if self._stop.is_set() or not self.context.ok():
-                    break  # shutting down
+                if stop.is_set() or not self.context.ok():
+                    return  # shutting down
                 raise
 
     def destroy_node(self) -> None:
         """Stop the reader, stop the motor and close the port, then destroy the node."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=JOIN_TIMEOUT_S)
+        self.reader.stop(JOIN_TIMEOUT_S)
         ros_logging = self.context.ok()  # after an external shutdown rosout is gone
         if not ros_logging:
             for handler in list(self._pylog.handlers):
