@@ -216,3 +216,51 @@ def test_bad_mode_exits_nonzero() -> None:
     run = _run_depth_camera("-p", "mode:=bogus")
     assert run.returncode == 1
     assert "depth_camera cannot start" in run.stdout + run.stderr and "bogus" in run.stderr
+
+
+# RealSense mode with a camera that delivers two frames and is then lost: a stand-in for
+# RealSenseDepthSource (no device here), injected into that process only.
+_LOST_CAMERA_NODE = """
+import sys
+import numpy as np
+import voa_helper.depth_camera_node as node_module
+from voa_core.depth_image import CameraIntrinsics
+from voa_drivers.errors import DriverOperationError
+from voa_drivers.realsense import DepthFrame
+
+
+class LostCamera:
+    def __init__(self, width, height, fps, serial_number=None):
+        self.intr = CameraIntrinsics(width, height, 500.0, 500.0, width / 2, height / 2)
+        self.frames = 0
+
+    def read(self, timeout=1.0):
+        self.frames += 1
+        if self.frames > 2:
+            raise DriverOperationError("RealSense: device disconnected")
+        depth = np.full((self.intr.height, self.intr.width), 0.5, np.float32)
+        return DepthFrame(depth, self.intr, 1.0e9 + self.frames, self.frames)
+
+    def close(self):
+        pass
+
+
+node_module.RealSenseDepthSource = LostCamera
+sys.exit(node_module.main())
+"""
+
+
+def test_a_lost_realsense_ends_the_node_with_an_error() -> None:
+    import subprocess
+    import sys
+
+    argv = [sys.executable, "-c", _LOST_CAMERA_NODE, "--ros-args", "-p", "mode:=realsense"]
+    argv += ["-p", "realsense_width:=64", "-p", "realsense_height:=48"]
+    try:
+        run = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"the node kept running without its camera: {exc.stdout!r}")
+    out = run.stdout + run.stderr
+    assert run.returncode == 2, out
+    assert "RealSense reader died: DriverOperationError('RealSense: device disconnected')" in out
+    assert "depth_camera failed" in out, out

@@ -8,7 +8,9 @@ CameraInfo for another size are dropped, counted per reason (:attr:`DepthCameraN
 and logged at most once per ``reject_log_period`` seconds.
 
 Mode ``realsense``: reads a RealSense directly through ``pyrealsense2``; if the package or a
-device is missing the node logs an error and the process exits with status 1.
+device is missing the node logs an error and the process exits with status 1. If the reader
+thread dies later (the device is lost, any error) the node logs it and exits with status 2
+(:class:`voa_ros_common.reader_thread.ReaderThread`), for a launch ``respawn`` to restart it.
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ from voa_ros_common.conversions import (
 )
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_SENSOR
+from voa_ros_common.reader_thread import ReaderThread
 
 REALSENSE_READ_TIMEOUT_S = 1.0  # one frame wait in RealSense mode
 JOIN_TIMEOUT_S = 3.0  # wait for the RealSense reader thread at shutdown
@@ -96,8 +99,7 @@ class DepthCameraNode(Node):
         self.image_pub = self.create_publisher(Image, out_image, QOS_SENSOR)
         self.info_pub = self.create_publisher(CameraInfo, out_info, QOS_SENSOR)
         self._source: RealSenseDepthSource | None = None
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._reader: ReaderThread | None = None
         if self.mode == "topic":
             self.create_subscription(CameraInfo, in_info, self._on_info, QOS_SENSOR)
             self.create_subscription(Image, in_image, self._on_image, QOS_SENSOR)
@@ -111,8 +113,9 @@ class DepthCameraNode(Node):
             )
             if not self.frame_id:
                 self.frame_id = names.DEPTH_OPTICAL_FRAME
-            self._thread = threading.Thread(target=self._run_realsense, daemon=True)
-            self._thread.start()
+            # A reader that dies (device lost, any error) ends the process with code 2.
+            self._reader = ReaderThread(self, "RealSense reader", self._run_realsense)
+            self._reader.start()
             self.get_logger().info(f"depth_camera: RealSense {rs_width}x{rs_height}@{rs_fps}")
 
     def _param(self, name: str, default: Any, description: str) -> Any:
@@ -146,23 +149,25 @@ class DepthCameraNode(Node):
         self._publish(depth, intr, header, info_msg)
 
     # --- RealSense mode -----------------------------------------------------------------------
-    def _run_realsense(self) -> None:
+    def _run_realsense(self, stop: threading.Event) -> None:
+        """Reader loop until ``stop``; any error (``DriverOperationError``: the device was
+        lost) ends it and with it the node (see :class:`ReaderThread`)."""
         assert self._source is not None
-        while not self._stop.is_set():
+        while not stop.is_set():
             try:
                 frame = self._source.read(timeout=REALSENSE_READ_TIMEOUT_S)
-            except DriverOperationError as exc:
-                if not self._stop.is_set():
-                    self.get_logger().error(f"RealSense stopped: {exc}")
-                break
+            except DriverOperationError:
+                if stop.is_set():
+                    return  # closed by destroy_node
+                raise
             if frame is None:
                 continue
             header = Header(stamp=time_msg_from_seconds(frame.stamp), frame_id=self.frame_id)
             try:
                 self._publish(frame.depth, frame.intrinsics, header, None)
             except Exception:
-                if self._stop.is_set() or not self.context.ok():
-                    break
+                if stop.is_set() or not self.context.ok():
+                    return
                 raise
 
     # --- shared -------------------------------------------------------------------------------
@@ -194,9 +199,8 @@ class DepthCameraNode(Node):
 
     def destroy_node(self) -> None:
         """Stop the RealSense reader (if any) and destroy the node."""
-        self._stop.set()
-        if self._thread is not None and self._thread.is_alive():
-            self._thread.join(timeout=JOIN_TIMEOUT_S)
+        if self._reader is not None:
+            self._reader.stop(JOIN_TIMEOUT_S)
         if self._source is not None:
             self._source.close()
         super().destroy_node()
