@@ -147,15 +147,15 @@ def test_helper_tf_frames_and_latched_static_frames(probe, launch_node, mug_arti
     static = probe.collect(TFMessage, names.TF_STATIC_TOPIC, QOS_TF_STATIC)
     probe.spin_until(
         lambda: any(
-            t.child_frame_id == names.arm_base_frame() for m in static for t in m.transforms
+            t.child_frame_id == names.ACTOR_BASE_FRAME for m in static for t in m.transforms
         ),
         10.0,
         "the latched world -> base_link",
         procs,
     )
     by_child = {t.child_frame_id: t for m in static for t in m.transforms}
-    base_link = by_child[names.arm_base_frame()]
+    base_link = by_child[names.ACTOR_BASE_FRAME]
     assert base_link.header.frame_id == names.WORLD_FRAME
     world_to_base = _matrix(base_link) @ _matrix(by_child["base"])
-    assert by_child["base"].header.frame_id == names.arm_base_frame()
+    assert by_child["base"].header.frame_id == names.ACTOR_BASE_FRAME
     assert np.allclose(world_to_base, yaw_matrix(*DEFAULT_ACTOR_BASE_IN_WORLD), atol=1e-9)

@@ -25,7 +25,7 @@ mapping: ``format: voa_dataset``, ``version: 1``, ``object_id``, ``sensor_type``
 - per configuration ``x``, :data:`~voa_core.names.DATASET_OBSERVATION_TOPIC`
   (``/voa/dataset/observation``) ``voa_interfaces/Assistance``: ``config_index = x``, the
   sensor pose, and the observation (``scan``: REP 117 ranges, m; or ``depth`` 32FC1 m,
-  0 = invalid, with ``camera_info``).
+  NaN = invalid as REP 118 asks, with ``camera_info``).
 
 Timestamps (bag and headers) are synthetic: the start time plus 1 ms per message, so the order
 is the protocol's.
@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 
 from voa_core.artifact import ObjectModel, pose_set_id
 from voa_core.bags import BagWriter, make_typestore
+from voa_core.depth_image import to_rep118_32fc1
 from voa_core.evaluation import (
     artifact_hash,
 )
@@ -147,7 +148,8 @@ def _empty_scan(ts: Any, t_ns: int) -> Any:
 
 
 def _image(ts: Any, t_ns: int, depth: NDArray[np.float32] | None) -> Any:
-    d = np.zeros((0, 0), np.float32) if depth is None else np.asarray(depth, "<f4")
+    # REP 118: invalid pixels (0 in the decoded observation) travel as NaN in 32FC1.
+    d = np.zeros((0, 0), np.float32) if depth is None else to_rep118_32fc1(depth).astype("<f4")
     h, w = d.shape
     return ts.types["sensor_msgs/msg/Image"](
         header=_header(ts, t_ns, "camera_depth_optical_frame" if depth is not None else ""),

@@ -3,9 +3,19 @@
 Plain functions on the fields of ``sensor_msgs/Image`` and ``sensor_msgs/CameraInfo`` (no ROS
 imports), so they run the same on messages, bags and direct camera frames.
 
-Output convention: ``(h, w) float32`` depth along the optical axis in metres, **0.0 = invalid**
-(REP 118 for 16UC1; for 32FC1 we fold NaN, +-inf and negative values into 0 so that consumers
-test one sentinel).
+Two conventions, one rule:
+
+* **On the wire** (``sensor_msgs/Image``, REP 118): 32FC1 carries metres with **NaN** for an
+  invalid pixel (:func:`to_rep118_32fc1` encodes it); 16UC1 carries millimetres with 0 =
+  invalid and is accepted on input.
+* **Decoded arrays** (what :func:`depth_to_metres` returns, the artifact's predicted images, the
+  similarity input): ``(h, w) float32`` metres with **0.0 = invalid**. Decoding folds NaN,
+  +-inf, 0 and negative values into 0, so every consumer (actor, evaluation, dataset readers,
+  similarity) masks the same pixels whatever the encoding; the similarity functions also take
+  NaN as invalid directly (:mod:`voa_core.similarity`).
+
+The conversion happens only at the message boundary, so the artifact's stored images (0 =
+invalid) are unchanged.
 """
 
 from __future__ import annotations
@@ -31,6 +41,7 @@ __all__ = [
     "downsample_depth",
     "intrinsics_from_camera_info",
     "scale_intrinsics",
+    "to_rep118_32fc1",
 ]
 
 MM_PER_M = 1000.0
@@ -150,8 +161,28 @@ def depth_to_metres(
     if encoding == "16UC1":
         return (raw.astype(np.float32) * np.float32(scale)).astype(np.float32)
     depth = raw.astype(np.float32)
+    # REP 118: NaN marks an invalid 32FC1 pixel; +-inf and negatives are no depth either.
     depth[~np.isfinite(depth) | (depth < 0.0)] = 0.0
     return depth
+
+
+def to_rep118_32fc1(depth: ArrayLike) -> NDArray[np.float32]:
+    """Decoded depth (0 = invalid) -> the 32FC1 payload REP 118 asks for (NaN = invalid).
+
+    Parameters
+    ----------
+    depth : array_like, shape (h, w)
+        Metres; 0, NaN, +-inf or negative = invalid.
+
+    Returns
+    -------
+    numpy.ndarray
+        (h, w) float32 metres, NaN where invalid (a new array; the input is not modified).
+    """
+    d = np.array(depth, dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        d[~(np.isfinite(d) & (d > 0.0))] = np.nan
+    return d
 
 
 def downsample_depth(

@@ -32,13 +32,12 @@ __all__ = [
     "DEPTH_OPTICAL_FRAME",
     "EPISODE_TOPIC",
     "GRASP_OUTCOME_TOPIC",
-    "CAMERA_ARM_PREFIX",
+    "ACTOR_BASE_FRAME",
+    "CAMERA_ARM_BASE_FRAME",
     "JOINT_STATES_TOPIC",
     "OBJECT_ML_FRAME",
     "TF_STATIC_TOPIC",
     "TF_TOPIC",
-    "UR_JOINT_NAMES",
-    "arm_base_frame",
     "HELPER_NODE",
     "LASER_FRAME",
     "LDS01_NODE",
@@ -146,24 +145,11 @@ TF_TOPIC = "/tf"
 TF_STATIC_TOPIC = "/tf_static"
 #: ``sensor_msgs/JointState`` of the arms, from RTDE.
 JOINT_STATES_TOPIC = "/joint_states"
-#: Frame and joint-name prefix of the helper's camera arm (as ur_description's ``tf_prefix``):
-#: the actor arm is unprefixed (``base_link``, ``shoulder_pan_joint``), the camera arm's frames
-#: and joints start with this, so both arms share ``/tf`` and ``/joint_states``.
-CAMERA_ARM_PREFIX = "camera_arm_"
-#: The UR joint names (ur_description), in RTDE's ``actual_q`` order.
-UR_JOINT_NAMES = (
-    "shoulder_pan_joint",
-    "shoulder_lift_joint",
-    "elbow_joint",
-    "wrist_1_joint",
-    "wrist_2_joint",
-    "wrist_3_joint",
-)
-
-
-def arm_base_frame(prefix: str = "") -> str:
-    """The ``base_link`` frame of the arm with frame prefix ``prefix`` ("" = the actor arm)."""
-    return f"{prefix}base_link"
+#: The actor arm's ``base_link`` (ur_description, no prefix); ``world -> base_link`` is static.
+ACTOR_BASE_FRAME = "base_link"
+#: The helper camera arm's ``base_link``: its frames and joints carry the prefix ``camera_arm_``
+#: (ur_description's ``tf_prefix``), so both arms share ``/tf`` and ``/joint_states``.
+CAMERA_ARM_BASE_FRAME = "camera_arm_base_link"
 
 
 def private_name(node_name: str, name: str) -> str:

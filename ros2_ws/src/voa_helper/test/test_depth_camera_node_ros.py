@@ -141,9 +141,10 @@ def test_validates_downsamples_and_counts_rejections(context) -> None:
     depth = np.frombuffer(bytes(out.data), dtype=np.float32).reshape(24, 32)
     blocks = (mm * 1e-3).reshape(24, 2, 32, 2).transpose(0, 2, 1, 3).reshape(24, 32, 4)
     expect = np.where(blocks > 0, blocks, np.inf).min(axis=2)
-    expect[np.isinf(expect)] = 0
+    # REP 118: an invalid output pixel (0 mm upstream) is NaN in 32FC1.
+    expect[np.isinf(expect)] = np.nan
     np.testing.assert_allclose(depth, expect, rtol=1e-6)
-    assert depth[0, 0] == 0.0
+    assert np.isnan(depth[0, 0])
     info = infos[-1]
     assert (info.width, info.height) == (32, 24)
     np.testing.assert_allclose(info.k, [250.0, 0, 15.5, 0, 255.0, 11.5, 0, 0, 1])
@@ -190,7 +191,7 @@ def test_32fc1_passthrough_header_frame_override(context) -> None:
     out = images[-1]
     assert out.header.frame_id == "override_frame"
     depth = np.frombuffer(bytes(out.data), dtype=np.float32).reshape(48, 64)
-    assert depth[3, 4] == 0.0 and depth[0, 0] == pytest.approx(0.75)
+    assert np.isnan(depth[3, 4]) and depth[0, 0] == pytest.approx(0.75)
 
 
 @pytest.mark.skipif(

@@ -1,7 +1,8 @@
 """ROS 2 node ``depth_camera``: validated REP 118 depth in metres plus matching intrinsics.
 
 Mode ``topic`` (default): subscribes to an upstream depth image (16UC1 millimetres or 32FC1
-metres) and its CameraInfo, and republishes 32FC1 metres (0 = invalid) with a CameraInfo whose
+metres) and its CameraInfo, and republishes 32FC1 metres (NaN = invalid, REP 118; an upstream
+0 mm, NaN or negative pixel is invalid) with a CameraInfo whose
 intrinsics match the (optionally downsampled) image; the header (stamp, frame) is the upstream
 image's. Frames with a wrong encoding, an inconsistent size / step, no CameraInfo yet, or a
 CameraInfo for another size are dropped, counted per reason (:attr:`DepthCameraNode.rejections`)

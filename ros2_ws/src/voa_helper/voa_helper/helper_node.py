@@ -48,6 +48,7 @@ from voa_ros_common.conversions import matrix_to_pose_msg
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR
 from voa_ros_common.tf import (
+    CAMERA_ARM_PREFIX,
     JointStatePublisher,
     TfPublisher,
     arm_base_transforms,
@@ -160,7 +161,7 @@ class HelperNode(Node):
         if isinstance(self.mover, CameraArmMover):
             ctrl = self.mover.controller
             self._joint_states = JointStatePublisher(
-                self, ur_joint_reader(ctrl, lambda: ctrl.rtde.connected), names.CAMERA_ARM_PREFIX
+                self, ur_joint_reader(ctrl, lambda: ctrl.rtde.connected), CAMERA_ARM_PREFIX
             )
         self._episodes: queue.Queue[PoseBelief | None] = queue.Queue()
         self._handled: set[str] = set()
@@ -359,7 +360,7 @@ class HelperNode(Node):
         if self.model.sensor_type == "depth" and arm is not None:
             x, y, z = (float(v) for v in arm["base_xyz"])
             base = placement_matrix(x, y, z, float(arm["base_yaw"]))
-            self.tf.set_static(arm_base_transforms(base, names.CAMERA_ARM_PREFIX, self.tf.now()))
+            self.tf.set_static(arm_base_transforms(base, CAMERA_ARM_PREFIX, self.tf.now()))
 
     def _show_sensor(self, pose: np.ndarray) -> None:
         """``world -> laser`` / ``camera_depth_optical_frame`` on ``/tf``: the placed sensor."""

@@ -97,6 +97,12 @@ VALUES = {
     "WORLD_FRAME": "world",
     "LASER_FRAME": "laser",
     "DEPTH_OPTICAL_FRAME": "camera_depth_optical_frame",
+    "OBJECT_ML_FRAME": "object_ml",
+    "ACTOR_BASE_FRAME": "base_link",
+    "CAMERA_ARM_BASE_FRAME": "camera_arm_base_link",
+    "TF_TOPIC": "/tf",
+    "TF_STATIC_TOPIC": "/tf_static",
+    "JOINT_STATES_TOPIC": "/joint_states",
 }
 
 

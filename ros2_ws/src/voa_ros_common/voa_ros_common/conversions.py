@@ -19,7 +19,12 @@ from numpy.typing import NDArray
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import Header
 
-from voa_core.depth_image import CameraIntrinsics, depth_to_metres, intrinsics_from_camera_info
+from voa_core.depth_image import (
+    CameraIntrinsics,
+    depth_to_metres,
+    intrinsics_from_camera_info,
+    to_rep118_32fc1,
+)
 from voa_core.laser_scan import LaserScanData
 from voa_core.transforms import matrix_to_position_quaternion, position_quaternion_to_matrix
 
@@ -126,7 +131,7 @@ def laser_scan_from_msg(msg: LaserScan) -> LaserScanData:
 
 
 def depth_from_image_msg(msg: Image) -> NDArray[np.float32]:
-    """Validate a REP 118 depth ``sensor_msgs/Image`` and return (h, w) float32 metres (0 = bad).
+    """Validate a REP 118 depth ``sensor_msgs/Image``; (h, w) float32 metres, 0 = invalid.
 
     Raises
     ------
@@ -139,10 +144,15 @@ def depth_from_image_msg(msg: Image) -> NDArray[np.float32]:
 
 
 def depth_to_image_msg(depth: NDArray[np.float32], header: Header) -> Image:
-    """Encode (h, w) float32 metres as a 32FC1 ``sensor_msgs/Image`` in host byte order."""
-    d = np.ascontiguousarray(depth, dtype=np.float32)
+    """Encode (h, w) metres as a REP 118 32FC1 ``sensor_msgs/Image`` in host byte order.
+
+    Invalid pixels (0, NaN, +-inf, negative in ``depth``) are NaN in the message (REP 118);
+    :func:`depth_from_image_msg` decodes them back to 0.
+    """
+    d = np.asarray(depth)
     if d.ndim != 2:
         raise ValueError(f"depth must be 2-d, got shape {d.shape}")
+    d = np.ascontiguousarray(to_rep118_32fc1(d))
     msg = Image()
     msg.header = header
     msg.height, msg.width = int(d.shape[0]), int(d.shape[1])

@@ -35,6 +35,9 @@ from voa_core import names
 from voa_core.transforms import matrix_to_position_quaternion
 
 __all__ = [
+    "ACTOR_PREFIX",
+    "CAMERA_ARM_PREFIX",
+    "UR_JOINT_NAMES",
     "QOS_JOINT_STATES",
     "QOS_TF",
     "JointStatePublisher",
@@ -55,6 +58,21 @@ QOS_TF_STATIC = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+#: Frame and joint-name prefixes of the two arms (ur_description's ``tf_prefix``): the actor's
+#: ``base_link`` / ``shoulder_pan_joint``, the camera arm's ``camera_arm_base_link`` /
+#: ``camera_arm_shoulder_pan_joint``.
+ACTOR_PREFIX = ""
+CAMERA_ARM_PREFIX = "camera_arm_"
+#: The UR joint names (ur_description), in RTDE's ``actual_q`` order.
+UR_JOINT_NAMES = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
 )
 
 #: ``/joint_states``: robot_state_publisher's default subscription (reliable, depth 10).
@@ -121,10 +139,10 @@ def arm_base_transforms(
         The arm's controller ``base`` frame in ``world`` (m), as the placements of
         :mod:`voa_core.ur5e_constants` and the depth specs give it.
     prefix : str
-        Frame prefix ("" for the actor arm, :data:`voa_core.names.CAMERA_ARM_PREFIX`).
+        Frame prefix ("" (:data:`ACTOR_PREFIX`) for the actor arm, :data:`CAMERA_ARM_PREFIX`).
     stamp : builtin_interfaces/Time
     """
-    base_link = names.arm_base_frame(prefix)
+    base_link = f"{prefix}base_link"
     # base_link -> base is its own inverse (a yaw of pi), so world -> base_link = T @ Rz(pi).
     world_to_base_link = np.asarray(world_to_base, dtype=np.float64) @ _BASE_LINK_TO_BASE
     return [
@@ -146,7 +164,7 @@ def joint_state_msg(positions: Sequence[float], prefix: str, stamp: Time) -> Joi
         raise ValueError(f"a UR arm has six finite joint positions, got {positions!r}")
     msg = JointState()
     msg.header.stamp = stamp
-    msg.name = [f"{prefix}{n}" for n in names.UR_JOINT_NAMES]
+    msg.name = [f"{prefix}{n}" for n in UR_JOINT_NAMES]
     msg.position = [float(v) for v in q]
     return msg
 
@@ -219,7 +237,7 @@ class JointStatePublisher:
     node : rclpy Node
     read_q : callable () -> sequence of 6 float (rad) or None
     prefix : str
-        Joint-name prefix ("" for the actor arm, :data:`voa_core.names.CAMERA_ARM_PREFIX`).
+        Joint-name prefix ("" (:data:`ACTOR_PREFIX`) for the actor arm, :data:`CAMERA_ARM_PREFIX`).
     rate_hz : float
         Polling rate (Hz, > 0).
     """

@@ -76,6 +76,8 @@ def depth_messages(
 ) -> tuple[Any, Any]:
     """``(Image 32FC1, CameraInfo)`` of a (h, w) depth image in m (0 = invalid).
 
+    The message carries NaN where ``depth`` is invalid (REP 118, :func:`depth_to_image_msg`).
+
     ``intrinsics`` is any object with ``fx, fy, cx, cy`` in pixels of this image.
     """
     d = np.asarray(depth, dtype=np.float32)

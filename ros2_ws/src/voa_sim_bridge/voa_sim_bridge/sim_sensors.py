@@ -18,8 +18,9 @@ applied.
 Depth image
 -----------
 ``SimDepthCamera.render`` returns a float32 (height, width) image of z-depth in metres along the
-optical axis of ``camera_depth_optical_frame`` (REP 118 32FC1), 0 where no surface is seen
-(within the far clip). Optional Gaussian noise (m) on valid pixels. Rendering uses
+optical axis of ``camera_depth_optical_frame``, 0 where no surface is seen within the far clip
+(the decoded-array convention of :mod:`voa_core.depth_image`; its 32FC1 message carries NaN
+there, REP 118). Optional Gaussian noise (m) on valid pixels. Rendering uses
 ``mujoco.Renderer`` offscreen with ``MUJOCO_GL`` chosen by :func:`world.select_gl_backend`.
 The renderer may be called from any thread (one at a time; hold ``world.lock``): with EGL its
 context is released after every frame. Measured here: EGL (Mesa llvmpipe) and OSMesa both give
