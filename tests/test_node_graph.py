@@ -188,7 +188,6 @@ def test_sensor_timeout_actor_grasps_on_its_belief(probe, launch_node, mug_artif
 @pytest.mark.parametrize(
     ("fault", "reason"),
     [
-        ("nan_ranges", "not_finite"),
         ("wrong_beam_count", "wrong_shape"),
         ("no_return", "all_invalid"),
         ("wrong_increment", "wrong_shape"),
@@ -209,6 +208,32 @@ def test_malformed_observation_is_rejected(probe, launch_node, mug_artifact, fau
     assert all(b.source == "prior" for b in beliefs if b.episode_id == f"mug-bad-{fault}")
     actor_log = procs[-1].log_text()
     assert f"observation rejected ({reason}" in actor_log
+
+
+def test_a_scan_that_lost_the_object_beams_is_not_sent(probe, launch_node, mug_artifact):
+    """Every scan is NaN (not measured): the helper counts each and takes the next one, never
+    sends one, and the actor grasps on the prior after its assistance timeout."""
+    from voa_core.artifact import load_artifact
+    from voa_core.voa import best_grasp
+
+    model = load_artifact(mug_artifact)
+    procs = _start_graph(
+        launch_node,
+        mug_artifact,
+        true_pose=0,
+        sensor_params={"fault": "nan_ranges"},
+        assistance_timeout=20.0,
+    )
+    outcome, choices, beliefs = _run_episode(probe, procs, "mug-lost-beams")
+    assert choices[0].assist
+    g0, _ = best_grasp(model.pose_set.weights, model.grasp_scores)
+    assert not outcome.assisted and outcome.grasp_index == g0
+    assert all(b.source == "prior" for b in beliefs if b.episode_id == "mug-lost-beams")
+    helper_log = procs[1].log_text()
+    assert "scan rejected (too_few_measured, 1 so far)" in helper_log
+    assert "scan rejected (too_few_measured, 2 so far)" in helper_log  # took the next scan
+    assert "no usable observation" in helper_log
+    assert "observation rejected" not in procs[-1].log_text()  # nothing reached the actor
 
 
 @pytest.mark.parametrize(("name", "value"), [("joint_speed", 5.0), ("tool_speed", 0.0)])

@@ -60,7 +60,7 @@ def test_degenerate_update_keeps_the_prior() -> None:
         (np.full(360, 0.5), 2, "lidar", RejectReason.UNKNOWN_CONFIG),
         (np.full(360, 0.5), -1, "lidar", RejectReason.UNKNOWN_CONFIG),
         (np.full(359, 0.5), 0, "lidar", RejectReason.WRONG_SHAPE),
-        (np.full(360, np.nan), 0, "lidar", RejectReason.NOT_FINITE),
+        (np.full(360, np.nan), 0, "lidar", RejectReason.TOO_FEW_MEASURED),
         (np.full(360, np.inf), 0, "lidar", RejectReason.ALL_INVALID),
         (np.full(360, 0.5), 0, "depth", RejectReason.WRONG_SENSOR),
     ],

@@ -14,7 +14,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from voa_actor.grasp_execution import GRASP_STEPS, GraspExecutor, GraspPlan
+from voa_actor.grasp_execution import GRASP_STEPS, GraspExecutor, GraspPlan, grasp_report
 from voa_core.ur5e_constants import UR5E_HOME_Q
 from voa_core.ur5e_kinematics import (
     forward_kinematics,
@@ -186,3 +186,69 @@ def test_a_cancelled_grasp_commands_nothing_after_the_cancelled_step():
         with pytest.raises(MotionCancelled):  # refused before the gripper opens again
             GraspExecutor(c.arm, c.gripper).execute(_plan())
         assert c.grip_commands() == [(OPEN_MM, 20, 50)]
+
+
+def test_a_limit_violation_at_the_approach_after_motion_is_reported_as_executed(cell):
+    """The approach target passes the target checks, but the driver's IK path check refuses
+    the movel (beyond the arm's reach) after the gripper opened and the arm reached the
+    pre-grasp: the outcome must say that something moved, and where it stopped."""
+    plan = _plan()
+    far = plan.approach_pose.copy()
+    far[:3] = [0.88, 0.0, 0.3]  # inside the workspace box, outside the UR5e's reach
+    plan = GraspPlan(plan.pre_grasp_q, far, plan.lift_pose, plan.retreat_q, 5.0)
+    with pytest.raises(LimitViolation) as info:
+        GraspExecutor(cell.arm, cell.gripper).execute(plan)
+    exc = info.value
+    assert exc.step == "approach"
+    assert exc.steps_completed == ("open", "pre_grasp")
+    assert exc.commands_sent == 2  # the open command and the pre-grasp program
+    assert cell.programs_after() == 1 and cell.grip_commands() == [(OPEN_MM, 20, 50)]
+    report = grasp_report(error=exc)
+    assert report.executed and not report.success
+    assert report.failed_step == "approach" and report.commands_sent == 2
+    assert report.reason.startswith("approach: LimitViolation: ")
+    assert report.steps_completed == ("open", "pre_grasp")
+
+
+def test_a_refused_plan_names_its_step_and_sent_nothing(cell):
+    plan = _plan()
+    low_lift = plan.lift_pose.copy()
+    low_lift[2] = -0.5
+    with pytest.raises(LimitViolation) as info:
+        GraspExecutor(cell.arm, cell.gripper).execute(
+            GraspPlan(plan.pre_grasp_q, plan.approach_pose, low_lift, plan.retreat_q, 5.0)
+        )
+    report = grasp_report(error=info.value)
+    assert not report.executed and report.commands_sent == 0
+    assert report.failed_step == "lift" and report.steps_completed == ()
+    assert cell.sim.programs_received == [] and cell.grip_commands() == []
+
+
+def test_the_report_of_a_grasp_run_through(cell):
+    report = grasp_report(result=GraspExecutor(cell.arm, cell.gripper).execute(_plan()))
+    assert report.executed and report.success and report.failed_step == "" == report.reason
+    assert report.steps_completed == GRASP_STEPS and report.commands_sent == 6
+
+
+def test_the_report_of_an_empty_close():
+    with Cell(FAST_SIM, object_width_mm=None) as c:
+        report = grasp_report(result=GraspExecutor(c.arm, c.gripper).execute(_plan(width_mm=1.0)))
+    assert report.executed and not report.success
+    assert (report.failed_step, report.reason) == ("close", "no_grip_detected")
+
+
+def test_a_protective_stop_mid_pre_grasp_was_executed():
+    with Cell(FAST_SIM, object_width_mm=30.0) as c:
+        c.sim.when_motion_reaches(0.4, lambda: c.sim.trigger_protective_stop("test"))
+        with pytest.raises(ProtectiveStop) as info:
+            GraspExecutor(c.arm, c.gripper).execute(_plan())
+    report = grasp_report(error=info.value)
+    assert report.executed and report.failed_step == "pre_grasp"
+    assert report.commands_sent == 2 and report.steps_completed == ("open",)
+
+
+def test_a_dry_run_sends_nothing():
+    arm = URController("127.0.0.1", dry_run=True)
+    report = grasp_report(result=GraspExecutor(arm, None).execute(_plan()))
+    assert not report.executed and report.commands_sent == 0
+    assert report.steps_completed == ("pre_grasp", "approach", "lift", "retreat")

@@ -35,11 +35,12 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
 from voa_actor.belief_tracker import ActorBelief, ObservationRejected, RejectReason
-from voa_actor.grasp_execution import GraspExecutor
+from voa_actor.grasp_execution import GraspExecutor, GraspReport, grasp_report
 from voa_actor.grasp_planning import GraspGeometry, plan_grasp
 from voa_core import names
 from voa_core.artifact import ObjectModel, load_artifact, pose_set_id
 from voa_core.depth_image import DepthImageError, depth_to_metres, downsample_depth
+from voa_core.scan_coverage import DEFAULT_MIN_MEASURED_FRACTION
 from voa_core.transforms import yaw_matrix
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_drivers.twofg7 import TwoFG7Client
@@ -145,6 +146,13 @@ class ActorNode(Node):
         lift = p("lift_height", 0.15, _desc("lift after closing (m)")).value
         joint_speed = float(p("joint_speed", 0.5, _desc("movej speed (rad/s)")).value)
         tool_speed = float(p("tool_speed", 0.1, _desc("movel TCP speed (m/s)")).value)
+        min_measured = float(
+            p(
+                "min_measured_fraction",
+                DEFAULT_MIN_MEASURED_FRACTION,
+                _desc("a scan is used when this share of the object's beams is measured (not NaN)"),
+            ).value
+        )
         if self.execution not in EXECUTION_MODES:
             raise ValueError(f"execution must be one of {EXECUTION_MODES}, got {self.execution!r}")
         if not path:
@@ -159,6 +167,7 @@ class ActorNode(Node):
             self.model.grasp_scores,
             self.model.similarity_input(),
             self.model.similarity_function(self.update_function),
+            min_measured_fraction=min_measured,
         )
         bx, by, bz, byaw = (float(v) for v in base.value)
         # Open as wide before the approach as the grasp generation assumed (both sides).
@@ -389,34 +398,44 @@ class ActorNode(Node):
         out.assisted = assisted
         out.config_index = config
         out.belief = [float(w) for w in self.belief.belief]
-        try:
-            plan = plan_grasp(
-                self.model.grasps.poses[g], float(self.model.grasps.widths[g]), self.geometry
-            )
-            if self._executor is None:
-                out.executed, out.success, out.reason = False, False, "dry_run"
-            else:
-                self._ensure_connected()
-                self.get_logger().info(
-                    f"episode {ep.episode_id}: executing grasp {g} (open, pre-grasp, approach, "
-                    "close, lift, retreat)"
-                )
-                result = self._executor.execute(plan)
-                out.executed, out.success = True, bool(result.success)
-                out.reason = "" if result.success else "no_grip_detected"
-        except ValueError as exc:
-            out.executed, out.success, out.reason = False, False, f"plan_failed: {exc}"
-        except Exception as exc:  # the driver's error tree: report, never retry a motion
-            out.executed, out.success = True, False
-            step = getattr(exc, "step", "")
-            out.reason = f"{step + ': ' if step else ''}{type(exc).__name__}: {exc}"
+        report = self._attempt(ep, int(g))
+        out.executed, out.success = report.executed, report.success
+        out.failed_step, out.reason = report.failed_step, report.reason
+        out.steps_completed = list(report.steps_completed)
+        out.commands_sent = int(report.commands_sent)
         out.header.stamp = self.get_clock().now().to_msg()
         out.header.frame_id = names.WORLD_FRAME
         self.pub_outcome.publish(out)
         self.get_logger().info(
             f"episode {ep.episode_id}: grasp {g} (expected {expected:.3f}), "
-            f"success={out.success} {out.reason}"
+            f"success={out.success} executed={out.executed} ({out.commands_sent} commands) "
+            f"{out.failed_step + ': ' if out.failed_step else ''}{out.reason}"
         )
+
+    def _attempt(self, ep: Episode, g: int) -> GraspReport:
+        """Plan and execute grasp ``g``; what happened, truthfully: ``executed`` once anything
+        was sent (a failure after the gripper opened or the arm moved is executed, whatever
+        the error type), the failing step and the reason. Never retries a motion."""
+        try:
+            plan = plan_grasp(
+                self.model.grasps.poses[g], float(self.model.grasps.widths[g]), self.geometry
+            )
+        except ValueError as exc:  # no IK solution, target out of reach: nothing sent
+            return GraspReport(False, False, "plan", f"plan_failed: {exc}")
+        if self._executor is None:
+            return GraspReport(False, False, "", "dry_run")
+        try:
+            self._ensure_connected()
+        except Exception as exc:  # the drivers' errors: nothing was sent
+            return GraspReport(False, False, "connect", f"{type(exc).__name__}: {exc}")
+        self.get_logger().info(
+            f"episode {ep.episode_id}: executing grasp {g} (open, pre-grasp, approach, close, "
+            "lift, retreat)"
+        )
+        try:
+            return grasp_report(result=self._executor.execute(plan))
+        except Exception as exc:  # the driver's error tree, with what the executor had sent
+            return grasp_report(error=exc)
 
     def _ensure_connected(self) -> None:
         """Connect the arm and gripper on first use, so the node starts before the robot."""

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from voa_core.belief import BayesResult, as_belief, bayes_update
+from voa_core.scan_coverage import DEFAULT_MIN_MEASURED_FRACTION, ScanCoverage, scan_coverage
 from voa_core.similarity import Similarity
 from voa_core.voa import best_grasp
 
@@ -26,7 +27,9 @@ class RejectReason(str, Enum):
     UNKNOWN_CONFIG = "unknown_config_index"
     WRONG_SENSOR = "wrong_sensor_type"
     WRONG_SHAPE = "wrong_shape"
-    NOT_FINITE = "not_finite"
+    #: Too many of the beams that see the object were not measured (NaN, e.g. a lost packet):
+    #: see :mod:`voa_core.scan_coverage`.
+    TOO_FEW_MEASURED = "too_few_measured"
     ALL_INVALID = "all_invalid"
     WRONG_EPISODE = "wrong_episode"
 
@@ -68,6 +71,11 @@ class ActorBelief:
     similarity : voa_core.similarity.Similarity
         The actor's update function ``omega``; ``likelihood[j] = omega(o, O_hat(p_j, x))``,
         the same orientation the artifact's similarity matrices use (row = observation).
+        NaN beams of a scan (not measured) are left out of every pose's comparison alike.
+    min_measured_fraction : float
+        A lidar scan is used only when at least this fraction (in [0, 1]) of the beams on
+        which any pose's ``O_hat`` sees the object are measured (not NaN); else it is rejected
+        (``too_few_measured``). See :mod:`voa_core.scan_coverage`.
     """
 
     def __init__(
@@ -76,7 +84,14 @@ class ActorBelief:
         grasp_scores: ArrayLike,
         predicted_observations: NDArray[np.floating],
         similarity: Similarity,
+        *,
+        min_measured_fraction: float = DEFAULT_MIN_MEASURED_FRACTION,
     ) -> None:
+        if not 0.0 <= float(min_measured_fraction) <= 1.0:
+            raise ValueError(
+                f"min_measured_fraction must be in [0, 1], got {min_measured_fraction}"
+            )
+        self.min_measured_fraction = float(min_measured_fraction)
         self.prior = as_belief(prior, name="prior")
         self.grasp_scores = np.asarray(grasp_scores, dtype=np.float64)
         n = self.prior.shape[0]
@@ -127,7 +142,9 @@ class ActorBelief:
             )
         if sensor == "lidar":
             if np.any(np.isnan(obs)):
-                raise ObservationRejected(RejectReason.NOT_FINITE, "NaN ranges")
+                coverage = self.coverage(obs, int(config_index))
+                if not coverage.usable:
+                    raise ObservationRejected(RejectReason.TOO_FEW_MEASURED, coverage.describe())
             if not np.any(np.isfinite(obs) & (obs > 0)):
                 raise ObservationRejected(RejectReason.ALL_INVALID, "no beam returned a range")
         else:
@@ -136,6 +153,16 @@ class ActorBelief:
                 raise ObservationRejected(RejectReason.ALL_INVALID, "no valid depth pixel")
             obs = np.where(valid, obs, 0.0).astype(np.float32)
         return obs
+
+    def coverage(self, ranges: ArrayLike, config_index: int) -> ScanCoverage:
+        """How many of configuration ``config_index``'s object beams the scan ``ranges`` (B,)
+        measured (:func:`voa_core.scan_coverage.scan_coverage` with this actor's threshold)."""
+        return scan_coverage(
+            ranges,
+            self.predicted[int(config_index)],
+            self.similarity,
+            min_measured_fraction=self.min_measured_fraction,
+        )
 
     def likelihood(self, observation: ArrayLike, config_index: int, sensor: str) -> NDArray:
         """``omega(o, O_hat(p_j, x))`` for every pose j, shape (P,), after validation."""

@@ -6,6 +6,11 @@ The task lives here, not in the arm driver, because it is the actor's: which ste
 order, and what counts as success. Each step is one driver call; every motion target and the
 gripper command are checked against the limits before anything moves, and any driver error
 stops the sequence at its step (no later step is commanded).
+
+What was commanded is recorded, so a failure is reported truthfully: the exception carries
+``step`` (the failing step), ``steps_completed`` and ``commands_sent`` (arm programs sent and
+gripper commands issued before the failure); :func:`grasp_report` turns a result or an
+exception into what the actor publishes (``GraspOutcome``).
 """
 
 from __future__ import annotations
@@ -15,14 +20,23 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from voa_drivers.errors import RobotNotReady, VoaDriverError
+from voa_drivers.errors import RobotNotReady
 from voa_drivers.twofg7 import GripResult, TwoFG7Client
 from voa_drivers.ur.motion import MotionResult, URController
 
-__all__ = ["GRASP_STEPS", "GraspExecutor", "GraspPlan", "GraspResult"]
+__all__ = [
+    "GRASP_STEPS",
+    "GraspExecutor",
+    "GraspPlan",
+    "GraspReport",
+    "GraspResult",
+    "grasp_report",
+]
 
 #: The steps of one grasp, in order (``exc.step`` of a failure names one of them).
 GRASP_STEPS = ("open", "pre_grasp", "approach", "close", "lift", "retreat")
+#: The gripper steps (one command each); the other steps are arm motions (one program each).
+GRIPPER_STEPS = ("open", "close")
 
 
 @dataclass(frozen=True)
@@ -73,6 +87,85 @@ class GraspResult:
     grip_after_close: GripResult | None
     grip_after_lift: GripResult | None
     motions: dict[str, MotionResult] = field(default_factory=dict)
+    #: Steps carried out, in order (all of :data:`GRASP_STEPS` when the sequence ran through;
+    #: the dry run skips the gripper steps).
+    steps_completed: tuple[str, ...] = ()
+    #: Arm programs sent to the controller plus gripper commands issued (0 in the dry run).
+    commands_sent: int = 0
+
+
+@dataclass(frozen=True)
+class GraspReport:
+    """What the actor reports about one grasp attempt (the fields of ``GraspOutcome``).
+
+    Attributes
+    ----------
+    executed : bool
+        True once any arm program or gripper command was sent (something may have moved).
+    success : bool
+        The object was held after the close and after the lift.
+    failed_step : str
+        "" on success; else the step that failed (one of :data:`GRASP_STEPS`, or the caller's
+        own, e.g. ``"plan"``).
+    reason : str
+        "" on success; else why (e.g. ``"no_grip_detected"``, ``"LimitViolation: ..."``).
+    steps_completed : tuple of str
+    commands_sent : int
+    """
+
+    executed: bool
+    success: bool
+    failed_step: str
+    reason: str
+    steps_completed: tuple[str, ...] = ()
+    commands_sent: int = 0
+
+
+def grasp_report(
+    result: GraspResult | None = None, error: BaseException | None = None
+) -> GraspReport:
+    """The report of a finished :meth:`GraspExecutor.execute` (``result``) or of the exception
+    it raised (``error``, with the ``step`` / ``steps_completed`` / ``commands_sent`` the
+    executor attached; an exception without that record may have come after a motion, so it is
+    reported as executed with ``commands_sent = -1``, unknown)."""
+    if error is not None:
+        step = str(getattr(error, "step", ""))
+        # Without the executor's record nobody knows whether something moved: say it may have.
+        sent = getattr(error, "commands_sent", None)
+        return GraspReport(
+            executed=sent is None or int(sent) > 0,
+            success=False,
+            failed_step=step,
+            reason=f"{step + ': ' if step else ''}{type(error).__name__}: {error}",
+            steps_completed=tuple(getattr(error, "steps_completed", ())),
+            commands_sent=-1 if sent is None else int(sent),
+        )
+    if result is None:
+        raise ValueError("grasp_report needs a result or an error")
+    failed, reason = "", ""
+    if not result.success:
+        close = result.grip_after_close
+        if close is None or not close.success:
+            failed, reason = "close", "no_grip_detected"
+        else:  # held at the close, lost during the lift
+            failed, reason = "lift", "grip_lost_during_lift"
+    return GraspReport(
+        executed=result.commands_sent > 0,
+        success=bool(result.success),
+        failed_step=failed,
+        reason=reason,
+        steps_completed=result.steps_completed,
+        commands_sent=result.commands_sent,
+    )
+
+
+def _annotate(exc: BaseException, step: str, done: list[str], sent: int) -> None:
+    """Attach where the grasp stopped and what had been commanded to a driver exception."""
+    exc.step = step  # type: ignore[attr-defined]
+    exc.steps_completed = tuple(done)  # type: ignore[attr-defined]
+    exc.commands_sent = sent  # type: ignore[attr-defined]
+    exc.add_note(f"grasp stopped at step '{step}'")
+    exc.add_note(f"{sent} command(s) sent; steps completed: {', '.join(done) or 'none'}")
 
 
 class GraspExecutor:
@@ -101,12 +194,16 @@ class GraspExecutor:
         """Open, pre-grasp (movej), approach (movel), close, lift (movel), retreat (movej).
 
         Before anything moves, every target is checked against the arm's limits (joint limits,
-        the workspace box, speed caps) and the gripper command against the gripper's model; the
+        the workspace box, speed caps) and the gripper command against the gripper's model (a
+        refusal names the step whose target broke the limit, with ``commands_sent == 0``); the
         close and open widths are first clamped into the model's width range (closing "to
         0 mm" means closing until contact). Any driver error stops the sequence: no later step
-        is commanded, and the exception (with the failing step in ``exc.step`` and a note)
-        propagates. A failed grip (no object) is not an error: the arm still lifts and retreats
-        and ``success`` is False.
+        is commanded, and the exception propagates with the failing step in ``exc.step``, the
+        steps done in ``exc.steps_completed``, the number of arm programs sent and gripper
+        commands issued in ``exc.commands_sent`` (a LimitViolation from the driver's path check
+        at the approach comes after the open and the pre-grasp: 2 commands sent) and a note.
+        A failed grip (no object) is not an error: the arm still lifts and retreats and
+        ``success`` is False.
 
         Raises
         ------
@@ -120,50 +217,78 @@ class GraspExecutor:
         arm = self.arm
         use_gripper = not arm.dry_run
         if use_gripper and self.gripper is None:
-            raise RobotNotReady("a grasp needs a TwoFG7Client (GraspExecutor(arm, gripper))")
+            err = RobotNotReady("a grasp needs a TwoFG7Client (GraspExecutor(arm, gripper))")
+            _annotate(err, "open", [], 0)
+            raise err
         jv = arm.defaults["joint_speed"] if joint_speed is None else joint_speed
         tv = arm.defaults["tool_speed"] if tool_speed is None else tool_speed
-        for q in (plan.pre_grasp_q, plan.retreat_q):
-            arm.limits.check_movej(q, jv, arm.defaults["joint_acc"])
-        for pose in (plan.approach_pose, plan.lift_pose):
-            arm.limits.check_movel(pose, tv, arm.defaults["tool_acc"])
         close_w = open_w = 0.0
         gripper = self.gripper
-        if use_gripper:
-            assert gripper is not None
-            model = gripper.model if gripper.model is not None else gripper.connect()
-            lo, hi = model.min_width_mm, model.max_width_mm
-            close_w = float(np.clip(plan.grip_width_mm, lo, hi))
-            open_w = (
-                hi if plan.open_width_mm is None else float(np.clip(plan.open_width_mm, lo, hi))
-            )
-            gripper.validate(close_w, plan.grip_force_n, plan.grip_speed_pct)
-            gripper.validate(open_w, plan.grip_force_n, plan.grip_speed_pct)
+        step = "pre_grasp"
+        try:  # nothing is sent here: a failure names the step whose target is refused
+            for name, q in (("pre_grasp", plan.pre_grasp_q), ("retreat", plan.retreat_q)):
+                step = name
+                arm.limits.check_movej(q, jv, arm.defaults["joint_acc"])
+            for name, pose in (("approach", plan.approach_pose), ("lift", plan.lift_pose)):
+                step = name
+                arm.limits.check_movel(pose, tv, arm.defaults["tool_acc"])
+            if use_gripper:
+                assert gripper is not None
+                step = "open"
+                model = gripper.model if gripper.model is not None else gripper.connect()
+                lo, hi = model.min_width_mm, model.max_width_mm
+                close_w = float(np.clip(plan.grip_width_mm, lo, hi))
+                open_w = (
+                    hi if plan.open_width_mm is None else float(np.clip(plan.open_width_mm, lo, hi))
+                )
+                step = "close"
+                gripper.validate(close_w, plan.grip_force_n, plan.grip_speed_pct)
+                step = "open"
+                gripper.validate(open_w, plan.grip_force_n, plan.grip_speed_pct)
+        except Exception as exc:  # nothing was sent: any error names the refused step
+            _annotate(exc, step, [], 0)
+            raise
         motions: dict[str, MotionResult] = {}
         grip_close: GripResult | None = None
         grip_lift: GripResult | None = None
+        done: list[str] = []
+        programs_before = arm.programs_sent
+        gripper_commands = 0
+
+        def sent() -> int:
+            # Arm programs count when the controller was sent them (the driver's counter);
+            # a gripper command counts once issued: a call that failed may still have moved.
+            return arm.programs_sent - programs_before + gripper_commands
+
         step = "open"
         try:
             if gripper is not None and use_gripper:
                 arm.raise_if_cancelled()
+                gripper_commands += 1
                 gripper.release(open_w, plan.grip_speed_pct)
+                done.append(step)
             step = "pre_grasp"
             motions[step] = arm.movej(plan.pre_grasp_q, speed=joint_speed)
+            done.append(step)
             step = "approach"
             motions[step] = arm.movel(plan.approach_pose, speed=tool_speed)
+            done.append(step)
             step = "close"
             if gripper is not None and use_gripper:
                 arm.raise_if_cancelled()
+                gripper_commands += 1
                 grip_close = gripper.grip(close_w, plan.grip_force_n, plan.grip_speed_pct)
+                done.append(step)
             step = "lift"
             motions[step] = arm.movel(plan.lift_pose, speed=tool_speed)
             if gripper is not None and use_gripper:
                 grip_lift = gripper.status()
+            done.append(step)
             step = "retreat"
             motions[step] = arm.movej(plan.retreat_q, speed=joint_speed)
-        except VoaDriverError as exc:
-            exc.step = step  # type: ignore[attr-defined]
-            exc.add_note(f"grasp stopped at step '{step}'")
+            done.append(step)
+        except Exception as exc:  # any error: say where it stopped and what had been sent
+            _annotate(exc, step, done, sent())
             raise
         success = bool(grip_close and grip_close.success and grip_lift and grip_lift.success)
-        return GraspResult(success, grip_close, grip_lift, motions)
+        return GraspResult(success, grip_close, grip_lift, motions, tuple(done), sent())

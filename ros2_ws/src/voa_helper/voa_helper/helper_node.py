@@ -4,13 +4,15 @@ Flow per episode (triggered by the actor's belief, ``source == "prior"``, on
 ``/voa/actor_belief``): compute the VOA of every configuration with the actor's update
 function (:class:`voa_helper.planner.VoaPlanner`), publish ``SensorChoice``, the goal pose and
 RViz markers; if the best VOA exceeds the sensing cost, ask the sensor mover to go there, take
-the next observation from the sensor topic that arrives after the sensor is in place, and
-publish it as ``Assistance``. ``~/compute_voa`` answers the same computation for any belief.
+the next observation from the sensor topic that arrives after the sensor is in place (a scan
+that lost too many of the object's beams, NaN, is counted and skipped:
+:mod:`voa_core.scan_coverage`), and publish it as ``Assistance``. ``~/compute_voa`` answers
+the same computation for any belief.
 
 Parameters (all declared with units in their descriptors): ``artifact_dir``,
 ``update_function``, ``sensing_cost``, ``mover``, ``move_timeout``, ``observation_timeout``,
-``settle_time``, ``scan_topic``, ``depth_topic``, ``camera_info_topic``, ``place_service``,
-``arrival_topic``, ``camera_arm_host`` and ports.
+``settle_time``, ``min_measured_fraction``, ``scan_topic``, ``depth_topic``,
+``camera_info_topic``, ``place_service``, ``arrival_topic``, ``camera_arm_host`` and ports.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from visualization_msgs.msg import MarkerArray
 
 from voa_core import names
 from voa_core.artifact import ObjectModel, load_artifact
+from voa_core.scan_coverage import DEFAULT_MIN_MEASURED_FRACTION, scan_coverage
 from voa_helper.markers import build_markers
 from voa_helper.planner import VoaDecision, VoaPlanner
 from voa_helper.sensor_movers import (
@@ -81,6 +84,17 @@ class HelperNode(Node):
         self.settle_time = float(
             p("settle_time", 0.25, _desc("s after arrival before an observation counts")).value
         )
+        self.min_measured_fraction = float(
+            p(
+                "min_measured_fraction",
+                DEFAULT_MIN_MEASURED_FRACTION,
+                _desc("send a scan only if this share of the object's beams is measured"),
+            ).value
+        )
+        if not 0.0 <= self.min_measured_fraction <= 1.0:
+            raise ValueError(
+                f"min_measured_fraction must be in [0, 1], got {self.min_measured_fraction}"
+            )
         scan_topic = p("scan_topic", names.SCAN_TOPIC, _desc("LaserScan topic (REP 117)")).value
         depth_topic = p("depth_topic", names.DEPTH_IMAGE_TOPIC, _desc("32FC1 depth, m")).value
         info_topic = p("camera_info_topic", names.CAMERA_INFO_TOPIC, _desc("CameraInfo")).value
@@ -103,6 +117,8 @@ class HelperNode(Node):
             raise ValueError(
                 f"update_function {self.update_function!r} not in the artifact (has {functions})"
             )
+        # The actor's update function: its range limits decide which beams see the object.
+        self._similarity = self.model.similarity_function(self.update_function)
         self.planner = VoaPlanner(
             self.model.grasp_scores,
             self.model.similarity[self.update_function],
@@ -168,6 +184,8 @@ class HelperNode(Node):
         self._worker = threading.Thread(target=self._run_episodes, name="helper-episodes")
         self._worker.start()
         self.decisions = 0
+        #: Scans not sent because too few object beams were measured (lost packets).
+        self.scan_rejections = 0
 
     # -- construction helpers ---------------------------------------------------------------
     def _make_mover(
@@ -287,10 +305,11 @@ class HelperNode(Node):
             return
         arrived = time.monotonic()
         self._show_sensor(pose if moved.reached is None else moved.reached)
-        obs = self._next_observation(arrived + self.settle_time, self.observation_timeout)
+        obs = self._usable_observation(ep, x, arrived + self.settle_time)
         if obs is None:
             self.get_logger().error(
-                f"episode {ep}: no observation within {self.observation_timeout} s after arrival"
+                f"episode {ep}: no usable observation within {self.observation_timeout} s after "
+                "arrival"
             )
             return
         _, sensor_msg, info = obs
@@ -310,6 +329,35 @@ class HelperNode(Node):
                 out.camera_info = info
         self.pub_assist.publish(out)
         self.get_logger().info(f"episode {ep}: sent the observation from configuration {x}")
+
+    def _usable_observation(self, ep: str, x: int, not_before: float) -> tuple | None:
+        """The first observation after ``not_before`` (monotonic s) that the actor can use,
+        within ``observation_timeout``: a scan that lost too many of configuration ``x``'s
+        object beams (NaN, :mod:`voa_core.scan_coverage`, the actor's rule) is counted and the
+        next scan taken instead. Scan geometry is left to the actor's validation."""
+        deadline = time.monotonic() + self.observation_timeout
+        predicted = self.model.similarity_input()[x]
+        while True:
+            obs = self._next_observation(not_before, max(0.0, deadline - time.monotonic()))
+            if obs is None or self.model.sensor_type != "lidar":
+                return obs
+            ranges = np.asarray(obs[1].ranges, dtype=np.float32)
+            if ranges.shape != predicted.shape[1:]:
+                return obs
+            coverage = scan_coverage(
+                ranges,
+                predicted,
+                self._similarity,
+                min_measured_fraction=self.min_measured_fraction,
+            )
+            if coverage.usable:
+                return obs
+            self.scan_rejections += 1
+            self.get_logger().warning(
+                f"episode {ep}: scan rejected (too_few_measured, {self.scan_rejections} so far): "
+                f"{coverage.describe()}; taking the next scan"
+            )
+            not_before = float(np.nextafter(obs[0], np.inf))  # strictly newer than this one
 
     def _next_observation(self, not_before: float, timeout: float) -> tuple | None:
         deadline = time.monotonic() + timeout

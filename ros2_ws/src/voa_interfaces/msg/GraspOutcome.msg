@@ -7,7 +7,13 @@ int32 grasp_index                # index into the artifact's grasp set; -1 if no
 float64 expected_score           # expected grasp success of that grasp under the used belief
 bool assisted                    # the belief included the helper's observation
 int32 config_index               # configuration of that observation; -1 if none
-bool executed                    # false in dry-run or when aborted before motion
+bool executed                    # true once any arm program or gripper command was sent
+                                 # (something may have moved); false in dry-run and when
+                                 # refused before anything was sent
 bool success                     # object lifted and held (measured); false if not executed
 string reason                    # "" on success, else e.g. "protective_stop", "no_grip_detected"
+string failed_step               # "" on success; else "plan", "connect" or the grasp step:
+                                 # open, pre_grasp, approach, close, lift, retreat
+string[] steps_completed         # grasp steps carried out before the failure (all on success)
+int32 commands_sent              # arm programs + gripper commands sent; -1 = unknown
 float64[] belief                 # (|P|,) the belief the grasp was chosen on
