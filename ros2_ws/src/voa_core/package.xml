@@ -6,8 +6,6 @@
   <description>Value of Assistance for grasping: the maths, object models and observation prediction. Plain Python, no ROS import.</description>
   <maintainer email="voa-grasp@example.org">VOA-Grasp team</maintainer>
   <license>BSD-3-Clause</license>
-  <exec_depend>python3-backports-zstd-pip</exec_depend>
-  <exec_depend>python3-lz4</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
