@@ -10,6 +10,7 @@
   <exec_depend>voa_drivers</exec_depend>
   <exec_depend>voa_interfaces</exec_depend>
   <exec_depend>voa_ros_common</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>

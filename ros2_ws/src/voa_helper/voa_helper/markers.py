@@ -11,7 +11,7 @@ sensor configuration (arrows coloured by VOA) and the chosen sensor. Every marke
 from __future__ import annotations
 
 import numpy as np
-from geometry_msgs.msg import Point
+from builtin_interfaces.msg import Time
 from numpy.typing import NDArray
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
@@ -19,7 +19,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from voa_core import names
 from voa_core.artifact import ObjectModel
 from voa_helper.planner import VoaDecision
-from voa_ros_common.conversions import matrix_to_pose_msg
+from voa_ros_common.conversions import matrix_to_pose_msg, mesh_marker
 
 __all__ = [
     "NS_BELIEF",
@@ -64,7 +64,7 @@ def level_colour(level: float, alpha: float = 1.0) -> ColorRGBA:
     return ColorRGBA(r=lv, g=0.2, b=1.0 - lv, a=float(alpha))
 
 
-def _marker(ns: str, idx: int, kind: int, stamp: object) -> Marker:
+def _marker(ns: str, idx: int, kind: int, stamp: Time) -> Marker:
     m = Marker()
     m.header.frame_id = names.WORLD_FRAME
     m.header.stamp = stamp
@@ -75,7 +75,7 @@ def _marker(ns: str, idx: int, kind: int, stamp: object) -> Marker:
     return m
 
 
-def _belief_markers(model: ObjectModel, weights: NDArray[np.float64], stamp: object) -> list:
+def _belief_markers(model: ObjectModel, weights: NDArray[np.float64], stamp: Time) -> list:
     ps = model.pose_set
     levels = normalised_levels(weights)
     out = []
@@ -92,17 +92,22 @@ def _belief_markers(model: ObjectModel, weights: NDArray[np.float64], stamp: obj
         m.color = level_colour(levels[i], alpha=0.25 + 0.75 * levels[i])
         out.append(m)
     ml = int(np.argmax(weights))
-    mesh = _marker(NS_OBJECT_ML, 0, Marker.TRIANGLE_LIST, stamp)
-    mesh.pose = matrix_to_pose_msg(model.pose_transforms[ml])
-    mesh.scale.x = mesh.scale.y = mesh.scale.z = 1.0
-    tri = np.asarray(model.mesh.vertices, dtype=np.float64)[np.asarray(model.mesh.faces)]
-    mesh.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in tri.reshape(-1, 3)]
-    mesh.color = ColorRGBA(r=0.9, g=0.6, b=0.1, a=0.8)
-    out.append(mesh)
+    out.append(
+        mesh_marker(
+            NS_OBJECT_ML,
+            0,
+            model.mesh.vertices,
+            model.mesh.faces,
+            model.pose_transforms[ml],
+            (0.9, 0.6, 0.1, 0.8),
+            names.WORLD_FRAME,
+            stamp,
+        )
+    )
     return out
 
 
-def _decision_markers(model: ObjectModel, decision: VoaDecision, stamp: object) -> list:
+def _decision_markers(model: ObjectModel, decision: VoaDecision, stamp: Time) -> list:
     out = []
     levels = normalised_levels(decision.voa)
     for x, pose in enumerate(model.sensor_poses):
@@ -127,7 +132,7 @@ def build_markers(
     model: ObjectModel,
     weights: NDArray[np.float64] | None,
     decision: VoaDecision | None,
-    stamp: object,
+    stamp: Time,
 ) -> MarkerArray:
     """The helper's whole marker array.
 

@@ -14,10 +14,11 @@ import sys
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose
+from geometry_msgs.msg import Point, Pose
 from numpy.typing import NDArray
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
-from std_msgs.msg import Header
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker
 
 from voa_core.depth_image import (
     CameraIntrinsics,
@@ -36,6 +37,7 @@ __all__ = [
     "laser_scan_from_msg",
     "laser_scan_to_msg",
     "matrix_to_pose_msg",
+    "mesh_marker",
     "pose_msg_to_matrix",
     "time_msg_from_seconds",
     "time_msg_to_seconds",
@@ -78,6 +80,47 @@ def pose_msg_to_matrix(msg: Pose) -> NDArray[np.float64]:
     """
     p, o = msg.position, msg.orientation
     return position_quaternion_to_matrix([p.x, p.y, p.z], [o.x, o.y, o.z, o.w])
+
+
+def mesh_marker(
+    ns: str,
+    marker_id: int,
+    vertices: NDArray[np.float64],
+    faces: NDArray[np.int64],
+    pose: NDArray[np.float64],
+    rgba: tuple[float, float, float, float],
+    frame_id: str,
+    stamp: Time,
+) -> Marker:
+    """A ``TRIANGLE_LIST`` marker of a triangle mesh at ``pose`` (RViz draws it without files).
+
+    Parameters
+    ----------
+    vertices : ndarray, shape (V, 3)
+        Mesh vertices in the object frame (m).
+    faces : ndarray, shape (F, 3)
+        Vertex indices of each triangle.
+    pose : ndarray, shape (4, 4)
+        Object -> ``frame_id`` transform (m).
+    rgba : tuple of 4 floats in [0, 1]
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+        raise ValueError(f"mesh must be (V, 3) vertices and (F, 3) faces, got {v.shape}, {f.shape}")
+    m = Marker()
+    m.header.frame_id = frame_id
+    m.header.stamp = stamp
+    m.ns = ns
+    m.id = int(marker_id)
+    m.type = Marker.TRIANGLE_LIST
+    m.action = Marker.ADD
+    m.pose = matrix_to_pose_msg(pose)
+    m.scale.x = m.scale.y = m.scale.z = 1.0
+    tri = v[f].reshape(-1, 3)
+    m.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in tri]
+    m.color = ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+    return m
 
 
 def _f32_array(values: NDArray[np.floating]) -> array.array:

@@ -33,6 +33,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
 
 from voa_core import names
 from voa_core.artifact import ObjectModel, load_artifact
@@ -40,9 +41,9 @@ from voa_core.poses import wrap_angle
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_interfaces.msg import Episode, TruePose
 from voa_interfaces.srv import PlaceSensor
-from voa_ros_common.conversions import matrix_to_pose_msg, pose_msg_to_matrix
+from voa_ros_common.conversions import matrix_to_pose_msg, mesh_marker, pose_msg_to_matrix
 from voa_ros_common.node_runner import run_node
-from voa_ros_common.qos import QOS_RELIABLE, QOS_SENSOR
+from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR
 from voa_sim_bridge.drop import DropResult, classify_pose, drop_object, place_object, settle
 from voa_sim_bridge.grippers import TwoFG7Params, tcp_offset
 from voa_sim_bridge.mujoco_backend import MuJoCoArmBackend, MuJoCoGripperBackend
@@ -58,6 +59,10 @@ from voa_sim_bridge.world_config import WorldConfig
 NEAREST_POSITION_SCALE_M = 0.01
 NEAREST_YAW_SCALE_RAD = 0.2
 LOOPBACK = ("127.0.0.1", "localhost")
+
+
+#: Marker namespace of the simulator's true object pose on ``/voa/markers``.
+TRUE_POSE_MARKER_NS = "true_pose"
 
 
 def _desc(text: str) -> ParameterDescriptor:
@@ -241,6 +246,9 @@ class SimWorldNode(Node):
 
         self._cb = ReentrantCallbackGroup()
         self.pub_true = self.create_publisher(TruePose, names.TRUE_POSE_TOPIC, QOS_RELIABLE)
+        # The true pose in RViz, next to the helper's belief markers (same latched topic; RViz
+        # keeps markers per (namespace, id), so the two publishers do not overwrite each other).
+        self.pub_markers = self.create_publisher(MarkerArray, names.MARKERS_TOPIC, QOS_LATCHED)
         self.create_subscription(
             Episode, names.EPISODE_TOPIC, self._on_episode, QOS_RELIABLE, callback_group=self._cb
         )
@@ -387,6 +395,17 @@ class SimWorldNode(Node):
         out.pose = matrix_to_pose_msg(tp.transform)
         out.nearest_pose_index = nearest_pose_index(self.model, tp.category, tp.yaw, tp.x, tp.y)
         self.pub_true.publish(out)
+        truth = mesh_marker(
+            TRUE_POSE_MARKER_NS,
+            0,
+            self.model.mesh.vertices,
+            self.model.mesh.faces,
+            tp.transform,
+            (0.1, 0.9, 0.1, 0.6),
+            names.WORLD_FRAME,
+            out.header.stamp,
+        )
+        self.pub_markers.publish(MarkerArray(markers=[truth]))
         self.get_logger().info(
             f"episode {msg.episode_id}: dropped, settled={result.settled} in {result.sim_time:.2f}"
             f" s sim: category {tp.category}, yaw {tp.yaw:.2f}, ({tp.x:.3f}, {tp.y:.3f}) m, "
