@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from voa_bringup.params import parameter_files, params_file_args
 from voa_bringup.processes import (  # noqa: F401 (re-exported for the tests)
     TIMEOUT_SHUTDOWN,
     NodeLauncher,
@@ -28,6 +29,22 @@ TIMEOUT_MESSAGE = 20.0  # s: first message on a topic after discovery
 TIMEOUT_SERVICE = 20.0  # s: a service server appearing
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def bringup_node(
+    module: str,
+    *,
+    obj: str = "mug",
+    sensor: str = "lidar",
+    setup: str = "sim",
+    params: dict[str, Any] | None = None,
+) -> list[str]:
+    """argv of ``module`` with the launch files' parameters of ``obj`` / ``sensor`` (the files
+    of :func:`voa_bringup.params.parameter_files`, as ``sim.launch.py`` passes them) and only
+    ``params`` on top: ``-p`` follows ``--params-file`` on the command line, and of two settings
+    of one parameter rcl keeps the later one."""
+    files = parameter_files(setup, obj, sensor)
+    return python_node(module, *params_file_args(files), params=params)
 
 
 def network_is_isolated() -> bool:

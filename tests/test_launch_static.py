@@ -1,7 +1,9 @@
 """Static checks of the launch files (launch/launch_ros are not installable on CI machines).
 
 Every node a launch file starts must exist as a console script of its package, pointing at a
-module with ``main()``, and every parameter its YAML files set must be declared by that node.
+module with ``main()``, every parameter its YAML files set must be declared by that node, the
+parameter files of every object resolve, a missing one (or a missing artifact) is an error, and
+the simulated gripper's TCP in the sim files is the simulator's own.
 """
 
 from __future__ import annotations
@@ -15,6 +17,13 @@ from pathlib import Path
 import pytest
 import yaml
 
+from voa_bringup.params import (
+    ParameterFileError,
+    check_artifact,
+    parameter_files,
+    params_file_args,
+)
+
 SRC = Path(__file__).resolve().parents[1] / "ros2_ws" / "src"
 BRINGUP = SRC / "voa_bringup"
 OBJECTS = ("mug", "marker", "spray_flask", "mouse", "endstop_holder")
@@ -22,6 +31,9 @@ SENSORS = ("lidar", "depth")
 #: Parameters every rclpy node accepts without declaring them.
 IMPLICIT = {"use_sim_time"}
 DECLARED = re.compile(r"""(?:declare_parameter|_param|\bp)\(\s*["']([A-Za-z_][A-Za-z0-9_]*)["']""")
+#: A parameter group declared name by name, ``declare_parameter(f"safety.{name}", ...)``: its
+#: YAML is a nested mapping under the group's name.
+DECLARED_GROUP = re.compile(r"""declare_parameter\(\s*f["']([A-Za-z_][A-Za-z0-9_]*)\.\{""")
 
 
 def _console_scripts(package: str) -> dict[str, str]:
@@ -69,16 +81,22 @@ def test_every_launched_node_exists_and_takes_its_parameters(launch_file: str) -
     assert len(nodes) >= 3
     by_name = {}
     for n in nodes:
+        if not (SRC / n["package"]).is_dir():
+            continue  # not ours (rviz2): declared as an exec_depend, checked below
         scripts = _console_scripts(n["package"])
         assert n["executable"] in scripts, f"{n['package']} has no executable {n['executable']}"
         by_name[n["name"]] = _module_source(scripts[n["executable"]])
     yamls = [BRINGUP / "config" / ("sim.yaml" if "sim" in launch_file else "lab.yaml")]
     yamls += [BRINGUP / "config" / "objects" / f"{o}_{s}.yaml" for o in OBJECTS for s in SENSORS]
+    if "sim" in launch_file:
+        yamls += list((BRINGUP / "config" / "objects" / "sim").glob("*.yaml"))
     for y in yamls:
         for node_name, body in yaml.safe_load(y.read_text()).items():
             if node_name not in by_name:
                 continue  # e.g. depth_camera settings when the lidar is launched
-            declared = set(DECLARED.findall(by_name[node_name])) | IMPLICIT
+            source = by_name[node_name]
+            declared = set(DECLARED.findall(source)) | set(DECLARED_GROUP.findall(source))
+            declared |= IMPLICIT
             unknown = set(body["ros__parameters"]) - declared
             assert not unknown, f"{y.name}: {node_name} does not declare {sorted(unknown)}"
 
@@ -118,3 +136,89 @@ def test_object_configs_use_an_update_function_of_their_sensor(obj: str, sensor:
         name = cfg[node]["ros__parameters"]["update_function"]
         assert similarity.get(name).sensor == sensor
         assert name in spec["similarity"], f"{obj}_{sensor}: the spec does not precompute {name}"
+
+
+@pytest.mark.parametrize("setup", ["sim", "lab"])
+@pytest.mark.parametrize("obj", OBJECTS)
+@pytest.mark.parametrize("sensor", SENSORS)
+def test_parameter_files_resolve_for_every_object(setup: str, obj: str, sensor: str) -> None:
+    files = parameter_files(setup, obj, sensor)
+    assert files[0] == BRINGUP / "config" / f"{setup}.yaml"
+    assert files[1] == BRINGUP / "config" / "objects" / f"{obj}_{sensor}.yaml"
+    # The simulated gripper's TCP is part of the sim set-up only (the lab has its own gripper).
+    assert (BRINGUP / "config" / "objects" / "sim" / f"{obj}_{sensor}.yaml" in files) == (
+        setup == "sim"
+    )
+    assert all(f.is_file() for f in files)
+    assert params_file_args(files[:1]) == ["--params-file", str(files[0])]
+
+
+def test_an_unknown_object_is_an_error_naming_the_known_ones() -> None:
+    with pytest.raises(ParameterFileError, match="'teapot'.*mug_lidar"):
+        parameter_files("sim", "teapot", "lidar")
+    with pytest.raises(ParameterFileError, match="unknown set-up"):
+        parameter_files("moon", "mug", "lidar")
+
+
+def test_a_missing_artifact_is_an_error(tmp_path: Path) -> None:
+    with pytest.raises(ParameterFileError, match="no model.yaml"):
+        check_artifact(tmp_path / "nothing")
+    (tmp_path / "model.yaml").write_text("schema_version: 1\n")
+    assert check_artifact(tmp_path) == tmp_path
+
+
+@pytest.mark.parametrize("launch_file", ["sim.launch.py", "lab.launch.py"])
+def test_launch_files_stop_on_missing_files_and_take_rviz_and_namespace(launch_file: str) -> None:
+    """The launch files resolve their parameter files and the artifact through the checked
+    functions (an exception in an OpaqueFunction ends ``ros2 launch`` with the message), start
+    rviz2 with the shipped config, and push every node into the ``namespace`` argument."""
+    source = (BRINGUP / "launch" / launch_file).read_text()
+    tree = ast.parse(source)
+    calls = [c for c in ast.walk(tree) if isinstance(c, ast.Call)]
+    called = {c.func.id for c in calls if isinstance(c.func, ast.Name)}
+    assert {"parameter_files", "check_artifact", "PushRosNamespace", "GroupAction"} <= called
+    assert "get_parameter" not in source and "warn" not in source.lower()
+    args = {
+        c.args[0].value
+        for c in calls
+        if getattr(c.func, "id", None) == "DeclareLaunchArgument"
+        and isinstance(c.args[0], ast.Constant)
+    }
+    assert {"object", "sensor", "artifact_dir", "rviz", "namespace"} <= args
+    rviz = [n for n in _launch_nodes(BRINGUP / "launch" / launch_file) if n["package"] == "rviz2"]
+    assert rviz and rviz[0]["executable"] == "rviz2"
+    assert '"voa.rviz"' in source and (BRINGUP / "rviz" / "voa.rviz").is_file()
+    assert "share/voa_bringup/rviz = rviz/*.rviz" in (BRINGUP / "setup.cfg").read_text()
+
+
+def test_every_parameter_file_is_installed() -> None:
+    """colcon installs what setup.cfg's data_files name: each config folder must be listed."""
+    cfg = configparser.ConfigParser(interpolation=None)
+    cfg.read(BRINGUP / "setup.cfg")
+    data = cfg["options.data_files"]
+    for folder in {y.parent for y in (BRINGUP / "config").rglob("*.yaml")}:
+        rel = folder.relative_to(BRINGUP).as_posix()
+        assert data.get(f"share/voa_bringup/{rel}") == f"{rel}/*.yaml", f"{rel} not installed"
+
+
+@pytest.mark.parametrize("obj", OBJECTS)
+@pytest.mark.parametrize("sensor", SENSORS)
+def test_sim_tcp_offset_is_the_simulated_grippers(obj: str, sensor: str) -> None:
+    """The actor's tcp_offset in the sim files is the TCP of the gripper the simulator mounts
+    for this object (the artifact's gripper), computed by the simulator itself."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from voa_core.spec import load_spec, shipped_spec_path
+    from voa_core.ur5e_kinematics import pose_vector_to_matrix
+    from voa_sim_bridge.sim_world_node import sim_gripper
+
+    spec = load_spec(shipped_spec_path(f"{obj}_{sensor}"))
+    _, _, tcp = sim_gripper(SimpleNamespace(gripper=spec.gripper))
+    merged: dict = {}
+    for f in parameter_files("sim", obj, sensor):
+        merged.update(yaml.safe_load(f.read_text()).get("voa_actor", {})["ros__parameters"])
+    assert "tcp_offset" in merged, f"{obj}_{sensor}: the sim files set no tcp_offset"
+    got = pose_vector_to_matrix(np.asarray(merged["tcp_offset"], dtype=np.float64))
+    assert np.allclose(got, tcp, atol=1e-9), (obj, sensor, merged["tcp_offset"])

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_harness import python_node
+from ros_harness import bringup_node, python_node
 
 from voa_core import names
 
@@ -45,16 +45,16 @@ def _start_graph(
                 ),
             )
         )
+    # The helper and the actor take sim.launch.py's parameter files (update function
+    # lidar_exp_norm, simulated mover); the test overrides its cost, timeouts and a dry run.
     procs.append(
         launch_node(
             "helper",
-            python_node(
+            bringup_node(
                 "voa_helper.helper_node",
                 params={
                     "artifact_dir": str(artifact),
-                    "update_function": "lidar_exp_norm",
                     "sensing_cost": cost,
-                    "mover": "simulated",
                     "observation_timeout": 15.0,
                     "move_timeout": 15.0,
                 },
@@ -64,14 +64,12 @@ def _start_graph(
     procs.append(
         launch_node(
             "actor",
-            python_node(
+            bringup_node(
                 "voa_actor.actor_node",
                 params={
                     "artifact_dir": str(artifact),
-                    "update_function": "lidar_exp_norm",
                     "execution": "dry_run",
                     "assistance_timeout": assistance_timeout,
-                    "decision_timeout": 15.0,
                 },
             ),
         )
@@ -260,11 +258,10 @@ def test_actor_holds_a_decision_that_arrives_before_its_episode(
 
     actor = launch_node(
         "actor",
-        python_node(
+        bringup_node(
             "voa_actor.actor_node",
             params={
                 "artifact_dir": str(mug_artifact),
-                "update_function": "lidar_exp_norm",
                 "execution": "dry_run",
                 "decision_timeout": 60.0,  # far beyond the wait below: only the choice ends it
             },

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_harness import python_node, wait_until
+from ros_harness import bringup_node, python_node, wait_until
 
 from voa_core import names
 
@@ -23,12 +23,8 @@ TIMEOUT_EPISODE = 60.0  # s: decision, placement, observation, update, planning
 TIMEOUT_ON_DISK = 10.0  # s: the recorder writes 1-s segments
 REPLAYED = [names.EPISODE_TOPIC, names.SENSOR_CHOICE_TOPIC, names.ASSISTANCE_TOPIC]
 RECORDED = REPLAYED + [names.ACTOR_BELIEF_TOPIC, names.GRASP_OUTCOME_TOPIC, names.TRUE_POSE_TOPIC]
-ACTOR_PARAMS = {
-    "update_function": "lidar_exp_norm",
-    "execution": "dry_run",
-    "assistance_timeout": 8.0,
-    "decision_timeout": 15.0,
-}
+#: On top of sim.launch.py's parameter files (update function lidar_exp_norm).
+ACTOR_PARAMS = {"execution": "dry_run", "assistance_timeout": 8.0}
 
 
 def _informative_pose(model) -> int:
@@ -86,12 +82,10 @@ def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, 
         ),
         launch_node(
             "helper",
-            python_node(
+            bringup_node(
                 "voa_helper.helper_node",
                 params={
                     "artifact_dir": art,
-                    "update_function": "lidar_exp_norm",
-                    "mover": "simulated",
                     "observation_timeout": 5.0,
                     "move_timeout": 5.0,
                 },
@@ -99,7 +93,7 @@ def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, 
         ),
         launch_node(
             "actor",
-            python_node("voa_actor.actor_node", params={"artifact_dir": art, **ACTOR_PARAMS}),
+            bringup_node("voa_actor.actor_node", params={"artifact_dir": art, **ACTOR_PARAMS}),
         ),
     ]
     procs = [rec, *live]
@@ -205,7 +199,7 @@ def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, 
     replay_beliefs = probe.collect(PoseBelief, names.ACTOR_BELIEF_TOPIC, QOS_LATCHED)
     actor = launch_node(
         "actor_replay",
-        python_node("voa_actor.actor_node", params={"artifact_dir": art, **ACTOR_PARAMS}),
+        bringup_node("voa_actor.actor_node", params={"artifact_dir": art, **ACTOR_PARAMS}),
     )
     # the live actor is gone: a matched publisher is the fresh actor's
     probe.spin_until(

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_harness import python_node, wait_until
+from ros_harness import bringup_node, wait_until
 
 from voa_bringup.processes import TIMEOUT_SHUTDOWN
 from voa_core import names
@@ -44,54 +44,39 @@ def artifacts(tmp_path_factory) -> dict[str, Path]:
     return out
 
 
-def _actor_params(artifact: Path, update: str) -> dict:
-    from voa_bringup.demo import sim_tcp_offset
-    from voa_core.artifact import load_artifact
-
-    return {
-        "artifact_dir": str(artifact),
-        "update_function": update,
-        "execution": "ur",
-        "tcp_offset": sim_tcp_offset(load_artifact(artifact)),
-        "assistance_timeout": 60.0,
-    }
-
-
 def _graph(
     launch_node,
     artifact: Path,
-    update: str,
     sim_params: dict | None = None,
     *,
     helper: bool = True,
     actor_params: dict | None = None,
 ):
-    """sim_world, helper (unless ``helper=False``) and actor processes, in that order."""
-    common = {"artifact_dir": str(artifact)}
-    procs = [
-        launch_node(
-            "sim_world",
-            python_node("voa_sim_bridge.sim_world_node", params={**common, **(sim_params or {})}),
+    """sim_world, helper (unless ``helper=False``) and actor processes, in that order.
+
+    Every node takes sim.launch.py's parameter files for the artifact's object and sensor
+    (the simulated gripper's TCP, the update function, execution on the simulated controller);
+    the tests add only the artifact, longer timeouts and their fault injection."""
+    obj, sensor = artifact.name.rsplit("_", 1)
+
+    def node(module: str, params: dict) -> list[str]:
+        return bringup_node(
+            module, obj=obj, sensor=sensor, params={"artifact_dir": str(artifact), **params}
         )
-    ]
+
+    procs = [launch_node("sim_world", node("voa_sim_bridge.sim_world_node", sim_params or {}))]
     if helper:
         procs.append(
             launch_node(
                 "helper",
-                python_node(
+                node(
                     "voa_helper.helper_node",
-                    params={
-                        **common,
-                        "update_function": update,
-                        "mover": "simulated",
-                        "observation_timeout": 20.0,
-                        "move_timeout": 20.0,
-                    },
+                    {"observation_timeout": 20.0, "move_timeout": 20.0},
                 ),
             )
         )
-    params = {**_actor_params(artifact, update), **(actor_params or {})}
-    procs.append(launch_node("actor", python_node("voa_actor.actor_node", params=params)))
+    params = {"assistance_timeout": 60.0, **(actor_params or {})}
+    procs.append(launch_node("actor", node("voa_actor.actor_node", params)))
     return procs
 
 
@@ -161,13 +146,13 @@ def _check_informed_episode(model, outcome, choices, beliefs, truth) -> None:
 
 def test_full_lidar_episode_in_mujoco(probe, launch_node, artifacts) -> None:
     art = artifacts["endstop_holder_lidar"]
-    procs = _graph(launch_node, art, "lidar_exp_norm")
+    procs = _graph(launch_node, art)
     _check_informed_episode(*_episode(probe, procs, art, "holder-lidar-0", seed=3))
 
 
 def test_full_depth_episode_in_mujoco(probe, launch_node, artifacts) -> None:
     art = artifacts["endstop_holder_depth"]
-    procs = _graph(launch_node, art, "depth_iou")
+    procs = _graph(launch_node, art)
     _check_informed_episode(*_episode(probe, procs, art, "holder-depth-0", seed=3))
 
 
@@ -176,7 +161,6 @@ def test_protective_stop_during_the_grasp(probe, launch_node, artifacts) -> None
     procs = _graph(
         launch_node,
         art,
-        "lidar_exp_norm",
         sim_params={"inject_protective_stop_after": 0.6},
         # slow (0.1 rad/s): the stop, checked at the 5-Hz sensor rate, lands in the pre-grasp
         actor_params={"joint_speed": 0.1},
@@ -203,7 +187,6 @@ def test_actor_stopped_mid_grasp_stops_the_arm(probe, launch_node, artifacts) ->
     sim, actor = _graph(
         launch_node,
         art,
-        "lidar_exp_norm",
         helper=False,
         # slow moves (0.1 rad/s): the pre-grasp movej lasts seconds, a wide window for the stop
         actor_params={"decision_timeout": 0.5, "joint_speed": 0.1},

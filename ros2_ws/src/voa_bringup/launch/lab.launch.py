@@ -1,20 +1,24 @@
 """The lab: the LDS-01 (or the depth camera), the helper, the actor on the real UR5e + 2FG7.
 
     ros2 launch voa_bringup lab.launch.py object:=mug sensor:=lidar \
-        robot_ip:=<actor controller> gripper_ip:=<compute box>
+        robot_ip:=<actor controller> gripper_ip:=<compute box> [rviz:=true] [namespace:=cell1]
 
 The robot must be in remote-control mode (docs/lab.md). robot_ip and gripper_ip have no
-default on purpose.
+default on purpose. The node parameters are the files of
+``voa_bringup.params.parameter_files("lab", ...)``; a missing parameter file or artifact stops
+the launch with an error.
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, GroupAction, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from launch_ros.actions import Node, PushRosNamespace
+
+from voa_bringup.params import check_artifact, parameter_files
 
 
 def _nodes(context, *_args, **_kwargs):
@@ -24,8 +28,10 @@ def _nodes(context, *_args, **_kwargs):
     artifact = LaunchConfiguration("artifact_dir").perform(context) or os.path.expanduser(
         f"~/.local/share/voa/artifacts/{obj}_{sensor}"
     )
-    lab_yaml = os.path.join(share, "config", "lab.yaml")
-    object_yaml = os.path.join(share, "config", "objects", f"{obj}_{sensor}.yaml")
+    # Raised here, the error ends the launch before any node starts (no half-configured graph).
+    files = [str(f) for f in parameter_files("lab", obj, sensor, os.path.join(share, "config"))]
+    lab_yaml = files[0]
+    artifact = str(check_artifact(artifact))
     robot = {
         "robot_host": LaunchConfiguration("robot_ip").perform(context),
         "gripper_host": LaunchConfiguration("gripper_ip").perform(context),
@@ -47,20 +53,20 @@ def _nodes(context, *_args, **_kwargs):
             output="screen",
         )
     )
-    return [
+    nodes = [
         sensor_node,
         Node(
             package="voa_helper",
             executable="helper",
             name="voa_helper",
-            parameters=[lab_yaml, object_yaml, {"artifact_dir": artifact}],
+            parameters=[*files, {"artifact_dir": artifact}],
             output="screen",
         ),
         Node(
             package="voa_actor",
             executable="actor",
             name="voa_actor",
-            parameters=[lab_yaml, object_yaml, {"artifact_dir": artifact}, robot],
+            parameters=[*files, {"artifact_dir": artifact}, robot],
             output="screen",
         ),
         Node(
@@ -71,7 +77,17 @@ def _nodes(context, *_args, **_kwargs):
             condition=IfCondition(LaunchConfiguration("record")),
             output="screen",
         ),
+        Node(
+            package="rviz2",
+            executable="rviz2",
+            name="rviz2",
+            arguments=["-d", os.path.join(share, "rviz", "voa.rviz")],
+            condition=IfCondition(LaunchConfiguration("rviz")),
+            output="screen",
+        ),
     ]
+    namespace = LaunchConfiguration("namespace").perform(context)
+    return [GroupAction([PushRosNamespace(namespace), *nodes])] if namespace else nodes
 
 
 def generate_launch_description():
@@ -84,6 +100,12 @@ def generate_launch_description():
             DeclareLaunchArgument("gripper_ip", description="OnRobot Compute Box address"),
             DeclareLaunchArgument("record", default_value="true"),
             DeclareLaunchArgument("bag", default_value="voa_lab_bag"),
+            DeclareLaunchArgument("rviz", default_value="false", description="start rviz2"),
+            DeclareLaunchArgument(
+                "namespace",
+                default_value="",
+                description="ROS namespace of every node (the graph topics are still absolute)",
+            ),
             OpaqueFunction(function=_nodes),
         ]
     )

@@ -1,17 +1,23 @@
 """Simulated lab: MuJoCo world (sensors, UR controller, 2FG7 on loopback), helper, actor.
 
     ros2 launch voa_bringup sim.launch.py object:=mug sensor:=lidar \
-        artifact_dir:=$HOME/.local/share/voa/artifacts/mug_lidar
+        artifact_dir:=$HOME/.local/share/voa/artifacts/mug_lidar [rviz:=true] [namespace:=cell1]
+
+The node parameters are the files of ``voa_bringup.params.parameter_files("sim", ...)`` (the
+same files ``make demo`` and the node-graph tests use); only ``artifact_dir`` and the bag folder
+come from arguments. A missing parameter file or artifact stops the launch with an error.
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, GroupAction, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from launch_ros.actions import Node, PushRosNamespace
+
+from voa_bringup.params import check_artifact, parameter_files
 
 
 def _nodes(context, *_args, **_kwargs):
@@ -21,29 +27,29 @@ def _nodes(context, *_args, **_kwargs):
     artifact = LaunchConfiguration("artifact_dir").perform(context) or os.path.expanduser(
         f"~/.local/share/voa/artifacts/{obj}_{sensor}"
     )
-    sim_yaml = os.path.join(share, "config", "sim.yaml")
-    object_yaml = os.path.join(share, "config", "objects", f"{obj}_{sensor}.yaml")
-    common = {"artifact_dir": artifact}
-    return [
+    # Raised here, the error ends the launch before any node starts (no half-configured graph).
+    files = [str(f) for f in parameter_files("sim", obj, sensor, os.path.join(share, "config"))]
+    common = {"artifact_dir": str(check_artifact(artifact))}
+    nodes = [
         Node(
             package="voa_sim_bridge",
             executable="sim_world",
             name="voa_sim_world",
-            parameters=[sim_yaml, common],
+            parameters=[*files, common],
             output="screen",
         ),
         Node(
             package="voa_helper",
             executable="helper",
             name="voa_helper",
-            parameters=[sim_yaml, object_yaml, common],
+            parameters=[*files, common],
             output="screen",
         ),
         Node(
             package="voa_actor",
             executable="actor",
             name="voa_actor",
-            parameters=[sim_yaml, object_yaml, common],
+            parameters=[*files, common],
             output="screen",
         ),
         Node(
@@ -54,7 +60,17 @@ def _nodes(context, *_args, **_kwargs):
             condition=IfCondition(LaunchConfiguration("record")),
             output="screen",
         ),
+        Node(
+            package="rviz2",
+            executable="rviz2",
+            name="rviz2",
+            arguments=["-d", os.path.join(share, "rviz", "voa.rviz")],
+            condition=IfCondition(LaunchConfiguration("rviz")),
+            output="screen",
+        ),
     ]
+    namespace = LaunchConfiguration("namespace").perform(context)
+    return [GroupAction([PushRosNamespace(namespace), *nodes])] if namespace else nodes
 
 
 def generate_launch_description():
@@ -73,6 +89,12 @@ def generate_launch_description():
             ),
             DeclareLaunchArgument("record", default_value="true", description="record a bag"),
             DeclareLaunchArgument("bag", default_value="voa_sim_bag", description="bag folder"),
+            DeclareLaunchArgument("rviz", default_value="false", description="start rviz2"),
+            DeclareLaunchArgument(
+                "namespace",
+                default_value="",
+                description="ROS namespace of every node (the graph topics are still absolute)",
+            ),
             OpaqueFunction(function=_nodes),
         ]
     )

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from voa_bringup.params import parameter_files, params_file_args
 from voa_bringup.processes import NodeLauncher, python_node
 from voa_core import names
 from voa_core.evaluation import EpisodeRecord, episode_stats
@@ -47,15 +48,6 @@ def ensure_artifact(spec: Path, out_dir: Path) -> Path:
     )
     stamp.write_text(digest)
     return out_dir
-
-
-def sim_tcp_offset(model: Any) -> list[float]:
-    """The simulated gripper's TCP in ``tool0`` as a UR pose vector (the actor's tcp_offset)."""
-    from voa_core.ur5e_kinematics import matrix_to_pose_vector
-    from voa_sim_bridge.sim_world_node import sim_gripper
-
-    kind, params, tcp = sim_gripper(model)
-    return [float(v) for v in matrix_to_pose_vector(tcp)]
 
 
 def _top(weights: np.ndarray | None, k: int = 3) -> str:
@@ -108,44 +100,36 @@ def run_demo(args: argparse.Namespace) -> int:
     spec = Path(voa_core.__file__).parent / "specs" / f"{args.object}_{args.sensor}.yaml"
     artifact = ensure_artifact(spec, Path(args.artifacts).resolve() / spec.stem)
     model = load_artifact(artifact)
-    update = args.update_function or ("lidar_exp_norm" if args.sensor == "lidar" else "depth_iou")
+    # The nodes take the launch files' parameters (sim.launch.py uses the same files); the
+    # demo overrides only the artifact and what its own options set.
+    files = parameter_files("sim", args.object, args.sensor)
+    ros_args = params_file_args(files)
+    update = args.update_function or _yaml_parameter(files, names.ACTOR_NODE, "update_function")
     launcher = NodeLauncher(out / "logs")
     bag = out / "bag"
     common = {"artifact_dir": str(artifact)}
+    chosen = {"update_function": args.update_function} if args.update_function else {}
+    cost = {} if args.cost is None else {"sensing_cost": args.cost}
     procs = []
     try:
         procs.append(
             launcher(
                 "sim_world",
-                python_node("voa_sim_bridge.sim_world_node", params={**common, "lidar_rate": 5.0}),
+                python_node("voa_sim_bridge.sim_world_node", *ros_args, params=common),
             )
         )
         procs.append(
             launcher(
                 "helper",
                 python_node(
-                    "voa_helper.helper_node",
-                    params={
-                        **common,
-                        "update_function": update,
-                        "mover": "simulated",
-                        "sensing_cost": args.cost,
-                    },
+                    "voa_helper.helper_node", *ros_args, params={**common, **chosen, **cost}
                 ),
             )
         )
         procs.append(
             launcher(
                 "actor",
-                python_node(
-                    "voa_actor.actor_node",
-                    params={
-                        **common,
-                        "update_function": update,
-                        "execution": "ur",
-                        "tcp_offset": sim_tcp_offset(model),
-                    },
-                ),
+                python_node("voa_actor.actor_node", *ros_args, params={**common, **chosen}),
             )
         )
         if _recorder_available():
@@ -240,6 +224,19 @@ def run_demo(args: argparse.Namespace) -> int:
     return 0 if not problems else 1
 
 
+def _yaml_parameter(files: list[Path], node: str, name: str) -> Any:
+    """The value of parameter ``name`` of ``node`` as ``files`` set it (the last file wins)."""
+    import yaml
+
+    value = None
+    for f in files:
+        section = (yaml.safe_load(f.read_text()) or {}).get(node, {})
+        value = section.get("ros__parameters", {}).get(name, value)
+    if value is None:
+        raise ValueError(f"no parameter {node}.{name} in {', '.join(map(str, files))}")
+    return value
+
+
 def _recorder_available() -> bool:
     import importlib.util
 
@@ -292,9 +289,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--artifacts", default="build/artifacts", help="artifact cache folder")
     parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--cost", type=float, default=0.0, help="sensing cost (success prob.)")
+    parser.add_argument(
+        "--cost", type=float, default=None, help="sensing cost (success prob.); default: YAML"
+    )
     parser.add_argument("--drop-height", type=float, default=0.1, help="m")
-    parser.add_argument("--update-function", default="", help="default: tau2 / tau5")
+    parser.add_argument(
+        "--update-function", default="", help="default: the object YAML's (tau2 / tau5)"
+    )
     args = parser.parse_args(argv)
     if os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST":
         print("[demo] run through `make demo` (a private network namespace)", file=sys.stderr)

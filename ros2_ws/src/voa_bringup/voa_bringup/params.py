@@ -1,0 +1,108 @@
+"""The parameter files of a set-up: the one source of node parameters.
+
+``sim.launch.py``, ``lab.launch.py``, ``make demo`` and the node-graph tests all start the nodes
+with the files named here, in this order (a later file overrides an earlier one):
+
+1. ``config/<setup>.yaml`` (``sim`` or ``lab``): addresses, ports, movers, timeouts;
+2. ``config/objects/<object>_<sensor>.yaml``: the update function and the sensing cost;
+3. simulation only: ``config/objects/sim/<object>_<sensor>.yaml``: the simulated gripper's TCP
+   (the actor's ``tcp_offset``; the simulator picks the gripper from the artifact, and a test
+   checks each literal against the simulator's own ``tcp_offset``).
+
+Callers add only what must differ per run (``artifact_dir``, output paths, test ports and
+timeouts) as overrides. A missing file or artifact is an error, never a warning.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = [
+    "OBJECTS",
+    "SENSORS",
+    "SETUPS",
+    "ParameterFileError",
+    "check_artifact",
+    "config_dir",
+    "parameter_files",
+    "params_file_args",
+]
+
+OBJECTS = ("mug", "marker", "spray_flask", "mouse", "endstop_holder")
+SENSORS = ("lidar", "depth")
+SETUPS = ("sim", "lab")
+
+
+class ParameterFileError(FileNotFoundError):
+    """A parameter file or artifact a launch needs does not exist (or is not valid)."""
+
+
+def config_dir() -> Path:
+    """The ``config`` folder of voa_bringup: the source tree's (editable install, the tests)
+    or, when the package is installed (colcon, apt), ``share/voa_bringup/config``."""
+    source = Path(__file__).resolve().parents[1] / "config"
+    if (source / "sim.yaml").exists():
+        return source
+    # Installed: the package data lives in the ament index's share folder, not next to the code.
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory("voa_bringup")) / "config"
+
+
+def parameter_files(
+    setup: str, object_name: str, sensor: str, config: Path | None = None
+) -> list[Path]:
+    """The YAML files of ``setup`` ("sim" or "lab") for ``object_name`` seen by ``sensor``.
+
+    Parameters
+    ----------
+    setup : "sim" or "lab".
+    object_name : object id, e.g. "mug" (one of the files in ``config/objects``).
+    sensor : "lidar" or "depth".
+    config : the config folder; default :func:`config_dir`.
+
+    Returns
+    -------
+    The existing files, in override order (later files win).
+
+    Raises
+    ------
+    ParameterFileError
+        If ``setup`` is unknown or a file is missing (the message lists the objects that
+        have files).
+    """
+    if setup not in SETUPS:
+        raise ParameterFileError(f"unknown set-up {setup!r} (valid: {', '.join(SETUPS)})")
+    root = config_dir() if config is None else Path(config)
+    stem = f"{object_name}_{sensor}"
+    files = [root / f"{setup}.yaml", root / "objects" / f"{stem}.yaml"]
+    if setup == "sim":
+        files.append(root / "objects" / "sim" / f"{stem}.yaml")
+    missing = [f for f in files if not f.is_file()]
+    if missing:
+        have = sorted(p.stem for p in (root / "objects").glob("*.yaml"))
+        raise ParameterFileError(
+            f"no parameter file {', '.join(str(f) for f in missing)} for object "
+            f"{object_name!r} with sensor {sensor!r}; object_sensor pairs with files: "
+            f"{', '.join(have) or 'none'}"
+        )
+    return files
+
+
+def check_artifact(path: str | Path) -> Path:
+    """``path`` if it holds an artifact (``model.yaml`` from ``voa prepare``), else an error."""
+    p = Path(path).expanduser()
+    if not (p / "model.yaml").is_file():
+        raise ParameterFileError(
+            f"artifact_dir {str(p)!r} holds no artifact (no model.yaml): build it with "
+            f"`voa prepare <spec> --out {p}` or pass artifact_dir:=<folder>"
+        )
+    return p
+
+
+def params_file_args(files: list[Path]) -> list[str]:
+    """``--params-file`` arguments for ``--ros-args`` (files in override order)."""
+    args: list[str] = []
+    for f in files:
+        args += ["--params-file", str(f)]
+    return args
