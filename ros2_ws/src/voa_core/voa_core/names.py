@@ -30,6 +30,7 @@ __all__ = [
     "DATASET_INFO_TOPIC",
     "DATASET_OBSERVATION_TOPIC",
     "DEPTH_OPTICAL_FRAME",
+    "DIAGNOSTICS_TOPIC",
     "EPISODE_TOPIC",
     "GRASP_OUTCOME_TOPIC",
     "ACTOR_BASE_FRAME",
@@ -109,6 +110,9 @@ SCAN_TOPIC = "/scan"
 DEPTH_IMAGE_TOPIC = f"{CAMERA_DEPTH_NAMESPACE}/image_raw"
 #: ``sensor_msgs/CameraInfo`` of :data:`DEPTH_IMAGE_TOPIC`.
 CAMERA_INFO_TOPIC = f"{CAMERA_DEPTH_NAMESPACE}/camera_info"
+
+#: ``diagnostic_msgs/DiagnosticArray``: every node's health (the ROS convention's topic).
+DIAGNOSTICS_TOPIC = "/diagnostics"
 
 # -- defaults of the lab driver nodes (relative: a namespace or a remap places them) -------------
 #: ``lds01_driver`` output; :data:`SCAN_TOPIC` in the root namespace.

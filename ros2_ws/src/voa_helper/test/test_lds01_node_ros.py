@@ -194,3 +194,74 @@ def test_a_dead_reader_thread_logs_an_error_and_exits_nonzero() -> None:
     assert run.returncode == 2, out
     assert "LDS-01 reader died: RuntimeError('injected reader fault')" in out, out
     assert "lds01_driver failed" in out, out
+
+
+TIMEOUT_DIAGNOSTICS_S = 15.0  # a /diagnostics message counting an incomplete revolution
+
+
+def test_diagnostics_report_rpm_packets_and_missing_packets(context, pty_pair, tmp_path) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    master, slave = pty_pair
+    link = tmp_path / "ttyLDS"
+    link.symlink_to(os.ttyname(slave))
+    ranges = np.random.default_rng(5).integers(200, 3000, 360)
+    full = packets_for_revolution(300.0, ranges)
+    # packets 10 and 11 (42 bytes each) lost: an incomplete revolution, still published
+    partial = full[: 10 * 42] + full[12 * 42 :]
+    stop = threading.Event()
+
+    def feed() -> None:
+        while not stop.is_set():
+            for rev in (full, partial):
+                _, w, _ = select.select([], [master], [], 0.2)
+                if stop.is_set() or not w:
+                    return
+                os.write(master, rev)
+                time.sleep(0.05)
+
+    node = Lds01Node(
+        context=context,
+        parameter_overrides=[Parameter("port", value=str(link)), Parameter("topic", value="s")],
+    )
+    probe = rclpy.create_node("diag_probe", context=context)
+    got: list[DiagnosticArray] = []
+    probe.create_subscription(DiagnosticArray, "/diagnostics", got.append, 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(probe)
+    feeder = threading.Thread(target=feed, daemon=True)
+    feeder.start()
+
+    def ours() -> dict[str, str] | None:
+        for arr in reversed(got):
+            for st in arr.status:
+                if st.name == "lds01_driver: LDS-01":
+                    return {"level": st.level, "message": st.message, "hw": st.hardware_id} | {
+                        kv.key: kv.value for kv in st.values
+                    }
+        return None
+
+    try:
+        deadline = time.monotonic() + TIMEOUT_DIAGNOSTICS_S
+        while True:
+            st = ours()
+            if st is not None and int(st["missing_packets"]) >= 2:
+                break
+            assert time.monotonic() < deadline, f"no diagnostics with a missing packet: {st}"
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        stop.set()
+        feeder.join(timeout=2.0)
+        executor.shutdown()
+        node.destroy_node()
+        probe.destroy_node()
+    assert st["level"] == DiagnosticStatus.OK and st["message"] == "streaming at 300 rpm", st
+    assert st["hw"] == str(link) and st["state"] == "streaming"
+    assert float(st["rpm"]) == pytest.approx(300.0)
+    assert int(st["packets_ok"]) >= 60 + 58 and st["checksum_rejects"] == "0"
+    # every incomplete revolution lacked exactly packets 10 and 11 (the driver may have
+    # assembled one more than the node published when the status was taken)
+    missing = int(st["missing_packets"])
+    assert missing % 2 == 0 and 2 <= missing <= 2 * int(st["revolutions_incomplete"])
+    assert int(st["scans_published"]) >= 1 and float(st["seconds_since_last_scan"]) >= 0.0

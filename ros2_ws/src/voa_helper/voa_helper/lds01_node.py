@@ -12,6 +12,13 @@ the reader thread (an unexpected error of the driver or of the serial layer) is 
 error and the process exits with code 2 (:class:`voa_ros_common.reader_thread.ReaderThread`):
 a node that stays alive publishing nothing would hide the fault; a launch ``respawn`` restarts
 an exited one.
+
+Diagnostics: ``/diagnostics`` every second, status ``"lds01_driver: LDS-01"`` (hardware id: the
+port): the driver state (OK streaming; WARN connected without data, no data, disconnected;
+ERROR motor stopped or reader dead; STALE closed), the motor speed of the last revolution,
+packets, rejections by reason (checksum among them), missing packets of the published
+revolutions, complete / incomplete / dropped revolutions, queue overflows, reconnects and the
+age of the last scan.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from __future__ import annotations
 import logging
 import sys
 import threading
+import time
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -27,8 +35,10 @@ from sensor_msgs.msg import LaserScan
 
 from voa_core import names
 from voa_drivers.errors import DriverOperationError, VoaDriverError
-from voa_drivers.lds01.driver import Lds01Driver
+from voa_drivers.lds01.driver import DriverState, Lds01Driver
+from voa_drivers.lds01.protocol import PACKETS_PER_REVOLUTION
 from voa_ros_common.conversions import laser_scan_to_msg
+from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_SENSOR
 from voa_ros_common.reader_thread import ReaderThread
@@ -89,7 +99,12 @@ class Lds01Node(Node):
         )
         self.publisher = self.create_publisher(LaserScan, topic, QOS_SENSOR)
         self.scans_published = 0
+        self.missing_packets = 0  # over the published revolutions
+        self.last_rpm = float("nan")
+        self._last_scan_t: float | None = None  # monotonic [s]
         self.reader = ReaderThread(self, "LDS-01 reader", self._run)
+        self.diagnostics = DiagnosticsPublisher(self)
+        self.diagnostics.add("LDS-01", self.port, self.diagnostic_status)
         self.reader.start()
         self.get_logger().info(
             f"LDS-01 on {self.port} -> '{self.publisher.topic_name}' (frame '{self.frame_id}', "
@@ -114,10 +129,46 @@ class Lds01Node(Node):
             try:
                 self.publisher.publish(laser_scan_to_msg(scan, self.frame_id))
                 self.scans_published += 1
+                self.missing_packets += PACKETS_PER_REVOLUTION - scan.packets_received
+                self.last_rpm = scan.rpm
+                self._last_scan_t = time.monotonic()
             except Exception:
                 if stop.is_set() or not self.context.ok():
                     return  # shutting down
                 raise
+
+    def diagnostic_status(self) -> Status:
+        """The LDS-01's health for ``/diagnostics`` (see the module docstring)."""
+        stats = self.driver.stats()
+        age = None if self._last_scan_t is None else time.monotonic() - self._last_scan_t
+        values: dict[str, object] = {
+            "state": stats.state.value,
+            "rpm": self.last_rpm,
+            "scans_published": self.scans_published,
+            "seconds_since_last_scan": "never" if age is None else age,
+            "packets_ok": stats.packets_ok,
+            "checksum_rejects": stats.rejects.get("checksum", 0),
+            "missing_packets": self.missing_packets,
+            "revolutions_complete": stats.revolutions_complete,
+            "revolutions_incomplete": stats.revolutions_incomplete,
+            "revolutions_dropped": stats.revolutions_dropped,
+            "scans_overflowed": stats.scans_overflowed,
+            "disconnects": stats.disconnects,
+            "reconnects": stats.reconnects,
+            "bytes_read": stats.bytes_read,
+        }
+        values.update({f"rejects_{k}": n for k, n in sorted(stats.rejects.items())})
+        if self.reader.failure is not None:
+            return Status(Level.ERROR, f"reader thread died: {self.reader.failure!r}", values)
+        level, message = {
+            DriverState.STREAMING: (Level.OK, f"streaming at {self.last_rpm:.0f} rpm"),
+            DriverState.CONNECTED: (Level.WARN, "port open, no valid packet yet"),
+            DriverState.NO_DATA: (Level.WARN, "no valid packet (motor restart sent)"),
+            DriverState.DISCONNECTED: (Level.WARN, "port lost, reopening"),
+            DriverState.MOTOR_STOPPED: (Level.ERROR, "motor stopped (packets report 0 rpm)"),
+            DriverState.CLOSED: (Level.STALE, "closed"),
+        }[stats.state]
+        return Status(level, message, values)
 
     def destroy_node(self) -> None:
         """Stop the reader, stop the motor and close the port, then destroy the node."""

@@ -76,6 +76,7 @@ VALUES = {
     "MARKERS_TOPIC": "/voa/markers",
     "TRUE_POSE_TOPIC": "/voa/sim/true_pose",
     "SCAN_TOPIC": "/scan",
+    "DIAGNOSTICS_TOPIC": "/diagnostics",
     "DEPTH_IMAGE_TOPIC": "/camera/depth/image_raw",
     "CAMERA_INFO_TOPIC": "/camera/depth/camera_info",
     "LDS01_SCAN_TOPIC": "scan",
