@@ -265,3 +265,67 @@ def test_a_lost_realsense_ends_the_node_with_an_error() -> None:
     assert run.returncode == 2, out
     assert "RealSense reader died: DriverOperationError('RealSense: device disconnected')" in out
     assert "depth_camera failed" in out, out
+
+
+def test_diagnostics_report_frames_and_rejections_by_reason(context) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    node = DepthCameraNode(
+        context=context,
+        parameter_overrides=[
+            Parameter("input_image_topic", value="dg/depth"),
+            Parameter("input_camera_info_topic", value="dg/info"),
+            Parameter("output_image_topic", value="dg/out"),
+            Parameter("output_camera_info_topic", value="dg/out_info"),
+        ],
+    )
+    probe = rclpy.create_node("diag_probe", context=context)
+    img_pub = probe.create_publisher(Image, "dg/depth", QOS_SENSOR)
+    info_pub = probe.create_publisher(CameraInfo, "dg/info", QOS_SENSOR)
+    arrays: list[DiagnosticArray] = []
+    probe.create_subscription(DiagnosticArray, "/diagnostics", arrays.append, 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(probe)
+    mm = np.full((48, 64), 800, np.uint16)
+
+    def ours() -> list[DiagnosticStatus]:
+        return [s for a in arrays for s in a.status if s.name == "depth_camera: depth"]
+
+    def seen(level: bytes, message: str) -> bool:
+        return any(s.level == level and message in s.message for s in ours())
+
+    try:
+        _spin_until(executor, lambda: len(ours()) > 0, "a first depth_camera diagnostic")
+        first = ours()[-1]
+        _spin_until(executor, lambda: img_pub.get_subscription_count() > 0, "node match")
+        _spin_until(
+            executor,
+            lambda: (info_pub.publish(_info()), node._info_intr is not None)[1],
+            "the CameraInfo to arrive",
+        )
+        bad = _mm_image(mm)
+        bad.encoding = "rgb8"
+        _spin_until(
+            executor,
+            lambda: (img_pub.publish(bad), seen(DiagnosticStatus.WARN, "input frames rejected"))[1],
+            "a WARN diagnostic for the rejected frames",
+        )
+        # good frames only: the next full period without a rejection is OK
+        _spin_until(
+            executor,
+            lambda: (img_pub.publish(_mm_image(mm)), seen(DiagnosticStatus.OK, "publishing"))[1],
+            "an OK diagnostic while frames flow",
+        )
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        probe.destroy_node()
+    assert first.level == DiagnosticStatus.WARN and first.message == "no frame yet"
+    last = ours()[-1]
+    values = {kv.key: kv.value for kv in last.values}
+    assert last.hardware_id == "dg/depth" and values["mode"] == "topic"
+    assert int(values["published"]) >= 1 and int(values["rejected_encoding"]) >= 1
+    by_reason = sum(int(v) for k, v in values.items() if k.startswith("rejected_"))
+    assert values["rejected"] == str(by_reason) and values["rejected_no_camera_info"] == "0"
+    assert float(values["seconds_since_last_frame"]) >= 0.0

@@ -12,6 +12,11 @@ Mode ``realsense``: reads a RealSense directly through ``pyrealsense2``; if the 
 device is missing the node logs an error and the process exits with status 1. If the reader
 thread dies later (the device is lost, any error) the node logs it and exits with status 2
 (:class:`voa_ros_common.reader_thread.ReaderThread`), for a launch ``respawn`` to restart it.
+
+Diagnostics: ``/diagnostics`` every second, status ``"depth_camera: depth"`` (hardware id: the
+input topic or ``realsense:<serial>``): frames published, rejections by reason, the age of the
+last frame; OK while frames flow, WARN without a frame for ``stale_after`` s (or none yet) or
+with rejections in the last period, ERROR when the RealSense reader died.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from __future__ import annotations
 import collections
 import sys
 import threading
+import time
 from typing import Any
 
 import numpy as np
@@ -47,6 +53,7 @@ from voa_ros_common.conversions import (
     intrinsics_from_camera_info_msg,
     time_msg_from_seconds,
 )
+from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_SENSOR
 from voa_ros_common.reader_thread import ReaderThread
@@ -92,8 +99,13 @@ class DepthCameraNode(Node):
         if self.downsample < 1:
             raise ValueError(f"parameter downsample must be >= 1, got {self.downsample}")
         self.method = DownsampleMethod(method)
+        self.stale_after = float(
+            self._param("stale_after", 2.0, "diagnostics WARN without a frame for this long [s]")
+        )
         self.rejections: collections.Counter[str] = collections.Counter()
         self.published = 0
+        self._last_frame_t: float | None = None  # monotonic [s]
+        self._rejections_reported = 0
         self._info_msg: CameraInfo | None = None
         self._info_intr: CameraIntrinsics | None = None
         self._lock = threading.Lock()
@@ -118,6 +130,9 @@ class DepthCameraNode(Node):
             self._reader = ReaderThread(self, "RealSense reader", self._run_realsense)
             self._reader.start()
             self.get_logger().info(f"depth_camera: RealSense {rs_width}x{rs_height}@{rs_fps}")
+        hardware = in_image if self.mode == "topic" else f"realsense:{rs_serial or 'first'}"
+        self.diagnostics = DiagnosticsPublisher(self)
+        self.diagnostics.add("depth", hardware, self.diagnostic_status)
 
     def _param(self, name: str, default: Any, description: str) -> Any:
         self.declare_parameter(name, default, ParameterDescriptor(description=description))
@@ -190,6 +205,30 @@ class DepthCameraNode(Node):
         self.image_pub.publish(depth_to_image_msg(depth, header))
         self.info_pub.publish(camera_info_msg_from_intrinsics(intr, header, info))
         self.published += 1
+        self._last_frame_t = time.monotonic()
+
+    def diagnostic_status(self) -> Status:
+        """The depth stream's health for ``/diagnostics`` (see the module docstring)."""
+        age = None if self._last_frame_t is None else time.monotonic() - self._last_frame_t
+        rejected = sum(self.rejections.values())
+        new_rejections, self._rejections_reported = rejected - self._rejections_reported, rejected
+        values: dict[str, object] = {
+            "mode": self.mode,
+            "published": self.published,
+            "seconds_since_last_frame": "never" if age is None else age,
+            "rejected": rejected,
+        }
+        values.update({f"rejected_{r.value}": self.rejections[r.value] for r in DepthRejectReason})
+        if self._reader is not None and self._reader.failure is not None:
+            return Status(Level.ERROR, f"reader thread died: {self._reader.failure!r}", values)
+        problems = []
+        if age is None or age > self.stale_after:
+            problems.append("no frame yet" if age is None else f"no frame for {age:.1f} s")
+        if new_rejections:
+            problems.append(f"{new_rejections} input frames rejected")
+        if problems:
+            return Status(Level.WARN, "; ".join(problems), values)
+        return Status(Level.OK, "publishing", values)
 
     def _reject(self, exc: DepthImageError) -> None:
         self.rejections[exc.reason.value] += 1
