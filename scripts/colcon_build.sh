@@ -41,8 +41,9 @@ else
   # set: colcon-core pulls pytest-cov, -repeat, -rerunfailures) stays as make setup made it.
   h=$(sha256sum "$ROOT/requirements/colcon.txt" | cut -c1-16)
   if [ "$(cat "$TOOLS/.stamp" 2>/dev/null)" != "$h" ]; then
-    rm -rf "$TOOLS"
-    "$PY" -m pip install -q --no-deps --target "$TOOLS" -r "$ROOT/requirements/colcon.txt"
+    rm -rf "$TOOLS"; mkdir -p "$ROOT/build"
+    "$PY" -m pip install -q --no-deps --target "$TOOLS" -r "$ROOT/requirements/colcon.txt" \
+      >"$ROOT/build/colcon_tools.log" 2>&1 || { tail -20 "$ROOT/build/colcon_tools.log" >&2; false; }
     echo "$h" > "$TOOLS/.stamp"
   fi
   COLCON_PATH="$TOOLS"
