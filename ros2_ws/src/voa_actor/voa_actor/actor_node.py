@@ -37,6 +37,7 @@ from rclpy.node import Node
 from voa_actor.belief_tracker import ActorBelief, ObservationRejected, RejectReason
 from voa_actor.grasp_execution import GraspExecutor, GraspReport, grasp_report
 from voa_actor.grasp_planning import GraspGeometry, plan_grasp
+from voa_actor.ur_diagnostics import ur_driver_status
 from voa_core import names
 from voa_core.artifact import ObjectModel, load_artifact, pose_set_id
 from voa_core.depth_image import DepthImageError, depth_to_metres, downsample_depth
@@ -47,6 +48,7 @@ from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur.motion import URController
 from voa_drivers.ur.safety import SafetyLimits
 from voa_interfaces.msg import Assistance, Episode, GraspOutcome, PoseBelief, SensorChoice
+from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 from voa_ros_common.tf import JointStatePublisher, TfPublisher, arm_base_transforms, ur_joint_reader
@@ -237,6 +239,22 @@ class ActorNode(Node):
             self._joint_states = JointStatePublisher(
                 self, ur_joint_reader(self._controller, lambda: self._connected)
             )
+        # /diagnostics: rejected observations by reason; with a UR arm, its driver state
+        # (robot and safety mode, program state, RTDE age; never blocks on a motion).
+        self.diagnostics = DiagnosticsPublisher(self)
+
+        def observations() -> Status:
+            counts = dict(self.rejections)
+            return Status(
+                Level.OK,
+                f"{sum(counts.values())} observations rejected",
+                {f"rejected_{r.value}": counts.get(r.value, 0) for r in RejectReason},
+            )
+
+        self.diagnostics.add("observations", "", observations)
+        if self._controller is not None:
+            arm = self._controller
+            self.diagnostics.add("UR arm", arm.host, lambda: ur_driver_status(arm, self._connected))
         self._inbox = _EpisodeInbox()
         self._inbox_lock = threading.Lock()
         self._early: OrderedDict[str, _EpisodeInbox] = OrderedDict()
