@@ -1,4 +1,5 @@
-"""The actor's /diagnostics over DDS (private netns): rejected observations by reason."""
+"""The actor's and the helper's /diagnostics over DDS (private netns): rejected observations
+by reason, decisions."""
 
 from __future__ import annotations
 
@@ -40,3 +41,24 @@ def test_actor_publishes_its_observation_status(probe, launch_node, mug_artifact
     }
     # a dry run drives no arm: no UR status
     assert all(s.name != f"{names.ACTOR_NODE}: UR arm" for s in ours())
+
+
+def test_helper_publishes_its_decision_status(probe, launch_node, mug_artifact: Path) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    arrays = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC)
+    helper = launch_node(
+        "helper",
+        bringup_node("voa_helper.helper_node", params={"artifact_dir": str(mug_artifact)}),
+    )
+
+    def ours() -> list[DiagnosticStatus]:
+        return [s for a in arrays for s in a.status if s.name == f"{names.HELPER_NODE}: decisions"]
+
+    probe.spin_until(lambda: bool(ours()), TIMEOUT_DIAGNOSTICS, "helper diagnostics", [helper])
+    st = ours()[-1]
+    assert st.level == DiagnosticStatus.OK and st.message == "0 decisions, 0 scans rejected"
+    assert {kv.key: kv.value for kv in st.values} == {
+        "decisions": "0",
+        "rejected_too_few_measured": "0",
+    }

@@ -48,6 +48,7 @@ from voa_helper.sensor_movers import (
 from voa_interfaces.msg import Assistance, PoseBelief, SensorChoice
 from voa_interfaces.srv import ComputeVoa
 from voa_ros_common.conversions import matrix_to_pose_msg
+from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR
 from voa_ros_common.tf import (
@@ -186,6 +187,17 @@ class HelperNode(Node):
         self.decisions = 0
         #: Scans not sent because too few object beams were measured (lost packets).
         self.scan_rejections = 0
+        # /diagnostics: decisions made and observations not sent, by reason.
+        self.diagnostics = DiagnosticsPublisher(self)
+        self.diagnostics.add(
+            "decisions",
+            "",
+            lambda: Status(
+                Level.OK,
+                f"{self.decisions} decisions, {self.scan_rejections} scans rejected",
+                {"decisions": self.decisions, "rejected_too_few_measured": self.scan_rejections},
+            ),
+        )
 
     # -- construction helpers ---------------------------------------------------------------
     def _make_mover(
