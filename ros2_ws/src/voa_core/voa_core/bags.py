@@ -555,7 +555,7 @@ class BagReader:
             try:
                 if op == _OP_DATA_END and not in_chunk:
                     crc = body.u32()
-                    actual = zlib.crc32(buf[:pos])
+                    actual = zlib.crc32(memoryview(buf)[:pos])  # no copy of a large file
                     if crc and actual != crc and len(self.damage) == damage_before:
                         self._damage(
                             path,
