@@ -65,7 +65,7 @@ else
 fi
 export PATH="$(dirname "$PY"):$PATH"
 
-step "colcon build ${SYMLINK[*]:-} into $BASE"
+step "colcon build${SYMLINK[*]:+ ${SYMLINK[*]}} into $BASE"
 if [ "${VOA_COLCON_CLEAN:-0}" = 1 ]; then rm -rf "$BASE"; fi
 mkdir -p "$BASE"
 t0=$(date +%s)
