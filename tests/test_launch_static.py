@@ -20,6 +20,7 @@ import yaml
 from voa_bringup.params import (
     ParameterFileError,
     check_artifact,
+    node_parameters,
     parameter_files,
     params_file_args,
 )
@@ -178,6 +179,9 @@ def test_launch_files_stop_on_missing_files_and_take_rviz_and_namespace(launch_f
     called = {c.func.id for c in calls if isinstance(c.func, ast.Name)}
     assert {"parameter_files", "check_artifact", "PushRosNamespace", "GroupAction"} <= called
     assert "get_parameter" not in source and "warn" not in source.lower()
+    # Parameters go to the nodes as dicts, never as file paths: rcl would match a file's
+    # ``voa_actor:`` key against ``/voa_actor`` only, and drop it under ``namespace:=``.
+    assert "*files" not in source and source.count("node_parameters(files, ") >= 3
     args = {
         c.args[0].value
         for c in calls
@@ -216,9 +220,19 @@ def test_sim_tcp_offset_is_the_simulated_grippers(obj: str, sensor: str) -> None
 
     spec = load_spec(shipped_spec_path(f"{obj}_{sensor}"))
     _, _, tcp = sim_gripper(SimpleNamespace(gripper=spec.gripper))
-    merged: dict = {}
-    for f in parameter_files("sim", obj, sensor):
-        merged.update(yaml.safe_load(f.read_text()).get("voa_actor", {})["ros__parameters"])
+    merged = node_parameters(parameter_files("sim", obj, sensor), "voa_actor")
     assert "tcp_offset" in merged, f"{obj}_{sensor}: the sim files set no tcp_offset"
     got = pose_vector_to_matrix(np.asarray(merged["tcp_offset"], dtype=np.float64))
     assert np.allclose(got, tcp, atol=1e-9), (obj, sensor, merged["tcp_offset"])
+
+
+def test_node_parameters_merge_the_files_in_order(tmp_path: Path) -> None:
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text("n:\n  ros__parameters:\n    x: 1\n    y: [1.0, 2.0]\n    s: {k: 1}\nm: {}\n")
+    b.write_text("n:\n  ros__parameters:\n    x: 2\n")
+    assert node_parameters([a, b], "n") == {"x": 2, "y": [1.0, 2.0], "s": {"k": 1}}
+    assert node_parameters([a, b], "other") == {}
+    with pytest.raises(ParameterFileError, match="m has no ros__parameters"):
+        node_parameters([a], "m")
+    sim = node_parameters(parameter_files("sim", "mug", "lidar"), "voa_actor")
+    assert sim["execution"] == "ur" and sim["update_function"] == "lidar_exp_norm"

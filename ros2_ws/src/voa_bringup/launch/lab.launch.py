@@ -18,7 +18,7 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node, PushRosNamespace
 
-from voa_bringup.params import check_artifact, parameter_files
+from voa_bringup.params import check_artifact, node_parameters, parameter_files
 
 
 def _nodes(context, *_args, **_kwargs):
@@ -29,8 +29,8 @@ def _nodes(context, *_args, **_kwargs):
         f"~/.local/share/voa/artifacts/{obj}_{sensor}"
     )
     # Raised here, the error ends the launch before any node starts (no half-configured graph).
+    # Each node gets its sections as a dict (node_parameters): that holds in a namespace too.
     files = [str(f) for f in parameter_files("lab", obj, sensor, os.path.join(share, "config"))]
-    lab_yaml = files[0]
     artifact = str(check_artifact(artifact))
     robot = {
         "robot_host": LaunchConfiguration("robot_ip").perform(context),
@@ -41,7 +41,7 @@ def _nodes(context, *_args, **_kwargs):
             package="voa_helper",
             executable="lds01_driver",
             name="lds01_driver",
-            parameters=[lab_yaml],
+            parameters=[node_parameters(files, "lds01_driver")],
             output="screen",
         )
         if sensor == "lidar"
@@ -49,7 +49,7 @@ def _nodes(context, *_args, **_kwargs):
             package="voa_helper",
             executable="depth_camera",
             name="depth_camera",
-            parameters=[lab_yaml],
+            parameters=[node_parameters(files, "depth_camera")],
             output="screen",
         )
     )
@@ -59,14 +59,14 @@ def _nodes(context, *_args, **_kwargs):
             package="voa_helper",
             executable="helper",
             name="voa_helper",
-            parameters=[*files, {"artifact_dir": artifact}],
+            parameters=[node_parameters(files, "voa_helper"), {"artifact_dir": artifact}],
             output="screen",
         ),
         Node(
             package="voa_actor",
             executable="actor",
             name="voa_actor",
-            parameters=[*files, {"artifact_dir": artifact}, robot],
+            parameters=[node_parameters(files, "voa_actor"), {"artifact_dir": artifact}, robot],
             output="screen",
         ),
         Node(
@@ -104,7 +104,7 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 "namespace",
                 default_value="",
-                description="ROS namespace of every node (the graph topics are still absolute)",
+                description="namespace of every node (the graph topics stay absolute)",
             ),
             OpaqueFunction(function=_nodes),
         ]

@@ -17,7 +17,7 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node, PushRosNamespace
 
-from voa_bringup.params import check_artifact, parameter_files
+from voa_bringup.params import check_artifact, node_parameters, parameter_files
 
 
 def _nodes(context, *_args, **_kwargs):
@@ -28,6 +28,7 @@ def _nodes(context, *_args, **_kwargs):
         f"~/.local/share/voa/artifacts/{obj}_{sensor}"
     )
     # Raised here, the error ends the launch before any node starts (no half-configured graph).
+    # Each node gets its sections as a dict (node_parameters): that holds in a namespace too.
     files = [str(f) for f in parameter_files("sim", obj, sensor, os.path.join(share, "config"))]
     common = {"artifact_dir": str(check_artifact(artifact))}
     nodes = [
@@ -35,21 +36,21 @@ def _nodes(context, *_args, **_kwargs):
             package="voa_sim_bridge",
             executable="sim_world",
             name="voa_sim_world",
-            parameters=[*files, common],
+            parameters=[node_parameters(files, "voa_sim_world"), common],
             output="screen",
         ),
         Node(
             package="voa_helper",
             executable="helper",
             name="voa_helper",
-            parameters=[*files, common],
+            parameters=[node_parameters(files, "voa_helper"), common],
             output="screen",
         ),
         Node(
             package="voa_actor",
             executable="actor",
             name="voa_actor",
-            parameters=[*files, common],
+            parameters=[node_parameters(files, "voa_actor"), common],
             output="screen",
         ),
         Node(
@@ -93,7 +94,7 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 "namespace",
                 default_value="",
-                description="ROS namespace of every node (the graph topics are still absolute)",
+                description="namespace of every node (the graph topics stay absolute)",
             ),
             OpaqueFunction(function=_nodes),
         ]

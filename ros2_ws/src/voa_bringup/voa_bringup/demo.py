@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from voa_bringup.params import parameter_files, params_file_args
+from voa_bringup.params import node_parameters, parameter_files, params_file_args
 from voa_bringup.processes import NodeLauncher, python_node
 from voa_core import names
 from voa_core.evaluation import EpisodeRecord, episode_stats
@@ -104,7 +104,7 @@ def run_demo(args: argparse.Namespace) -> int:
     # demo overrides only the artifact and what its own options set.
     files = parameter_files("sim", args.object, args.sensor)
     ros_args = params_file_args(files)
-    update = args.update_function or _yaml_parameter(files, names.ACTOR_NODE, "update_function")
+    update = args.update_function or node_parameters(files, names.ACTOR_NODE)["update_function"]
     launcher = NodeLauncher(out / "logs")
     bag = out / "bag"
     common = {"artifact_dir": str(artifact)}
@@ -222,19 +222,6 @@ def run_demo(args: argparse.Namespace) -> int:
     n_ok = sum(r.success for r in records)
     print(f"\n[demo] {n_ok}/{len(records)} grasps succeeded; report: {report}", flush=True)
     return 0 if not problems else 1
-
-
-def _yaml_parameter(files: list[Path], node: str, name: str) -> Any:
-    """The value of parameter ``name`` of ``node`` as ``files`` set it (the last file wins)."""
-    import yaml
-
-    value = None
-    for f in files:
-        section = (yaml.safe_load(f.read_text()) or {}).get(node, {})
-        value = section.get("ros__parameters", {}).get(name, value)
-    if value is None:
-        raise ValueError(f"no parameter {node}.{name} in {', '.join(map(str, files))}")
-    return value
 
 
 def _recorder_available() -> bool:

@@ -16,6 +16,9 @@ timeouts) as overrides. A missing file or artifact is an error, never a warning.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+import yaml
 
 __all__ = [
     "OBJECTS",
@@ -24,6 +27,7 @@ __all__ = [
     "ParameterFileError",
     "check_artifact",
     "config_dir",
+    "node_parameters",
     "parameter_files",
     "params_file_args",
 ]
@@ -98,6 +102,36 @@ def check_artifact(path: str | Path) -> Path:
             f"`voa prepare <spec> --out {p}` or pass artifact_dir:=<folder>"
         )
     return p
+
+
+def node_parameters(files: list[Path] | list[str], node: str) -> dict[str, Any]:
+    """The parameters ``files`` set for ``node`` (its section's ``ros__parameters``), merged
+    in order (a later file wins), nested maps kept as they are (launch_ros flattens them to
+    dotted names).
+
+    The launch files pass these dicts instead of the file paths: rcl matches a params file's
+    node key against the fully qualified node name, so ``voa_actor:`` (``/voa_actor``) would
+    silently not apply to ``/cell1/voa_actor`` under ``namespace:=cell1``, while a dict is
+    written by launch_ros for the node's own name.
+
+    Raises
+    ------
+    ParameterFileError
+        If a file is not a mapping of node sections with ``ros__parameters`` mappings.
+    """
+    merged: dict[str, Any] = {}
+    for f in files:
+        data = yaml.safe_load(Path(f).read_text()) or {}
+        if not isinstance(data, dict):
+            raise ParameterFileError(f"{f}: not a mapping of node names")
+        section = data.get(node)
+        if section is None:
+            continue
+        params = section.get("ros__parameters") if isinstance(section, dict) else None
+        if not isinstance(params, dict):
+            raise ParameterFileError(f"{f}: {node} has no ros__parameters mapping")
+        merged.update(params)
+    return merged
 
 
 def params_file_args(files: list[Path]) -> list[str]:
