@@ -15,8 +15,12 @@ only; a replay has no causality) is held until that episode starts (``EARLY_EPIS
 an Assistance for an episode that has ended is rejected (``wrong_episode``) and counted.
 
 Motions run at ``joint_speed`` (rad/s, movej) and ``tool_speed`` (m/s, movel), refused at start
-when outside the driver's safety limits. Stopping the node (SIGINT / SIGTERM) mid-grasp cancels
-the motion: the driver stops the program on the controller and no later step is commanded.
+when outside the arm's safety limits: the parameters ``safety.<name>`` (workspace box, joint
+limits, speed and acceleration caps; :data:`voa_drivers.ur.safety.PARAMETER_NAMES`) with the
+TCP ``tcp_offset``; the lab sets its box in ``lab.yaml``. A lidar scan is used when
+``min_measured_fraction`` of the object's beams were measured (:mod:`voa_core.scan_coverage`).
+Stopping the node (SIGINT / SIGTERM) mid-grasp cancels the motion: the driver stops the program
+on the controller and no later step is commanded.
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ from voa_core.transforms import yaw_matrix
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur.motion import URController
-from voa_drivers.ur.safety import SafetyLimits
+from voa_drivers.ur.safety import PARAMETER_DESCRIPTIONS, SafetyLimits
 from voa_interfaces.msg import Assistance, Episode, GraspOutcome, PoseBelief, SensorChoice
 from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
 from voa_ros_common.node_runner import run_node
@@ -186,8 +190,11 @@ class ActorNode(Node):
         self._gripper: TwoFG7Client | None = None
         self._executor: GraspExecutor | None = None
         self._connected = False
+        # This arm's safety limits: ROS parameters ``safety.<name>`` (the lab sets its box in
+        # lab.yaml); the TCP is ``tcp_offset``, one value for the grasp planning and the limits.
+        self.limits = self._declare_limits(self.geometry.tcp_offset)
         if self.execution == "ur":
-            limits = SafetyLimits(tcp_offset=self.geometry.tcp_offset)
+            limits = self.limits
             # A speed the driver would refuse at the first motion is refused at start instead.
             for name, value, cap in (
                 ("joint_speed", joint_speed, limits.max_joint_speed),
@@ -266,6 +273,16 @@ class ActorNode(Node):
             f"actor ready: {self.model.object_id} ({self.model.sensor_type}), update "
             f"{self.update_function}, execution {self.execution}"
         )
+
+    def _declare_limits(self, tcp_offset: np.ndarray) -> SafetyLimits:
+        """Declare ``safety.<name>`` for every field of :class:`SafetyLimits` but the TCP
+        (defaults: the driver's), and build the limits; invalid values fail at start."""
+        defaults = SafetyLimits(tcp_offset=tcp_offset).as_parameters()
+        values: dict[str, Any] = {"tcp_offset": defaults.pop("tcp_offset")}
+        for name, default in defaults.items():
+            desc = _desc(f"actor arm safety: {PARAMETER_DESCRIPTIONS[name]}")
+            values[name] = self.declare_parameter(f"safety.{name}", default, desc).value
+        return SafetyLimits.from_parameters(values)
 
     # -- callbacks ---------------------------------------------------------------------------
     def _on_episode(self, msg: Episode) -> None:

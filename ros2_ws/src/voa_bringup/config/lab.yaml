@@ -22,6 +22,14 @@ voa_helper:
     mover: manual                # or mobile_lidar / camera_arm
     move_timeout: 120.0
     observation_timeout: 10.0
+    min_measured_fraction: 0.8   # send a scan only if 80 % of the object's beams were measured
+    # The camera arm's own limits (base frame of the helper UR5e, m); its TCP defaults to the
+    # artifact's camera frame (camera_arm_tcp_offset), never the gripper's.
+    camera_arm_safety:
+      workspace_min: [-0.9, -0.9, 0.0]
+      workspace_max: [0.9, 0.9, 1.2]
+      max_joint_speed: 1.0       # rad/s
+      max_joint_acc: 1.4         # rad/s^2
 voa_actor:
   ros__parameters:
     execution: ur
@@ -33,3 +41,13 @@ voa_actor:
     assistance_timeout: 180.0
     joint_speed: 0.5             # rad/s movej; lower it for the first runs of a new set-up
     tool_speed: 0.1              # m/s movel (approach, lift)
+    min_measured_fraction: 0.8   # use a scan only if 80 % of the object's beams were measured
+    # The lab's safety box for every point of the actor arm (joint frames, tool, TCP), in the
+    # arm's base frame (m): nothing below the table surface (z >= 0), +-0.9 m around the base.
+    safety:
+      workspace_min: [-0.9, -0.9, 0.0]
+      workspace_max: [0.9, 0.9, 1.2]
+      max_joint_speed: 1.0       # rad/s, cap of joint_speed
+      max_joint_acc: 1.4         # rad/s^2
+      max_tool_speed: 0.25       # m/s, cap of tool_speed
+      max_tool_acc: 1.2          # m/s^2

@@ -12,7 +12,8 @@ the same computation for any belief.
 Parameters (all declared with units in their descriptors): ``artifact_dir``,
 ``update_function``, ``sensing_cost``, ``mover``, ``move_timeout``, ``observation_timeout``,
 ``settle_time``, ``min_measured_fraction``, ``scan_topic``, ``depth_topic``,
-``camera_info_topic``, ``place_service``, ``arrival_topic``, ``camera_arm_host`` and ports.
+``camera_info_topic``, ``place_service``, ``arrival_topic``, ``camera_arm_host`` and ports,
+the camera arm's ``camera_arm_safety.*`` limits and ``camera_arm_tcp_offset``.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from visualization_msgs.msg import MarkerArray
 from voa_core import names
 from voa_core.artifact import ObjectModel, load_artifact
 from voa_core.scan_coverage import DEFAULT_MIN_MEASURED_FRACTION, scan_coverage
+from voa_drivers.ur.safety import PARAMETER_DESCRIPTIONS, SafetyLimits
 from voa_helper.markers import build_markers
 from voa_helper.planner import VoaDecision, VoaPlanner
 from voa_helper.sensor_movers import (
@@ -44,6 +46,7 @@ from voa_helper.sensor_movers import (
     NoMover,
     SensorMover,
     SimulatedMover,
+    camera_arm_tcp_offset,
 )
 from voa_interfaces.msg import Assistance, PoseBelief, SensorChoice
 from voa_interfaces.srv import ComputeVoa
@@ -120,6 +123,9 @@ class HelperNode(Node):
             )
         # The actor's update function: its range limits decide which beams see the object.
         self._similarity = self.model.similarity_function(self.update_function)
+        # The camera arm's own safety limits (never the actor's gripper TCP): parameters
+        # camera_arm_safety.<name> and camera_arm_tcp_offset (default: the artifact's camera).
+        self.camera_arm_limits = self._declare_camera_arm_limits()
         self.planner = VoaPlanner(
             self.model.grasp_scores,
             self.model.similarity[self.update_function],
@@ -200,6 +206,25 @@ class HelperNode(Node):
         )
 
     # -- construction helpers ---------------------------------------------------------------
+    def _declare_camera_arm_limits(self) -> SafetyLimits:
+        """Declare the camera arm's ``camera_arm_safety.<name>`` (defaults: the driver's) and
+        ``camera_arm_tcp_offset`` (default: the camera frame of a depth artifact, else the
+        flange) and build its limits; invalid values fail at start."""
+        arm_spec = self.model.spec.get("sensor", {}).get("arm") or {}
+        tcp_default = camera_arm_tcp_offset(arm_spec.get("camera_offset"))
+        defaults = SafetyLimits(tcp_offset=tcp_default).as_parameters()
+        values: dict[str, Any] = {
+            "tcp_offset": self.declare_parameter(
+                "camera_arm_tcp_offset",
+                defaults.pop("tcp_offset"),
+                _desc(f"camera arm {PARAMETER_DESCRIPTIONS['tcp_offset']}; default the camera"),
+            ).value
+        }
+        for name, default in defaults.items():
+            desc = _desc(f"camera arm safety: {PARAMETER_DESCRIPTIONS[name]}")
+            values[name] = self.declare_parameter(f"camera_arm_safety.{name}", default, desc).value
+        return SafetyLimits.from_parameters(values)
+
     def _make_mover(
         self,
         name: str,
@@ -223,7 +248,13 @@ class HelperNode(Node):
                 raise ValueError("mover camera_arm needs a depth artifact with sensor_joints")
             from voa_drivers.ur.motion import URController
 
-            ctrl = URController(host, script_port=script, rtde_port=rtde, dashboard_port=dash)
+            ctrl = URController(
+                host,
+                limits=self.camera_arm_limits,
+                script_port=script,
+                rtde_port=rtde,
+                dashboard_port=dash,
+            )
             ctrl.connect()
             return CameraArmMover(self.model.sensor_joints, ctrl)
         raise ValueError(f"unknown mover {name!r} (valid: {', '.join(MOVER_NAMES)})")

@@ -29,12 +29,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from voa_core import names
+from voa_core.ur5e_kinematics import matrix_to_pose_vector
 
 __all__ = [
     "MOVER_NAMES",
+    "camera_arm_tcp_offset",
     "CameraArmMover",
     "ManualMover",
     "MobileLidarMover",
@@ -244,6 +246,22 @@ class ManualMover(SensorMover):
         self._event.set()
 
 
+def camera_arm_tcp_offset(camera_offset: ArrayLike | None) -> NDArray[np.float64]:
+    """Default TCP of the camera arm, ``[x, y, z, rx, ry, rz]`` (m, axis-angle rad) in tool0.
+
+    The camera arm carries the depth camera, not the actor's gripper: its TCP is the camera's
+    optical frame (``camera_offset``, the (4, 4) tool0 -> camera transform the artifact's
+    configurations were computed with), so the workspace box checks the camera body from the
+    flange to the lens. None (no camera offset known): the flange itself (zeros).
+    """
+    if camera_offset is None:
+        return np.zeros(6)
+    t = np.asarray(camera_offset, dtype=np.float64)
+    if t.shape != (4, 4) or not np.all(np.isfinite(t)):
+        raise ValueError(f"camera_offset must be a finite (4, 4) transform, got shape {t.shape}")
+    return matrix_to_pose_vector(t)
+
+
 class CameraArmMover(SensorMover):
     """Moves the helper UR5e to the configuration's joint angles (URScript ``movej``).
 
@@ -252,7 +270,10 @@ class CameraArmMover(SensorMover):
     joint_configs : ndarray, shape (X, 6)
         Joint angles (rad) of every depth-camera configuration in the artifact.
     controller : voa_drivers.ur.motion.URController
-        Connected driver of the helper arm (limits are checked by the driver before sending).
+        Connected driver of the helper arm (limits are checked by the driver before sending):
+        its :class:`~voa_drivers.ur.safety.SafetyLimits` are the camera arm's own (the helper
+        node's ``camera_arm_safety.*`` parameters, TCP ``camera_arm_tcp_offset``, by default
+        the camera, :func:`camera_arm_tcp_offset`), never the actor's.
     """
 
     name = "camera_arm"

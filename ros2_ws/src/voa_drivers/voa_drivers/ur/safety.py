@@ -41,6 +41,7 @@ from ..errors import LimitViolation
 __all__ = [
     "ARM_POINT_NAMES",
     "LINEAR_PATH_STEP_M",
+    "PARAMETER_DESCRIPTIONS",
     "PARAMETER_NAMES",
     "PATH_SAMPLE_RAD",
     "SafetyLimits",
@@ -78,6 +79,21 @@ PARAMETER_NAMES = (
     "tcp_offset",
     "max_tcp_offset_m",
 )
+
+
+#: One-line description with units of each parameter (ROS parameter descriptors).
+PARAMETER_DESCRIPTIONS = {
+    "joint_lower": "lower joint limits, 6 values (rad)",
+    "joint_upper": "upper joint limits, 6 values (rad)",
+    "workspace_min": "workspace box minimum x, y, z in the arm's base frame (m)",
+    "workspace_max": "workspace box maximum x, y, z in the arm's base frame (m)",
+    "max_joint_speed": "movej speed cap (rad/s)",
+    "max_joint_acc": "movej acceleration cap (rad/s^2)",
+    "max_tool_speed": "movel TCP speed cap (m/s)",
+    "max_tool_acc": "movel TCP acceleration cap (m/s^2)",
+    "tcp_offset": "TCP in the flange frame x, y, z, rx, ry, rz (m, axis-angle rad)",
+    "max_tcp_offset_m": "largest accepted TCP offset length (m)",
+}
 
 
 def _vec(value: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
@@ -164,6 +180,16 @@ class SafetyLimits:
         if unknown:
             raise ValueError(f"unknown safety parameters: {', '.join(unknown)}")
         return cls(**dict(params))
+
+    def as_parameters(self) -> dict[str, float | list[float]]:
+        """The limits as plain parameter values (floats and lists of floats), keyed by
+        :data:`PARAMETER_NAMES`: ``from_parameters(limits.as_parameters())`` equals ``limits``.
+        Nodes declare these as the defaults of their ROS parameters."""
+        out: dict[str, float | list[float]] = {}
+        for name in PARAMETER_NAMES:
+            value = getattr(self, name)
+            out[name] = [float(v) for v in value] if isinstance(value, np.ndarray) else float(value)
+        return out
 
     # -- TCP ---------------------------------------------------------------------------------
     def check_tcp_offset(self, tcp: ArrayLike) -> NDArray[np.float64]:
