@@ -147,8 +147,8 @@ def grasp_report(
         close = result.grip_after_close
         if close is None or not close.success:
             failed, reason = "close", "no_grip_detected"
-        else:  # held at the close, lost during the lift
-            failed, reason = "lift", "grip_lost_during_lift"
+        else:  # held at the close, lost during the lift: the step says which
+            failed, reason = "lift", "no_grip_detected"
     return GraspReport(
         executed=result.commands_sent > 0,
         success=bool(result.success),
