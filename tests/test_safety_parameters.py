@@ -131,7 +131,8 @@ def test_a_speed_above_the_configured_cap_is_refused_at_start(ros_args, tmp_path
     }
     ros_args("--params-file", str(_params_file(tmp_path, "voa_actor", params)))
     with pytest.raises(ValueError, match=r"joint_speed must be in \(0, 0.4\]"):
-        ActorNode()
+        node = ActorNode()
+        node.destroy_node()  # not refused: stop its worker so the test fails instead of hanging
 
 
 def test_the_lab_yaml_box_reaches_the_actor_controller(ros_args, mug_artifact):
