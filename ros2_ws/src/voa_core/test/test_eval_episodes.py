@@ -145,6 +145,11 @@ def _write(path: Path) -> Path:
                     success=success,
                     reason="" if success else "no_grip_detected",
                     belief=post,
+                    failed_step="" if success else "close",
+                    steps_completed=["open", "pre_grasp", "approach", "close", "lift", "retreat"]
+                    if executed
+                    else [],
+                    commands_sent=6 if executed else 0,
                 ),
             )
     return path
