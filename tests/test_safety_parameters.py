@@ -81,14 +81,20 @@ CAMERA_SAFETY = {"workspace_min": [-0.8, -0.7, 0.01], "workspace_max": [0.85, 0.
 
 @pytest.fixture
 def ros_args() -> Iterator[Any]:
-    """rclpy initialised with the given command-line arguments (the nodes read their
-    parameter overrides from the default context), shut down after the test."""
+    """A private rclpy context initialised with the given command-line arguments (a node made
+    with ``context=`` reads its parameter overrides from it), shut down after the test; the
+    session's default context is left alone."""
+    contexts: list[rclpy.Context] = []
 
-    def init(*args: str) -> None:
-        rclpy.init(args=["test", "--ros-args", *args])
+    def init(*args: str) -> rclpy.Context:
+        ctx = rclpy.Context()
+        rclpy.init(args=["test", "--ros-args", *args], context=ctx)
+        contexts.append(ctx)
+        return ctx
 
     yield init
-    rclpy.try_shutdown()
+    for ctx in contexts:
+        rclpy.try_shutdown(context=ctx)
 
 
 def _params_file(tmp_path: Path, node: str, params: dict[str, Any]) -> Path:
@@ -111,8 +117,8 @@ def test_the_actor_arm_takes_its_limits_from_the_params_file(ros_args, tmp_path,
         "tool_speed": 0.1,
         "safety": ACTOR_SAFETY,
     }
-    ros_args("--params-file", str(_params_file(tmp_path, "voa_actor", params)))
-    node = ActorNode()
+    ctx = ros_args("--params-file", str(_params_file(tmp_path, "voa_actor", params)))
+    node = ActorNode(context=ctx)
     try:
         assert node._controller is not None
         limits = node._controller.limits
@@ -129,9 +135,9 @@ def test_a_speed_above_the_configured_cap_is_refused_at_start(ros_args, tmp_path
         "joint_speed": 0.6,  # within the default cap 1.0, above this arm's 0.4
         "safety": {"max_joint_speed": 0.4},
     }
-    ros_args("--params-file", str(_params_file(tmp_path, "voa_actor", params)))
+    ctx = ros_args("--params-file", str(_params_file(tmp_path, "voa_actor", params)))
     with pytest.raises(ValueError, match=r"joint_speed must be in \(0, 0.4\]"):
-        node = ActorNode()
+        node = ActorNode(context=ctx)
         node.destroy_node()  # not refused: stop its worker so the test fails instead of hanging
 
 
@@ -140,13 +146,13 @@ def test_the_lab_yaml_box_reaches_the_actor_controller(ros_args, mug_artifact):
     box = lab["voa_actor"]["ros__parameters"]["safety"]
     assert box["workspace_min"] == [-0.9, -0.9, 0.0]  # the lab's box: z >= 0, +-0.9 m
     assert box["workspace_max"][:2] == [0.9, 0.9]
-    ros_args(
+    ctx = ros_args(
         "--params-file",
         str(BRINGUP_CONFIG / "lab.yaml"),
         "-p",
         f"artifact_dir:={mug_artifact}",
     )
-    node = ActorNode()
+    node = ActorNode(context=ctx)
     try:
         assert node.execution == "ur" and node._controller is not None
         _assert_limits(node._controller.limits, box)
@@ -177,8 +183,8 @@ def test_the_camera_arm_has_its_own_limits_and_the_camera_tcp(ros_args, tmp_path
             "camera_arm_dashboard_port": sim.dashboard_port,
             "camera_arm_safety": CAMERA_SAFETY,
         }
-        ros_args("--params-file", str(_params_file(tmp_path, "voa_helper", params)))
-        node = HelperNode()
+        ctx = ros_args("--params-file", str(_params_file(tmp_path, "voa_helper", params)))
+        node = HelperNode(context=ctx)
         try:
             limits = node.mover.controller.limits
             _assert_limits(limits, CAMERA_SAFETY)
@@ -199,8 +205,8 @@ def test_the_camera_arm_tcp_is_a_parameter(ros_args, tmp_path, depth_artifact):
         "camera_arm_tcp_offset": [0.01, -0.1, 0.04, 0.0, 0.0, 0.0],
         "camera_arm_safety": {"max_joint_speed": 0.3},
     }
-    ros_args("--params-file", str(_params_file(tmp_path, "voa_helper", params)))
-    node = HelperNode()
+    ctx = ros_args("--params-file", str(_params_file(tmp_path, "voa_helper", params)))
+    node = HelperNode(context=ctx)
     try:
         np.testing.assert_allclose(node.camera_arm_limits.tcp_offset, [0.01, -0.1, 0.04, 0, 0, 0])
         assert node.camera_arm_limits.max_joint_speed == 0.3

@@ -125,8 +125,9 @@ def depth_to_observation(msg: Any, model: ObjectModel) -> np.ndarray:
 class ActorNode(Node):
     """Belief, grasp choice and execution (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__(names.ACTOR_NODE)
+    def __init__(self, **node_options: Any) -> None:
+        # node_options go to rclpy's Node (e.g. ``context=`` for a test's private context).
+        super().__init__(names.ACTOR_NODE, **node_options)
         p = self.declare_parameter
         path = p("artifact_dir", "", _desc("object-model artifact folder (voa prepare)")).value
         update = p("update_function", "", _desc("similarity of the update; '' = first")).value

@@ -72,8 +72,9 @@ def _desc(text: str) -> ParameterDescriptor:
 class HelperNode(Node):
     """VOA planner and assistance (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__(names.HELPER_NODE)
+    def __init__(self, **node_options: Any) -> None:
+        # node_options go to rclpy's Node (e.g. ``context=`` for a test's private context).
+        super().__init__(names.HELPER_NODE, **node_options)
         p = self.declare_parameter
         artifact_dir = p("artifact_dir", "", _desc("object-model artifact folder (voa prepare)"))
         update = p("update_function", "", _desc("similarity of the actor's update; '' = first"))
