@@ -108,6 +108,27 @@ def test_voa_bringup_depends_on_every_package_it_launches(launch_file: str) -> N
     assert launched <= _exec_depends("voa_bringup")
 
 
+def _respawned(path: Path) -> dict[str, bool]:
+    """executable -> whether its Node(...) sets ``respawn=True``."""
+    out = {}
+    for call in ast.walk(ast.parse(path.read_text())):
+        if isinstance(call, ast.Call) and getattr(call.func, "id", None) == "Node":
+            kw = {k.arg: k.value for k in call.keywords}
+            exe = kw.get("executable")
+            if isinstance(exe, ast.Constant):
+                r = kw.get("respawn")
+                out[exe.value] = isinstance(r, ast.Constant) and r.value is True
+    return out
+
+
+def test_the_lab_sensor_drivers_are_respawned_and_the_recorder_is_not() -> None:
+    """A driver whose reader thread died exits with code 2 and is started again; a recorder
+    that stopped on a full disk must not start a new bag by itself."""
+    respawned = _respawned(BRINGUP / "launch" / "lab.launch.py")
+    assert respawned["lds01_driver"] and respawned["depth_camera"]
+    assert not respawned["recorder"]
+
+
 def test_the_lab_launch_needs_no_simulator() -> None:
     launched = {n["package"] for n in _launch_nodes(BRINGUP / "launch" / "lab.launch.py")}
     assert "voa_recording" in launched  # recording works in the lab

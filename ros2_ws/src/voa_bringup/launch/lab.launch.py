@@ -20,6 +20,9 @@ from launch_ros.actions import Node, PushRosNamespace
 
 from voa_bringup.params import check_artifact, node_parameters, parameter_files
 
+#: Seconds before a sensor driver that exited is started again (the device may be replugging).
+SENSOR_RESPAWN_DELAY_S = 2.0
+
 
 def _nodes(context, *_args, **_kwargs):
     share = get_package_share_directory("voa_bringup")
@@ -42,6 +45,9 @@ def _nodes(context, *_args, **_kwargs):
             executable="lds01_driver",
             name="lds01_driver",
             parameters=[node_parameters(files, "lds01_driver")],
+            # A dead reader thread ends the driver with exit code 2: start it again.
+            respawn=True,
+            respawn_delay=SENSOR_RESPAWN_DELAY_S,
             output="screen",
         )
         if sensor == "lidar"
@@ -50,6 +56,9 @@ def _nodes(context, *_args, **_kwargs):
             executable="depth_camera",
             name="depth_camera",
             parameters=[node_parameters(files, "depth_camera")],
+            # A dead reader thread ends the driver with exit code 2: start it again.
+            respawn=True,
+            respawn_delay=SENSOR_RESPAWN_DELAY_S,
             output="screen",
         )
     )
