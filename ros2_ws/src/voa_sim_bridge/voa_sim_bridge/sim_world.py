@@ -111,20 +111,13 @@ class SimWorld:
         """Place the object at a (4, 4) ``world -> object`` transform, at rest."""
         if self.object_body < 0:
             raise ValueError("the world has no object")
-        pos, quat = matrix_to_pos_quat(t_world_object)
-        self.data.qpos[self.object_qpos : self.object_qpos + 3] = pos
-        self.data.qpos[self.object_qpos + 3 : self.object_qpos + 7] = quat
-        self.data.qvel[self.object_dof : self.object_dof + 6] = 0.0
-        mujoco.mj_forward(self.model, self.data)
+        self._place_free_body(self.object_qpos, self.object_dof, t_world_object)
 
     def object_pose(self) -> NDArray[np.float64]:
         """Current (4, 4) ``world -> object`` transform."""
         if self.object_body < 0:
             raise ValueError("the world has no object")
-        t = np.eye(4)
-        t[:3, :3] = self.data.xmat[self.object_body].reshape(3, 3)
-        t[:3, 3] = self.data.xpos[self.object_body]
-        return t
+        return self._body_pose(self.object_body)
 
     def object_velocity(self) -> tuple[float, float]:
         """Object linear speed (m/s) and angular speed (rad/s)."""
@@ -159,17 +152,20 @@ class SimWorld:
 
     def set_gripper_mocap_pose(self, t_world_tcp: ArrayLike) -> None:
         """Floating gripper: move its mocap target (the welded gripper follows) to a tcp pose."""
-        if self.gripper_mocap_body < 0:
-            raise ValueError("the world has no floating gripper")
         self._set_mocap(self.gripper_mocap_body, t_world_tcp, "floating gripper")
 
     def teleport_gripper(self, t_world_tcp: ArrayLike) -> None:
         """Floating gripper: put target and gripper at a tcp pose (4, 4) at once, at rest."""
         self.set_gripper_mocap_pose(t_world_tcp)
-        pos, quat = matrix_to_pos_quat(t_world_tcp)
-        self.data.qpos[self.gripper_float_qpos : self.gripper_float_qpos + 3] = pos
-        self.data.qpos[self.gripper_float_qpos + 3 : self.gripper_float_qpos + 7] = quat
-        self.data.qvel[self.gripper_float_dof : self.gripper_float_dof + 6] = 0.0
+        self._place_free_body(self.gripper_float_qpos, self.gripper_float_dof, t_world_tcp)
+
+    def _place_free_body(self, qpos_adr: int, dof_adr: int, t_world_body: ArrayLike) -> None:
+        """Set a free joint (qpos at ``qpos_adr``, dofs at ``dof_adr``) to a (4, 4) pose, at
+        rest, and recompute the derived quantities."""
+        pos, quat = matrix_to_pos_quat(t_world_body)
+        self.data.qpos[qpos_adr : qpos_adr + 3] = pos
+        self.data.qpos[qpos_adr + 3 : qpos_adr + 7] = quat
+        self.data.qvel[dof_adr : dof_adr + 6] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
     def tcp_pose(self) -> NDArray[np.float64]:
