@@ -4,41 +4,27 @@ its own, in-process nodes started with ``--params-file``)."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+import rclpy
 import yaml
+
+from voa_actor.actor_node import ActorNode
+from voa_core.artifact import build_model, save_artifact
+from voa_core.spec import parse_spec
+from voa_core.ur5e_constants import UR5E_HOME_Q
+from voa_core.ur5e_kinematics import matrix_to_pose_vector
+from voa_helper.helper_node import HelperNode
+from voa_sim_bridge.ur_controller import KinematicArmBackend, SimulatedURController
 
 pytestmark = pytest.mark.ros
 
 BRINGUP_CONFIG = Path(__file__).resolve().parents[1] / "ros2_ws/src/voa_bringup/config"
 
-
-def _isolated() -> bool:
-    try:
-        with open("/proc/self/net/dev") as f:
-            ifaces = sorted(ln.split(":", 1)[0].strip() for ln in f.read().splitlines()[2:])
-    except OSError:
-        return False
-    return ifaces == ["lo"] and os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
-
-
-if not _isolated():
-    pytest.skip("ROS tests run only in the private network namespace", allow_module_level=True)
-
-import rclpy  # noqa: E402
-
-from voa_actor.actor_node import ActorNode  # noqa: E402
-from voa_core.artifact import build_model, save_artifact  # noqa: E402
-from voa_core.spec import parse_spec  # noqa: E402
-from voa_core.ur5e_constants import UR5E_HOME_Q  # noqa: E402
-from voa_core.ur5e_kinematics import matrix_to_pose_vector  # noqa: E402
-from voa_helper.helper_node import HelperNode  # noqa: E402
-from voa_sim_bridge.ur_controller import KinematicArmBackend, SimulatedURController  # noqa: E402
 
 #: A depth model with camera-arm joint configurations (the camera_arm mover needs them).
 DEPTH_SPEC: dict[str, Any] = {

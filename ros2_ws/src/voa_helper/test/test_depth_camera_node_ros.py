@@ -6,40 +6,25 @@ Runs only inside the private network namespace (``make pytest`` / scripts/netns_
 from __future__ import annotations
 
 import importlib.util
-import os
 import time
 from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+
+from voa_helper.depth_camera_node import DepthCameraNode
+from voa_ros_common.conversions import depth_to_image_msg
+from voa_ros_common.qos import QOS_SENSOR
 
 pytestmark = pytest.mark.ros
 
 TIMEOUT_OUTPUT_S = 10.0  # output image + camera info after publishing the input
 K = [500.0, 0.0, 31.5, 0.0, 510.0, 23.5, 0.0, 0.0, 1.0]
-
-
-def _isolated() -> bool:
-    try:
-        with open("/proc/self/net/dev") as f:
-            ifaces = sorted(ln.split(":", 1)[0].strip() for ln in f.read().splitlines()[2:])
-    except OSError:
-        return False
-    return ifaces == ["lo"] and os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
-
-
-if not _isolated():
-    pytest.skip("ROS tests run only in the private network namespace", allow_module_level=True)
-
-import rclpy  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
-from std_msgs.msg import Header  # noqa: E402
-
-from voa_helper.depth_camera_node import DepthCameraNode  # noqa: E402
-from voa_ros_common.conversions import depth_to_image_msg  # noqa: E402
-from voa_ros_common.qos import QOS_SENSOR  # noqa: E402
 
 
 @pytest.fixture

@@ -18,33 +18,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import LaserScan
+
+from voa_drivers.lds01.protocol import packets_for_revolution
+from voa_helper.lds01_node import Lds01Node
+from voa_ros_common.qos import QOS_SENSOR
 
 pytestmark = pytest.mark.ros
 
 TIMEOUT_SCAN_MSG_S = 10.0  # first LaserScan after the node started
 TIMEOUT_MOTOR_STOP_S = 3.0  # the motor stop byte after destroy_node()
-
-
-def _isolated() -> bool:
-    try:
-        with open("/proc/self/net/dev") as f:
-            ifaces = sorted(ln.split(":", 1)[0].strip() for ln in f.read().splitlines()[2:])
-    except OSError:
-        return False
-    return ifaces == ["lo"] and os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
-
-
-if not _isolated():
-    pytest.skip("ROS tests run only in the private network namespace", allow_module_level=True)
-
-import rclpy  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from sensor_msgs.msg import LaserScan  # noqa: E402
-
-from voa_drivers.lds01.protocol import packets_for_revolution  # noqa: E402
-from voa_helper.lds01_node import Lds01Node  # noqa: E402
-from voa_ros_common.qos import QOS_SENSOR  # noqa: E402
 
 
 @pytest.fixture
