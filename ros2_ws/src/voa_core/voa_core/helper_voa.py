@@ -1,0 +1,515 @@
+"""General VOA with the helper's own model (issue #15, ``helper_model: own``).
+
+The paper's definition, with the helper's belief ``beta_h`` and stochastic sensor model
+``P_h`` and the actor's belief ``beta_a`` and update ``tau_a``::
+
+    VOA_x = E_{p ~ beta_h}[ E_{o ~ P_h(.|p, x)}[ Gamma(g_max(tau_a(beta_a, o, x)), p) ]
+                            - Gamma(g_max(beta_a), p) ]
+
+``tau_a`` is the actor's Bayes update with its own likelihood ``omega_a(o, O_hat_a(p_j, x))``:
+the actor's :class:`~voa_core.similarity.Similarity` object applied to the sampled observation
+against the actor's predicted observations, ``sim.matrix(o, O_hat_a[x])`` row by row, exactly
+what ``voa_actor.belief_tracker.ActorBelief.update`` computes. ``P_h`` is a
+:class:`voa_core.sensor_noise.StochasticSensorModel` around the helper's predicted observations
+``O_hat_h`` (by default the actor's, i.e. the artifact's).
+
+API
+---
+``OwnModelVoa(grasp_scores, actor_predicted, actor_similarity, noise, *, helper_predicted=None,
+deterministic_likelihood=None, min_measured_fraction=DEFAULT_MIN_MEASURED_FRACTION,
+max_redraws=20, log_space=False)``; build once per artifact (belief-independent work is done
+here), then per decision:
+
+* ``.estimate(helper_belief, actor_belief=None, n_samples=32, seed=None) -> HelperVoaEstimate``
+  with ``.voa`` (X,) and ``.stderr`` (X,) (and diagnostics, see the class);
+* ``.helper_update(helper_belief, observation, x) -> voa_core.belief.BayesResult``: the
+  helper's own posterior after a real observation from configuration ``x`` (its own model's
+  likelihood, :meth:`StochasticSensorModel.update_similarity`, in log space).
+
+``own_model_voa_loop(...)``: a literal pure-Python transcription (loops over configurations,
+poses, samples and hypotheses, stratified: ``n_samples`` draws per pose), for tests and
+benchmarks.
+
+Estimator (unbiased, seeded)
+----------------------------
+A control variate: the deterministic gain ``c_x(p) = Gamma(p, g_det) - Gamma(p, g0)``, with
+``g_det`` the actor's grasp after the noise-free observation ``O_hat_h(p, x)``, is computed for
+every pose exactly (one matrix product per configuration, as :func:`voa_core.voa.voa_all`).
+Then ``n_samples`` pairs ``(p_i, o_i)``, ``p_i ~ beta_h`` i.i.d., ``o_i ~ P_h(.|p_i, x)``, give::
+
+    VOA_x = sum_p beta_h(p) c_x(p) + mean_i [gain_x(p_i, o_i) - c_x(p_i)]
+    stderr_x = std_i(gain - c, ddof=1) / sqrt(n_samples)        (NaN for n_samples = 1)
+
+Only the correction is random, and it is 0 for every sample whose noise does not change the
+actor's grasp, so a few dozen samples per configuration give a standard error far below that
+of plain Monte Carlo with the same samples. With a noise-free model the estimate is the
+deterministic VOA (paper's Eq. voasimple when the beliefs are shared) with ``stderr = 0``.
+Seeding: ``numpy.random.SeedSequence(seed)`` is split into one stream for the pose draws
+(shared by all configurations: common random numbers, so differences between configurations
+are estimated with less noise) and one per configuration for its observations.
+
+Delivered observations: the helper sends only a lidar scan that passes the measured-beam rule
+(:mod:`voa_core.scan_coverage`, ``min_measured_fraction``; ``None`` = no rule) and takes the
+next scan otherwise, so a draw that fails is redrawn, up to ``max_redraws`` times; a sample
+still without a usable scan is *undelivered*: the actor grasps on its prior (gain 0).
+
+Beams: only the beams on which some predicted scan (helper's or actor's) holds a finite,
+nonzero range are compared. Elsewhere every prediction and every draw is no-return or NaN, and
+such a beam contributes nothing to any lidar similarity (module rules of
+:mod:`voa_core.similarity`), so leaving it out changes no likelihood (a test checks equality).
+
+Cost per decision: ``O(|X| |P|^2 |G|)`` for the control variate (the paper's) plus
+``O(|X| n_samples |P| (B' + |G|))`` for the samples, ``B'`` the object beams.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .belief import BayesResult, _as_likelihood, as_belief, bayes_update_log, scaled_likelihood
+from .scan_coverage import DEFAULT_MIN_MEASURED_FRACTION, object_beams, scan_coverage
+from .sensor_noise import StochasticSensorModel
+from .similarity import LidarSimilarity, Similarity
+from .voa import _argmax_tol, _as_scores, _check_similarity, _chosen_from_products
+
+__all__ = ["HelperVoaEstimate", "OwnModelVoa", "own_model_voa_loop"]
+
+
+@dataclass(frozen=True)
+class HelperVoaEstimate:
+    """Monte Carlo estimate of the general VOA of every configuration.
+
+    Attributes
+    ----------
+    voa : ndarray, shape (X,), float64
+        Estimate (success-probability units; may be negative: reported, never clipped).
+    stderr : ndarray, shape (X,), float64
+        Standard error of ``voa`` (0 for a noise-free model, NaN with ``n_samples = 1``).
+    deterministic_voa : ndarray, shape (X,), float64
+        The control variate ``sum_p beta_h(p) c_x(p)``: the VOA if the helper expected the
+        noise-free ``O_hat_h`` (with shared beliefs and ``O_hat_h = O_hat_a``, Eq. voasimple).
+    n_samples : int
+        Samples ``(p, o)`` per configuration.
+    degenerate_fraction : ndarray, shape (X,), float64
+        Fraction of delivered samples whose actor update was degenerate (prior kept).
+    undelivered_fraction : ndarray, shape (X,), float64
+        Fraction of samples without a usable scan after ``max_redraws`` redraws.
+    redraws : ndarray, shape (X,), int64
+        Draws rejected by the measured-beam rule.
+    no_help_grasp : int
+        ``g0 = g_max(beta_a)``.
+    expected_without_help : float
+        ``sum_p beta_h(p) Gamma(p, g0)``.
+    elapsed : float
+        Wall time of the estimate [s].
+    """
+
+    voa: NDArray[np.float64]
+    stderr: NDArray[np.float64]
+    deterministic_voa: NDArray[np.float64]
+    n_samples: int
+    degenerate_fraction: NDArray[np.float64]
+    undelivered_fraction: NDArray[np.float64]
+    redraws: NDArray[np.int64]
+    no_help_grasp: int
+    expected_without_help: float
+    elapsed: float
+
+
+def _relevant_beams(*predicted: NDArray[Any]) -> NDArray[np.bool_]:
+    """Beams (B,) on which any of the ``(P, B)`` predictions has a finite nonzero range."""
+    keep: NDArray[np.bool_] | None = None
+    for pred in predicted:
+        a = np.asarray(pred)
+        k = np.any(np.isfinite(a) & (a != 0.0), axis=0)
+        keep = k if keep is None else keep | k
+    assert keep is not None
+    return keep
+
+
+def _restricted_similarity(sim: Similarity, cols: NDArray[np.bool_]) -> Similarity:
+    """``sim`` acting on the beams ``cols`` only (an explicit beam mask is cut to them)."""
+    if isinstance(sim, LidarSimilarity) and isinstance(sim.beam_mask, np.ndarray):
+        out = copy.copy(sim)
+        out.beam_mask = sim.beam_mask[cols].copy()
+        return out
+    return sim
+
+
+def _block(s: Any, rows: NDArray[np.intp], cols: NDArray[np.intp], n: int) -> NDArray[np.float64]:
+    """``s[rows][:, cols]`` as float64, without a copy of the index when it is everything."""
+    a = np.asarray(s, dtype=np.float64)
+    if rows.size < n:
+        a = a[rows]
+    if cols.size < n:
+        a = a[:, cols]
+    return a
+
+
+def _check_n_samples(n_samples: int) -> int:
+    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)):
+        raise ValueError(f"n_samples must be a positive integer, got {n_samples!r}")
+    if n_samples < 1:
+        raise ValueError(f"n_samples must be >= 1, got {n_samples}")
+    return int(n_samples)
+
+
+class OwnModelVoa:
+    """The helper's own-model VOA over a fixed set of configurations (module docstring).
+
+    Parameters
+    ----------
+    grasp_scores : array_like, shape (P, G)
+        Success probabilities in [0, 1].
+    actor_predicted : ndarray, shape (X, P, B) or (X, P, H, W)
+        The actor's ``O_hat_a(p, x)``: lidar ranges [m] (REP 117) or depth images [m] in the
+        form its similarity compares (an artifact's ``similarity_input()``).
+    actor_similarity : voa_core.similarity.Similarity
+        The actor's update function ``omega_a``.
+    noise : voa_core.sensor_noise.StochasticSensorModel
+        The helper's sensor model around ``O_hat_h``.
+    helper_predicted : ndarray, same shape as ``actor_predicted``, optional
+        The helper's ``O_hat_h``; default the actor's.
+    deterministic_likelihood : array_like, shape (X, P, P), optional
+        ``omega_a(O_hat_h(p_k, x), O_hat_a(p_j, x))`` at ``[x, k, j]`` (the artifact's
+        similarity stack when ``O_hat_h = O_hat_a``); computed here when not given.
+    min_measured_fraction : float or None
+        The helper's measured-beam rule for lidar draws (None: every draw is delivered).
+    max_redraws : int
+        Redraws of a draw that fails the rule before the sample is undelivered, >= 0.
+    log_space : bool
+        Compute the actor's likelihood with ``log_matrix`` and scale each row to a maximum of
+        1 (no underflow). Default False: ``matrix``, as the actor node does.
+
+    Raises
+    ------
+    ValueError
+        On shapes that do not match, a sensor the similarity does not take, or bad values.
+    """
+
+    def __init__(
+        self,
+        grasp_scores: ArrayLike,
+        actor_predicted: ArrayLike,
+        actor_similarity: Similarity,
+        noise: StochasticSensorModel,
+        *,
+        helper_predicted: ArrayLike | None = None,
+        deterministic_likelihood: ArrayLike | None = None,
+        min_measured_fraction: float | None = DEFAULT_MIN_MEASURED_FRACTION,
+        max_redraws: int = 20,
+        log_space: bool = False,
+    ) -> None:
+        self.grasp_scores = _as_scores(grasp_scores)
+        n_p = self.grasp_scores.shape[0]
+        a_pred = np.asarray(actor_predicted)
+        h_pred = a_pred if helper_predicted is None else np.asarray(helper_predicted)
+        want_nd = 3 if actor_similarity.sensor == "lidar" else 4
+        if a_pred.ndim != want_nd or a_pred.shape[1] != n_p:
+            raise ValueError(
+                f"actor_predicted must be (X, {n_p}, ...) with {want_nd} dimensions for a "
+                f"{actor_similarity.sensor} similarity, got {a_pred.shape}"
+            )
+        if h_pred.shape != a_pred.shape:
+            raise ValueError(f"helper_predicted {h_pred.shape} != actor_predicted {a_pred.shape}")
+        if min_measured_fraction is not None and not 0.0 <= float(min_measured_fraction) <= 1.0:
+            raise ValueError(
+                f"min_measured_fraction must be in [0, 1], got {min_measured_fraction}"
+            )
+        if isinstance(max_redraws, bool) or int(max_redraws) != max_redraws or max_redraws < 0:
+            raise ValueError(f"max_redraws must be an integer >= 0, got {max_redraws!r}")
+        self.sensor = actor_similarity.sensor
+        self.noise = noise
+        self.actor_similarity = actor_similarity
+        self.min_measured_fraction = (
+            None if min_measured_fraction is None else float(min_measured_fraction)
+        )
+        self.max_redraws = int(max_redraws)
+        self.log_space = bool(log_space)
+        self.num_configs = int(a_pred.shape[0])
+        self.num_poses = n_p
+        self._full_actor = a_pred
+        self._full_helper = h_pred
+        # Per configuration: the predictions and the similarity on the beams that matter.
+        self._actor: list[NDArray[Any]] = []
+        self._helper: list[NDArray[Any]] = []
+        self._sim: list[Similarity] = []
+        self._object: list[NDArray[np.bool_] | None] = []
+        for x in range(self.num_configs):
+            if self.sensor == "lidar":
+                cols = _relevant_beams(a_pred[x], h_pred[x])
+                self._actor.append(np.ascontiguousarray(a_pred[x][:, cols]))
+                self._helper.append(np.ascontiguousarray(h_pred[x][:, cols]))
+                self._sim.append(_restricted_similarity(actor_similarity, cols))
+                self._object.append(object_beams(a_pred[x], actor_similarity)[cols])
+            else:
+                self._actor.append(np.asarray(a_pred[x]))
+                self._helper.append(np.asarray(h_pred[x]))
+                self._sim.append(actor_similarity)
+                self._object.append(None)
+        if deterministic_likelihood is None:
+            self._det: Any = np.stack(
+                [self._likelihood(x, self._helper[x]) for x in range(self.num_configs)]
+            )
+        else:
+            # A memmap stays a memmap (rows are read per decision), anything else an array.
+            det: Any = (
+                deterministic_likelihood
+                if isinstance(deterministic_likelihood, np.ndarray)
+                else np.asarray(deterministic_likelihood)
+            )
+            if tuple(det.shape) != (self.num_configs, n_p, n_p):
+                raise ValueError(
+                    f"deterministic_likelihood must be ({self.num_configs}, {n_p}, {n_p}), "
+                    f"got {tuple(det.shape)}"
+                )
+            for x in range(self.num_configs):  # once here, not per decision
+                _check_similarity(np.asarray(det[x]), n_p, "deterministic_likelihood")
+            self._det = det
+        self._update_sim = noise.update_similarity(actor_similarity)
+
+    # -- the actor's update, literally ------------------------------------------------------
+    def _likelihood(
+        self, x: int, observations: NDArray[Any], cols: NDArray[np.intp] | None = None
+    ) -> NDArray[np.float64]:
+        """The actor's likelihood rows ``(m, P or |cols|)`` of observations from config ``x``."""
+        pred = self._actor[x] if cols is None else self._actor[x][cols]
+        sim = self._sim[x]
+        if self.log_space:
+            return scaled_likelihood(sim.log_matrix(observations, pred))
+        return _as_likelihood(sim.matrix(observations, pred), name="actor likelihood")
+
+    def _usable(self, x: int, obs: NDArray[Any]) -> NDArray[np.bool_]:
+        """The measured-beam rule per draw ``(m,)`` (lidar with a rule; else all True)."""
+        seen = self._object[x]
+        if self.min_measured_fraction is None or seen is None:
+            return np.ones(obs.shape[0], dtype=bool)
+        n_seen = int(seen.sum())
+        if n_seen == 0:
+            return np.ones(obs.shape[0], dtype=bool)
+        measured = (~np.isnan(obs[:, seen])).sum(axis=1)
+        return np.asarray(measured / n_seen >= self.min_measured_fraction)
+
+    def _draw(
+        self, x: int, poses: NDArray[np.int64], rng: np.random.Generator
+    ) -> tuple[NDArray[Any], NDArray[np.bool_], int]:
+        """Delivered draws for true poses ``poses`` from config ``x``: (obs, delivered, redraws)."""
+        src = self._helper[x]
+        obs = self.noise.perturb(src[poses], rng, self.sensor)
+        ok = self._usable(x, obs)
+        redraws = 0
+        for _ in range(self.max_redraws):
+            bad = np.flatnonzero(~ok)
+            if bad.size == 0:
+                break
+            redraws += int(bad.size)
+            obs[bad] = self.noise.perturb(src[poses[bad]], rng, self.sensor)
+            ok[bad] = self._usable(x, obs[bad])
+        return obs, ok, redraws
+
+    # -- the estimate ------------------------------------------------------------------------
+    def estimate(
+        self,
+        helper_belief: ArrayLike,
+        actor_belief: ArrayLike | None = None,
+        n_samples: int = 32,
+        seed: int | None = None,
+    ) -> HelperVoaEstimate:
+        """General VOA of every configuration (module docstring: estimator and seeding).
+
+        Parameters
+        ----------
+        helper_belief : array_like, shape (P,)
+            ``beta_h``: the helper's own belief (its prior or its posterior).
+        actor_belief : array_like, shape (P,), optional
+            ``beta_a``: the actor's current belief; default ``helper_belief``.
+        n_samples : int
+            Samples ``(p, o)`` per configuration, >= 1.
+        seed : int, optional
+            Seeds every draw (None: fresh entropy).
+
+        Returns
+        -------
+        HelperVoaEstimate
+        """
+        start = time.perf_counter()
+        n = _check_n_samples(n_samples)
+        gamma = self.grasp_scores
+        n_p = self.num_poses
+        beta_h = as_belief(helper_belief, n_p, name="helper_belief")
+        beta_a = (
+            beta_h if actor_belief is None else as_belief(actor_belief, n_p, name="actor_belief")
+        )
+        g0 = int(_argmax_tol((beta_a @ gamma)[None, :], 1.0)[0])
+        rows = np.flatnonzero(beta_h > 0)  # true poses that carry weight
+        cols = np.flatnonzero(beta_a > 0)  # hypotheses that carry weight
+        m = np.empty((cols.size, gamma.shape[1] + 1))
+        m[:, :-1] = beta_a[cols, None] * gamma[cols]
+        m[:, -1] = beta_a[cols]
+        n_x = self.num_configs
+        gain_det = np.zeros((n_x, n_p))
+        base = gamma[:, g0]
+        for x in range(n_x):
+            g, _, _ = _chosen_from_products(_block(self._det[x], rows, cols, n_p) @ m, g0)
+            gain_det[x, rows] = gamma[rows, g] - base[rows]
+        det_voa = gain_det @ beta_h
+        voa = det_voa.copy()
+        stderr = np.zeros(n_x)
+        deg_frac = np.zeros(n_x)
+        undelivered = np.zeros(n_x)
+        redraws = np.zeros(n_x, dtype=np.int64)
+        if not self.noise.deterministic_for(self.sensor):
+            streams = np.random.SeedSequence(seed).spawn(n_x + 1)
+            poses = (
+                np.random.Generator(np.random.PCG64(streams[0]))
+                .choice(n_p, size=n, p=beta_h)
+                .astype(np.int64)
+            )
+            for x in range(n_x):
+                rng = np.random.Generator(np.random.PCG64(streams[x + 1]))
+                obs, ok, redraws[x] = self._draw(x, poses, rng)
+                lik = self._likelihood(x, obs, cols)
+                g, deg, _ = _chosen_from_products(lik @ m, g0)
+                g = np.where(ok, g, g0)
+                diff = (gamma[poses, g] - base[poses]) - gain_det[x, poses]
+                voa[x] = det_voa[x] + float(diff.mean())
+                stderr[x] = float(diff.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
+                deg_frac[x] = float((deg & ok).sum()) / max(1, int(ok.sum()))
+                undelivered[x] = 1.0 - float(ok.mean())
+        return HelperVoaEstimate(
+            voa=voa,
+            stderr=stderr,
+            deterministic_voa=det_voa,
+            n_samples=n,
+            degenerate_fraction=deg_frac,
+            undelivered_fraction=undelivered,
+            redraws=redraws,
+            no_help_grasp=g0,
+            expected_without_help=float(beta_h @ base),
+            elapsed=time.perf_counter() - start,
+        )
+
+    def helper_update(
+        self, helper_belief: ArrayLike, observation: ArrayLike, x: int
+    ) -> BayesResult:
+        """The helper's own posterior after a real observation from configuration ``x``.
+
+        Parameters
+        ----------
+        helper_belief : array_like, shape (P,)
+        observation : array_like, shape (B,) or (H, W)
+            The observation the helper took (and sent), in the predicted form.
+        x : int
+            Configuration it was taken from.
+
+        Returns
+        -------
+        voa_core.belief.BayesResult
+            Log-space Bayes with the helper's likelihood
+            (:meth:`StochasticSensorModel.update_similarity`) of ``O_hat_h(., x)``.
+        """
+        if isinstance(x, bool) or not 0 <= int(x) < self.num_configs:
+            raise ValueError(f"configuration {x} not in [0, {self.num_configs})")
+        obs = np.asarray(observation)[None]
+        ll = self._update_sim.log_matrix(obs, self._full_helper[int(x)])[0]
+        return bayes_update_log(as_belief(helper_belief, self.num_poses), ll)
+
+
+def own_model_voa_loop(
+    grasp_scores: ArrayLike,
+    actor_predicted: ArrayLike,
+    actor_similarity: Similarity,
+    noise: StochasticSensorModel,
+    helper_belief: ArrayLike,
+    actor_belief: ArrayLike | None = None,
+    n_samples: int = 32,
+    seed: int | None = None,
+    *,
+    helper_predicted: ArrayLike | None = None,
+    min_measured_fraction: float | None = DEFAULT_MIN_MEASURED_FRACTION,
+    max_redraws: int = 20,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Literal transcription of the general VOA, for tests and benchmarks (slow).
+
+    For every configuration ``x`` and every pose ``p`` with ``beta_h(p) > 0``: ``n_samples``
+    observations drawn one by one from ``noise`` around ``O_hat_h(p, x)`` (each redrawn while
+    :func:`voa_core.scan_coverage.scan_coverage` rejects it, at most ``max_redraws`` times;
+    still rejected: the actor keeps its prior); the actor's likelihood of each hypothesis ``j``
+    by one call ``actor_similarity.matrix(o[None], O_hat_a(p_j, x)[None])`` on the full
+    observation, Bayes' rule and ``g_max`` by sums over poses and grasps, the gain at the true
+    pose. Stratified estimate over poses (no control variate)::
+
+        VOA_x = sum_p beta_h(p) mean_s gain,  stderr_x = sqrt(sum_p beta_h(p)^2 var_s / n)
+
+    Returns
+    -------
+    voa, stderr : ndarray, shape (X,), float64
+    """
+    gamma_a = _as_scores(grasp_scores)
+    n_p, n_g = gamma_a.shape
+    beta_h = as_belief(helper_belief, n_p, name="helper_belief").tolist()
+    beta_a = (
+        list(beta_h)
+        if actor_belief is None
+        else as_belief(actor_belief, n_p, name="actor_belief").tolist()
+    )
+    n = _check_n_samples(n_samples)
+    a_pred = np.asarray(actor_predicted)
+    h_pred = a_pred if helper_predicted is None else np.asarray(helper_predicted)
+    gamma = gamma_a.tolist()
+    rng = np.random.default_rng(seed)
+
+    def g_max(b: list[float]) -> int:
+        qs = [sum(b[p] * gamma[p][g] for p in range(n_p)) for g in range(n_g)]
+        q_max = max(qs)
+        return next(g for g in range(n_g) if qs[g] >= q_max - 1e-12)
+
+    g0 = g_max(beta_a)
+    voa, stderr = [], []
+    for x in range(a_pred.shape[0]):
+        total, var_total = 0.0, 0.0
+        for p in range(n_p):
+            if beta_h[p] <= 0.0:
+                continue
+            gains = []
+            for _ in range(n):
+                delivered = False
+                for _attempt in range(max_redraws + 1):
+                    o = noise.perturb(h_pred[x][p][None], rng, actor_similarity.sensor)[0]
+                    if (
+                        actor_similarity.sensor != "lidar"
+                        or min_measured_fraction is None
+                        or scan_coverage(
+                            o,
+                            a_pred[x],
+                            actor_similarity,
+                            min_measured_fraction=min_measured_fraction,
+                        ).usable
+                    ):
+                        delivered = True
+                        break
+                g = g0
+                if delivered:
+                    lik = [
+                        float(actor_similarity.matrix(o[None], a_pred[x][j][None])[0, 0])
+                        for j in range(n_p)
+                    ]
+                    z = sum(lik[j] * beta_a[j] for j in range(n_p))
+                    if z > 0.0:
+                        g = g_max([lik[j] * beta_a[j] / z for j in range(n_p)])
+                gains.append(gamma[p][g] - gamma[p][g0])
+            mean = sum(gains) / n
+            total += beta_h[p] * mean
+            if n > 1:
+                var = sum((v - mean) ** 2 for v in gains) / (n - 1)
+                var_total += beta_h[p] ** 2 * var / n
+        voa.append(total)
+        stderr.append(math.sqrt(var_total) if n > 1 else math.nan)
+    return np.asarray(voa, dtype=np.float64), np.asarray(stderr, dtype=np.float64)
