@@ -1,0 +1,450 @@
+"""``voa trial ARTIFACT... --episodes N --out DIR``: closed-loop trials per assistance policy.
+
+Runs ``N`` simulated episodes per policy on the same seeded drops (the episode, the policies and
+why it is the node graph's behaviour: :mod:`voa_sim_bridge.closed_loop`) and writes into
+``DIR``:
+
+- ``trial.md``: per artifact, grasp success per policy with 95 % Wilson intervals, mean
+  observations, mean decision time, the grasp-score model's view (``Gamma`` at the true pose)
+  and the helper's predicted VOA against the gain realised (in ``Gamma`` and physically), paired
+  differences of the policies on the same drops, and the calibration of the grasp scores
+  against the MuJoCo attempts;
+- ``trial.json``: the same numbers, the settings and every episode (NaN as null);
+- ``plots/trial_success.png`` (success per policy with the Wilson intervals) and
+  ``plots/trial_gain.png`` (predicted VOA, realised model gain, physical gain per policy).
+
+Spreads the episodes over ``--workers`` local processes or a Dask cluster (``--scheduler
+tcp://host:port``), like ``voa grasp-scores``; results are identical whatever the worker count.
+
+Registration: this package declares ``trial = voa_sim_bridge.cli_trial:add_parser`` in the
+``voa_core.cli`` entry-point group; without it, ``python -m voa_sim_bridge.cli_trial ...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["add_parser", "main", "run", "run_trials", "write_trial_report"]
+
+#: Default reading noise per sensor [m]: those of ``voa reproduce`` (and its ``voa collect``).
+DEFAULT_NOISE = {"lidar": 0.005, "depth": 0.002}
+#: Bins of ``Gamma[t, g]`` for the calibration table (right-open, the last closed).
+CALIBRATION_BINS = (0.0, 0.01, 0.25, 0.5, 0.75, 1.0)
+#: Policy pairs compared episode by episode: (a, b) reports success(a) - success(b).
+PAIRS = (("voa", "random"), ("random", "no_help"), ("voa", "no_help"), ("oracle", "voa"))
+
+
+def _configure(p: argparse.ArgumentParser) -> None:
+    from voa_sim_bridge.closed_loop import POLICIES
+
+    p.add_argument("artifacts", nargs="+", metavar="ARTIFACT", help="object-model artifact dirs")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--episodes", type=int, default=200, help="episodes per policy")
+    p.add_argument(
+        "--policies", default=",".join(POLICIES), help=f"comma-separated subset of {POLICIES}"
+    )
+    p.add_argument(
+        "--update-function",
+        default="",
+        help="the actor's similarity (default: lidar_exp_norm / depth_iou, as the launch files)",
+    )
+    p.add_argument(
+        "--lidar-noise", type=float, default=DEFAULT_NOISE["lidar"], help="range noise std (m)"
+    )
+    p.add_argument(
+        "--depth-noise", type=float, default=DEFAULT_NOISE["depth"], help="depth noise std (m)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="root seed of the drops, noise, draws")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
+    p.add_argument("--chunk-size", type=int, default=4, help="episodes per task")
+    p.add_argument(
+        "--sensing-cost", type=float, default=0.0, help="the VOA policy senses if VOA > this"
+    )
+    p.add_argument(
+        "--drop-mode",
+        choices=["prior", "random"],
+        default="prior",
+        help="as the simulator node: release in a pose of the drop prior, or any orientation",
+    )
+    p.add_argument("--drop-height", type=float, default=0.1, help="release height (m)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(func=run)
+
+
+def add_parser(subparsers: Any) -> None:
+    """Add the ``trial`` subcommand to a ``voa`` subparsers object."""
+    p = subparsers.add_parser(
+        "trial", help="closed-loop simulated episodes per assistance policy (success, VOA)"
+    )
+    _configure(p)
+
+
+# ------------------------------------------------------------------------------- running
+def run_trials(
+    artifacts: Sequence[str | Path],
+    out: str | Path,
+    *,
+    episodes: int = 200,
+    policies: Sequence[str] | None = None,
+    update_function: str = "",
+    noise: dict[str, float] | None = None,
+    seed: int = 0,
+    workers: int = 1,
+    scheduler: str | None = None,
+    chunk_size: int = 4,
+    sensing_cost: float = 0.0,
+    drop_mode: str = "prior",
+    drop_height: float = 0.1,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Run the trials of every artifact and write the report (see the module docstring).
+
+    Returns
+    -------
+    dict
+        What ``trial.json`` holds.
+    """
+    from voa_core.artifact import load_artifact
+    from voa_core.evaluation import artifact_hash
+    from voa_sim_bridge.closed_loop import (
+        DEFAULT_UPDATE_FUNCTION,
+        POLICIES,
+        TrialSettings,
+        run_episodes,
+    )
+
+    if episodes < 1:
+        raise ValueError("--episodes must be >= 1")
+    if workers < 1:
+        raise ValueError("--workers must be >= 1")
+    noise = {**DEFAULT_NOISE, **(noise or {})}
+    runs = []
+    for art in artifacts:
+        model = load_artifact(art)
+        settings = TrialSettings(
+            artifact=str(Path(art).resolve()),
+            update_function=update_function or DEFAULT_UPDATE_FUNCTION[model.sensor_type],
+            noise_std=float(noise[model.sensor_type]),
+            seed=int(seed),
+            policies=tuple(policies or POLICIES),
+            sensing_cost=float(sensing_cost),
+            drop_mode=drop_mode,
+            drop_height=float(drop_height),
+            artifact_sha=artifact_hash(model),
+        )
+        t0 = time.perf_counter()
+        results = run_episodes(
+            settings,
+            episodes,
+            workers=workers,
+            scheduler=scheduler,
+            chunk_size=chunk_size,
+            progress=progress,
+        )
+        elapsed = time.perf_counter() - t0
+        runs.append(_run_record(model, settings, results, elapsed, workers, scheduler))
+    doc = {"runs": runs}
+    write_trial_report(out, doc)
+    return doc
+
+
+def _run_record(
+    model: Any,
+    settings: Any,
+    results: Sequence[Any],
+    elapsed: float,
+    workers: int,
+    scheduler: str | None,
+) -> dict[str, Any]:
+    from voa_sim_bridge.closed_loop import paired_difference, settings_dict, summarise
+
+    present = set(results[0].outcomes) if results else set()
+    pairs = [paired_difference(results, a, b) for a, b in PAIRS if {a, b} <= present]
+    return {
+        "object_id": model.object_id,
+        "sensor_type": model.sensor_type,
+        "sizes": {"poses": model.n_poses, "grasps": model.n_grasps, "configs": model.n_configs},
+        "grasp_provider": model.grasp_provider or {},
+        "settings": settings_dict(settings),
+        "workers": int(workers),
+        "scheduler": scheduler,
+        "elapsed_s": elapsed,
+        "episodes_per_minute": 60.0 * len(results) / elapsed if elapsed > 0 else math.nan,
+        "summary": [asdict(s) for s in summarise(results)],
+        "paired": [asdict(p) for p in pairs],
+        "calibration": _calibration(results),
+        "drops": {
+            "not_settled": int(sum(not r.settled for r in results)),
+            "off_pose_set": int(sum(r.nearest_pose < 0 for r in results)),
+        },
+        "episodes": [_episode_json(r) for r in results],
+    }
+
+
+def _episode_json(r: Any) -> dict[str, Any]:
+    d = asdict(r)
+    d["outcomes"] = {k: {**v, "configs": list(v["configs"])} for k, v in d["outcomes"].items()}
+    d["attempts"] = [list(a) for a in r.attempts]
+    d["true_pose"] = list(r.true_pose)
+    return d
+
+
+def _calibration(results: Sequence[Any]) -> list[dict[str, Any]]:
+    """Physical success of the attempted grasps per bin of their grasp score at the true pose."""
+    pts = [(s, ok) for r in results for _, ok, s in r.attempts if math.isfinite(s)]
+    rows = []
+    edges = CALIBRATION_BINS
+    for i in range(len(edges) - 1):
+        lo, hi = edges[i], edges[i + 1]
+        last = i == len(edges) - 2
+        sel = [(s, ok) for s, ok in pts if lo <= s < hi or (last and s == hi)]
+        n = len(sel)
+        rows.append(
+            {
+                "gamma_low": lo,
+                "gamma_high": hi,
+                "n": n,
+                "mean_gamma": float(np.mean([s for s, _ in sel])) if n else math.nan,
+                "success_rate": float(np.mean([ok for _, ok in sel])) if n else math.nan,
+            }
+        )
+    return rows
+
+
+# ------------------------------------------------------------------------------- report
+_LABELS = {
+    "no_help": "no help",
+    "voa": "VOA choice",
+    "random": "random configuration",
+    "oracle": "oracle (hindsight)",
+}
+
+
+def _f(v: Any, digits: int = 3) -> str:
+    if v is None:
+        return "-"
+    x = float(v)
+    return "-" if not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _json_safe(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_safe(x) for x in v]
+    if isinstance(v, (np.floating, float)):
+        return float(v) if math.isfinite(float(v)) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
+
+
+def _run_md(run: dict[str, Any]) -> list[str]:
+    s = run["settings"]
+    sz = run["sizes"]
+    prov = run["grasp_provider"].get("provider", "?")
+    n = run["summary"][0]["n"] if run["summary"] else 0
+    lines = [
+        f"## {run['object_id']} / {run['sensor_type']}",
+        "",
+        f"{n} episodes per policy; |P| = {sz['poses']}, |G| = {sz['grasps']}, "
+        f"|X| = {sz['configs']}; update function {s['update_function']}; grasp scores: "
+        f"{prov}; reading noise {s['noise_std']} m; drop {s['drop_mode']} from "
+        f"{s['drop_height']} m; sensing cost {s['sensing_cost']}; seed {s['seed']}; "
+        f"{run['elapsed_s']:.0f} s on {run['scheduler'] or str(run['workers']) + ' worker(s)'} "
+        f"({run['episodes_per_minute']:.1f} episodes/min). Drops not settled: "
+        f"{run['drops']['not_settled']}, off the pose set: {run['drops']['off_pose_set']}.",
+        "",
+        "| policy | success | rate | 95 % Wilson | mean obs. | decision [ms] | "
+        "Gamma at true pose | predicted VOA | realised Gamma gain | physical gain |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in run["summary"]:
+        lines.append(
+            f"| {_LABELS.get(r['policy'], r['policy'])} | {r['successes']}/{r['n']} | "
+            f"{_f(r['success_rate'])} | [{_f(r['wilson_low'])}, {_f(r['wilson_high'])}] | "
+            f"{_f(r['mean_observations'], 2)} | {_f(r['mean_decision_time_ms'], 2)} | "
+            f"{_f(r['mean_model_score'])} | {_f(r['mean_predicted_voa'])} | "
+            f"{_f(r['mean_realised_gain'])} | {_f(r['mean_physical_gain'])} |"
+        )
+    if run["paired"]:
+        lines += [
+            "",
+            "Paired differences on the same drops (success a - success b, 95 % normal "
+            "interval; a only / b only = episodes only one of them succeeded):",
+            "",
+            "| a - b | mean | 95 % interval | a only | b only |",
+            "|---|---|---|---|---|",
+        ]
+        for p in run["paired"]:
+            lines.append(
+                f"| {p['a']} - {p['b']} | {_f(p['mean'])} | [{_f(p['low'])}, {_f(p['high'])}] "
+                f"| {p['a_only']} | {p['b_only']} |"
+            )
+    lines += [
+        "",
+        "Grasp-score model against the physics (every grasp attempted, once per episode):",
+        "",
+        "| Gamma[t, g] in | attempts | mean Gamma | MuJoCo success |",
+        "|---|---|---|---|",
+    ]
+    for c in run["calibration"]:
+        lines.append(
+            f"| [{c['gamma_low']:.2f}, {c['gamma_high']:.2f}) | {c['n']} | "
+            f"{_f(c['mean_gamma'])} | {_f(c['success_rate'])} |"
+        )
+    return lines + [""]
+
+
+def _plots(doc: dict[str, Any], out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = doc["runs"]
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 3.6), squeeze=False)
+    for ax, run in zip(axes[0], runs, strict=True):
+        summ = run["summary"]
+        x = np.arange(len(summ))
+        rate = np.array([r["success_rate"] for r in summ])
+        err = np.array(
+            [
+                [r["success_rate"] - r["wilson_low"], r["wilson_high"] - r["success_rate"]]
+                for r in summ
+            ]
+        ).T
+        ax.bar(x, rate, yerr=err, capsize=4, color="tab:blue", alpha=0.8)
+        for i, r in enumerate(summ):
+            ax.text(i, r["wilson_high"] + 0.02, f"{r['successes']}/{r['n']}", ha="center", size=7)
+        ax.set_xticks(x, [r["policy"] for r in summ], rotation=30, ha="right")
+        ax.set_ylim(0, 1.1)
+        ax.set_ylabel("grasp success (95 % Wilson)")
+        ax.set_title(f"{run['object_id']} / {run['sensor_type']}", fontsize=9)
+    fig.tight_layout()
+    p = out / "trial_success.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    paths.append(p)
+
+    fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 3.6), squeeze=False)
+    for ax, run in zip(axes[0], runs, strict=True):
+        summ = run["summary"]
+        x = np.arange(len(summ))
+        w = 0.27
+        for k, (key, label) in enumerate(
+            [
+                ("mean_predicted_voa", "predicted VOA"),
+                ("mean_realised_gain", "realised Gamma gain"),
+                ("mean_physical_gain", "physical gain"),
+            ]
+        ):
+            v = np.array([np.nan if r[key] is None else r[key] for r in summ], dtype=float)
+            ax.bar(x + (k - 1) * w, v, w, label=label)
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_xticks(x, [r["policy"] for r in summ], rotation=30, ha="right")
+        ax.set_ylabel("gain in success probability")
+        ax.set_title(f"{run['object_id']} / {run['sensor_type']}", fontsize=9)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    p = out / "trial_gain.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    paths.append(p)
+    return paths
+
+
+def write_trial_report(out: str | Path, doc: dict[str, Any]) -> Path:
+    """Write ``trial.md``, ``trial.json`` and the plots of ``doc`` (:func:`run_trials`) into
+    ``out``; returns the path of ``trial.md``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "trial.json").write_text(json.dumps(_json_safe(doc), indent=1) + "\n")
+    plots = _plots(doc, out / "plots")
+    lines = [
+        "# Closed-loop trials",
+        "",
+        "Every policy runs on the same simulated drops (episode i's drop, reading noise and "
+        "random draw depend only on the seed and i). Success: one MuJoCo grasp attempt at the "
+        "true resting pose (lifted >= 0.10 m, held by both pads). Gamma at true pose: the "
+        "artifact's grasp score of the chosen grasp at the drop's nearest pose; predicted VOA: "
+        "the helper's VOA (under the prior) of the configuration observed from, 0 without an "
+        "observation; realised Gamma gain: Gamma[t, g] - Gamma[t, g0] with g0 the no-help "
+        "grasp; physical gain: success - success(g0). Oracle: the best option in hindsight "
+        "(no observation or one configuration; physical success first, Gamma at the true pose "
+        "to rank). Decision time: wall clock of the helper's decision (the VOA of every "
+        "configuration) or of the random draw.",
+        "",
+    ]
+    for run in doc["runs"]:
+        lines += _run_md(run)
+    lines += [f"![{p.stem}](plots/{p.name})" for p in plots]
+    path = out / "trial.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``voa trial``; returns the exit code."""
+    policies = [p for p in args.policies.split(",") if p]
+    for v in (args.lidar_noise, args.depth_noise):
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError("--lidar-noise and --depth-noise must be finite values >= 0")
+    t0 = time.perf_counter()
+    doc = run_trials(
+        args.artifacts,
+        args.out,
+        episodes=args.episodes,
+        policies=policies,
+        update_function=args.update_function,
+        noise={"lidar": args.lidar_noise, "depth": args.depth_noise},
+        seed=args.seed,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        chunk_size=args.chunk_size,
+        sensing_cost=args.sensing_cost,
+        drop_mode=args.drop_mode,
+        drop_height=args.drop_height,
+        progress=not args.quiet,
+    )
+    if not args.quiet:
+        for r in doc["runs"]:
+            rates = ", ".join(f"{s['policy']} {s['successes']}/{s['n']}" for s in r["summary"])
+            print(f"{r['object_id']}/{r['sensor_type']}: {rates}")
+        print(
+            f"wrote {Path(args.out) / 'trial.md'} in {time.perf_counter() - t0:.0f} s "
+            f"(pid {os.getpid()})"
+        )
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Stand-alone entry point (``python -m voa_sim_bridge.cli_trial``)."""
+    parser = argparse.ArgumentParser(prog="voa trial", description=__doc__.splitlines()[0])
+    _configure(parser)
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"voa trial: error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

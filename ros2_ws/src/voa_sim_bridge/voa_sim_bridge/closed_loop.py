@@ -1,0 +1,964 @@
+"""Closed-loop trials: simulated episodes per assistance policy, on the same drops (``voa trial``).
+
+One episode, for every policy, on the same simulated drop:
+
+1. **Drop** (the simulator node's code): the MuJoCo world is reset and the object released
+   ``drop_height`` above a pose drawn from the artifact's drop prior with
+   ``numpy.random.default_rng(episode_seed)`` (:meth:`SimWorldNode._drop_from_prior
+   <voa_sim_bridge.sim_world_node.SimWorldNode._drop_from_prior>` itself, called on this
+   module's world; ``drop_mode="random"``: :func:`voa_sim_bridge.drop.drop_object`, as the node
+   with ``drop_mode: random``). It settles and is classified into the true pose ``(c, yaw, x,
+   y)`` and its nearest pose ``t`` of the pose set
+   (:func:`voa_sim_bridge.sim_world_node.nearest_pose_index`).
+2. **Decision** (the helper's code): :meth:`voa_helper.planner.VoaPlanner.decide` on the actor's
+   prior (the artifact's pose-set weights), or the policy's own rule (below).
+3. **Observation** (the simulator's sensors, as ``voa collect``): the object at its resting pose,
+   the sensor at ``sensor_poses[x]``; lidar by :class:`voa_sim_bridge.sim_sensors.SimLidar`
+   (``mj_multiRay``), depth by :class:`~voa_sim_bridge.sim_sensors.SimDepthCamera` (offscreen
+   rendering, object only), then the actor's downsampling to the similarity resolution
+   (:func:`voa_core.depth_image.downsample_depth`). Gaussian reading noise ``noise_std`` [m].
+4. **Update and grasp choice** (the actor's code): :class:`voa_actor.belief_tracker.ActorBelief`
+   (``reset``, ``update`` with its validation, ``choose_grasp`` = :func:`voa_core.voa.best_grasp`).
+5. **Execution**: :func:`voa_actor.grasp_planning.plan_grasp` (the actor's IK reachability check:
+   a grasp it cannot plan fails, as ``plan_failed`` in the node), then one MuJoCo grasp attempt
+   at the true pose with the grasp-trial protocol (:func:`voa_sim_bridge.grasp_trials.run_trial`:
+   free-floating gripper of the artifact's gripper model, the actor's 0.10 m approach and 0.15 m
+   lift, success = lifted >= 0.10 m and held between both pads).
+
+Policies (:data:`POLICIES`)
+---------------------------
+``no_help``
+    The actor grasps on its prior (no observation).
+``voa``
+    The helper's choice: ``x* = argmax_x VOA_x`` when ``VOA_x* > sensing_cost``, else no
+    observation (:func:`voa_core.voa.choose_assistance`, the node's rule).
+``random``
+    A configuration drawn uniformly from the ``X`` configurations (always one observation).
+``oracle``
+    The best option in hindsight, over the same options as ``voa`` (no observation, or one of
+    the ``X`` configurations). Each option's grasp is the actor's choice after that option's
+    observation (the very observations the other policies get). The options are ranked by the
+    grasp-score matrix at the true pose, ``Gamma[t, g]`` (descending; ties: no observation first,
+    then the lowest ``x``), and their distinct grasps executed in that order until one
+    succeeds; the oracle takes the first success, or the top-ranked option when none succeeds.
+    Its physical success is therefore that of the best option in hindsight: per episode, at
+    least that of ``no_help``, ``voa``, ``random`` (and any other one-observation policy).
+
+Every policy reports the configurations it observed from, its grasp, the physical success, the
+model score ``Gamma[t, g]`` at the true pose, the actor's expected score, the helper's
+predicted VOA of what it did (``VOA_x`` under the prior; 0 without an observation) and the
+decision time (wall clock, s; NaN for the oracle, which is no decision a helper could make).
+
+Seeds and determinism
+---------------------
+Everything random in episode ``i`` comes from ``numpy.random.SeedSequence(seed, spawn_key=(i,
+stream, ...))`` and depends on neither the policy nor the worker: the drop
+(:func:`episode_seed`, also a valid ``Episode.seed`` for the node graph), the reading noise of
+the ``j``-th observation from configuration ``x`` (``(i, STREAM_NOISE, x, j)``: every policy that
+observes from ``x`` gets the same reading) and the random policy's draw. Each episode resets the
+MuJoCo state before the drop, and a grasp attempt starts from a reset simulation, so a grasp's
+outcome at a true pose is a deterministic function of the episode; it is simulated once per
+episode and shared by the policies that choose that grasp. Results are identical whatever the
+number of workers or the scheduler (timings aside).
+
+Why this equals the node graph
+------------------------------
+The ROS nodes are thin adapters (message <-> arrays) around the same functions: the drop is the
+simulator node's method, the helper's decision :class:`~voa_helper.planner.VoaPlanner`, the
+actor's belief :class:`~voa_actor.belief_tracker.ActorBelief` and its grasp plan
+:func:`~voa_actor.grasp_planning.plan_grasp`, the sensors the simulator node's classes with the
+artifact's beam count and range limits. What is left out is transport (DDS messages whose
+float32 ranges and 32FC1 depths carry the same values), the sensor arm's motion (the simulated
+mover teleports the sensor, as here), and the UR5e arm: the node graph executes the grasp through
+the URScript driver on the simulated arm; here the gripper floats to the grasp as in the
+grasp-trial protocol that defines the grasp scores (the arm's reachability is checked by the
+actor's IK, as in the node). The arm is not in the drop world: it waits at home, away from the
+drop, and the sensors do not see it (``hit_robot=False``, ``show_robot=False`` in the node).
+
+Parallelism: episodes are independent tasks, run in this process (``workers=1``), in local
+processes (``workers > 1``, spawn start method) or on a Dask cluster (``scheduler``: an
+address or a ``distributed.Client``; the workers must read the artifact at the same path, its
+hash is checked there). Each worker builds its MuJoCo worlds once.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import threading
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from voa_actor.belief_tracker import ActorBelief, ObservationRejected
+from voa_actor.grasp_planning import GraspGeometry, plan_grasp
+from voa_core.artifact import ObjectModel, load_artifact
+from voa_core.depth_image import downsample_depth
+from voa_core.evaluation import artifact_hash
+from voa_core.transforms import yaw_matrix
+from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
+from voa_core.ur5e_kinematics import matrix_to_pose_vector
+from voa_core.voa import best_grasp
+from voa_helper.planner import VoaPlanner
+
+__all__ = [
+    "DEFAULT_UPDATE_FUNCTION",
+    "POLICIES",
+    "STREAM_DROP",
+    "STREAM_NOISE",
+    "STREAM_RANDOM",
+    "WILSON_Z",
+    "EpisodeResult",
+    "EpisodeRunner",
+    "PairedDifference",
+    "PolicyOutcome",
+    "PolicySummary",
+    "TrialSettings",
+    "episode_seed",
+    "paired_difference",
+    "run_episodes",
+    "summarise",
+    "wilson_interval",
+]
+
+#: The policies this module runs, in report order.
+POLICIES: tuple[str, ...] = ("no_help", "voa", "random", "oracle")
+
+#: The actor's update function per sensor when none is given: the one the launch files' object
+#: YAML (voa_bringup config/objects/<object>_<sensor>.yaml) give the actor and the helper.
+DEFAULT_UPDATE_FUNCTION = {"lidar": "lidar_exp_norm", "depth": "depth_iou"}
+
+#: Spawn-key streams of an episode's randomness (see the module docstring).
+STREAM_DROP = 0
+STREAM_NOISE = 1
+STREAM_RANDOM = 2
+
+#: Two-sided 95 % standard-normal quantile of the Wilson interval.
+WILSON_Z = 1.959963984540054
+
+#: The actor node's grasp geometry defaults (m): pre-grasp stand-off and lift.
+ACTOR_APPROACH_DISTANCE = 0.10
+ACTOR_LIFT_HEIGHT = 0.15
+#: The simulator node's defaults: drop height (m) and object mass (kg).
+SIM_DROP_HEIGHT = 0.1
+SIM_OBJECT_MASS = 0.15
+
+
+@dataclass(frozen=True)
+class TrialSettings:
+    """Everything an episode depends on (hashable: it keys the per-worker runner cache).
+
+    Attributes
+    ----------
+    artifact : str
+        Object-model artifact directory.
+    update_function : str
+        The actor's (and the helper's) similarity; "" = :data:`DEFAULT_UPDATE_FUNCTION`.
+    noise_std : float
+        Gaussian reading noise [m] (lidar ranges, depth pixels).
+    seed : int
+        Root seed.
+    policies : tuple of str
+        Subset of :data:`POLICIES` (``oracle`` also needs nothing else).
+    sensing_cost : float
+        The VOA policy senses only when the best VOA exceeds it (success probability).
+    drop_mode : {"prior", "random"}
+        As the simulator node's ``drop_mode``.
+    drop_height : float
+        Release height above the table [m].
+    object_mass : float
+        [kg], in the drop and the grasp attempt.
+    collision : {"auto", "hull", "coacd"}
+        Object contact geometry (the simulator node's ``collision``; auto: CoACD parts for a
+        non-convex mesh, cached in the artifact folder).
+    artifact_sha : str
+        :func:`voa_core.evaluation.artifact_hash` of the artifact; checked by every worker when
+        given ("" = not checked).
+    """
+
+    artifact: str
+    update_function: str = ""
+    noise_std: float = 0.0
+    seed: int = 0
+    policies: tuple[str, ...] = POLICIES
+    sensing_cost: float = 0.0
+    drop_mode: str = "prior"
+    drop_height: float = SIM_DROP_HEIGHT
+    object_mass: float = SIM_OBJECT_MASS
+    collision: str = "auto"
+    artifact_sha: str = ""
+
+    def __post_init__(self) -> None:
+        bad = [p for p in self.policies if p not in POLICIES]
+        if bad or not self.policies:
+            raise ValueError(f"policies must be a non-empty subset of {POLICIES}, got {bad}")
+        if len(set(self.policies)) != len(self.policies):
+            raise ValueError("policies must not repeat")
+        if not (math.isfinite(self.noise_std) and self.noise_std >= 0):
+            raise ValueError("noise_std must be a finite value >= 0")
+        if self.drop_mode not in ("prior", "random"):
+            raise ValueError(f"drop_mode must be prior or random, got {self.drop_mode!r}")
+        if not self.drop_height > 0 or not self.object_mass > 0:
+            raise ValueError("drop_height and object_mass must be positive")
+        if not math.isfinite(self.sensing_cost):
+            raise ValueError("sensing_cost must be finite")
+        if self.collision not in ("auto", "hull", "coacd"):
+            raise ValueError(f"collision must be auto, hull or coacd, got {self.collision!r}")
+
+
+@dataclass(frozen=True)
+class PolicyOutcome:
+    """What one policy did in one episode.
+
+    Attributes
+    ----------
+    policy : str
+    configs : tuple of int
+        Configurations observed from, in order (empty: no observation).
+    grasp : int
+        The actor's grasp (index into the artifact's grasps).
+    success : bool
+        Physical outcome of the MuJoCo attempt at the true pose.
+    reason : str
+        Why the attempt failed ("" on success).
+    model_score : float
+        ``Gamma[t, grasp]`` at the true pose's nearest pose ``t`` (NaN without one).
+    expected_score : float
+        The actor's expected score of its grasp under its final belief.
+    predicted_voa : float
+        The helper's predicted VOA of what the policy did (``VOA_x`` under the prior, 0
+        without an observation).
+    decision_time_s : float
+        Wall-clock time of the decision [s] (NaN: the oracle).
+    rejected : int
+        Observations the actor rejected (its validation; the belief stayed unchanged).
+    degenerate : int
+        Accepted observations no pose explained (degenerate update: prior kept).
+    """
+
+    policy: str
+    configs: tuple[int, ...]
+    grasp: int
+    success: bool
+    reason: str
+    model_score: float
+    expected_score: float
+    predicted_voa: float
+    decision_time_s: float
+    rejected: int = 0
+    degenerate: int = 0
+
+    @property
+    def n_observations(self) -> int:
+        return len(self.configs)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One episode: the drop and every policy's outcome.
+
+    Attributes
+    ----------
+    episode : int
+        Index ``i``.
+    episode_seed : int
+        :func:`episode_seed` ``(seed, i)``: the drop's seed (``Episode.seed`` of the node graph).
+    true_pose : tuple of 4 float
+        ``(category, yaw [rad], x [m], y [m])`` where the object came to rest.
+    nearest_pose : int
+        Nearest pose of the pose set (-1: the category is not in the pose set).
+    settled : bool
+        The drop came to rest within the simulator's time limit.
+    no_help_grasp : int
+        ``g0 = g_max(prior)``.
+    no_help_score : float
+        ``Gamma[t, g0]`` (NaN without a nearest pose).
+    no_help_success : bool
+        Physical outcome of ``g0`` at the true pose (the baseline of every gain).
+    outcomes : dict of str to PolicyOutcome
+    attempts : tuple of (int, bool, float)
+        Every grasp attempted in MuJoCo in this episode (once each, shared by the policies that
+        chose it), ascending: ``(grasp, success, Gamma[t, grasp])``; for the calibration of the
+        grasp-score model against the physics.
+    wall_time_s : float
+        Wall-clock time of the whole episode [s].
+    """
+
+    episode: int
+    episode_seed: int
+    true_pose: tuple[float, float, float, float]
+    nearest_pose: int
+    settled: bool
+    no_help_grasp: int
+    no_help_score: float
+    no_help_success: bool
+    outcomes: dict[str, PolicyOutcome]
+    attempts: tuple[tuple[int, bool, float], ...]
+    wall_time_s: float
+
+    def comparable(self) -> dict[str, Any]:
+        """Everything but the wall-clock timings (what must not depend on the workers)."""
+        d = asdict(self)
+        d.pop("wall_time_s")
+        for o in d["outcomes"].values():
+            o.pop("decision_time_s")
+        return d
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The drop seed of episode ``episode`` (uint32, a valid ``voa_interfaces/Episode.seed``)."""
+    ss = np.random.SeedSequence(int(seed), spawn_key=(int(episode), STREAM_DROP))
+    return int(ss.generate_state(1, np.uint32)[0])
+
+
+def _stream(seed: int, episode: int, *key: int) -> np.random.Generator:
+    return np.random.default_rng(
+        np.random.SeedSequence(int(seed), spawn_key=(int(episode), *(int(k) for k in key)))
+    )
+
+
+# ------------------------------------------------------------------------------- the episode
+class EpisodeRunner:
+    """The worlds, the actor and the helper of one artifact; runs episodes (one thread).
+
+    Parameters
+    ----------
+    settings : TrialSettings
+    """
+
+    def __init__(self, settings: TrialSettings) -> None:
+        from voa_sim_bridge.grasp_trials import TrialParams, trial_setup
+        from voa_sim_bridge.scene import build_world
+        from voa_sim_bridge.scene_object import ObjectSpec
+        from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
+        from voa_sim_bridge.sim_world_node import collision_parts, sim_gripper
+        from voa_sim_bridge.world_config import WorldConfig
+
+        self.settings = settings
+        model = load_artifact(settings.artifact)
+        if settings.artifact_sha and artifact_hash(model) != settings.artifact_sha:
+            raise ValueError(
+                f"the artifact at {settings.artifact} is not the one the trials were started "
+                "with (hash differs)"
+            )
+        self.model: ObjectModel = model
+        fn_name = settings.update_function or DEFAULT_UPDATE_FUNCTION[model.sensor_type]
+        if fn_name not in model.similarity:
+            raise ValueError(
+                f"update function {fn_name!r} not in the artifact (has {sorted(model.similarity)})"
+            )
+        self.update_function = fn_name
+        self.gamma = np.asarray(model.grasp_scores, dtype=np.float64)
+        self.prior = np.asarray(model.pose_set.weights, dtype=np.float64)
+        self.actor = ActorBelief(
+            self.prior,
+            self.gamma,
+            model.similarity_input(),
+            model.similarity_function(fn_name),
+        )
+        self.planner = VoaPlanner(self.gamma, model.similarity[fn_name], settings.sensing_cost)
+        self.no_help_grasp = int(best_grasp(self.prior, self.gamma)[0])
+
+        collision, parts = collision_parts(model, settings.collision)
+        cam = model.intrinsics if model.sensor_type == "depth" else None
+        self.world = build_world(
+            WorldConfig(
+                obj=ObjectSpec(
+                    mesh=model.mesh,
+                    mass=settings.object_mass,
+                    collision=collision,  # type: ignore[arg-type]
+                    parts=parts,
+                ),
+                arm=False,
+                gripper=None,
+                camera=cam,
+                lidar=model.sensor_type == "lidar",
+            )
+        )
+        self._lidar: Any = None
+        self._camera: Any = None
+        if model.sensor_type == "lidar":
+            lm = model.lidar
+            if lm is None:
+                raise ValueError("lidar artifact without a lidar model")
+            self._lidar = SimLidar(
+                self.world,
+                LidarParams(
+                    n_beams=lm.n_beams,
+                    angle_min=lm.angle_min,
+                    range_min=lm.range_min,
+                    range_max=lm.range_max,
+                    noise_std=settings.noise_std,
+                    hit_table=bool((model.spec.get("sensor") or {}).get("table", False)),
+                    hit_robot=False,
+                ),
+                seed=None,
+            )
+        else:
+            if cam is None:
+                raise ValueError("depth artifact without intrinsics")
+            self._camera = SimDepthCamera(
+                self.world,
+                noise_std=settings.noise_std,
+                show_table=False,
+                show_robot=False,
+                seed=None,
+            )
+
+        kind, _, t_tool0_tcp = sim_gripper(model)
+        margin = float(model.spec.get("grasps", {}).get("pre_grasp_margin", 0.0075))
+        self.trial_model, self.trial_params = trial_setup(
+            mesh=model.mesh,
+            stable_transforms=model.stable.transforms,
+            poses=model.pose_set.as_array(),
+            grasp_poses=model.grasps.poses,
+            grasp_widths=model.grasps.widths,
+            gripper=model.gripper,
+            gripper_choice=kind,
+            pre_grasp_margin=margin,
+            mass=settings.object_mass,
+            params=TrialParams(
+                approach_distance=ACTOR_APPROACH_DISTANCE, lift_height=ACTOR_LIFT_HEIGHT
+            ),
+            collision="hull",
+        )
+        if parts is not None:
+            # the simulator's cached CoACD parts (trial_setup would decompose the mesh again)
+            self.trial_model = replace(self.trial_model, parts=parts)
+        self.geometry = GraspGeometry(
+            base_in_world=yaw_matrix(*DEFAULT_ACTOR_BASE_IN_WORLD),
+            tcp_offset=matrix_to_pose_vector(t_tool0_tcp),
+            home_q=np.asarray(UR5E_HOME_Q, dtype=np.float64),
+            approach_distance=ACTOR_APPROACH_DISTANCE,
+            lift_height=ACTOR_LIFT_HEIGHT,
+            open_margin_mm=2000.0 * margin,
+        )
+
+    @property
+    def n_configs(self) -> int:
+        return int(self.model.n_configs)
+
+    def close(self) -> None:
+        """Release the renderer (idempotent)."""
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
+
+    # -- steps -----------------------------------------------------------------------------
+    def drop(self, seed: int) -> Any:
+        """Reset the world and drop the object as the simulator node does; a DropResult."""
+        from voa_sim_bridge.drop import drop_object
+        from voa_sim_bridge.mujoco_base import mujoco
+        from voa_sim_bridge.sim_world_node import SimWorldNode
+
+        m = self.model
+        mujoco.mj_resetData(self.world.model, self.world.data)
+        mujoco.mj_forward(self.world.model, self.world.data)
+        point = (float(m.poi[0]), float(m.poi[1]))
+        if self.settings.drop_mode == "random":
+            return drop_object(
+                self.world,
+                m.stable.transforms,
+                drop_point=point,
+                height=self.settings.drop_height,
+                seed=int(seed),
+            )
+        # The node's own method: it reads only ``model`` and ``world`` of the node.
+        host = SimpleNamespace(model=m, world=self.world)
+        return SimWorldNode._drop_from_prior(  # type: ignore[arg-type]
+            host, point, self.settings.drop_height, int(seed)
+        )
+
+    def observe(self, x: int, rng: np.random.Generator) -> NDArray[np.float32]:
+        """The reading from configuration ``x`` of the object where it rests, at the actor's
+        resolution: (B,) ranges [m] or (H', W') depth [m] (0 = invalid)."""
+        pose = self.model.sensor_poses[int(x)]
+        if self._lidar is not None:
+            out: NDArray[np.float32] = self._lidar.scan(pose, rng=rng)
+            return out
+        depth = self._camera.render(pose, rng=rng)
+        ds = int(self.model.downsample)
+        return downsample_depth(depth, ds) if ds > 1 else depth
+
+    def run(self, episode: int) -> EpisodeResult:
+        """Episode ``episode`` for every policy of the settings."""
+        from voa_sim_bridge.sim_world_node import nearest_pose_index
+
+        t_start = time.perf_counter()
+        s = self.settings
+        e_seed = episode_seed(s.seed, episode)
+        drop = self.drop(e_seed)
+        tp = drop.pose
+        t = nearest_pose_index(self.model, tp.category, tp.yaw, tp.x, tp.y)
+        ep = _Episode(self, episode, tp.as_array(), t)
+        outcomes: dict[str, PolicyOutcome] = {}
+        for name in s.policies:
+            outcomes[name] = _POLICY_FUNCS[name](ep)
+        g0 = self.no_help_grasp
+        base_success = ep.execute(g0)[0]
+        return EpisodeResult(
+            episode=int(episode),
+            episode_seed=e_seed,
+            true_pose=(float(tp.category), float(tp.yaw), float(tp.x), float(tp.y)),
+            nearest_pose=int(t),
+            settled=bool(drop.settled),
+            no_help_grasp=g0,
+            no_help_score=ep.score(g0),
+            no_help_success=bool(base_success),
+            outcomes=outcomes,
+            attempts=tuple(
+                (int(g), bool(ok), ep.score(g)) for g, (ok, _) in sorted(ep.executed.items())
+            ),
+            wall_time_s=time.perf_counter() - t_start,
+        )
+
+
+@dataclass
+class _ActorResult:
+    grasp: int
+    expected: float
+    rejected: int
+    degenerate: int
+
+
+@dataclass
+class _Episode:
+    """Per-episode caches shared by the policies: readings, actor choices, grasp outcomes."""
+
+    runner: EpisodeRunner
+    index: int
+    true_pose: NDArray[np.float64]
+    nearest: int
+    readings: dict[tuple[int, int], NDArray[np.float32]] = field(default_factory=dict)
+    executed: dict[int, tuple[bool, str]] = field(default_factory=dict)
+    _decision: Any = None
+
+    def reading(self, x: int, j: int = 0) -> NDArray[np.float32]:
+        """The ``j``-th reading from configuration ``x`` in this episode (seeded, cached)."""
+        key = (int(x), int(j))
+        if key not in self.readings:
+            rng = _stream(self.runner.settings.seed, self.index, STREAM_NOISE, x, j)
+            self.readings[key] = self.runner.observe(x, rng)
+        return self.readings[key]
+
+    def decision(self) -> Any:
+        """The helper's VOA decision on the prior (computed once, timed)."""
+        if self._decision is None:
+            self._decision = self.runner.planner.decide(self.runner.prior)
+        return self._decision
+
+    def actor_after(self, configs: Sequence[int]) -> _ActorResult:
+        """The actor's grasp after observations from ``configs`` (in order) since the prior."""
+        actor = self.runner.actor
+        actor.reset()
+        rejected = degenerate = 0
+        seen: dict[int, int] = {}
+        sensor = self.runner.model.sensor_type
+        for x in configs:
+            j = seen.get(int(x), 0)
+            seen[int(x)] = j + 1
+            try:
+                out = actor.update(self.reading(x, j), int(x), sensor)
+            except ObservationRejected:
+                rejected += 1
+                continue
+            degenerate += int(out.degenerate)
+        g, expected = actor.choose_grasp()
+        return _ActorResult(int(g), float(expected), rejected, degenerate)
+
+    def score(self, g: int) -> float:
+        """``Gamma[t, g]`` at the true pose's nearest pose (NaN without one)."""
+        return float(self.runner.gamma[self.nearest, g]) if self.nearest >= 0 else math.nan
+
+    def execute(self, g: int) -> tuple[bool, str]:
+        """Plan (actor IK) and attempt grasp ``g`` at the true pose, once per episode."""
+        from voa_sim_bridge.grasp_trials import run_trial
+
+        if g not in self.executed:
+            r = self.runner
+            try:
+                plan_grasp(r.model.grasps.poses[g], float(r.model.grasps.widths[g]), r.geometry)
+            except ValueError as exc:
+                self.executed[g] = (False, f"plan_failed: {exc}")
+                return self.executed[g]
+            out = run_trial(
+                model=r.trial_model,
+                pose=self.true_pose,
+                grasp=r.trial_model.grasps[g],
+                width=float(r.trial_model.widths[g]),
+                params=r.trial_params,
+            )
+            self.executed[g] = (bool(out.success), str(out.reason))
+        return self.executed[g]
+
+    def outcome(
+        self,
+        policy: str,
+        configs: Sequence[int],
+        predicted_voa: float,
+        decision_time: float,
+        actor: _ActorResult | None = None,
+    ) -> PolicyOutcome:
+        a = actor if actor is not None else self.actor_after(configs)
+        success, reason = self.execute(a.grasp)
+        return PolicyOutcome(
+            policy=policy,
+            configs=tuple(int(x) for x in configs),
+            grasp=a.grasp,
+            success=success,
+            reason=reason,
+            model_score=self.score(a.grasp),
+            expected_score=a.expected,
+            predicted_voa=float(predicted_voa),
+            decision_time_s=float(decision_time),
+            rejected=a.rejected,
+            degenerate=a.degenerate,
+        )
+
+
+def _no_help(ep: _Episode) -> PolicyOutcome:
+    return ep.outcome("no_help", (), 0.0, 0.0)
+
+
+def _voa(ep: _Episode) -> PolicyOutcome:
+    d = ep.decision()
+    if d.config_index is None:
+        return ep.outcome("voa", (), 0.0, d.decision_time)
+    x = int(d.config_index)
+    return ep.outcome("voa", (x,), float(d.voa[x]), d.decision_time)
+
+
+def _random(ep: _Episode) -> PolicyOutcome:
+    t0 = time.perf_counter()
+    rng = _stream(ep.runner.settings.seed, ep.index, STREAM_RANDOM)
+    x = int(rng.integers(ep.runner.n_configs))
+    dt = time.perf_counter() - t0
+    return ep.outcome("random", (x,), float(ep.decision().voa[x]), dt)
+
+
+def _oracle(ep: _Episode) -> PolicyOutcome:
+    voa = ep.decision().voa
+    options: list[tuple[tuple[int, ...], _ActorResult]] = [((), ep.actor_after(()))]
+    options += [((x,), ep.actor_after((x,))) for x in range(ep.runner.n_configs)]
+    scores = np.array([ep.score(a.grasp) for _, a in options])
+    # stable sort: ties keep the option order (no observation first, then the lowest x)
+    order = np.argsort(-np.nan_to_num(scores, nan=0.0), kind="stable")
+    chosen = int(order[0])
+    for i in order:
+        if ep.execute(options[int(i)][1].grasp)[0]:
+            chosen = int(i)
+            break
+    configs, actor = options[chosen]
+    pred = float(voa[configs[0]]) if configs else 0.0
+    return ep.outcome("oracle", configs, pred, math.nan, actor=actor)
+
+
+_POLICY_FUNCS: dict[str, Callable[[_Episode], PolicyOutcome]] = {
+    "no_help": _no_help,
+    "voa": _voa,
+    "random": _random,
+    "oracle": _oracle,
+}
+
+
+# ------------------------------------------------------------------------------- workers
+#: Per-thread runners (a Dask worker runs tasks in several threads; MuJoCo data and a GL
+#: context must not be shared between concurrent episodes).
+_LOCAL = threading.local()
+
+
+def _runner_for(settings: TrialSettings) -> EpisodeRunner:
+    cache: dict[TrialSettings, EpisodeRunner] | None = getattr(_LOCAL, "runners", None)
+    if cache is None:
+        cache = _LOCAL.runners = {}
+    r = cache.get(settings)
+    if r is None:
+        if len(cache) >= 4:
+            for old in cache.values():
+                old.close()
+            cache.clear()
+        r = cache[settings] = EpisodeRunner(settings)
+    return r
+
+
+def run_episode_chunk(settings: TrialSettings, episodes: Sequence[int]) -> list[EpisodeResult]:
+    """Episodes ``episodes`` in this worker (its cached runner); the task of every backend."""
+    runner = _runner_for(settings)
+    return [runner.run(int(i)) for i in episodes]
+
+
+def _chunks(episodes: Sequence[int], size: int) -> list[list[int]]:
+    return [list(episodes[i : i + size]) for i in range(0, len(episodes), size)]
+
+
+def run_episodes(
+    settings: TrialSettings,
+    episodes: int | Iterable[int],
+    *,
+    workers: int = 1,
+    scheduler: Any = None,
+    chunk_size: int = 4,
+    progress: bool = False,
+    on_result: Callable[[EpisodeResult], None] | None = None,
+) -> list[EpisodeResult]:
+    """Run episodes, sorted by index whatever the completion order.
+
+    Parameters
+    ----------
+    settings : TrialSettings
+    episodes : int or iterable of int
+        ``N`` (episodes ``0 .. N-1``) or explicit indices.
+    workers : int
+        Local processes (1: this process). Ignored with ``scheduler``.
+    scheduler : str, distributed.Client or None
+        A Dask scheduler address (``tcp://127.0.0.1:8786``) or a connected Client.
+    chunk_size : int
+        Episodes per task (amortises task overhead; results do not depend on it).
+    progress : bool
+        tqdm progress bar (per episode).
+    on_result : callable, optional
+        Called with every EpisodeResult as it arrives.
+
+    Returns
+    -------
+    list of EpisodeResult, ascending episode index.
+    """
+    from tqdm.auto import tqdm
+
+    from voa_sim_bridge.sim_world_node import collision_parts
+
+    idx = list(range(int(episodes))) if isinstance(episodes, (int, np.integer)) else list(episodes)
+    if any(int(i) < 0 for i in idx) or len(set(idx)) != len(idx):
+        raise ValueError("episode indices must be distinct and >= 0")
+    if workers < 1 or chunk_size < 1:
+        raise ValueError("workers and chunk_size must be >= 1")
+    model = load_artifact(settings.artifact)
+    if not settings.artifact_sha:
+        settings = replace(settings, artifact_sha=artifact_hash(model))
+    # Decompose (and cache in the artifact folder) once here, before workers race to do it.
+    collision_parts(model, settings.collision)
+    results: dict[int, EpisodeResult] = {}
+    bar = tqdm(total=len(idx), desc="episodes", unit="ep", disable=not progress)
+
+    def record(chunk: list[EpisodeResult]) -> None:
+        for r in chunk:
+            results[r.episode] = r
+            if on_result is not None:
+                on_result(r)
+            bar.update(1)
+
+    tasks = _chunks(idx, chunk_size)
+    try:
+        if scheduler is not None:
+            _run_dask(scheduler, settings, tasks, record)
+        elif workers == 1:
+            for t in tasks:
+                record(run_episode_chunk(settings, t))
+        else:
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+                futs = [ex.submit(run_episode_chunk, settings, t) for t in tasks]
+                for f in as_completed(futs):
+                    record(f.result())
+    finally:
+        bar.close()
+    return [results[i] for i in sorted(results)]
+
+
+def _run_dask(
+    scheduler: Any,
+    settings: TrialSettings,
+    tasks: list[list[int]],
+    record: Callable[[list[EpisodeResult]], None],
+) -> None:
+    from distributed import Client
+    from distributed import as_completed as dask_as_completed
+
+    own = not isinstance(scheduler, Client)
+    client = Client(scheduler) if own else scheduler
+    try:
+        futs = [client.submit(run_episode_chunk, settings, t, pure=False) for t in tasks]
+        for f in dask_as_completed(futs):
+            record(f.result())
+    finally:
+        if own:
+            client.close()
+
+
+# ------------------------------------------------------------------------------- statistics
+def wilson_interval(successes: int, n: int, z: float = WILSON_Z) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion.
+
+    Parameters
+    ----------
+    successes, n : int
+        ``0 <= successes <= n``.
+    z : float
+        Standard-normal quantile (default: two-sided 95 %).
+
+    Returns
+    -------
+    (low, high) : floats in [0, 1]; (NaN, NaN) for ``n = 0``.
+    """
+    if n < 0 or not 0 <= successes <= max(n, 0):
+        raise ValueError(f"need 0 <= successes <= n, got {successes}, {n}")
+    if n == 0:
+        return math.nan, math.nan
+    p = successes / n
+    z2 = z * z
+    denom = 1.0 + z2 / n
+    centre = (p + z2 / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+@dataclass(frozen=True)
+class PolicySummary:
+    """Aggregates of one policy over the episodes.
+
+    Attributes
+    ----------
+    policy : str
+    n, successes : int
+    success_rate : float
+    wilson_low, wilson_high : float
+        95 % Wilson interval of the success rate.
+    mean_observations : float
+    assisted_fraction : float
+        Episodes with at least one observation.
+    mean_decision_time_ms : float
+        (NaN: the oracle.)
+    mean_model_score : float
+        Mean ``Gamma[t, g]`` at the true pose (NaN-ignoring).
+    mean_expected_score : float
+        Mean actor confidence.
+    mean_predicted_voa : float
+        Mean helper-predicted VOA of what the policy did.
+    mean_realised_gain : float
+        Mean ``Gamma[t, g] - Gamma[t, g0]``: the gain the grasp-score model credits (NaN-ignoring).
+    mean_physical_gain : float
+        Mean ``success - success(g0)``: the physical gain over the no-help grasp.
+    rejected, degenerate : int
+        Observations rejected by the actor / degenerate updates, in total.
+    """
+
+    policy: str
+    n: int
+    successes: int
+    success_rate: float
+    wilson_low: float
+    wilson_high: float
+    mean_observations: float
+    assisted_fraction: float
+    mean_decision_time_ms: float
+    mean_model_score: float
+    mean_expected_score: float
+    mean_predicted_voa: float
+    mean_realised_gain: float
+    mean_physical_gain: float
+    rejected: int
+    degenerate: int
+
+
+@dataclass(frozen=True)
+class PairedDifference:
+    """Per-episode difference of two policies' successes (same drops: a paired comparison).
+
+    Attributes
+    ----------
+    a, b : str
+        ``mean(success_a - success_b)``.
+    mean, low, high : float
+        Mean difference and its 95 % normal-approximation interval.
+    a_only, b_only : int
+        Episodes where only ``a`` / only ``b`` succeeded (the discordant pairs).
+    """
+
+    a: str
+    b: str
+    mean: float
+    low: float
+    high: float
+    a_only: int
+    b_only: int
+
+
+def paired_difference(
+    results: Sequence[EpisodeResult], a: str, b: str, z: float = WILSON_Z
+) -> PairedDifference:
+    """Paired success difference of policies ``a`` and ``b`` (see :class:`PairedDifference`)."""
+    sa = np.array([r.outcomes[a].success for r in results], dtype=np.float64)
+    sb = np.array([r.outcomes[b].success for r in results], dtype=np.float64)
+    d = sa - sb
+    n = d.size
+    if n == 0:
+        return PairedDifference(a, b, math.nan, math.nan, math.nan, 0, 0)
+    mean = float(d.mean())
+    half = z * float(d.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
+    return PairedDifference(
+        a, b, mean, mean - half, mean + half, int((d > 0).sum()), int((d < 0).sum())
+    )
+
+
+def _nanmean(v: Sequence[float]) -> float:
+    a = np.asarray(v, dtype=np.float64)
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if a.size else math.nan
+
+
+def summarise(results: Sequence[EpisodeResult]) -> list[PolicySummary]:
+    """One :class:`PolicySummary` per policy present in ``results``, in :data:`POLICIES` order."""
+    if not results:
+        return []
+    present = [p for p in POLICIES if p in results[0].outcomes]
+    out = []
+    for p in present:
+        o = [r.outcomes[p] for r in results]
+        n = len(o)
+        k = sum(x.success for x in o)
+        lo, hi = wilson_interval(k, n)
+        out.append(
+            PolicySummary(
+                policy=p,
+                n=n,
+                successes=int(k),
+                success_rate=k / n,
+                wilson_low=lo,
+                wilson_high=hi,
+                mean_observations=float(np.mean([x.n_observations for x in o])),
+                assisted_fraction=float(np.mean([x.n_observations > 0 for x in o])),
+                mean_decision_time_ms=1000.0 * _nanmean([x.decision_time_s for x in o]),
+                mean_model_score=_nanmean([x.model_score for x in o]),
+                mean_expected_score=_nanmean([x.expected_score for x in o]),
+                mean_predicted_voa=float(np.mean([x.predicted_voa for x in o])),
+                mean_realised_gain=_nanmean(
+                    [x.model_score - r.no_help_score for r, x in zip(results, o, strict=True)]
+                ),
+                mean_physical_gain=float(
+                    np.mean(
+                        [
+                            float(x.success) - float(r.no_help_success)
+                            for r, x in zip(results, o, strict=True)
+                        ]
+                    )
+                ),
+                rejected=int(sum(x.rejected for x in o)),
+                degenerate=int(sum(x.degenerate for x in o)),
+            )
+        )
+    return out
+
+
+def settings_dict(settings: TrialSettings) -> dict[str, Any]:
+    """Plain-type settings for reports."""
+    d = asdict(settings)
+    d["policies"] = list(settings.policies)
+    d["artifact"] = str(Path(settings.artifact))
+    return d
