@@ -42,7 +42,14 @@ DEFAULT_NOISE = {"lidar": 0.005, "depth": 0.002}
 #: Bins of ``Gamma[t, g]`` for the calibration table (right-open, the last closed).
 CALIBRATION_BINS = (0.0, 0.01, 0.25, 0.5, 0.75, 1.0)
 #: Policy pairs compared episode by episode: (a, b) reports success(a) - success(b).
-PAIRS = (("voa", "random"), ("random", "no_help"), ("voa", "no_help"), ("oracle", "voa"))
+PAIRS = (
+    ("voa", "random"),
+    ("random", "no_help"),
+    ("voa", "no_help"),
+    ("oracle", "voa"),
+    ("sequential", "voa"),
+    ("helper_model", "voa"),
+)
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
@@ -79,6 +86,13 @@ def _configure(p: argparse.ArgumentParser) -> None:
         help="as the simulator node: release in a pose of the drop prior, or any orientation",
     )
     p.add_argument("--drop-height", type=float, default=0.1, help="release height (m)")
+    p.add_argument("--budget", type=int, default=3, help="observations of the sequential policy")
+    p.add_argument(
+        "--helper-samples",
+        type=int,
+        default=32,
+        help="Monte Carlo samples per configuration of the helper's own-model VOA",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=run)
 
@@ -107,6 +121,8 @@ def run_trials(
     sensing_cost: float = 0.0,
     drop_mode: str = "prior",
     drop_height: float = 0.1,
+    budget: int = 3,
+    helper_samples: int = 32,
     progress: bool = False,
 ) -> dict[str, Any]:
     """Run the trials of every artifact and write the report (see the module docstring).
@@ -142,6 +158,8 @@ def run_trials(
             sensing_cost=float(sensing_cost),
             drop_mode=drop_mode,
             drop_height=float(drop_height),
+            budget=int(budget),
+            helper_samples=int(helper_samples),
             artifact_sha=artifact_hash(model),
         )
         t0 = time.perf_counter()
@@ -229,6 +247,8 @@ _LABELS = {
     "voa": "VOA choice",
     "random": "random configuration",
     "oracle": "oracle (hindsight)",
+    "sequential": "sequential (budget k)",
+    "helper_model": "helper's own model",
 }
 
 
@@ -264,7 +284,8 @@ def _run_md(run: dict[str, Any]) -> list[str]:
         f"{n} episodes per policy; |P| = {sz['poses']}, |G| = {sz['grasps']}, "
         f"|X| = {sz['configs']}; update function {s['update_function']}; grasp scores: "
         f"{prov}; reading noise {s['noise_std']} m; drop {s['drop_mode']} from "
-        f"{s['drop_height']} m; sensing cost {s['sensing_cost']}; seed {s['seed']}; "
+        f"{s['drop_height']} m; sensing cost {s['sensing_cost']}; budget k = {s['budget']}; "
+        f"helper-model samples {s['helper_samples']}; seed {s['seed']}; "
         f"{run['elapsed_s']:.0f} s on {run['scheduler'] or str(run['workers']) + ' worker(s)'} "
         f"({run['episodes_per_minute']:.1f} episodes/min). Drops not settled: "
         f"{run['drops']['not_settled']}, off the pose set: {run['drops']['off_pose_set']}.",
@@ -330,7 +351,7 @@ def _plots(doc: dict[str, Any], out: Path) -> list[Path]:
                 for r in summ
             ]
         ).T
-        ax.bar(x, rate, yerr=err, capsize=4, color="tab:blue", alpha=0.8)
+        ax.bar(x, rate, yerr=np.clip(err, 0.0, None), capsize=4, color="tab:blue", alpha=0.8)
         for i, r in enumerate(summ):
             ax.text(i, r["wilson_high"] + 0.02, f"{r['successes']}/{r['n']}", ha="center", size=7)
         ax.set_xticks(x, [r["policy"] for r in summ], rotation=30, ha="right")
@@ -421,6 +442,8 @@ def run(args: argparse.Namespace) -> int:
         sensing_cost=args.sensing_cost,
         drop_mode=args.drop_mode,
         drop_height=args.drop_height,
+        budget=args.budget,
+        helper_samples=args.helper_samples,
         progress=not args.quiet,
     )
     if not args.quiet:

@@ -34,6 +34,20 @@ Policies (:data:`POLICIES`)
     observation (:func:`voa_core.voa.choose_assistance`, the node's rule).
 ``random``
     A configuration drawn uniformly from the ``X`` configurations (always one observation).
+``sequential``
+    The helper senses again while it pays (one-step lookahead, at most ``budget``
+    observations): after every observation the VOA of every configuration is computed again on
+    the actor's posterior (:meth:`VoaPlanner.decide`, shared belief) and the next configuration
+    taken by :func:`voa_core.sequential.next_observation` (``argmax VOA_x - sensing_cost`` while
+    positive). Its first step is the ``voa`` policy's choice. A repeated configuration gives a
+    new reading (new noise).
+``helper_model``
+    The helper decides with its own model: the general VOA (helper's belief = the prior, its
+    stochastic sensor model = the simulator's Gaussian reading noise, the actor's literal
+    update) estimated by :class:`voa_core.helper_voa.OwnModelVoa` with ``helper_samples``
+    Monte Carlo samples per configuration, seeded per episode; then ``choose_assistance`` as the
+    ``voa`` policy. Depth noise in the model is ``noise_std / downsample`` (the noise of the
+    block mean the actor compares).
 ``oracle``
     The best option in hindsight, over the same options as ``voa`` (no observation, or one of
     the ``X`` configurations). Each option's grasp is the actor's choice after that option's
@@ -42,7 +56,8 @@ Policies (:data:`POLICIES`)
     then the lowest ``x``), and their distinct grasps executed in that order until one
     succeeds; the oracle takes the first success, or the top-ranked option when none succeeds.
     Its physical success is therefore that of the best option in hindsight: per episode, at
-    least that of ``no_help``, ``voa``, ``random`` (and any other one-observation policy).
+    least that of ``no_help``, ``voa``, ``random`` and ``helper_model`` (the one-observation
+    policies; ``sequential`` may observe more than once and can beat it).
 
 Every policy reports the configurations it observed from, its grasp, the physical success, the
 model score ``Gamma[t, g]`` at the true pose, the actor's expected score, the helper's
@@ -55,7 +70,8 @@ Everything random in episode ``i`` comes from ``numpy.random.SeedSequence(seed, 
 stream, ...))`` and depends on neither the policy nor the worker: the drop
 (:func:`episode_seed`, also a valid ``Episode.seed`` for the node graph), the reading noise of
 the ``j``-th observation from configuration ``x`` (``(i, STREAM_NOISE, x, j)``: every policy that
-observes from ``x`` gets the same reading) and the random policy's draw. Each episode resets the
+observes from ``x`` gets the same reading), the random policy's draw and the helper-model
+policy's Monte Carlo seed. Each episode resets the
 MuJoCo state before the drop, and a grasp attempt starts from a reset simulation, so a grasp's
 outcome at a true pose is a deterministic function of the episode; it is simulated once per
 episode and shared by the policies that choose that grasp. Results are identical whatever the
@@ -102,16 +118,20 @@ from voa_actor.grasp_planning import GraspGeometry, plan_grasp
 from voa_core.artifact import ObjectModel, load_artifact
 from voa_core.depth_image import downsample_depth
 from voa_core.evaluation import artifact_hash
+from voa_core.helper_voa import OwnModelVoa
+from voa_core.sensor_noise import StochasticSensorModel
+from voa_core.sequential import next_observation
 from voa_core.transforms import yaw_matrix
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_core.ur5e_kinematics import matrix_to_pose_vector
-from voa_core.voa import best_grasp
+from voa_core.voa import best_grasp, choose_assistance
 from voa_helper.planner import VoaPlanner
 
 __all__ = [
     "DEFAULT_UPDATE_FUNCTION",
     "POLICIES",
     "STREAM_DROP",
+    "STREAM_HELPER",
     "STREAM_NOISE",
     "STREAM_RANDOM",
     "WILSON_Z",
@@ -129,7 +149,7 @@ __all__ = [
 ]
 
 #: The policies this module runs, in report order.
-POLICIES: tuple[str, ...] = ("no_help", "voa", "random", "oracle")
+POLICIES: tuple[str, ...] = ("no_help", "voa", "random", "oracle", "sequential", "helper_model")
 
 #: The actor's update function per sensor when none is given: the one the launch files' object
 #: YAML (voa_bringup config/objects/<object>_<sensor>.yaml) give the actor and the helper.
@@ -139,6 +159,7 @@ DEFAULT_UPDATE_FUNCTION = {"lidar": "lidar_exp_norm", "depth": "depth_iou"}
 STREAM_DROP = 0
 STREAM_NOISE = 1
 STREAM_RANDOM = 2
+STREAM_HELPER = 3
 
 #: Two-sided 95 % standard-normal quantile of the Wilson interval.
 WILSON_Z = 1.959963984540054
@@ -178,6 +199,10 @@ class TrialSettings:
     collision : {"auto", "hull", "coacd"}
         Object contact geometry (the simulator node's ``collision``; auto: CoACD parts for a
         non-convex mesh, cached in the artifact folder).
+    budget : int
+        Most observations of the ``sequential`` policy, >= 1.
+    helper_samples : int
+        Monte Carlo samples per configuration of the ``helper_model`` policy, >= 1.
     artifact_sha : str
         :func:`voa_core.evaluation.artifact_hash` of the artifact; checked by every worker when
         given ("" = not checked).
@@ -193,6 +218,8 @@ class TrialSettings:
     drop_height: float = SIM_DROP_HEIGHT
     object_mass: float = SIM_OBJECT_MASS
     collision: str = "auto"
+    budget: int = 3
+    helper_samples: int = 32
     artifact_sha: str = ""
 
     def __post_init__(self) -> None:
@@ -209,6 +236,8 @@ class TrialSettings:
             raise ValueError("drop_height and object_mass must be positive")
         if not math.isfinite(self.sensing_cost):
             raise ValueError("sensing_cost must be finite")
+        if self.budget < 1 or self.helper_samples < 1:
+            raise ValueError("budget and helper_samples must be >= 1")
         if self.collision not in ("auto", "hull", "coacd"):
             raise ValueError(f"collision must be auto, hull or coacd, got {self.collision!r}")
 
@@ -234,7 +263,8 @@ class PolicyOutcome:
         The actor's expected score of its grasp under its final belief.
     predicted_voa : float
         The helper's predicted VOA of what the policy did (``VOA_x`` under the prior, 0
-        without an observation).
+        without an observation; ``sequential``: the sum of its steps' VOA, each on the belief
+        of that step; ``helper_model``: its own estimate).
     decision_time_s : float
         Wall-clock time of the decision [s] (NaN: the oracle).
     rejected : int
@@ -365,6 +395,7 @@ class EpisodeRunner:
         )
         self.planner = VoaPlanner(self.gamma, model.similarity[fn_name], settings.sensing_cost)
         self.no_help_grasp = int(best_grasp(self.prior, self.gamma)[0])
+        self._own_model: OwnModelVoa | None = None
 
         collision, parts = collision_parts(model, settings.collision)
         cam = model.intrinsics if model.sensor_type == "depth" else None
@@ -444,6 +475,26 @@ class EpisodeRunner:
     @property
     def n_configs(self) -> int:
         return int(self.model.n_configs)
+
+    @property
+    def own_model(self) -> OwnModelVoa:
+        """The helper's own-model VOA (built on first use: it precomputes per configuration)."""
+        if self._own_model is None:
+            m = self.model
+            sd = self.settings.noise_std
+            noise = (
+                StochasticSensorModel(range_noise_std=sd)
+                if m.sensor_type == "lidar"
+                else StochasticSensorModel(depth_noise_std=sd / max(1, int(m.downsample)))
+            )
+            self._own_model = OwnModelVoa(
+                self.gamma,
+                m.similarity_input(),
+                self.actor.similarity,
+                noise,
+                deterministic_likelihood=m.similarity[self.update_function],
+            )
+        return self._own_model
 
     def close(self) -> None:
         """Release the renderer (idempotent)."""
@@ -660,11 +711,48 @@ def _oracle(ep: _Episode) -> PolicyOutcome:
     return ep.outcome("oracle", configs, pred, math.nan, actor=actor)
 
 
+def _sequential(ep: _Episode) -> PolicyOutcome:
+    r = ep.runner
+    configs: list[int] = []
+    predicted = decision_time = 0.0
+    decision = ep.decision()
+    while True:
+        if configs:
+            decision = r.planner.decide(r.actor.belief)
+        decision_time += decision.decision_time
+        step = next_observation(
+            decision.voa, r.settings.sensing_cost, len(configs), r.settings.budget
+        )
+        if not step.assist:
+            break
+        x = int(step.config_index)  # type: ignore[arg-type]
+        predicted += float(decision.voa[x])
+        configs.append(x)
+        ep.actor_after(configs)  # leaves the actor's belief after these observations
+    return ep.outcome("sequential", configs, predicted, decision_time)
+
+
+def _helper_model(ep: _Episode) -> PolicyOutcome:
+    r = ep.runner
+    t0 = time.perf_counter()
+    ss = np.random.SeedSequence(r.settings.seed, spawn_key=(ep.index, STREAM_HELPER))
+    est = r.own_model.estimate(
+        r.prior, n_samples=r.settings.helper_samples, seed=int(ss.generate_state(1, np.uint64)[0])
+    )
+    x = choose_assistance(est.voa, r.settings.sensing_cost)
+    dt = time.perf_counter() - t0
+    if x is None:
+        return ep.outcome("helper_model", (), 0.0, dt)
+    return ep.outcome("helper_model", (int(x),), float(est.voa[x]), dt)
+
+
 _POLICY_FUNCS: dict[str, Callable[[_Episode], PolicyOutcome]] = {
     "no_help": _no_help,
     "voa": _voa,
     "random": _random,
     "oracle": _oracle,
+    "sequential": _sequential,
+    "helper_model": _helper_model,
 }
 
 
@@ -816,7 +904,10 @@ def wilson_interval(successes: int, n: int, z: float = WILSON_Z) -> tuple[float,
     denom = 1.0 + z2 / n
     centre = (p + z2 / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # the exact bounds at 0 and n (the formula gives them up to rounding)
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == n else min(1.0, centre + half)
+    return low, high
 
 
 @dataclass(frozen=True)
