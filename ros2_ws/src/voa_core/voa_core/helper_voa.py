@@ -81,6 +81,9 @@ from .voa import _argmax_tol, _as_scores, _check_similarity, _chosen_from_produc
 
 __all__ = ["HelperVoaEstimate", "OwnModelVoa", "own_model_voa_loop"]
 
+#: Working memory of one chunk of configurations in the control-variate product, bytes.
+_CHUNK_BYTES = 64 * 2**20
+
 
 @dataclass(frozen=True)
 class HelperVoaEstimate:
@@ -144,13 +147,14 @@ def _restricted_similarity(sim: Similarity, cols: NDArray[np.bool_]) -> Similari
 
 
 def _block(s: Any, rows: NDArray[np.intp], cols: NDArray[np.intp], n: int) -> NDArray[np.float64]:
-    """``s[rows][:, cols]`` as float64, without a copy of the index when it is everything."""
-    a = np.asarray(s, dtype=np.float64)
+    """``s[:, rows][:, :, cols]`` of a ``(c, n, n)`` stack as C-contiguous float64 (the index
+    is skipped when it is everything)."""
+    a = np.asarray(s)
     if rows.size < n:
-        a = a[rows]
+        a = a[:, rows]
     if cols.size < n:
-        a = a[:, cols]
-    return a
+        a = a[:, :, cols]
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def _check_n_samples(n_samples: int) -> int:
@@ -242,9 +246,11 @@ class OwnModelVoa:
         self._helper: list[NDArray[Any]] = []
         self._sim: list[Similarity] = []
         self._object: list[NDArray[np.bool_] | None] = []
+        self._cols: list[NDArray[np.bool_]] = []
         for x in range(self.num_configs):
             if self.sensor == "lidar":
                 cols = _relevant_beams(a_pred[x], h_pred[x])
+                self._cols.append(cols)
                 self._actor.append(np.ascontiguousarray(a_pred[x][:, cols]))
                 self._helper.append(np.ascontiguousarray(h_pred[x][:, cols]))
                 self._sim.append(_restricted_similarity(actor_similarity, cols))
@@ -280,7 +286,9 @@ class OwnModelVoa:
         self, x: int, observations: NDArray[Any], cols: NDArray[np.intp] | None = None
     ) -> NDArray[np.float64]:
         """The actor's likelihood rows ``(m, P or |cols|)`` of observations from config ``x``."""
-        pred = self._actor[x] if cols is None else self._actor[x][cols]
+        pred = (
+            self._actor[x] if cols is None or cols.size == self.num_poses else self._actor[x][cols]
+        )
         sim = self._sim[x]
         if self.log_space:
             return scaled_likelihood(sim.log_matrix(observations, pred))
@@ -356,9 +364,14 @@ class OwnModelVoa:
         n_x = self.num_configs
         gain_det = np.zeros((n_x, n_p))
         base = gamma[:, g0]
-        for x in range(n_x):
-            g, _, _ = _chosen_from_products(_block(self._det[x], rows, cols, n_p) @ m, g0)
-            gain_det[x, rows] = gamma[rows, g] - base[rows]
+        # One matrix product per chunk of configurations (c |rows|, |cols|) @ (|cols|, G + 1).
+        chunk = max(1, _CHUNK_BYTES // max(1, 8 * rows.size * (cols.size + 2 * m.shape[1])))
+        for start in range(0, n_x, chunk):
+            block = _block(self._det[start : start + chunk], rows, cols, n_p)
+            c = block.shape[0]
+            prod = (block.reshape(c * rows.size, cols.size) @ m).reshape(c, rows.size, -1)
+            g, _, _ = _chosen_from_products(prod, g0)
+            gain_det[start : start + c, rows] = gamma[rows, g] - base[rows]
         det_voa = gain_det @ beta_h
         voa = det_voa.copy()
         stderr = np.zeros(n_x)
@@ -418,7 +431,14 @@ class OwnModelVoa:
         if isinstance(x, bool) or not 0 <= int(x) < self.num_configs:
             raise ValueError(f"configuration {x} not in [0, {self.num_configs})")
         obs = np.asarray(observation)[None]
-        ll = self._update_sim.log_matrix(obs, self._full_helper[int(x)])[0]
+        if self.sensor == "lidar":
+            # Beams without a predicted range add the same term to every pose's log-likelihood
+            # (a real return there is a mismatch for all of them alike): Bayes is unchanged.
+            cols = self._cols[int(x)]
+            sim = _restricted_similarity(self._update_sim, cols)
+            ll = sim.log_matrix(obs[:, cols], self._helper[int(x)])[0]
+        else:
+            ll = self._update_sim.log_matrix(obs, self._full_helper[int(x)])[0]
         return bayes_update_log(as_belief(helper_belief, self.num_poses), ll)
 
 

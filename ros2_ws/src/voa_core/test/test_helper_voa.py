@@ -1,0 +1,289 @@
+"""Tests of voa_core.helper_voa: the general VOA with the helper's own model (issue #15).
+
+The vectorised estimate is checked against (a) the exact value of a tiny model whose
+observation outcomes can be enumerated (dropout-only lidar: 2^B NaN patterns per pose), and
+(b) the literal loop :func:`own_model_voa_loop`, within the Monte Carlo error.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from voa_core import similarity as simlib
+from voa_core.belief import bayes_update, bayes_update_log
+from voa_core.helper_voa import (
+    OwnModelVoa,
+    _relevant_beams,
+    _restricted_similarity,
+    own_model_voa_loop,
+)
+from voa_core.scan_coverage import scan_coverage
+from voa_core.sensor_noise import StochasticSensorModel
+from voa_core.voa import voa_all
+
+
+def g_max_loop(weights: list[float], gamma: np.ndarray) -> int:
+    """Literal g_max with the module's tie rule (lowest index within 1e-12 of the maximum)."""
+    qs = [sum(weights[p] * gamma[p, g] for p in range(len(weights))) for g in range(gamma.shape[1])]
+    return next(g for g in range(len(qs)) if qs[g] >= max(qs) - 1e-12)
+
+
+def tiny_lidar(n_beams: int = 4, n_configs: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """3 poses seen on ``n_beams`` beams (of ``n_beams + 3``): pose 1 differs from pose 0 on
+    beam 0 only and pose 2 from pose 0 on every beam, so a dropout on beam 0 hides the
+    difference between poses 0 and 1. Grasp g succeeds best at pose g."""
+    b = n_beams + 3
+    pred = np.full((n_configs, 3, b), np.inf, dtype=np.float32)
+    for x in range(n_configs):
+        base = 0.4 + 0.05 * x + 0.01 * np.arange(n_beams)
+        pred[x, 0, :n_beams] = base
+        pred[x, 1, :n_beams] = base
+        pred[x, 1, 0] = base[0] + 0.03
+        pred[x, 2, :n_beams] = base + 0.02
+    gamma = np.array([[0.9, 0.3, 0.2], [0.2, 0.8, 0.3], [0.1, 0.4, 0.95]])
+    return pred, gamma
+
+
+def exact_dropout_voa(
+    pred: np.ndarray,
+    gamma: np.ndarray,
+    sim: simlib.Similarity,
+    p_drop: float,
+    beta_h: np.ndarray,
+    beta_a: np.ndarray,
+    rule: float | None,
+    max_redraws: int,
+    lost_value: float = np.nan,
+) -> np.ndarray:
+    """Exact general VOA by enumerating every dropout pattern of every pose (no range noise).
+
+    With the coverage rule, a pattern that fails it is redrawn: a usable pattern pi is
+    delivered with probability P(pi) * sum_{k=0..R} q^k (q = P(unusable)), and with
+    probability q^(R+1) nothing is delivered (the actor keeps its prior: gain 0).
+    """
+    n_x, n_p, n_b = pred.shape
+    g0 = g_max_loop(list(beta_a), gamma)
+    out = []
+    for x in range(n_x):
+        total = 0.0
+        for p in range(n_p):
+            patterns = []
+            for mask in itertools.product([False, True], repeat=n_b):
+                prob = math.prod(p_drop if lost else 1.0 - p_drop for lost in mask)
+                o = pred[x, p].copy()
+                o[list(mask)] = lost_value
+                usable = (
+                    rule is None
+                    or scan_coverage(o, pred[x], sim, min_measured_fraction=rule).usable
+                )
+                patterns.append((prob, o, usable))
+            q = sum(prob for prob, _, ok in patterns if not ok)
+            boost = sum(q**k for k in range(max_redraws + 1))
+            exp_gain = 0.0
+            for prob, o, ok in patterns:
+                if not ok:
+                    continue
+                lik = sim.matrix(o[None], pred[x])[0]
+                post = bayes_update(beta_a, lik)
+                g = g0 if post.degenerate else g_max_loop(list(post.posterior), gamma)
+                exp_gain += prob * boost * (gamma[p, g] - gamma[p, g0])
+            total += beta_h[p] * exp_gain
+        out.append(total)
+    return np.asarray(out)
+
+
+@pytest.mark.parametrize("rule", [None, 0.75])
+@pytest.mark.parametrize("lost", ["not_measured", "no_return"])
+def test_estimate_matches_enumerated_exact_value(rule: float | None, lost: str) -> None:
+    pred, gamma = tiny_lidar()
+    sim = simlib.get("lidar_equivalence", margin=0.008)
+    p_drop = 0.3
+    beta_h = np.array([0.5, 0.3, 0.2])
+    beta_a = np.array([0.3, 0.3, 0.4])
+    lost_value = np.nan if lost == "not_measured" else np.inf
+    exact = exact_dropout_voa(pred, gamma, sim, p_drop, beta_h, beta_a, rule, 3, lost_value)
+    noise = StochasticSensorModel(beam_dropout=p_drop, dropout_as=lost)
+    model = OwnModelVoa(gamma, pred, sim, noise, min_measured_fraction=rule, max_redraws=3)
+    est = model.estimate(beta_h, beta_a, n_samples=4000, seed=11)
+    assert np.all(est.stderr > 0)
+    assert np.all(np.abs(est.voa - exact) < 4 * est.stderr), (est.voa, exact, est.stderr)
+    assert np.all(est.stderr < 0.02)
+    if rule is not None and lost == "not_measured":
+        assert np.all(est.redraws > 0)  # the rule did reject draws
+    # The noise-free value differs from the exact one: the check above is not vacuous.
+    assert np.all(np.abs(est.deterministic_voa - exact) > 10 * est.stderr)
+
+
+def test_estimate_matches_literal_loop_with_range_noise() -> None:
+    rng = np.random.default_rng(3)
+    n_x, n_p, n_b = 2, 5, 10
+    pred = np.full((n_x, n_p, n_b + 4), np.inf, dtype=np.float32)
+    for x in range(n_x):
+        for p in range(n_p):
+            pred[x, p, :n_b] = 0.5 + 0.006 * p * (x + 1) + 0.002 * np.arange(n_b)
+    gamma = 0.1 + 0.8 * np.eye(n_p)
+    beta_h = rng.dirichlet(np.full(n_p, 3.0))
+    beta_a = rng.dirichlet(np.full(n_p, 3.0))
+    sim = simlib.get("lidar_gaussian", sigma=0.03, miss_penalty=0.5)
+    noise = StochasticSensorModel(range_noise_std=0.01, beam_dropout=0.1)
+    model = OwnModelVoa(gamma, pred, sim, noise, min_measured_fraction=0.8)
+    est = model.estimate(beta_h, beta_a, n_samples=3000, seed=5)
+    ref, ref_se = own_model_voa_loop(
+        gamma, pred, sim, noise, beta_h, beta_a, n_samples=150, seed=6, min_measured_fraction=0.8
+    )
+    tol = 4 * np.sqrt(est.stderr**2 + ref_se**2)
+    assert np.all(np.abs(est.voa - ref) < tol), (est.voa, ref, tol)
+    assert np.all(est.stderr > 0) and np.all(ref_se > 0)
+    # Noise matters here: the deterministic VOA is outside the error bars of the loop.
+    assert np.any(np.abs(est.deterministic_voa - ref) > 4 * ref_se)
+
+
+def test_depth_estimate_matches_literal_loop() -> None:
+    rng = np.random.default_rng(4)
+    n_x, n_p = 2, 4
+    pred = np.zeros((n_x, n_p, 6, 8), dtype=np.float32)
+    for x in range(n_x):
+        for p in range(n_p):
+            pred[x, p, 1 : 3 + p % 2, 2 + x : 5 + p // 2] = 0.6
+    gamma = 0.1 + 0.8 * np.eye(n_p)
+    beta = rng.dirichlet(np.ones(n_p))
+    sim = simlib.get("depth_iou")
+    noise = StochasticSensorModel(depth_noise_std=0.01, pixel_dropout=0.15)
+    est = OwnModelVoa(gamma, pred, sim, noise).estimate(beta, n_samples=3000, seed=1)
+    ref, ref_se = own_model_voa_loop(gamma, pred, sim, noise, beta, n_samples=150, seed=2)
+    assert np.all(np.abs(est.voa - ref) < 4 * np.sqrt(est.stderr**2 + ref_se**2))
+    assert np.all(ref_se > 0)
+
+
+def test_noise_free_model_is_the_deterministic_voa() -> None:
+    rng = np.random.default_rng(7)
+    pred, gamma = tiny_lidar(n_beams=5, n_configs=3)
+    sim = simlib.get("lidar_gaussian", sigma=0.02)
+    b_h = rng.dirichlet(np.ones(3))
+    b_a = rng.dirichlet(np.ones(3))
+    stack = np.stack([sim.matrix(pred[x], pred[x]) for x in range(3)])
+    model = OwnModelVoa(gamma, pred, sim, StochasticSensorModel())
+    est = model.estimate(b_h, b_a, n_samples=8, seed=0)
+    np.testing.assert_allclose(est.voa, voa_all(b_h, gamma, stack, actor_belief=b_a), atol=1e-12)
+    np.testing.assert_array_equal(est.stderr, np.zeros(3))
+    shared = model.estimate(b_h, n_samples=8, seed=0)
+    np.testing.assert_allclose(shared.voa, voa_all(b_h, gamma, stack), atol=1e-12)
+    # The artifact's float32 stack as the deterministic likelihood: same VOA.
+    given = OwnModelVoa(
+        gamma, pred, sim, StochasticSensorModel(), deterministic_likelihood=stack.astype("f4")
+    )
+    np.testing.assert_allclose(given.estimate(b_h, b_a).voa, est.voa, atol=1e-12)
+
+
+def test_seeded_and_independent_of_other_configurations() -> None:
+    pred, gamma = tiny_lidar(n_configs=3)
+    sim = simlib.get("lidar_gaussian", sigma=0.01)
+    noise = StochasticSensorModel(range_noise_std=0.02, beam_dropout=0.2)
+    model = OwnModelVoa(gamma, pred, sim, noise, min_measured_fraction=None)
+    b = np.full(3, 1 / 3)
+    a = model.estimate(b, n_samples=64, seed=3)
+    again = model.estimate(b, n_samples=64, seed=3)
+    np.testing.assert_array_equal(a.voa, again.voa)
+    np.testing.assert_array_equal(a.stderr, again.stderr)
+    other = model.estimate(b, n_samples=64, seed=4)
+    assert not np.array_equal(a.voa, other.voa)
+    # A model of the first two configurations only draws the same numbers for them.
+    two = OwnModelVoa(gamma, pred[:2], sim, noise, min_measured_fraction=None)
+    np.testing.assert_array_equal(two.estimate(b, n_samples=64, seed=3).voa, a.voa[:2])
+
+
+def test_only_beams_without_any_range_are_left_out_and_likelihoods_are_unchanged() -> None:
+    rng = np.random.default_rng(9)
+    pred = np.full((6, 40), np.inf, dtype=np.float32)
+    pred[:, 5:15] = rng.uniform(0.3, 0.6, (6, 10))
+    pred[2, 30] = 2.5  # beyond max_range below: kept (noise could bring it into range)
+    pred[3, 20] = 0.0  # the driver's no-echo: not a range
+    cols = _relevant_beams(pred)
+    assert cols.sum() == 11 and cols[30] and not cols[20]
+    noise = StochasticSensorModel(range_noise_std=0.05, beam_dropout=0.2)
+    draws = noise.perturb(np.repeat(pred, 5, axis=0), rng)
+    draws[::3, 33] = np.nan  # lost beams outside the object region
+    mask = np.zeros(40, dtype=bool)
+    mask[:25] = True
+    for sim in (
+        simlib.get("lidar_exp_norm", max_range=2.6),
+        simlib.get("lidar_gaussian", sigma=0.05, beam_mask="both_finite"),
+        simlib.get("lidar_equivalence", margin=0.05, beam_mask=mask),
+    ):
+        cut = _restricted_similarity(sim, cols)
+        np.testing.assert_array_equal(
+            cut.matrix(draws[:, cols], pred[:, cols]), sim.matrix(draws, pred)
+        )
+    assert isinstance(sim.beam_mask, np.ndarray) and sim.beam_mask.shape == (40,)  # untouched
+
+
+def test_undelivered_samples_keep_the_prior_grasp() -> None:
+    """Every beam lost with probability 1: no draw passes the rule, every sample is
+    undelivered, the actor grasps on its prior: the true VOA is 0. The estimate is the
+    control variate plus a correction of -c(p_i) per sample, 0 within its error."""
+    pred, gamma = tiny_lidar()
+    sim = simlib.get("lidar_gaussian", sigma=0.01)
+    model = OwnModelVoa(gamma, pred, sim, StochasticSensorModel(beam_dropout=1.0), max_redraws=2)
+    est = model.estimate(np.full(3, 1 / 3), n_samples=16, seed=0)
+    np.testing.assert_array_equal(est.undelivered_fraction, np.ones(2))
+    np.testing.assert_array_equal(est.redraws, np.full(2, 32))
+    assert np.all(est.deterministic_voa > 0.1)
+    assert np.all(np.abs(est.voa) < 4 * est.stderr)
+    many = model.estimate(np.full(3, 1 / 3), n_samples=4000, seed=1)
+    assert np.all(np.abs(many.voa) < 0.02)
+
+
+def test_helper_update_uses_its_own_gaussian_model() -> None:
+    pred, gamma = tiny_lidar()
+    sim = simlib.get("lidar_equivalence", margin=0.001)
+    noise = StochasticSensorModel(range_noise_std=0.01)
+    model = OwnModelVoa(gamma, pred, sim, noise)
+    obs = pred[0, 1].copy()
+    obs[:4] += np.float32(0.004)  # off by 4 mm: tau1 (1 mm) rejects every pose
+    assert sim.matrix(obs[None], pred[0]).sum() == 0.0
+    res = model.helper_update(np.full(3, 1 / 3), obs, 0)
+    fin = np.isfinite(pred[0])
+    diff = np.where(fin, obs.astype(np.float64) - np.where(fin, pred[0], 0.0).astype(np.float64), 0)
+    ll = -(diff**2).sum(axis=1) / (2 * 0.01**2)
+    np.testing.assert_allclose(res.posterior, bayes_update_log(np.full(3, 1 / 3), ll).posterior)
+    assert int(np.argmax(res.posterior)) == 1 and not res.degenerate
+    # A wall on a beam no prediction has a range on, and a lost beam: the same posterior as
+    # the Gaussian on all beams (the helper compares only the object's beams).
+    real = obs.copy()
+    real[-1], real[-2] = 0.9, np.nan
+    full = noise.update_similarity(sim).log_matrix(real[None], pred[0])[0]
+    np.testing.assert_allclose(
+        model.helper_update(np.full(3, 1 / 3), real, 0).posterior,
+        bayes_update_log(np.full(3, 1 / 3), full).posterior,
+        rtol=1e-12,
+    )
+    with pytest.raises(ValueError, match="configuration"):
+        model.helper_update(np.full(3, 1 / 3), obs, 2)
+
+
+def test_stderr_is_nan_with_one_sample_and_bad_input_is_rejected() -> None:
+    pred, gamma = tiny_lidar()
+    sim = simlib.get("lidar_exp_norm")
+    noise = StochasticSensorModel(range_noise_std=0.01)
+    model = OwnModelVoa(gamma, pred, sim, noise)
+    assert np.all(np.isnan(model.estimate(np.full(3, 1 / 3), n_samples=1, seed=0).stderr))
+    with pytest.raises(ValueError, match="n_samples"):
+        model.estimate(np.full(3, 1 / 3), n_samples=0)
+    with pytest.raises(ValueError, match="helper_belief"):
+        model.estimate(np.full(4, 0.25))
+    with pytest.raises(ValueError, match="actor_predicted"):
+        OwnModelVoa(gamma, pred[:, :2], sim, noise)
+    with pytest.raises(ValueError, match="helper_predicted"):
+        OwnModelVoa(gamma, pred, sim, noise, helper_predicted=pred[:1])
+    with pytest.raises(ValueError, match="deterministic_likelihood"):
+        OwnModelVoa(gamma, pred, sim, noise, deterministic_likelihood=np.ones((2, 3, 2)))
+    with pytest.raises(ValueError, match="negative"):
+        OwnModelVoa(gamma, pred, sim, noise, deterministic_likelihood=-np.ones((2, 3, 3)))
+    with pytest.raises(ValueError, match="max_redraws"):
+        OwnModelVoa(gamma, pred, sim, noise, max_redraws=-1)
+    with pytest.raises(ValueError, match="min_measured_fraction"):
+        OwnModelVoa(gamma, pred, sim, noise, min_measured_fraction=1.5)
