@@ -58,8 +58,9 @@ nonzero range are compared. Elsewhere every prediction and every draw is no-retu
 such a beam contributes nothing to any lidar similarity (module rules of
 :mod:`voa_core.similarity`), so leaving it out changes no likelihood (a test checks equality).
 
-Cost per decision: ``O(|X| |P|^2 |G|)`` for the control variate (the paper's) plus
-``O(|X| n_samples |P| (B' + |G|))`` for the samples, ``B'`` the object beams.
+Cost per decision: ``O(|X| |P|^2 |G|)`` for the control variate (the paper's; in float32 when
+the model is noisy, see ``_control_variate``) plus ``O(|X| n_samples |P| (B' + |G|))`` for the
+samples, ``B'`` the object beams.
 """
 
 from __future__ import annotations
@@ -146,15 +147,17 @@ def _restricted_similarity(sim: Similarity, cols: NDArray[np.bool_]) -> Similari
     return sim
 
 
-def _block(s: Any, rows: NDArray[np.intp], cols: NDArray[np.intp], n: int) -> NDArray[np.float64]:
-    """``s[:, rows][:, :, cols]`` of a ``(c, n, n)`` stack as C-contiguous float64 (the index
-    is skipped when it is everything)."""
+def _block(
+    s: Any, rows: NDArray[np.intp], cols: NDArray[np.intp], n: int, dtype: Any = np.float64
+) -> NDArray[Any]:
+    """``s[:, rows][:, :, cols]`` of a ``(c, n, n)`` stack, C-contiguous in ``dtype`` (an index
+    that is everything is skipped)."""
     a = np.asarray(s)
     if rows.size < n:
         a = a[:, rows]
     if cols.size < n:
         a = a[:, :, cols]
-    return np.ascontiguousarray(a, dtype=np.float64)
+    return np.ascontiguousarray(a, dtype=dtype)
 
 
 def _check_n_samples(n_samples: int) -> int:
@@ -279,6 +282,7 @@ class OwnModelVoa:
             for x in range(self.num_configs):  # once here, not per decision
                 _check_similarity(np.asarray(det[x]), n_p, "deterministic_likelihood")
             self._det = det
+        self._det32: NDArray[np.float32] | None = None
         self._update_sim = noise.update_similarity(actor_similarity)
 
     # -- the actor's update, literally ------------------------------------------------------
@@ -322,6 +326,47 @@ class OwnModelVoa:
             ok[bad] = self._usable(x, obs[bad])
         return obs, ok, redraws
 
+    def _control_variate(
+        self,
+        rows: NDArray[np.intp],
+        cols: NDArray[np.intp],
+        m: NDArray[np.float64],
+        g0: int,
+        exact: bool,
+    ) -> NDArray[np.float64]:
+        """Noise-free gains ``c_x(p)`` (X, P) (0 for poses outside ``rows``).
+
+        One matrix product per chunk of configurations, ``(c |rows|, |cols|) @ (|cols|, G+1)``.
+        ``exact``: in float64 with the tie rule of :mod:`voa_core.voa` (the noise-free estimate
+        *is* this value). Otherwise in float32, twice as fast: a control variate only has to
+        be a fixed function of the pose, so a grasp chosen differently at a float32 near-tie
+        changes the variance, not the expectation, of the estimate.
+        """
+        gamma = self.grasp_scores
+        n_p = self.num_poses
+        n_x = self.num_configs
+        base = gamma[:, g0]
+        gain = np.zeros((n_x, n_p))
+        dtype = np.float64 if exact else np.float32
+        mm = m.astype(dtype)
+        per_cfg = np.dtype(dtype).itemsize * rows.size * (cols.size + 2 * m.shape[1])
+        chunk = max(1, _CHUNK_BYTES // max(1, per_cfg))
+        src = self._det
+        if not exact and src.dtype != np.float32:
+            if self._det32 is None:  # once: the stack does not depend on the beliefs
+                self._det32 = np.asarray(src, dtype=np.float32)
+            src = self._det32
+        for start in range(0, n_x, chunk):
+            block = _block(src[start : start + chunk], rows, cols, n_p, dtype)
+            c = block.shape[0]
+            prod = (block.reshape(c * rows.size, cols.size) @ mm).reshape(c, rows.size, -1)
+            if exact:
+                g, _, _ = _chosen_from_products(prod, g0)
+            else:  # first maximum, prior's grasp where the evidence is 0: one pass, no copy
+                g = np.where(prod[..., -1] > 0.0, np.argmax(prod[..., :-1], axis=-1), g0)
+            gain[start : start + c, rows] = gamma[rows, g] - base[rows]
+        return gain
+
     # -- the estimate ------------------------------------------------------------------------
     def estimate(
         self,
@@ -362,40 +407,36 @@ class OwnModelVoa:
         m[:, :-1] = beta_a[cols, None] * gamma[cols]
         m[:, -1] = beta_a[cols]
         n_x = self.num_configs
-        gain_det = np.zeros((n_x, n_p))
-        base = gamma[:, g0]
-        # One matrix product per chunk of configurations (c |rows|, |cols|) @ (|cols|, G + 1).
-        chunk = max(1, _CHUNK_BYTES // max(1, 8 * rows.size * (cols.size + 2 * m.shape[1])))
-        for start in range(0, n_x, chunk):
-            block = _block(self._det[start : start + chunk], rows, cols, n_p)
-            c = block.shape[0]
-            prod = (block.reshape(c * rows.size, cols.size) @ m).reshape(c, rows.size, -1)
-            g, _, _ = _chosen_from_products(prod, g0)
-            gain_det[start : start + c, rows] = gamma[rows, g] - base[rows]
+        noisy = not self.noise.deterministic_for(self.sensor)
+        gain_det = self._control_variate(rows, cols, m, g0, exact=not noisy)
         det_voa = gain_det @ beta_h
+        base = gamma[:, g0]
         voa = det_voa.copy()
         stderr = np.zeros(n_x)
         deg_frac = np.zeros(n_x)
         undelivered = np.zeros(n_x)
         redraws = np.zeros(n_x, dtype=np.int64)
-        if not self.noise.deterministic_for(self.sensor):
+        if noisy:
             streams = np.random.SeedSequence(seed).spawn(n_x + 1)
             poses = (
                 np.random.Generator(np.random.PCG64(streams[0]))
                 .choice(n_p, size=n, p=beta_h)
                 .astype(np.int64)
             )
+            lik = np.empty((n_x, n, cols.size))
+            ok = np.empty((n_x, n), dtype=bool)
             for x in range(n_x):
                 rng = np.random.Generator(np.random.PCG64(streams[x + 1]))
-                obs, ok, redraws[x] = self._draw(x, poses, rng)
-                lik = self._likelihood(x, obs, cols)
-                g, deg, _ = _chosen_from_products(lik @ m, g0)
-                g = np.where(ok, g, g0)
-                diff = (gamma[poses, g] - base[poses]) - gain_det[x, poses]
-                voa[x] = det_voa[x] + float(diff.mean())
-                stderr[x] = float(diff.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
-                deg_frac[x] = float((deg & ok).sum()) / max(1, int(ok.sum()))
-                undelivered[x] = 1.0 - float(ok.mean())
+                obs, ok[x], redraws[x] = self._draw(x, poses, rng)
+                lik[x] = self._likelihood(x, obs, cols)
+            # One batched product and argmax for all configurations: (X, n, |cols|) @ m.
+            g, deg, _ = _chosen_from_products(np.matmul(lik, m), g0)
+            g = np.where(ok, g, g0)
+            diff = (gamma[poses[None, :], g] - base[poses][None, :]) - gain_det[:, poses]
+            voa = det_voa + diff.mean(axis=1)
+            stderr = diff.std(axis=1, ddof=1) / math.sqrt(n) if n > 1 else np.full(n_x, np.nan)
+            deg_frac = (deg & ok).sum(axis=1) / np.maximum(1, ok.sum(axis=1))
+            undelivered = 1.0 - ok.mean(axis=1)
         return HelperVoaEstimate(
             voa=voa,
             stderr=stderr,
