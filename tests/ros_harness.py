@@ -38,13 +38,17 @@ def bringup_node(
     sensor: str = "lidar",
     setup: str = "sim",
     params: dict[str, Any] | None = None,
+    namespace: str = "",
 ) -> list[str]:
     """argv of ``module`` with the launch files' parameters of ``obj`` / ``sensor`` (the files
     of :func:`voa_bringup.params.parameter_files`, as ``sim.launch.py`` passes them) and only
     ``params`` on top: ``-p`` follows ``--params-file`` on the command line, and of two settings
-    of one parameter rcl keeps the later one."""
+    of one parameter rcl keeps the later one. ``namespace``: the node's namespace
+    (``-r __ns:=/<namespace>``, as ``ros2 run ... --ros-args -r __ns:=...``; the files' sections
+    are ``/**/<node>``, so they still apply)."""
     files = parameter_files(setup, obj, sensor)
-    return python_node(module, *params_file_args(files), params=params)
+    ns_args = ["-r", f"__ns:=/{namespace.strip('/')}"] if namespace.strip("/") else []
+    return python_node(module, *ns_args, *params_file_args(files), params=params)
 
 
 def network_is_isolated() -> bool:
@@ -139,25 +143,28 @@ class RosProbe:
         belief_readers: int,
         timeout: float = TIMEOUT_DISCOVERY,
         processes: Sequence[NodeProcess] = (),
+        namespace: str = "/",
     ) -> Any:
-        """A ``/voa/episode`` publisher, returned once the graph is ready for an episode:
-        ``episode_readers`` subscriptions match it and ``/voa/actor_belief`` has
+        """A ``voa/episode`` publisher in ``namespace``, returned once the graph is ready for an
+        episode: ``episode_readers`` subscriptions match it and ``voa/actor_belief`` has
         ``belief_readers`` subscribers (the probe's own included; the helper triggers on the
         actor's prior belief, so it must be listening before the episode starts)."""
         from voa_interfaces.msg import Episode
         from voa_ros_common.qos import QOS_RELIABLE
 
-        pub = self.node.create_publisher(Episode, names.EPISODE_TOPIC, QOS_RELIABLE)
+        episode_topic = names.resolve_name(names.EPISODE_TOPIC, namespace)
+        belief_topic = names.resolve_name(names.ACTOR_BELIEF_TOPIC, namespace)
+        pub = self.node.create_publisher(Episode, episode_topic, QOS_RELIABLE)
         self.spin_until(
             lambda: pub.get_subscription_count() >= episode_readers,
             timeout,
-            f"{episode_readers} subscription(s) to {names.EPISODE_TOPIC}",
+            f"{episode_readers} subscription(s) to {episode_topic}",
             processes,
         )
         self.spin_until(
-            lambda: self.node.count_subscribers(names.ACTOR_BELIEF_TOPIC) >= belief_readers,
+            lambda: self.node.count_subscribers(belief_topic) >= belief_readers,
             timeout,
-            f"{belief_readers} subscriber(s) of {names.ACTOR_BELIEF_TOPIC}",
+            f"{belief_readers} subscriber(s) of {belief_topic}",
             processes,
         )
         return pub

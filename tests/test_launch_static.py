@@ -92,7 +92,8 @@ def test_every_launched_node_exists_and_takes_its_parameters(launch_file: str) -
     if "sim" in launch_file:
         yamls += list((BRINGUP / "config" / "objects" / "sim").glob("*.yaml"))
     for y in yamls:
-        for node_name, body in yaml.safe_load(y.read_text()).items():
+        for key, body in yaml.safe_load(y.read_text()).items():
+            node_name = key.removeprefix("/**/")
             if node_name not in by_name:
                 continue  # e.g. depth_camera settings when the lidar is launched
             source = by_name[node_name]
@@ -142,7 +143,11 @@ def test_node_names_in_yaml_are_launched_somewhere() -> None:
         for n in _launch_nodes(BRINGUP / "launch" / f)
     }
     for y in (BRINGUP / "config").rglob("*.yaml"):
-        assert set(yaml.safe_load(y.read_text())) <= launched, f"{y} names a node never launched"
+        keys = set(yaml.safe_load(y.read_text()))
+        # /**/<node>: the section applies to the node in any namespace (namespace:=cell1)
+        assert all(k.startswith("/**/") for k in keys), f"{y}: {keys}"
+        nodes = {k.removeprefix("/**/") for k in keys}
+        assert nodes <= launched, f"{y} names a node never launched"
 
 
 @pytest.mark.parametrize("obj", OBJECTS)
@@ -155,7 +160,7 @@ def test_object_configs_use_an_update_function_of_their_sensor(obj: str, sensor:
         (SRC / "voa_core" / "voa_core" / "specs" / f"{obj}_{sensor}.yaml").read_text()
     )
     for node in ("voa_helper", "voa_actor"):
-        name = cfg[node]["ros__parameters"]["update_function"]
+        name = cfg[f"/**/{node}"]["ros__parameters"]["update_function"]
         assert similarity.get(name).sensor == sensor
         assert name in spec["similarity"], f"{obj}_{sensor}: the spec does not precompute {name}"
 

@@ -48,7 +48,7 @@ def _bag_topic_counts(bag: Path) -> Counter[str]:
 
     if not (bag / "metadata.yaml").exists():
         return Counter()
-    return Counter(m.topic for m in BagReader(bag).raw_messages())
+    return Counter(m.topic for m in BagReader(bag).raw_messages(RECORDED))
 
 
 def _bag_complete(bag: Path) -> bool:
@@ -172,7 +172,8 @@ def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, 
         p.stop()
 
     r = BagReader(bag)
-    recorded = {t: [m for m in r.messages() if m.topic == t] for t in RECORDED}
+    msgs = list(r.messages(RECORDED))  # asked by the graph's (relative) names
+    recorded = {t: [m for m in msgs if m.topic == t] for t in RECORDED}
     assert not r.damage
     (rec_out,) = [m.msg for m in recorded[names.GRASP_OUTCOME_TOPIC]]
     assert rec_out.grasp_index == live_out.grasp_index
@@ -187,7 +188,8 @@ def test_replay_reproduces_the_live_decisions(probe, launch_node, mug_artifact, 
     from rosbags.rosbag2 import Reader
 
     with Reader(bag) as rr:  # the belief is recorded as offered: latched, depth 1
-        belief_conn = {c.topic: c for c in rr.connections}[names.ACTOR_BELIEF_TOPIC]
+        conns = {c.topic: c for c in rr.connections}  # full names, as ros2 bag stores them
+        belief_conn = conns[names.resolve_name(names.ACTOR_BELIEF_TOPIC)]
         (qos,) = belief_conn.ext.offered_qos_profiles
         assert qos.depth == 1 and qos.durability == QosDurability.TRANSIENT_LOCAL
 

@@ -129,7 +129,7 @@ def test_a_speed_above_the_configured_cap_is_refused_at_start(ros_args, tmp_path
 
 def test_the_lab_yaml_box_reaches_the_actor_controller(ros_args, mug_artifact):
     lab = yaml.safe_load((BRINGUP_CONFIG / "lab.yaml").read_text())
-    box = lab["voa_actor"]["ros__parameters"]["safety"]
+    box = lab["/**/voa_actor"]["ros__parameters"]["safety"]
     assert box["workspace_min"] == [-0.9, -0.9, 0.0]  # the lab's box: z >= 0, +-0.9 m
     assert box["workspace_max"][:2] == [0.9, 0.9]
     ctx = ros_args(

@@ -1,23 +1,25 @@
 # Lab: the real UR5e + 2FG7 and the helper's sensor. The addresses come from launch
 # arguments (robot_ip, gripper_ip): no address is a constant here.
-lds01_driver:
+/**/lds01_driver:
   ros__parameters:
     port: /dev/lds01             # udev link (docs/lab.md); /dev/ttyUSB0 without the rule
     baud: 230400
     frame_id: laser
-    topic: /scan
+    topic: scan                  # relative: /scan, or /<namespace>/scan in a cell namespace
     range_min: 0.12
     range_max: 3.5
     checksum: false              # the LDS-01 checksum algorithm is unverified
-depth_camera:
+/**/depth_camera:
   ros__parameters:
     mode: topic                  # republish the vendor driver's REP 118 stream
-    input_image_topic: /camera/camera/depth/image_rect_raw
-    input_camera_info_topic: /camera/camera/depth/camera_info
-    output_image_topic: /camera/depth/image_raw
-    output_camera_info_topic: /camera/depth/camera_info
+    # realsense2_camera's defaults (camera_namespace camera, camera_name camera); relative, so
+    # in a cell namespace start the camera driver with camera_namespace:=<namespace>/camera.
+    input_image_topic: camera/camera/depth/image_rect_raw
+    input_camera_info_topic: camera/camera/depth/camera_info
+    output_image_topic: camera/depth/image_raw
+    output_camera_info_topic: camera/depth/camera_info
     downsample: 1
-voa_helper:
+/**/voa_helper:
   ros__parameters:
     mover: manual                # or mobile_lidar / camera_arm
     move_timeout: 120.0
@@ -30,7 +32,7 @@ voa_helper:
       workspace_max: [0.9, 0.9, 1.2]
       max_joint_speed: 1.0       # rad/s
       max_joint_acc: 1.4         # rad/s^2
-voa_actor:
+/**/voa_actor:
   ros__parameters:
     execution: ur
     script_port: 30002

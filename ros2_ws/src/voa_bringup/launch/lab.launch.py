@@ -9,19 +9,64 @@ default on purpose. The node parameters are the files of
 the launch with an error.
 """
 
+import math
 import os
 
-from ament_index_python.packages import get_package_share_directory
+from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, GroupAction, OpaqueFunction
 from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import Command, LaunchConfiguration
 from launch_ros.actions import Node, PushRosNamespace
+from launch_ros.parameter_descriptions import ParameterValue
 
 from voa_bringup.params import check_artifact, node_parameters, parameter_files
+from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD
 
 #: Seconds before a sensor driver that exited is started again (the device may be replugging).
 SENSOR_RESPAWN_DELAY_S = 2.0
+#: tf2 frames are not namespaced by ROS: in a cell namespace rviz2 and robot_state_publisher
+#: read and write the cell's own tf / tf_static (the graph publishes them relative).
+TF_REMAPS = [("/tf", "tf"), ("/tf_static", "tf_static")]
+
+
+def _have_package(name):
+    try:
+        get_package_share_directory(name)
+    except PackageNotFoundError:
+        return False
+    return True
+
+
+def _arm_state_publishers(share, files):
+    """robot_state_publisher with ur_description's UR5e model of the actor arm, hung from
+    ``world`` at the actor's ``base_in_world`` (the pose its tf_static gives base_link), reading
+    the ``joint_states`` the actor publishes from RTDE; none when ur_description, xacro or
+    robot_state_publisher is not installed (RViz then shows the frames only)."""
+    if not all(_have_package(p) for p in ("ur_description", "xacro", "robot_state_publisher")):
+        return []
+    bx, by, bz, byaw = node_parameters(files, "voa_actor").get(
+        "base_in_world", DEFAULT_ACTOR_BASE_IN_WORLD
+    )
+    # base_link is the controller base turned by pi about z (ur_description's convention)
+    xyz, rpy = f"{bx} {by} {bz}", f"0 0 {float(byaw) + math.pi}"
+    description = Command(
+        [
+            "xacro ",
+            os.path.join(share, "urdf", "voa_ur5e.urdf.xacro"),
+            f" name:=actor_arm xyz:='{xyz}' rpy:='{rpy}'",
+        ]
+    )
+    return [
+        Node(
+            package="robot_state_publisher",
+            executable="robot_state_publisher",
+            name="actor_arm_state_publisher",
+            parameters=[{"robot_description": ParameterValue(description, value_type=str)}],
+            remappings=TF_REMAPS,
+            output="screen",
+        )
+    ]
 
 
 def _nodes(context, *_args, **_kwargs):
@@ -91,9 +136,11 @@ def _nodes(context, *_args, **_kwargs):
             executable="rviz2",
             name="rviz2",
             arguments=["-d", os.path.join(share, "rviz", "voa.rviz")],
+            remappings=TF_REMAPS,
             condition=IfCondition(LaunchConfiguration("rviz")),
             output="screen",
         ),
+        *_arm_state_publishers(share, files),
     ]
     namespace = LaunchConfiguration("namespace").perform(context)
     return [GroupAction([PushRosNamespace(namespace), *nodes])] if namespace else nodes
@@ -113,7 +160,7 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 "namespace",
                 default_value="",
-                description="namespace of every node (the graph topics stay absolute)",
+                description="namespace of every node: the cell's topics, services and tf",
             ),
             OpaqueFunction(function=_nodes),
         ]

@@ -66,6 +66,8 @@ def _nodes(context, *_args, **_kwargs):
             executable="rviz2",
             name="rviz2",
             arguments=["-d", os.path.join(share, "rviz", "voa.rviz")],
+            # tf2 frames are not namespaced: in a namespace rviz2 reads the cell's own tf
+            remappings=[("/tf", "tf"), ("/tf_static", "tf_static")],
             condition=IfCondition(LaunchConfiguration("rviz")),
             output="screen",
         ),
@@ -94,7 +96,7 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 "namespace",
                 default_value="",
-                description="namespace of every node (the graph topics stay absolute)",
+                description="namespace of every node: the cell's topics, services and tf",
             ),
             OpaqueFunction(function=_nodes),
         ]

@@ -28,6 +28,7 @@ __all__ = [
     "check_artifact",
     "config_dir",
     "node_parameters",
+    "node_section",
     "parameter_files",
     "params_file_args",
 ]
@@ -109,10 +110,9 @@ def node_parameters(files: list[Path] | list[str], node: str) -> dict[str, Any]:
     in order (a later file wins), nested maps kept as they are (launch_ros flattens them to
     dotted names).
 
-    The launch files pass these dicts instead of the file paths: rcl matches a params file's
-    node key against the fully qualified node name, so ``voa_actor:`` (``/voa_actor``) would
-    silently not apply to ``/cell1/voa_actor`` under ``namespace:=cell1``, while a dict is
-    written by launch_ros for the node's own name.
+    The launch files pass these dicts instead of the file paths, so what a node gets does not
+    depend on how rcl matches a file's node keys (``/**/voa_actor`` matches ``/cell1/voa_actor``;
+    a plain ``voa_actor`` would only match ``/voa_actor``).
 
     Raises
     ------
@@ -124,7 +124,7 @@ def node_parameters(files: list[Path] | list[str], node: str) -> dict[str, Any]:
         data = yaml.safe_load(Path(f).read_text()) or {}
         if not isinstance(data, dict):
             raise ParameterFileError(f"{f}: not a mapping of node names")
-        section = data.get(node)
+        section = node_section(data, node)
         if section is None:
             continue
         params = section.get("ros__parameters") if isinstance(section, dict) else None
@@ -132,6 +132,13 @@ def node_parameters(files: list[Path] | list[str], node: str) -> dict[str, Any]:
             raise ParameterFileError(f"{f}: {node} has no ros__parameters mapping")
         merged.update(params)
     return merged
+
+
+def node_section(data: dict[str, Any], node: str) -> Any:
+    """The section of ``node`` in a parameter file's mapping: ``/**/<node>`` (our files: it
+    matches the node in any namespace, so ``ros2 run ... -r __ns:=/cell1 --params-file`` applies
+    them too) or a plain ``<node>`` (root namespace only, as rcl reads it); None if absent."""
+    return data.get(f"/**/{node}", data.get(node))
 
 
 def params_file_args(files: list[Path]) -> list[str]:

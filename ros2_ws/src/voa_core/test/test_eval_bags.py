@@ -77,15 +77,44 @@ def test_round_trip(tmp_path: Path, storage: str) -> None:
         for i in range(5):
             w.write(EPISODE_TOPIC, "voa_interfaces/msg/Episode", 100 + i, _episode(ts, i))
     r = BagReader(path)
+    # the bag stores the full name; asked by its relative name, a message comes back under it
     got = [(t, s, m.episode_id) for t, s, m in r.messages()]
-    assert got == [(EPISODE_TOPIC, 100 + i, f"ep-{i}") for i in range(5)]
+    assert got == [("/voa/episode", 100 + i, f"ep-{i}") for i in range(5)]
+    assert [m.topic for m in r.messages([EPISODE_TOPIC])] == [EPISODE_TOPIC] * 5
     assert not r.damage and r.custom_data() == {"k": "v"}
-    assert r.topics() == {EPISODE_TOPIC: "voa_interfaces/msg/Episode"}
+    assert r.topics() == {f"/{EPISODE_TOPIC}": "voa_interfaces/msg/Episode"}
     # rosbags' own reader opens it too
     from rosbags.highlevel import AnyReader
 
     with AnyReader([path]) as ar:
         assert ar.message_count == 5
+
+
+def test_a_namespaced_recording_reads_by_the_graph_names(tmp_path: Path) -> None:
+    """Two cells (namespace:=cell_a / cell_b) in one bag: each is read on its own; a reader
+    that does not say which cell is refused rather than mixing the two."""
+    ts = make_typestore()
+    path = tmp_path / "cells"
+    with BagWriter(path, "mcap", ts) as w:
+        for i in range(4):
+            cell = "cell_a" if i % 2 == 0 else "cell_b"
+            w.write(
+                f"/{cell}/{EPISODE_TOPIC}", "voa_interfaces/msg/Episode", 100 + i, _episode(ts, i)
+            )
+    a = BagReader(path, namespace="cell_a")
+    assert [(t, m.episode_id) for t, _, m in a.messages([EPISODE_TOPIC])] == [
+        (EPISODE_TOPIC, "ep-0"),
+        (EPISODE_TOPIC, "ep-2"),
+    ]
+    assert a.has_topic(EPISODE_TOPIC)
+    assert not BagReader(path, namespace="/").has_topic(EPISODE_TOPIC)
+    with pytest.raises(ValueError, match="several namespaces.*/cell_a, /cell_b"):
+        list(BagReader(path).messages([EPISODE_TOPIC]))
+    single = tmp_path / "one_cell"
+    with BagWriter(single, "mcap", ts) as w:
+        w.write(f"/lab/cell_b/{EPISODE_TOPIC}", "voa_interfaces/msg/Episode", 5, _episode(ts, 7))
+    # one cell only: found without being told
+    assert [m.episode_id for _, _, m in BagReader(single).messages([EPISODE_TOPIC])] == ["ep-7"]
 
 
 def test_bag_definitions_are_used_without_installed_types(tmp_path: Path) -> None:
@@ -147,7 +176,7 @@ def test_close_lists_a_segment_whose_metadata_update_was_interrupted(tmp_path: P
 
     with Reader(tmp_path / "seg") as rr:
         assert rr.message_count == 3
-        assert [c.topic for c in rr.connections] == [EPISODE_TOPIC]
+        assert [c.topic for c in rr.connections] == [f"/{EPISODE_TOPIC}"]
 
 
 def test_truncated_mcap_names_file_and_offset_and_keeps_the_prefix(tmp_path: Path) -> None:

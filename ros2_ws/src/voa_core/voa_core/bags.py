@@ -57,11 +57,13 @@ import sys
 import time
 import zlib
 from collections.abc import Callable, Generator, Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+from voa_core.names import recorded_namespaces, resolve_name
 
 __all__ = [
     "MCAP_MAGIC",
@@ -379,6 +381,13 @@ class BagReader:
         Raise :class:`BagCorruptError` at the first damage instead of recording it.
     msg_dir : path, optional
         ``voa_interfaces`` ``.msg`` directory for types the bag does not define.
+    namespace : str, optional
+        The namespace whose graph to read: relative topic names asked of
+        :meth:`raw_messages` / :meth:`messages` / :meth:`has_topic` (``voa/episode``, as in
+        :mod:`voa_core.names`) resolve in it, and messages come back under the relative name
+        asked for. Default: the one namespace the bag holds those names in (``/`` for a root
+        recording); a bag holding them in several namespaces needs it (ValueError otherwise).
+        Absolute names are read as they are.
 
     Attributes
     ----------
@@ -400,9 +409,15 @@ class BagReader:
     """
 
     def __init__(
-        self, path: str | Path, *, strict: bool = False, msg_dir: str | Path | None = None
+        self,
+        path: str | Path,
+        *,
+        strict: bool = False,
+        msg_dir: str | Path | None = None,
+        namespace: str | None = None,
     ) -> None:
         self.path = Path(path)
+        self.namespace = namespace
         self.strict = strict
         self.msg_dir = msg_dir
         self.damage: list[BagDamage] = []
@@ -461,13 +476,42 @@ class BagReader:
         topics : iterable of str, optional
             Only these topics.
         """
-        want = None if topics is None else set(topics)
+        want = None if topics is None else self._resolve_topics(topics)
         for f in self.files:
             gen = self._mcap(f) if f.suffix == ".mcap" else self._sqlite(f)
             for m in gen:
-                if want is None or m.topic in want:
+                if want is None:
                     self.messages_read += 1
                     yield m
+                elif m.topic in want:
+                    self.messages_read += 1
+                    asked = want[m.topic]
+                    yield m if asked == m.topic else replace(m, topic=asked)
+
+    def _resolve_topics(self, topics: Iterable[str]) -> dict[str, str]:
+        """recorded (absolute) name -> the name asked for."""
+        asked = list(topics)
+        relative = [t for t in asked if not t.startswith("/")]
+        out = {t: t for t in asked if t.startswith("/")}
+        if relative:
+            ns = self.namespace
+            if ns is None:
+                recorded = list(self.topics())
+                found = sorted({n for t in relative for n in recorded_namespaces(recorded, t)})
+                if len(found) > 1:
+                    raise ValueError(
+                        f"{self.path}: the bag holds the graph in several namespaces "
+                        f"({', '.join(found)}); say which one to read (namespace=)"
+                    )
+                ns = found[0] if found else "/"
+            # a bag written with relative names (not by rosbag2) holds them verbatim
+            out.update({t: t for t in relative})
+            out.update({resolve_name(t, ns): t for t in relative})
+        return out
+
+    def has_topic(self, topic: str) -> bool:
+        """Whether the bag holds ``topic`` (relative names: in :attr:`namespace`, see above)."""
+        return bool(set(self._resolve_topics([topic])) & set(self.topics()))
 
     def _mcap(self, path: Path) -> Iterator[RawMessage]:
         try:
@@ -883,7 +927,12 @@ class BagWriter:
         self._writer.open()
 
     def connection(self, topic: str, msgtype: str, qos: Sequence[Any] = ()) -> Any:
-        """The (created on first use) connection of ``topic`` with ``msgtype``."""
+        """The (created on first use) connection of ``topic`` with ``msgtype``.
+
+        A bag stores full names: a relative ``topic`` (as :mod:`voa_core.names` gives them)
+        is written resolved in the root namespace (``voa/episode`` -> ``/voa/episode``).
+        """
+        topic = resolve_name(topic)
         key = (topic, msgtype)
         if key not in self._connections:
             self._connections[key] = self._writer.add_connection(
@@ -1012,6 +1061,7 @@ class SegmentedBagWriter:
         ValueError
             Unknown message type, or the topic was declared with another type.
         """
+        topic = resolve_name(topic)  # full names in the bag, as in BagWriter.connection
         have = self._topics.get(topic)
         if have is not None:
             if have["type"] != msgtype:
@@ -1032,6 +1082,7 @@ class SegmentedBagWriter:
             raise self.failure
         if self._closed:
             raise ValueError("writer is closed")
+        topic = resolve_name(topic)
         if topic not in self._topics:
             raise ValueError(f"topic {topic} was not declared with add_topic")
         self.poll()  # a segment holds what arrived within segment_seconds of its first message

@@ -50,12 +50,26 @@ def add_parser(subparsers: Any) -> None:
 
 
 def _bag_kind(path: Path) -> tuple[set[str], dict[str, Any], tuple[str, str] | None]:
-    """Topics, dataset description and the (object id, sensor type) of the first observation."""
+    """The graph topics present (relative names), dataset description and the (object id,
+    sensor type) of the first observation."""
     from voa_core.bags import BagReader
-    from voa_core.names import ASSISTANCE_TOPIC, DATASET_INFO_TOPIC, DATASET_OBSERVATION_TOPIC
+    from voa_core.names import (
+        ASSISTANCE_TOPIC,
+        DATASET_INFO_TOPIC,
+        DATASET_OBSERVATION_TOPIC,
+        GRASP_OUTCOME_TOPIC,
+        TRUE_POSE_TOPIC,
+    )
 
     r = BagReader(path)
-    topics = set(r.topics())
+    graph = (
+        ASSISTANCE_TOPIC,
+        DATASET_INFO_TOPIC,
+        DATASET_OBSERVATION_TOPIC,
+        GRASP_OUTCOME_TOPIC,
+        TRUE_POSE_TOPIC,
+    )
+    topics = {t for t in graph if r.has_topic(t)}
     info: dict[str, Any] = {}
     if "voa_dataset" in r.custom_data():
         info = yaml.safe_load(r.custom_data()["voa_dataset"]) or {}

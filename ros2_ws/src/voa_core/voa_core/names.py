@@ -1,18 +1,24 @@
 """Names of the VOA graph, defined once: nodes, topics, services and TF frames.
 
-The graph's own topics and services are absolute names (``/voa/...``, ``/scan``,
-``/camera/depth/...``), so every node finds them whatever namespace it runs in. The lab driver
-nodes (``lds01_driver``, ``depth_camera``) default to relative names, as ROS drivers do, so a
-namespace or a remap places them; in the root namespace ``lds01_driver`` publishes
-:data:`SCAN_TOPIC`. Private services (``~/...``) resolve under their node's name; their full
-name is :func:`private_name`. TF frame names follow tf2: no leading slash.
+The graph's topics and services are relative names (``voa/episode``, ``scan``,
+``camera/depth/image_raw``, ``tf``), resolved by ROS in each node's namespace: in the root
+namespace they are ``/voa/episode``, ``/scan``, ..., and a cell started with ``namespace:=cell_a``
+has its own ``/cell_a/voa/episode``, ``/cell_a/tf``, ..., so two cells share one ROS domain
+without crosstalk. Only :data:`DIAGNOSTICS_TOPIC` is absolute: one diagnostic aggregator serves
+the whole lab (every status names its node's full name). Private services (``~/...``) resolve
+under their node's name; their full name is :func:`private_name`. TF frame names follow tf2: no
+leading slash.
 
-Plain strings, in ``voa_core`` because the bag and dataset formats (:mod:`voa_core.evaluation`,
+Recordings store resolved (absolute) names: :func:`resolve_name` gives the name a topic has in a
+namespace, :func:`recorded_namespaces` finds the namespaces a recording holds. Plain strings, in
+``voa_core`` because the bag and dataset formats (:mod:`voa_core.evaluation`,
 :mod:`voa_core.dataset`) read recordings by these topic names; the nodes take them from here
 too, so a recording and its reader can never disagree.
 """
 
 from __future__ import annotations
+
+from collections.abc import Iterable
 
 __all__ = [
     "ACTOR_BELIEF_TOPIC",
@@ -24,8 +30,6 @@ __all__ = [
     "DEPTH_CAMERA_INPUT_INFO_TOPIC",
     "DEPTH_CAMERA_INPUT_IMAGE_TOPIC",
     "DEPTH_CAMERA_NODE",
-    "DEPTH_CAMERA_OUTPUT_INFO_TOPIC",
-    "DEPTH_CAMERA_OUTPUT_IMAGE_TOPIC",
     "DEPTH_IMAGE_TOPIC",
     "DATASET_INFO_TOPIC",
     "DATASET_OBSERVATION_TOPIC",
@@ -42,7 +46,6 @@ __all__ = [
     "HELPER_NODE",
     "LASER_FRAME",
     "LDS01_NODE",
-    "LDS01_SCAN_TOPIC",
     "MARKERS_TOPIC",
     "PLACE_SENSOR_SERVICE",
     "PLAYER_NODE",
@@ -59,15 +62,17 @@ __all__ = [
     "VOA_NAMESPACE",
     "WORLD_FRAME",
     "private_name",
+    "recorded_namespaces",
+    "resolve_name",
 ]
 
 # -- namespaces ---------------------------------------------------------------------------------
-#: Namespace of the VOA decision topics (the recorder records ``/voa/*`` by default).
-VOA_NAMESPACE = "/voa"
+#: Namespace of the VOA decision topics (the recorder records ``voa/*`` by default).
+VOA_NAMESPACE = "voa"
 #: Topics and services only the simulator (or its stand-in) serves.
 SIM_NAMESPACE = f"{VOA_NAMESPACE}/sim"
 #: Namespace of the depth camera's image and CameraInfo (as ``realsense2_camera`` names them).
-CAMERA_DEPTH_NAMESPACE = "/camera/depth"
+CAMERA_DEPTH_NAMESPACE = "camera/depth"
 
 # -- nodes --------------------------------------------------------------------------------------
 ACTOR_NODE = "voa_actor"
@@ -105,24 +110,22 @@ TRUE_POSE_TOPIC = f"{SIM_NAMESPACE}/true_pose"
 
 # -- sensor topics (QoS: voa_ros_common.qos.QOS_SENSOR) ------------------------------------------
 #: ``sensor_msgs/LaserScan`` (REP 117) the helper observes.
-SCAN_TOPIC = "/scan"
+SCAN_TOPIC = "scan"
 #: ``sensor_msgs/Image`` 32FC1 depth in m (REP 118) the helper observes.
 DEPTH_IMAGE_TOPIC = f"{CAMERA_DEPTH_NAMESPACE}/image_raw"
 #: ``sensor_msgs/CameraInfo`` of :data:`DEPTH_IMAGE_TOPIC`.
 CAMERA_INFO_TOPIC = f"{CAMERA_DEPTH_NAMESPACE}/camera_info"
 
-#: ``diagnostic_msgs/DiagnosticArray``: every node's health (the ROS convention's topic).
+#: ``diagnostic_msgs/DiagnosticArray``: every node's health (absolute: the ROS convention's one
+#: lab-wide topic, which ``diagnostic_aggregator`` reads).
 DIAGNOSTICS_TOPIC = "/diagnostics"
 
 # -- defaults of the lab driver nodes (relative: a namespace or a remap places them) -------------
-#: ``lds01_driver`` output; :data:`SCAN_TOPIC` in the root namespace.
-LDS01_SCAN_TOPIC = "scan"
-#: ``depth_camera`` input: the upstream camera driver's depth image and CameraInfo.
-DEPTH_CAMERA_INPUT_IMAGE_TOPIC = "camera/depth/image_rect_raw"
-DEPTH_CAMERA_INPUT_INFO_TOPIC = "camera/depth/camera_info"
-#: ``depth_camera`` output: validated 32FC1 metres and the matching CameraInfo.
-DEPTH_CAMERA_OUTPUT_IMAGE_TOPIC = "depth/image"
-DEPTH_CAMERA_OUTPUT_INFO_TOPIC = "depth/camera_info"
+#: ``depth_camera`` input: the upstream camera driver's depth image and CameraInfo, as
+#: ``realsense2_camera`` names them (``camera_namespace`` and ``camera_name`` both ``camera``).
+#: Its output is :data:`DEPTH_IMAGE_TOPIC` / :data:`CAMERA_INFO_TOPIC`.
+DEPTH_CAMERA_INPUT_IMAGE_TOPIC = "camera/camera/depth/image_rect_raw"
+DEPTH_CAMERA_INPUT_INFO_TOPIC = "camera/camera/depth/camera_info"
 
 # -- services -----------------------------------------------------------------------------------
 #: ``voa_interfaces/PlaceSensor``: the simulator moves the helper's sensor.
@@ -144,11 +147,11 @@ DEPTH_OPTICAL_FRAME = "camera_depth_optical_frame"
 #: The most likely object pose of the latest actor belief (the helper publishes it on ``/tf``).
 OBJECT_ML_FRAME = "object_ml"
 #: ``tf2_msgs/TFMessage``: moving frames (the placed sensor, ``object_ml``).
-TF_TOPIC = "/tf"
+TF_TOPIC = "tf"
 #: ``tf2_msgs/TFMessage`` (TRANSIENT_LOCAL): the arm bases and the fixed sensor mounts.
-TF_STATIC_TOPIC = "/tf_static"
+TF_STATIC_TOPIC = "tf_static"
 #: ``sensor_msgs/JointState`` of the arms, from RTDE.
-JOINT_STATES_TOPIC = "/joint_states"
+JOINT_STATES_TOPIC = "joint_states"
 #: The actor arm's ``base_link`` (ur_description, no prefix); ``world -> base_link`` is static.
 ACTOR_BASE_FRAME = "base_link"
 #: The helper camera arm's ``base_link``: its frames and joints carry the prefix ``camera_arm_``
@@ -156,8 +159,72 @@ ACTOR_BASE_FRAME = "base_link"
 CAMERA_ARM_BASE_FRAME = "camera_arm_base_link"
 
 
-def private_name(node_name: str, name: str) -> str:
-    """Full name of a node's private topic or service in the root namespace.
+def _normalised_namespace(namespace: str) -> str:
+    ns = "/" + namespace.strip("/")
+    if "//" in ns or any(c.isspace() for c in ns):
+        raise ValueError(f"{namespace!r} is not a ROS namespace")
+    return ns
+
+
+def resolve_name(name: str, namespace: str = "/") -> str:
+    """The absolute name a topic or service has in a namespace (as rcl expands it).
+
+    Parameters
+    ----------
+    name : str
+        A relative (``voa/episode``) or absolute (``/diagnostics``) name; shell patterns
+        (``voa/*``) resolve the same way.
+    namespace : str
+        The node's namespace, with or without the leading slash (``/``, ``cell_a``,
+        ``/lab/cell_a``).
+
+    Returns
+    -------
+    str
+        ``/<namespace>/<name>`` for a relative name, ``name`` itself for an absolute one.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is empty or private (``~/...``: use :func:`private_name`), or ``namespace``
+        is malformed.
+    """
+    if not name or name.startswith("~"):
+        raise ValueError(f"{name!r}: only relative or absolute names resolve here")
+    if name.startswith("/"):
+        return name
+    ns = _normalised_namespace(namespace)
+    return f"{ns.rstrip('/')}/{name}"
+
+
+def recorded_namespaces(recorded_topics: Iterable[str], name: str) -> list[str]:
+    """The namespaces in which a recording holds the relative topic ``name``.
+
+    Parameters
+    ----------
+    recorded_topics : iterable of str
+        Absolute topic names of a bag.
+    name : str
+        A relative name of this module, e.g. :data:`EPISODE_TOPIC`.
+
+    Returns
+    -------
+    list of str
+        Sorted namespaces (``/`` for the root), e.g. ``["/cell_a", "/cell_b"]``.
+    """
+    if name.startswith("/") or name.startswith("~"):
+        raise ValueError(f"{name!r} is not a relative name")
+    out = set()
+    for t in recorded_topics:
+        if t == f"/{name}":
+            out.add("/")
+        elif t.endswith(f"/{name}"):
+            out.add(t[: -len(name) - 1])
+    return sorted(out)
+
+
+def private_name(node_name: str, name: str, namespace: str = "/") -> str:
+    """Full name of a node's private topic or service.
 
     Parameters
     ----------
@@ -165,11 +232,13 @@ def private_name(node_name: str, name: str) -> str:
         The node's name, e.g. :data:`HELPER_NODE`.
     name : str
         A private name (``~/compute_voa``).
+    namespace : str
+        The node's namespace (default: the root).
 
     Returns
     -------
     str
-        ``/<node_name>/<rest>``, e.g. ``/voa_helper/compute_voa``.
+        ``/<namespace>/<node_name>/<rest>``, e.g. ``/voa_helper/compute_voa`` in the root.
 
     Raises
     ------
@@ -178,4 +247,4 @@ def private_name(node_name: str, name: str) -> str:
     """
     if not name.startswith("~/"):
         raise ValueError(f"{name!r} is not a private name (~/...)")
-    return f"/{node_name}/{name[2:]}"
+    return resolve_name(f"{node_name}/{name[2:]}", namespace)

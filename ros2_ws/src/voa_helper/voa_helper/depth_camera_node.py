@@ -79,10 +79,10 @@ class DepthCameraNode(Node):
             "input_camera_info_topic", names.DEPTH_CAMERA_INPUT_INFO_TOPIC, "upstream CameraInfo"
         )
         out_image = self._param(
-            "output_image_topic", names.DEPTH_CAMERA_OUTPUT_IMAGE_TOPIC, "32FC1 depth [m] output"
+            "output_image_topic", names.DEPTH_IMAGE_TOPIC, "32FC1 depth [m] output"
         )
         out_info = self._param(
-            "output_camera_info_topic", names.DEPTH_CAMERA_OUTPUT_INFO_TOPIC, "CameraInfo out"
+            "output_camera_info_topic", names.CAMERA_INFO_TOPIC, "CameraInfo out"
         )
         self.downsample = int(self._param("downsample", 1, "block size [pixels], 1 = off"))
         method = str(self._param("downsample_method", "min_valid", "'min_valid' or 'median'"))

@@ -75,7 +75,7 @@ class Lds01Node(Node):
         self.port = self._param("port", "/dev/ttyUSB0", "serial device path or pyserial URL")
         self.baud = self._param("baud", 230400, "serial baud rate [bit/s]")
         self.frame_id = self._param("frame_id", names.LASER_FRAME, "TF frame of the scans")
-        topic = self._param("topic", names.LDS01_SCAN_TOPIC, "output topic (sensor_msgs/LaserScan)")
+        topic = self._param("topic", names.SCAN_TOPIC, "output topic (sensor_msgs/LaserScan)")
         range_min = self._param("range_min", 0.12, "minimum valid range [m]")
         range_max = self._param("range_max", 3.5, "maximum valid range [m]")
         checksum = self._param(

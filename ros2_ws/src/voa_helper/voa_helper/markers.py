@@ -1,4 +1,4 @@
-"""RViz markers of the helper (``/voa/markers``, ``visualization_msgs/MarkerArray``, latched).
+"""RViz markers of the helper (``voa/markers``, ``visualization_msgs/MarkerArray``, latched).
 
 One array holds everything, because the topic is TRANSIENT_LOCAL depth 1 and a late RViz only
 gets the last message: the belief (one arrow per pose of the pose set at its (x, y) and yaw,

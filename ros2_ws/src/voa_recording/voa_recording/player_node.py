@@ -9,7 +9,8 @@ recorded inter-message delays divided by ``rate``, or back to back with
 
 Parameters: ``bag`` (path, required), ``topics`` (string array of names or shell patterns;
 default all), ``remap`` (string array ``"/from:=/to"``; quote the items on the command line, as
-YAML needs: ``-p 'remap:=["/voa/episode:=/replay/episode"]'``), ``rate`` (> 0),
+YAML needs: ``-p 'remap:=["/voa/episode:=/replay/episode"]'``), ``rate`` (> 0); relative
+names in ``topics``, ``remap`` and ``wait_for_subscribers`` resolve in the player's namespace,
 ``as_fast_as_possible``
 (bool), ``wait_for_subscribers`` (string array: topics that must have a subscriber before
 playing starts), ``wait_timeout`` (s), ``start_delay`` (s after the wait), ``linger`` (s to stay
@@ -95,7 +96,12 @@ class PlayerNode(Node):
             raise ValueError("parameter bag is required")
         if not self.rate > 0:
             raise ValueError(f"rate must be > 0, got {self.rate}")
-        patterns = [t for t in patterns if t]
+        # Relative names resolve in this node's namespace, as a remap rule's do; the bag holds
+        # full names (a replay keeps them: remap to move a recording into another namespace).
+        ns = self.get_namespace()
+        patterns = [names.resolve_name(t, ns) for t in patterns if t]
+        remap = {names.resolve_name(a, ns): names.resolve_name(b, ns) for a, b in remap.items()}
+        self.wait_topics = [names.resolve_name(t, ns) for t in self.wait_topics]
         reader = BagReader(path)
         qos_bag = reader.offered_qos()
         self.messages: list[RawMessage] = sorted(

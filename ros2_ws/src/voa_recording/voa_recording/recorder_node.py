@@ -1,11 +1,12 @@
 """``recorder``: record topics into a crash-tolerant rosbag2 bag (mcap), without ``ros2 bag``.
 
 Subscribes with ``raw=True`` (the CDR bytes are stored untouched) to every topic matching the
-``topics`` parameter (shell patterns, ``*`` also crosses ``/``; default: every ``/voa`` topic,
-``/scan`` and ``/camera/depth/*``). The topics of the architecture table are subscribed at start
-with their known type and QoS; others when discovery first sees them (every
-``discovery_period`` s), with a QoS compatible with their publishers (reliable / transient
-local only if every publisher offers it), as ``ros2 bag record`` does. Every change of the
+``topics`` parameter (shell patterns, ``*`` also crosses ``/``; relative ones resolve in the
+node's namespace; default: every ``voa/`` topic, ``scan`` and ``camera/depth/*``). The topics
+of the architecture table are subscribed at start with their known type and QoS; others when
+discovery first sees them (every ``discovery_period`` s), with a QoS compatible with their
+publishers (reliable / transient local only if every publisher offers it), as
+``ros2 bag record`` does. Every change of the
 number of publishers matched to a subscription is logged (``<topic>: <n> publisher(s)
 matched``), so a test or an operator can tell when recording of a topic is effective.
 
@@ -106,8 +107,17 @@ _QOS = {
 
 
 def known_qos(topic: str) -> QoSProfile | None:
-    """QoS of a topic of :data:`KNOWN_TOPICS` (None for others)."""
+    """QoS of a topic of :data:`KNOWN_TOPICS`, relative or resolved in any namespace.
+
+    ``/cell_a/voa/episode`` and ``voa/episode`` both give the QoS of
+    :data:`voa_core.names.EPISODE_TOPIC`; None for topics outside the table.
+    """
     k = KNOWN_TOPICS.get(topic)
+    if k is None and topic.startswith("/"):
+        k = next(
+            (v for rel, v in KNOWN_TOPICS.items() if names.recorded_namespaces([topic], rel)),
+            None,
+        )
     return None if k is None else _QOS[k[1]]
 
 
@@ -183,9 +193,14 @@ class RecorderNode(Node):
         p = self.declare_parameter
         default_out = time.strftime("voa_%Y%m%d_%H%M%S", time.gmtime())
         output = p("output", default_out, _desc("bag directory to create")).value
-        self.patterns = list(
-            p("topics", DEFAULT_TOPICS, _desc("topic names or shell patterns")).value
-        )
+        # Relative names and patterns resolve in this node's namespace, as the graph's do, so
+        # the recorder of a namespaced cell records that cell only; the bag stores full names.
+        ns = self.get_namespace()
+        self.patterns = [
+            names.resolve_name(pat, ns)
+            for pat in p("topics", DEFAULT_TOPICS, _desc("topic names or shell patterns")).value
+        ]
+        self.known_topics = {names.resolve_name(t, ns): k for t, k in KNOWN_TOPICS.items()}
         seg = float(p("segment_seconds", 1.0, _desc("s per bag file (max loss on kill)")).value)
         period = float(p("discovery_period", 0.5, _desc("s between topic discoveries")).value)
         storage = p("storage", "mcap", _desc("storage plugin: mcap")).value
@@ -207,9 +222,9 @@ class RecorderNode(Node):
         self._subs: dict[str, Any] = {}
         self._matched: dict[str, int] = {}
         self.dropped_unknown: set[str] = set()
-        for topic, (typ, _) in KNOWN_TOPICS.items():
+        for topic, (typ, kind) in self.known_topics.items():
             if self._wanted(topic):
-                self._subscribe(topic, typ, known_qos(topic))
+                self._subscribe(topic, typ, _QOS[kind])
         self.create_timer(period, self._discover)
         self.create_timer(min(0.1, seg / 4), self._poll)
         self.get_logger().info(

@@ -23,7 +23,9 @@ FRAME_ID = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
 def test_every_public_name_is_a_topic_service_node_frame_or_namespace() -> None:
     kinds = TOPICS | SERVICES | NODES | FRAMES | NAMESPACES
-    assert set(kinds) | {"private_name"} == set(names.__all__)
+    assert set(kinds) | {"private_name", "recorded_namespaces", "resolve_name"} == set(
+        names.__all__
+    )
 
 
 @pytest.mark.parametrize("attr", sorted(TOPICS))
@@ -38,7 +40,11 @@ def test_topics_are_valid_ros_topic_names(attr: str) -> None:
 def test_services_are_valid_ros_service_names(attr: str) -> None:
     name = SERVICES[attr]
     assert validate_topic_name(name, is_service=True)
-    full = name if name.startswith("/") else names.private_name(names.HELPER_NODE, name)
+    full = (
+        names.private_name(names.HELPER_NODE, name)
+        if name.startswith("~")
+        else names.resolve_name(name, "/cell_a")
+    )
     assert validate_full_topic_name(full, is_service=True)
 
 
@@ -64,27 +70,24 @@ def test_no_two_names_of_a_kind_are_equal() -> None:
 
 #: The wire contract: launch files, recorded bags and lab configurations use these strings.
 VALUES = {
-    "EPISODE_TOPIC": "/voa/episode",
-    "ACTOR_BELIEF_TOPIC": "/voa/actor_belief",
-    "SENSOR_CHOICE_TOPIC": "/voa/sensor_choice",
-    "SENSOR_GOAL_TOPIC": "/voa/sensor_goal",
-    "SENSOR_ARRIVED_TOPIC": "/voa/sensor_arrived",
-    "ASSISTANCE_TOPIC": "/voa/assistance",
-    "DATASET_INFO_TOPIC": "/voa/dataset/info",
-    "DATASET_OBSERVATION_TOPIC": "/voa/dataset/observation",
-    "GRASP_OUTCOME_TOPIC": "/voa/grasp_outcome",
-    "MARKERS_TOPIC": "/voa/markers",
-    "TRUE_POSE_TOPIC": "/voa/sim/true_pose",
-    "SCAN_TOPIC": "/scan",
+    "EPISODE_TOPIC": "voa/episode",
+    "ACTOR_BELIEF_TOPIC": "voa/actor_belief",
+    "SENSOR_CHOICE_TOPIC": "voa/sensor_choice",
+    "SENSOR_GOAL_TOPIC": "voa/sensor_goal",
+    "SENSOR_ARRIVED_TOPIC": "voa/sensor_arrived",
+    "ASSISTANCE_TOPIC": "voa/assistance",
+    "DATASET_INFO_TOPIC": "voa/dataset/info",
+    "DATASET_OBSERVATION_TOPIC": "voa/dataset/observation",
+    "GRASP_OUTCOME_TOPIC": "voa/grasp_outcome",
+    "MARKERS_TOPIC": "voa/markers",
+    "TRUE_POSE_TOPIC": "voa/sim/true_pose",
+    "SCAN_TOPIC": "scan",
     "DIAGNOSTICS_TOPIC": "/diagnostics",
-    "DEPTH_IMAGE_TOPIC": "/camera/depth/image_raw",
-    "CAMERA_INFO_TOPIC": "/camera/depth/camera_info",
-    "LDS01_SCAN_TOPIC": "scan",
-    "DEPTH_CAMERA_INPUT_IMAGE_TOPIC": "camera/depth/image_rect_raw",
-    "DEPTH_CAMERA_INPUT_INFO_TOPIC": "camera/depth/camera_info",
-    "DEPTH_CAMERA_OUTPUT_IMAGE_TOPIC": "depth/image",
-    "DEPTH_CAMERA_OUTPUT_INFO_TOPIC": "depth/camera_info",
-    "PLACE_SENSOR_SERVICE": "/voa/sim/place_sensor",
+    "DEPTH_IMAGE_TOPIC": "camera/depth/image_raw",
+    "CAMERA_INFO_TOPIC": "camera/depth/camera_info",
+    "DEPTH_CAMERA_INPUT_IMAGE_TOPIC": "camera/camera/depth/image_rect_raw",
+    "DEPTH_CAMERA_INPUT_INFO_TOPIC": "camera/camera/depth/camera_info",
+    "PLACE_SENSOR_SERVICE": "voa/sim/place_sensor",
     "COMPUTE_VOA_SERVICE": "~/compute_voa",
     "SENSOR_PLACED_SERVICE": "~/sensor_placed",
     "ACTOR_NODE": "voa_actor",
@@ -101,9 +104,9 @@ VALUES = {
     "OBJECT_ML_FRAME": "object_ml",
     "ACTOR_BASE_FRAME": "base_link",
     "CAMERA_ARM_BASE_FRAME": "camera_arm_base_link",
-    "TF_TOPIC": "/tf",
-    "TF_STATIC_TOPIC": "/tf_static",
-    "JOINT_STATES_TOPIC": "/joint_states",
+    "TF_TOPIC": "tf",
+    "TF_STATIC_TOPIC": "tf_static",
+    "JOINT_STATES_TOPIC": "joint_states",
 }
 
 
@@ -119,5 +122,37 @@ def test_private_name_resolves_under_the_node() -> None:
     assert names.private_name(names.HELPER_NODE, names.SENSOR_PLACED_SERVICE) == (
         "/voa_helper/sensor_placed"
     )
+    assert names.private_name(names.HELPER_NODE, names.COMPUTE_VOA_SERVICE, "cell_a") == (
+        "/cell_a/voa_helper/compute_voa"
+    )
     with pytest.raises(ValueError, match="private"):
         names.private_name(names.HELPER_NODE, names.PLACE_SENSOR_SERVICE)
+
+
+def test_graph_names_are_relative_so_a_namespace_separates_cells() -> None:
+    absolute = {k: v for k, v in (TOPICS | SERVICES).items() if v.startswith("/")}
+    assert absolute == {"DIAGNOSTICS_TOPIC": "/diagnostics"}
+    assert names.resolve_name(names.EPISODE_TOPIC) == "/voa/episode"
+    assert names.resolve_name(names.EPISODE_TOPIC, "cell_a") == "/cell_a/voa/episode"
+    assert names.resolve_name(names.TF_TOPIC, "/lab/cell_b/") == "/lab/cell_b/tf"
+    assert names.resolve_name(names.DIAGNOSTICS_TOPIC, "cell_a") == "/diagnostics"
+    for bad in ("", "~/x"):
+        with pytest.raises(ValueError):
+            names.resolve_name(bad)
+    with pytest.raises(ValueError, match="namespace"):
+        names.resolve_name("scan", "a//b")
+
+
+def test_resolve_name_agrees_with_rcl() -> None:
+    """Our expansion is the one rcl applies to a node's relative names."""
+    from rclpy.expand_topic_name import expand_topic_name
+
+    for ns in ("/", "/cell_a", "/lab/cell_b"):
+        for name in (names.EPISODE_TOPIC, names.TF_STATIC_TOPIC, names.DIAGNOSTICS_TOPIC):
+            assert names.resolve_name(name, ns) == expand_topic_name(name, "n", ns)
+
+
+def test_recorded_namespaces_finds_each_cell_of_a_recording() -> None:
+    topics = ["/cell_a/voa/episode", "/cell_b/voa/episode", "/voa/episode", "/diagnostics"]
+    assert names.recorded_namespaces(topics, names.EPISODE_TOPIC) == ["/", "/cell_a", "/cell_b"]
+    assert names.recorded_namespaces(["/voa/episodes"], names.EPISODE_TOPIC) == []

@@ -75,8 +75,11 @@ def test_dataset_bag_format(mug: Path, tmp_path: Path) -> None:
         start_ns=5_000_000_000,
     )
     r = BagReader(bag)
-    msgs = list(r.messages())
+    msgs = list(r.messages([DATASET_INFO_TOPIC, TRUE_POSE_TOPIC, DATASET_OBSERVATION_TOPIC]))
     assert not r.damage
+    assert set(r.topics()) == {
+        f"/{t}" for t in (DATASET_INFO_TOPIC, TRUE_POSE_TOPIC, DATASET_OBSERVATION_TOPIC)
+    }
     assert [m.topic for m in msgs] == [
         DATASET_INFO_TOPIC,
         TRUE_POSE_TOPIC,
