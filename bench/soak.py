@@ -22,9 +22,9 @@ its parameters at random) and injected through the real mechanism:
 
 ==========================  ====================================================================
 ``ur_socket_drop``          the controller closes the script + RTDE (or also dashboard) sockets at
-                            a random point of a random grasp motion
-``ur_protective_stop``      a protective stop there (the soak, as the operator, unlocks it over
-                            the dashboard after the episode)
+                            a random point of a random grasp motion, or while the arm is idle
+``ur_protective_stop``      a protective stop at a random point of a random grasp motion (the
+                            soak, as the operator, unlocks it over the dashboard afterwards)
 ``ur_program_abort``        the running program ends with a runtime exception there
 ``gripper_unreachable``     the 2FG7 unplugged from its Compute Box, or every XML-RPC call
                             failing, from the open, the close or the lift on
@@ -96,6 +96,7 @@ HELPER_RESTART_DELAY_S = 2.0  # s between the SIGKILL and the new helper process
 WINDOW_TAIL_S = 1.0  # s after the outcome still counted in the episode's message window
 UNLOCK_DELAY_S = 5.0  # s: the controller refuses to unlock a protective stop sooner
 HOME_TOL_RAD = 0.01
+STOP_MARGIN_S = 0.5  # s before a recorder's logged stop from which messages may be in flight
 
 
 def _respawn_delay() -> float:
@@ -164,8 +165,13 @@ def draw_faults(n: int, rng: np.random.Generator) -> list[Fault]:
     out = []
     for kind in kinds[:n]:
         if kind.startswith("ur_"):
-            m = int(rng.integers(len(MOTIONS)))
-            f = Fault(kind, MOTIONS[m], motion=m, fraction=float(rng.uniform(0.1, 0.9)))
+            # a socket drop may also come while the arm is idle (before the episode): the
+            # driver must reconnect before its next motion
+            n_steps = len(MOTIONS) + (kind == "ur_socket_drop")
+            m = int(rng.integers(n_steps))
+            step = MOTIONS[m] if m < len(MOTIONS) else "idle"
+            m = m if m < len(MOTIONS) else -1
+            f = Fault(kind, step, motion=m, fraction=float(rng.uniform(0.1, 0.9)))
             if kind == "ur_socket_drop":
                 f.variant = "all" if rng.random() < 0.5 else "script+rtde"
         elif kind == "gripper_unreachable":
@@ -173,7 +179,11 @@ def draw_faults(n: int, rng: np.random.Generator) -> list[Fault]:
             f = Fault(kind, step, motion=GRIPPER_STEPS[step], fraction=float(rng.uniform(0.2, 0.9)))
             f.variant = "unplugged" if rng.random() < 0.5 else "xmlrpc_faults"
         elif kind == "lidar_unplug":
-            f = Fault(kind, str(rng.choice(LIDAR_STEPS)), delay_s=float(rng.uniform(0.0, 1.0)))
+            step = str(rng.choice(LIDAR_STEPS))
+            # after the goal the helper takes the first scan 0.25 s (settle_time) after the
+            # sensor arrived: "observation" unplugs inside that wait
+            lo, hi = {"placement": (0.0, 0.05), "observation": (0.05, 0.3)}.get(step, (0.0, 1.0))
+            f = Fault(kind, step, delay_s=float(rng.uniform(lo, hi)))
             f.duration_s = float(rng.uniform(1.0, 12.0))
         elif kind == "helper_killed":
             f = Fault(kind, str(rng.choice(HELPER_STEPS)), delay_s=float(rng.uniform(0.0, 1.5)))
@@ -676,7 +686,7 @@ class Soak:
                 g = [t for t, _ in self.inbox["goal"] if t >= t0]
                 if not g:
                     return None
-                return g[0] + (0.3 if s == "observation" else 0.0)
+                return g[0]
             if s == "grasp":
                 x = [t for t, m in self.inbox["assistance"] if m.episode_id == ep_id]
                 return x[0] if x else None
@@ -751,6 +761,9 @@ class Soak:
             disk_info["recorder_log"] = [
                 line for line in rec.log_text().splitlines() if "recording stopped" in line
             ][-1:]
+            stamp = re.search(r"\[(\d+)\.(\d+)\]", "".join(disk_info["recorder_log"]))
+            if stamp:  # the recorder's own log time of the stop, ns
+                disk_info["stop_ns"] = int(stamp.group(1)) * 10**9 + int(stamp.group(2)[:9])
             self.ballast.unlink(missing_ok=True)
             if rec.alive():
                 rec.stop()
@@ -820,7 +833,8 @@ def compare_messages(
     A published message is one the soak's subscription received (at soak time t); it counts as
     recorded if a message with the same CDR bytes is in a bag. A bag message is an extra if
     its recording time lies in a window and no published message has its bytes. Windows of
-    ``disk_nearly_full`` episodes are reported apart (the recorder stops on purpose there).
+    ``disk_nearly_full`` episodes are reported apart (the recorder stops on purpose there),
+    whole and up to ``STOP_MARGIN_S`` before the stop the recorder logged.
     """
     from voa_core.bags import BagReader
 
@@ -845,32 +859,51 @@ def compare_messages(
     for topic, _, h in published:
         pub_hashes[topic].add(h)
 
-    def windows(disk: bool) -> list[tuple[int, int]]:
-        return [
-            (e["window_ns"][0], e["window_ns"][1])
-            for e in episodes
-            if (e["fault"]["kind"] == "disk_nearly_full" and e["fault"]["fired"]) == disk
-        ]
+    def disk_full(e: dict[str, Any]) -> bool:
+        return e["fault"]["kind"] == "disk_nearly_full" and e["fault"]["fired"]
+
+    compared = [tuple(e["window_ns"]) for e in episodes if not disk_full(e)]
+    whole = [tuple(e["window_ns"]) for e in episodes if disk_full(e)]
+    # until STOP_MARGIN_S before the recorder's logged stop: everything must be in the bag
+    # ("never a silent loss"); later messages may be in flight when it closes the bag
+    before_stop = [
+        (e["window_ns"][0], e["disk"]["stop_ns"] - int(STOP_MARGIN_S * 1e9))
+        for e in episodes
+        if disk_full(e) and "stop_ns" in e.get("disk", {})
+    ]
+
+    def owner(t: int) -> str:
+        for e in episodes:
+            if e["window_ns"][0] <= t <= e["window_ns"][1]:
+                return f"{e['episode']} +{(t - e['window_ns'][0]) / 1e9:.2f} s"
+        return "-"
 
     def in_any(t: int, ws: list[tuple[int, int]]) -> bool:
         return any(a <= t <= b for a, b in ws)
 
     result: dict[str, Any] = {"bags": per_bag, "damage": damage}
-    for label, ws in (("compared", windows(False)), ("disk_full_episodes", windows(True))):
+    for label, ws in (
+        ("compared", compared),
+        ("disk_full_episodes", whole),
+        ("disk_full_before_stop", before_stop),
+    ):
         rows = {}
         for topic in sorted(topics):
-            pub = [h for t, ts, h in published if t == topic and in_any(ts, ws)]
-            found = sum(1 for h in pub if recorded[topic][h] > 0)
-            extra = sum(
-                1
+            pub = [(ts, h) for t, ts, h in published if t == topic and in_any(ts, ws)]
+            missing = [ts for ts, h in pub if recorded[topic][h] == 0]
+            extra = [
+                ts
                 for t, ts, h in recorded_times
                 if t == topic and in_any(ts, ws) and h not in pub_hashes[topic]
-            )
+            ]
             rows[topic] = {
                 "published": len(pub),
-                "recorded": found + extra,
-                "missing": len(pub) - found,
-                "extra": extra,
+                "recorded": len(pub) - len(missing) + len(extra),
+                "missing": len(missing),
+                "extra": len(extra),
+                # soak receive times (missing) / bag times (extra), ns, with their episode
+                "missing_at": [(ts, owner(ts)) for ts in missing],
+                "extra_at": [(ts, owner(ts)) for ts in extra],
             }
         result[label] = rows
     return result
@@ -882,6 +915,14 @@ def summarise(run: dict[str, Any], msgs: dict[str, Any], soak: Soak) -> dict[str
         k: {
             "armed": sum(e["fault"]["kind"] == k for e in eps),
             "fired": sum(e["fault"]["kind"] == k and e["fault"]["fired"] for e in eps),
+            "steps": dict(
+                collections.Counter(
+                    e["fault"]["step"]
+                    + (f" ({e['fault']['variant']})" if e["fault"]["variant"] else "")
+                    for e in eps
+                    if e["fault"]["kind"] == k
+                )
+            ),
         }
         for k in FAULT_KINDS
     }
@@ -905,6 +946,7 @@ def summarise(run: dict[str, Any], msgs: dict[str, Any], soak: Soak) -> dict[str
         "graph_not_ready_before": [e["episode"] for e in eps if not e["graph_ready_before"]],
         "recovery_failures": [e["episode"] for e in eps if "failed" in e["recovery"]],
         "messages_equal": all(r["missing"] == 0 and r["extra"] == 0 for r in compared.values()),
+        "lost_before_disk_stop": sum(r["missing"] for r in msgs["disk_full_before_stop"].values()),
         "restarts": restarts,
         "exits": soak.exits,
         "unplanned_exits": len(unplanned),
@@ -937,16 +979,19 @@ def markdown(
         f"* without an outcome: {', '.join(s['without_outcome']) or 'none'}",
         f"* published == recorded on every recorded topic (non-disk episodes): "
         f"{'yes' if s['messages_equal'] else 'NO'}",
+        f"* messages published until {STOP_MARGIN_S} s before a full-disk stop and missing "
+        f"from the bag: {s['lost_before_disk_stop']}",
         f"* unplanned node exits: {s['unplanned_exits']}; operator recoveries failed: "
         f"{', '.join(s['recovery_failures']) or 'none'}",
         "",
         "## Faults",
         "",
-        "| kind | injected (armed) | fired |",
-        "|---|---|---|",
+        "| kind | injected (armed) | fired | steps (variant) |",
+        "|---|---|---|---|",
     ]
     for k, v in s["faults"].items():
-        lines.append(f"| {k} | {v['armed']} | {v['fired']} |")
+        steps = ", ".join(f"{st} x{n}" for st, n in sorted(v["steps"].items()))
+        lines.append(f"| {k} | {v['armed']} | {v['fired']} | {steps} |")
     lines += [
         "",
         "## Messages (episodes the recorder lived through)",
@@ -960,13 +1005,19 @@ def markdown(
         )
     lines += [
         "",
-        "Episodes with a full disk (the recorder stops on purpose):",
+        "Episodes with a full disk (the recorder stops on purpose): the whole episode, and up "
+        f"to {STOP_MARGIN_S} s before the stop the recorder logged (must all be in the bag):",
         "",
-        "| topic | published | recorded before the stop |",
-        "|---|---|---|",
+        "| topic | published (episode) | recorded (episode) | published before the stop | "
+        "recorded of them | missing |",
+        "|---|---|---|---|---|---|",
     ]
     for t, r in msgs["disk_full_episodes"].items():
-        lines.append(f"| {t} | {r['published']} | {r['recorded']} |")
+        b = msgs["disk_full_before_stop"][t]
+        lines.append(
+            f"| {t} | {r['published']} | {r['recorded']} | {b['published']} | "
+            f"{b['published'] - b['missing']} | {b['missing']} |"
+        )
     lines += [
         "",
         f"Bags: {msgs['bags']}; damage: {msgs['damage'] or 'none'}",
@@ -1064,6 +1115,7 @@ def soak_main(args: argparse.Namespace, argv: list[str]) -> int:
     ok = (
         summary["with_outcome_and_reason_or_success"] == summary["episodes"]
         and summary["messages_equal"]
+        and not summary["lost_before_disk_stop"]
         and not summary["unplanned_exits"]
     )
     return 0 if ok else 1
