@@ -6,8 +6,11 @@ observation ``O_hat(p_true, x)`` of the configured true pose from the current co
 as the lab drivers would (``sensor_msgs/LaserScan`` on ``/scan``, REP 117; or 32FC1 depth +
 CameraInfo). Gaussian range noise (``noise_std``, m) is optional and seeded; ``fault``
 corrupts every scan (NaN beams, a missing beam, no returns, a wrong angle increment) to test
-the consumers. Useful to test the node graph deterministically, and to replay "what the model
-expects" against a real actor.
+the consumers; ``unmeasured_after_placement`` publishes the first ``fault_scans`` scans after
+each placement with every beam NaN ("not measured", as the LDS-01 driver marks the beams of
+lost packets, e.g. while the device resynchronises) and clean scans after them. Useful to
+test the node graph deterministically, and to replay "what the model expects" against a real
+actor.
 
 The true pose is ``true_pose_index`` (index into the artifact's pose set), or it follows
 ``/voa/sim/true_pose`` (``TruePose.nearest_pose_index``) when that topic publishes.
@@ -33,7 +36,14 @@ from voa_ros_common.qos import QOS_RELIABLE, QOS_SENSOR
 from voa_sim_bridge.sensor_messages import depth_messages, scan_message
 
 #: Faults the stand-in can inject into its lidar scans, for robustness tests of the consumers.
-FAULTS = ("none", "nan_ranges", "wrong_beam_count", "no_return", "wrong_increment")
+FAULTS = (
+    "none",
+    "nan_ranges",
+    "wrong_beam_count",
+    "no_return",
+    "wrong_increment",
+    "unmeasured_after_placement",
+)
 
 
 def _desc(text: str) -> ParameterDescriptor:
@@ -52,6 +62,10 @@ class PredictedSensorNode(Node):
         self.frame_id = p("frame_id", names.LASER_FRAME, _desc("frame of the published scan")).value
         seed = int(p("seed", 0, _desc("noise seed")).value)
         self.fault = p("fault", "none", _desc(f"inject a fault: {', '.join(FAULTS)}")).value
+        self.fault_scans = int(
+            p("fault_scans", 2, _desc("scans hit by unmeasured_after_placement")).value
+        )
+        self._since_placement = 0
         if self.fault not in FAULTS:
             raise ValueError(f"fault must be one of {FAULTS}, got {self.fault!r}")
         if not 0 <= self.true_index < self.model.n_poses:
@@ -83,6 +97,7 @@ class PredictedSensorNode(Node):
             return res
         with self._lock:
             self.config = int(req.config_index)
+            self._since_placement = 0
         res.success = True
         res.message = f"at configuration {req.config_index}"
         res.reached = req.target
@@ -91,6 +106,8 @@ class PredictedSensorNode(Node):
     def _publish(self) -> None:
         with self._lock:
             x, k = self.config, self.true_index
+            since = self._since_placement
+            self._since_placement += 1
         if x < 0:
             return
         obs = np.array(self.model.observations[x, k], dtype=np.float32)
@@ -110,6 +127,8 @@ class PredictedSensorNode(Node):
                 obs[:] = np.inf
             elif self.fault == "wrong_increment":
                 increment *= 2
+            elif self.fault == "unmeasured_after_placement" and since < self.fault_scans:
+                obs[:] = np.nan
             self.pub.publish(
                 scan_message(
                     obs,
