@@ -6,10 +6,13 @@ Each figure is printed with a baseline measured in the same run:
   scene (table + mug);
 * lidar scans/s by one ``mj_multiRay`` call per scan vs a Python loop of ``mj_ray``;
 * depth frames/s (640 x 480, the mug scene with the arm) vs the same camera rendering RGB;
-* grasp trials per minute with 1 worker vs 2 worker processes (same seeded matrix).
+* grasp trials per minute per core (CPU time of this process) on the reference code path
+  (before issue #16) vs the fast one, on the same seeded trials: the 2F-85 on a box and a
+  random sample of the shipped HOLDER spec's pairs (2FG7), with the estimate for the paper's
+  protocol and with ``--adaptive``; then 1 vs 2 worker processes (same seeded matrix).
 
-Run: ``PYTHONPATH=ros2_ws/src/voa_sim_bridge .venv/bin/python bench/sim_bench.py`` (about 30-60 s
-on two cores; ``--quick`` halves the work).
+Run: ``PYTHONPATH=ros2_ws/src/voa_sim_bridge .venv/bin/python bench/sim_bench.py`` (about 2-3 min
+on two cores; ``--quick`` halves the work; ``--trials-only`` runs only the grasp-trial part).
 """
 
 from __future__ import annotations
@@ -37,13 +40,16 @@ def _timeit(fn, min_time: float) -> tuple[float, int]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--trials-only", action="store_true", help="only the grasp-trial figures")
     args = ap.parse_args()
     budget = 1.0 if args.quick else 2.0
+    if args.trials_only:
+        _grasp_trials(args.quick)
+        return
 
     from voa_core.depth_image import CameraIntrinsics
     from voa_core.objects import builtin_mesh
     from voa_core.stable_poses import compute_stable_poses
-    from voa_sim_bridge.grasp_trials import TrialModel, TrialParams, run_grasp_trials
     from voa_sim_bridge.mujoco_backend import MuJoCoArmBackend
     from voa_sim_bridge.mujoco_base import mujoco
     from voa_sim_bridge.scene import build_world
@@ -135,6 +141,33 @@ def main() -> None:
     )
 
     # ---------------------------------------------------------------- grasp trials
+    _grasp_trials(args.quick)
+
+
+def _cpu_rate(fn, n_trials: int) -> tuple[float, float]:
+    """Runs ``fn`` once; returns (trials per CPU-minute of this process, wall seconds). CPU
+    time of the one process is the per-core figure, and is what other programs sharing the
+    machine disturb least."""
+    c0, t0 = time.process_time(), time.perf_counter()
+    fn()
+    return 60 * n_trials / (time.process_time() - c0), time.perf_counter() - t0
+
+
+def _grasp_trials(quick: bool) -> None:
+    """Grasp trials per minute per core: the reference code path (before #16) against the
+    fast one (early stop, cached 2F-85 opening, no-physics misses), on the same seeded trials;
+    then 1 against 2 local workers."""
+    from voa_core.artifact import build_model
+    from voa_core.spec import load_spec
+    from voa_sim_bridge.grasp_trials import (
+        TrialModel,
+        TrialParams,
+        run_grasp_trials,
+        run_grasp_trials_result,
+        trial_setup,
+    )
+
+    # (a) the issue's case: 2F-85 on a box (mostly successes: little to stop early)
     box = trimesh.creation.box([0.05, 0.04, 0.06])
     st, _ = trimesh.poses.compute_stable_poses(box)
     heights = np.array([np.ptp((box.vertices @ t[:3, :3].T)[:, 2]) for t in st])
@@ -149,22 +182,108 @@ def main() -> None:
         box, st, [[c, yaw, 0, 0], [c, yaw + 0.3, 0.01, 0]], np.stack([g, g2]), [0.08, 0.08]
     )
     prm = TrialParams(gripper="2f85")
-    n_trials = 4 if args.quick else 8
+    n_trials = 4 if quick else 8
     total = n_trials * 4
     # warm-up: builds and caches the trial world in this process (forked workers inherit it)
     run_grasp_trials(model, 1, 0.0, pairs=[(0, 0)], params=prm, progress=False)
+    mats = {}
+
+    def box_run(method: str):
+        def fn() -> None:
+            mats[method] = run_grasp_trials(
+                model, n_trials, 0.01, params=prm, progress=False, method=method
+            )
+
+        return fn
+
+    ref_rate, _ = _cpu_rate(box_run("reference"), total)
+    fast_rate, _ = _cpu_rate(box_run("fast"), total)
+    sim_s = prm.settle_time + prm.approach_time + prm.close_time + prm.lift_time + prm.hold_time
+    print(
+        f"grasp trials (2F-85, box, {total} trials, noise 0.01; one full trial simulates "
+        f"{sim_s:.2f} s + 0.30 s opening): reference {ref_rate:.0f}/min/core, fast "
+        f"{fast_rate:.0f}/min/core: {fast_rate / ref_rate:.2f}x; scores reference "
+        f"{np.round(mats['reference'].ravel(), 2).tolist()} fast "
+        f"{np.round(mats['fast'].ravel(), 2).tolist()}"
+    )
+
+    # (b) the shipped HOLDER spec (2FG7): a seeded sample of its pose-grasp pairs, as the
+    # paper's protocol runs them
+    art = build_model(load_spec("endstop_holder_lidar"), progress=False)
+    tm, tprm = trial_setup(
+        art.mesh,
+        art.stable.transforms,
+        art.pose_set.as_array(),
+        art.grasps.poses,
+        art.grasps.widths,
+        art.gripper,
+    )
+    rng = np.random.default_rng(16)
+    n_pairs = 20 if quick else 48
+    flat = rng.choice(tm.n_poses * tm.n_grasps, size=n_pairs, replace=False)
+    pairs = [(int(i // tm.n_grasps), int(i % tm.n_grasps)) for i in flat]
+    per = 2
+    run_grasp_trials(tm, 1, 0.0, pairs=pairs[:1], params=tprm, progress=False)
+    res = {}
+
+    def holder_run(method: str, adaptive: float | None = None, trials: int = per):
+        def fn() -> None:
+            res[(method, adaptive)] = run_grasp_trials_result(
+                tm,
+                trials,
+                0.01,
+                params=tprm,
+                pairs=pairs,
+                progress=False,
+                method=method,
+                adaptive=adaptive,
+            )
+
+        return fn
+
+    h_ref, _ = _cpu_rate(holder_run("reference"), n_pairs * per)
+    h_fast, _ = _cpu_rate(holder_run("fast"), n_pairs * per)
+    same = np.array_equal(res[("reference", None)].gamma, res[("fast", None)].gamma, True)
+    skipped = int(res[("fast", None)].skipped.sum())
+    print(
+        f"grasp trials (2FG7, shipped endstop_holder_lidar, {n_pairs} random pairs x {per}, "
+        f"noise 0.01): reference {h_ref:.0f}/min/core, fast {h_fast:.0f}/min/core: "
+        f"{h_fast / h_ref:.2f}x ({skipped} trials decided without physics; matrices "
+        f"{'identical' if same else 'DIFFERENT'})"
+    )
+    n_all = tm.n_poses * tm.n_grasps * 100
+    print(
+        f"  the paper's protocol for it ({tm.n_poses} x {tm.n_grasps} pairs x 100 trials = "
+        f"{n_all} trials) at these rates: reference {n_all / h_ref / 60:.2f} h, fast "
+        f"{n_all / h_fast / 60:.2f} h on one core"
+    )
+    if not quick:
+        # adaptive stopping (Wilson 95 % width 0.2) on the same pairs, up to 100 trials each
+        c0 = time.process_time()
+        holder_run("fast", 0.2, 100)()
+        cpu = time.process_time() - c0
+        r = res[("fast", 0.2)]
+        ran = int(r.trials.sum())
+        print(
+            f"  --adaptive 0.2 on those pairs (<= 100 trials): {ran / n_pairs:.1f} trials per "
+            f"pair on average, {cpu / n_pairs:.2f} CPU s per pair -> whole protocol "
+            f"{cpu / n_pairs * tm.n_poses * tm.n_grasps / 3600:.2f} h on one core"
+        )
+
+    # (c) 1 vs 2 local worker processes (fast path, box)
     t0 = time.perf_counter()
     g1 = run_grasp_trials(model, n_trials, 0.01, workers=1, params=prm, progress=False)
     t1 = time.perf_counter() - t0
     t0 = time.perf_counter()
-    gw = run_grasp_trials(model, n_trials, 0.01, workers=2, params=prm, progress=False)
+    gw = run_grasp_trials(
+        model, n_trials, 0.01, workers=2, params=prm, progress=False, chunk_pairs=1
+    )
     t2 = time.perf_counter() - t0
     same = "identical" if np.array_equal(g1, gw) else "DIFFERENT"
-    sim_s = prm.settle_time + prm.approach_time + prm.close_time + prm.lift_time + prm.hold_time
     print(
-        f"grasp trials (2F-85, box): {60 * total / t1:.0f}/min with 1 worker, "
+        f"grasp trials (fast, box): {60 * total / t1:.0f}/min wall with 1 worker, "
         f"{60 * total / t2:.0f}/min with 2 workers (speed-up {t1 / t2:.2f}, pool start-up "
-        f"included; matrices {same}); one trial simulates {sim_s:.2f} s"
+        f"included; matrices {same})"
     )
 
 

@@ -114,6 +114,8 @@ class ObjectModel:
     similarity_observations : (X, P, h, w) f4 for depth (None for lidar)
     sensor_joints, sensor_scores : depth only, (X, 6) and (X,)
     grasp_provider : dict {provider, params}
+    grasp_score_trials : (P, G) i8 or None, attempts behind each score (MuJoCo trials)
+    grasp_score_interval : (P, G, 2) f8 or None, 95 % Wilson interval of each score
     path : Path of the artifact folder, when loaded or saved
     """
 
@@ -140,6 +142,8 @@ class ObjectModel:
     sensor_joints: NDArray[np.float64] | None = None
     sensor_scores: NDArray[np.float64] | None = None
     grasp_provider: dict[str, Any] = field(default_factory=dict)
+    grasp_score_trials: NDArray[np.int64] | None = None
+    grasp_score_interval: NDArray[np.float64] | None = None
     path: Path | None = None
 
     @property
@@ -495,6 +499,10 @@ def _arrays(model: ObjectModel) -> dict[str, NDArray[Any]]:
         a["sensor_scores"] = model.sensor_scores
     if model.similarity_observations is not None:
         a["similarity_observations"] = np.asarray(model.similarity_observations, np.float32)
+    if model.grasp_score_trials is not None:
+        a["grasp_score_trials"] = np.asarray(model.grasp_score_trials, dtype=np.int64)
+    if model.grasp_score_interval is not None:
+        a["grasp_score_interval"] = np.asarray(model.grasp_score_interval, dtype=np.float64)
     return a
 
 
@@ -616,6 +624,8 @@ _OPTIONAL_ARRAYS: dict[str, tuple[str, tuple[Any, ...]]] = {
     "sensor_joints": ("f", ("X", 6)),
     "sensor_scores": ("f", ("X",)),
     "similarity_observations": ("float32", ("X", "P", "sim_obs")),
+    "grasp_score_trials": ("i", ("P", "G")),
+    "grasp_score_interval": ("f", ("P", "G", 2)),
 }
 _SIZE_KEYS = {"C": "categories", "P": "poses", "G": "grasps", "X": "configs"}
 
@@ -865,5 +875,7 @@ def load_artifact(directory: str | Path, *, mmap: bool = True) -> ObjectModel:
         sensor_joints=a.get("sensor_joints"),
         sensor_scores=a.get("sensor_scores"),
         grasp_provider=provider,
+        grasp_score_trials=a.get("grasp_score_trials"),
+        grasp_score_interval=a.get("grasp_score_interval"),
         path=d,
     )

@@ -1,9 +1,13 @@
-"""``voa grasp-scores MODEL_DIR --trials N --noise STD [--workers W] [--scheduler A] [--seed S]``.
+"""``voa grasp-scores MODEL_DIR --trials N --noise STD [--workers W] [--scheduler A] [--seed S]
+[--adaptive WIDTH] [--chunk-dir DIR]``.
 
 Runs every grasp of an object-model artifact on every pose in MuJoCo
 (:mod:`voa_sim_bridge.grasp_trials`) and writes the (P, G) success-fraction matrix into the
-artifact (``grasp_scores`` in ``arrays.npz``; ``grasp_provider`` in ``model.yaml`` records the
-provider ``mujoco`` and its parameters).
+artifact (``grasp_scores`` in ``arrays.npz``, with ``grasp_score_trials``, the attempts behind
+each cell, and ``grasp_score_interval``, its 95 % Wilson interval; ``grasp_provider`` in
+``model.yaml`` records the provider ``mujoco`` and its parameters). The trials run in chunks of
+pairs kept in ``--chunk-dir`` (default ``MODEL_DIR/trial_chunks``): a rerun with the same
+settings resumes from the finished ones (:mod:`voa_sim_bridge.trial_chunks`).
 
 Registration: ``voa_core.cli`` discovers commands through the ``voa_core.cli`` entry-point
 group; this package declares ``grasp-scores = voa_sim_bridge.cli_grasp_scores:add_parser``.
@@ -20,6 +24,8 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 __all__ = ["add_parser", "main", "run", "write_grasp_scores"]
 
@@ -46,6 +52,26 @@ def _configure(p: argparse.ArgumentParser) -> None:
         default="hull",
         help="object contact geometry: convex hull, or a CoACD decomposition (needs coacd)",
     )
+    p.add_argument(
+        "--adaptive",
+        type=float,
+        default=None,
+        metavar="WIDTH",
+        help="stop a pair's trials once its 95%% Wilson interval is narrower than WIDTH "
+        "(at least 10 trials; off by default)",
+    )
+    p.add_argument(
+        "--chunk-dir",
+        default=None,
+        help="folder of finished trial chunks, for resuming (default MODEL_DIR/trial_chunks)",
+    )
+    p.add_argument("--chunk-pairs", type=int, default=16, help="pose-grasp pairs per task")
+    p.add_argument(
+        "--method",
+        choices=["fast", "reference"],
+        default="fast",
+        help="trial code path: fast (early stop, no-physics misses) or the pre-#16 reference",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=run)
 
@@ -70,6 +96,10 @@ def write_grasp_scores(
     mass: float = 0.15,
     collision: str = "hull",
     progress: bool = False,
+    adaptive: float | None = None,
+    chunk_dir: str | Path | None = None,
+    chunk_pairs: int = 16,
+    method: str = "fast",
 ) -> str:
     """Run the MuJoCo grasp trials of an artifact and write the scores into it.
 
@@ -95,6 +125,14 @@ def write_grasp_scores(
         Object contact geometry.
     progress : bool
         Progress bar.
+    adaptive : float or None
+        Wilson-interval width at which a pair's trials stop (None: always ``trials``).
+    chunk_dir : path or None
+        Folder of finished chunks (None: ``MODEL_DIR/trial_chunks``).
+    chunk_pairs : int
+        Pairs per task.
+    method : {"fast", "reference"}
+        Trial code path (:func:`voa_sim_bridge.grasp_trials.run_trial`).
 
     Returns
     -------
@@ -107,7 +145,7 @@ def write_grasp_scores(
         For a parameter out of range.
     """
     from voa_core.artifact import load_artifact, save_artifact
-    from voa_sim_bridge.grasp_trials import run_grasp_trials, trial_setup
+    from voa_sim_bridge.grasp_trials import run_grasp_trials_result, trial_setup
 
     if trials < 1:
         raise ValueError("--trials must be >= 1")
@@ -115,6 +153,10 @@ def write_grasp_scores(
         raise ValueError("--noise must be >= 0")
     if workers < 1:
         raise ValueError("--workers must be >= 1")
+    if adaptive is not None and not 0 < adaptive <= 1:
+        raise ValueError("--adaptive must be in (0, 1]")
+    if method not in ("fast", "reference"):
+        raise ValueError("--method must be fast or reference")
     t0 = time.perf_counter()
     model = load_artifact(model_dir, mmap=False)
     trial_model, params = trial_setup(
@@ -128,7 +170,7 @@ def write_grasp_scores(
         mass=mass,
         collision=collision,
     )
-    gamma = run_grasp_trials(
+    res = run_grasp_trials_result(
         trial_model,
         trials,
         noise,
@@ -137,7 +179,12 @@ def write_grasp_scores(
         seed=seed,
         params=params,
         progress=progress,
+        adaptive=adaptive,
+        chunk_pairs=chunk_pairs,
+        chunk_dir=str(chunk_dir if chunk_dir is not None else Path(model_dir) / "trial_chunks"),
+        method=method,  # type: ignore[arg-type]
     )
+    gamma = res.gamma
     provider = {
         "provider": "mujoco",
         "params": {
@@ -147,13 +194,28 @@ def write_grasp_scores(
             "gripper": params.gripper,
             "mass": float(mass),
             "collision": collision,
+            "adaptive": None if adaptive is None else float(adaptive),
+            "method": method,
         },
     }
-    save_artifact(model_dir, replace(model, grasp_scores=gamma, grasp_provider=provider))
+    save_artifact(
+        model_dir,
+        replace(
+            model,
+            grasp_scores=gamma,
+            grasp_provider=provider,
+            grasp_score_trials=res.trials,
+            grasp_score_interval=res.interval,
+        ),
+    )
+    width = res.interval[..., 1] - res.interval[..., 0]
     return (
         f"wrote grasp scores {gamma.shape[0]} poses x {gamma.shape[1]} grasps "
-        f"({trials} trials, noise {noise}, {params.gripper}) into "
-        f"{model_dir} in {time.perf_counter() - t0:.1f} s; mean {gamma.mean():.3f}"
+        f"({trials} trials{' max, adaptive ' + str(adaptive) if adaptive else ''}, noise "
+        f"{noise}, {params.gripper}) into {model_dir} in {time.perf_counter() - t0:.1f} s; "
+        f"mean {gamma.mean():.3f}; {int(res.trials.sum())} trials run "
+        f"({int(res.skipped.sum())} decided without physics), mean Wilson width "
+        f"{float(np.mean(width)):.3f}; {res.resumed_chunks}/{res.total_chunks} chunks resumed"
     )
 
 
@@ -170,6 +232,10 @@ def run(args: argparse.Namespace) -> int:
         mass=args.mass,
         collision=args.collision,
         progress=not args.quiet,
+        adaptive=args.adaptive,
+        chunk_dir=args.chunk_dir,
+        chunk_pairs=args.chunk_pairs,
+        method=args.method,
     )
     if not args.quiet:
         print(summary)

@@ -3,11 +3,18 @@
 For every shipped spec ``<object>_<sensor>`` (five objects x lidar and depth camera by
 default): ``voa prepare`` (the artifact, with the spec's grasp scores: analytic by default),
 optionally ``voa grasp-scores --trials N`` (MuJoCo grasp trials, the paper's protocol with
-``--trials 100``), ``voa collect`` (MuJoCo ray casting / rendering of every pose from every
-configuration, with Gaussian sensor noise), and finally one ``voa evaluate`` over all dataset
-bags: ``DIR/report.md`` with Table I per object and Table II with the AVG rows.
+``--trials 100``; with ``--scheduler tcp://host:port`` on a Dask cluster, with ``--adaptive W``
+stopping a pair once its Wilson interval is narrower than W; finished chunks of pairs are kept
+in ``DIR/trials/<name>`` and a rerun resumes from them), ``voa collect`` (MuJoCo ray casting /
+rendering of every pose from every configuration, with Gaussian sensor noise), and finally one
+``voa evaluate`` over all dataset bags: ``DIR/report.md`` with Table I per object and Table II
+with the AVG rows.
 
-Layout: ``DIR/artifacts/<name>``, ``DIR/bags/<name>``, ``DIR/report.md``, ``DIR/tables.json``,
+The collection stays local: it takes seconds per spec (ray casting and offscreen rendering of
+|P| x |X| observations), not worth a cluster round trip.
+
+Layout: ``DIR/artifacts/<name>``, ``DIR/bags/<name>``, ``DIR/trials/<name>`` (trial chunks),
+``DIR/report.md``, ``DIR/tables.json``,
 ``DIR/plots/``, ``DIR/reproduce.yaml`` (settings and the time of every step). The report
 states the grasp-score provider and the noise used.
 
@@ -56,6 +63,23 @@ def add_parser(subparsers: Any) -> None:
     )
     p.add_argument("--workers", type=int, default=1, help="worker processes for the trials")
     p.add_argument(
+        "--scheduler",
+        default=None,
+        help="Dask scheduler address (tcp://host:port): the grasp trials run on that cluster",
+    )
+    p.add_argument(
+        "--adaptive",
+        type=float,
+        default=None,
+        metavar="WIDTH",
+        help="stop a pair's trials once its 95%% Wilson interval is narrower than WIDTH",
+    )
+    p.add_argument(
+        "--specs",
+        default=None,
+        help="folder of <object>_<sensor>.yaml specs to use instead of the shipped ones",
+    )
+    p.add_argument(
         "--lidar-noise", type=float, default=0.005, help="simulated lidar range noise std (m)"
     )
     p.add_argument("--depth-noise", type=float, default=0.002, help="simulated depth noise std (m)")
@@ -99,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
             tm: dict[str, float] = {}
             t0 = time.perf_counter()
             art = out / "artifacts" / name
-            model = build_model(load_spec(name), progress=progress)
+            spec_src = name if args.specs is None else str(Path(args.specs) / f"{name}.yaml")
+            model = build_model(load_spec(spec_src), progress=progress)
             save_artifact(art, model)
             tm["prepare"] = time.perf_counter() - t0
             if args.trials > 0:
@@ -109,8 +134,11 @@ def run(args: argparse.Namespace) -> int:
                     trials=args.trials,
                     noise=args.trial_noise,
                     workers=args.workers,
+                    scheduler=args.scheduler,
                     seed=args.seed,
                     progress=progress,
+                    adaptive=args.adaptive,
+                    chunk_dir=out / "trials" / name,
                 )
                 if progress:
                     print(summary)
@@ -151,7 +179,9 @@ def run(args: argparse.Namespace) -> int:
         "objects": objects,
         "sensors": sensors,
         "grasp_scores": (
-            f"MuJoCo grasp trials: {args.trials} per pair, pose noise {args.trial_noise}"
+            f"MuJoCo grasp trials: {args.trials} per pair"
+            + (f" at most (adaptive, Wilson width {args.adaptive})" if args.adaptive else "")
+            + f", pose noise {args.trial_noise}"
             if args.trials
             else "the specs' grasp-score provider (analytic)"
         ),

@@ -44,7 +44,6 @@ import hashlib
 import math
 import threading
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
@@ -58,6 +57,13 @@ from voa_sim_bridge.mujoco_base import matrix_to_pos_quat, mujoco
 from voa_sim_bridge.scene import build_world
 from voa_sim_bridge.scene_object import ObjectSpec, convex_decomposition
 from voa_sim_bridge.sim_world import SimWorld
+from voa_sim_bridge.trial_geometry import (
+    GeomPoints,
+    candidate_axes,
+    cross_all,
+    separated,
+    separation_gap,
+)
 from voa_sim_bridge.world_config import WorldConfig
 
 __all__ = [
@@ -70,7 +76,16 @@ __all__ = [
     "trial_seed",
     "run_trial",
     "run_pair",
+    "run_pair_result",
+    "run_chunk",
     "run_grasp_trials",
+    "run_grasp_trials_result",
+    "certain_miss",
+    "miss_gap",
+    "wilson_interval",
+    "PairResult",
+    "GraspTrialResult",
+    "TRIAL_METHODS",
 ]
 
 
@@ -230,14 +245,159 @@ def trial_seed(seed: int, pose_idx: int, grasp_idx: int, trial_idx: int) -> np.r
 #: MjData must never be shared between concurrent trials).
 _LOCAL = threading.local()
 
+#: Methods of :func:`run_trial`: "fast" (default: cached gripper opening, early stop, geometric
+#: skip) and "reference" (the code path before issue #16, kept for comparisons).
+TrialMethod = Literal["fast", "reference"]
+TRIAL_METHODS: tuple[str, ...] = ("fast", "reference")
 
-def _world_for(model: TrialModel, params: TrialParams) -> SimWorld:
-    cache: dict[tuple[str, TrialParams], SimWorld] | None = getattr(_LOCAL, "worlds", None)
+#: Steps between two early-stop checks (20 ms at the 2 ms timestep).
+_CHECK_EVERY = 10
+#: Margin (m) of the test before any physics (:func:`certain_miss`): during the approach the
+#: gripper lags its mocap target by a few mm (weld solref 0.01 s) and the object settles.
+_MARGIN = 0.005
+#: Margin (m) of the early stop: the gripper is then at rest relative to its target or lifting
+#: straight up (no lateral load on the weld), the object at rest; the kinematics read are one
+#: step old, which the sweep to the end of the lift already covers.
+_RELEASE_MARGIN = 0.0005
+
+
+class _TrialWorld:
+    """A compiled trial world plus what the fast method derives from it once.
+
+    Attributes
+    ----------
+    world : SimWorld
+    grip : GeomPoints
+        The gripper's colliding geoms.
+    obj : GeomPoints
+        The object's colliding geoms (its hull or its convex parts).
+    is_grip_body : (nbody,) bool
+    grip_qpos, grip_dof : (k,) int
+        qpos / dof addresses of the gripper's own joints (fingers, linkage), not the float.
+    """
+
+    def __init__(self, world: SimWorld) -> None:
+        m = world.model
+        gr = world.gripper
+        assert gr is not None
+        self.world = world
+        self.scratch = mujoco.MjData(m)
+        colliding = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+        self.is_grip_body = np.zeros(m.nbody, dtype=bool)
+        self.is_grip_body[gr.bodies] = True
+        gb = self.is_grip_body[m.geom_bodyid]
+        self.grip = GeomPoints.of(m, np.flatnonzero(colliding & gb), boxed=True)
+        self.obj = GeomPoints.of(
+            m, np.flatnonzero(colliding & (m.geom_bodyid == world.object_body))
+        )
+        joints = [j for j in range(m.njnt) if self.is_grip_body[m.jnt_bodyid[j]]]
+        self.grip_qpos = np.array([m.jnt_qposadr[j] for j in joints], dtype=np.int64)
+        self.grip_dof = np.array([m.jnt_dofadr[j] for j in joints], dtype=np.int64)
+        # 2F-85 linkage: settles slowly after closing (0.05 rad/s after 0.15 s); the margin
+        # covers what it still moves. 2FG7 slide fingers stop on their limit.
+        self.finger_rest_tol = 0.1 if gr.kind == "2f85" else 1e-3
+        self.slide_only = gr.kind == "2fg7"
+        # 2FG7: per colliding gripper geom, its finger's slide joint (-1 for the palm): a
+        # finger still closing is swept over the rest of its stroke instead of waited for.
+        self.slide_joint = np.full(len(self.grip.geoms), -1, dtype=np.int64)
+        if gr.kind == "2fg7":
+            for i, gid in enumerate(self.grip.geoms):
+                b = int(m.geom_bodyid[gid])
+                if m.body_jntnum[b] == 1:
+                    j = int(m.body_jntadr[b])
+                    if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
+                        self.slide_joint[i] = j
+        self._open: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+        self._tcp_points: dict[float, list[NDArray[np.float64]]] = {}
+        self._obj_points: list[NDArray[np.float64]] | None = None
+        self._lever: float | None = None
+
+    # -- 2F-85 opening, computed once per width in free space ------------------------------
+    def opened_linkage(self, width: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(qpos, qvel) of the gripper's joints after 0.3 s of opening to ``width`` in free
+        space: the state the reference method reaches by simulating the opening every trial."""
+        key = float(width)
+        hit = self._open.get(key)
+        if hit is None:
+            w, m, d = self.world, self.world.model, self.scratch
+            mujoco.mj_resetData(m, d)
+            # gripper far above the table, object far away: nothing touches during the opening
+            d.qpos[w.object_qpos : w.object_qpos + 3] = [5.0, 5.0, 0.5]
+            t = np.diag([1.0, -1.0, -1.0, 1.0])
+            t[2, 3] = 0.5
+            pos, quat = matrix_to_pos_quat(t)
+            mid = m.body_mocapid[w.gripper_mocap_body]
+            d.mocap_pos[mid], d.mocap_quat[mid] = pos, quat
+            q = w.gripper_float_qpos
+            d.qpos[q : q + 3], d.qpos[q + 3 : q + 7] = pos, quat
+            gr = w.gripper
+            assert gr is not None
+            wc = min(max(key, gr.min_width), gr.max_width)
+            d.ctrl[gr.actuators] = 255.0 * (1.0 - wc / gr.F85_STROKE)
+            mujoco.mj_step(m, d, nstep=max(1, int(round(0.3 / m.opt.timestep))))
+            hit = (d.qpos[self.grip_qpos].copy(), d.qvel[self.grip_dof].copy())
+            self._open[key] = hit
+        return hit
+
+    # -- geometry for the certainty tests --------------------------------------------------
+    def lever(self) -> float:
+        """Largest distance (m) of a gripper collision vertex from the tcp (tilt margin)."""
+        if self._lever is None:
+            w, m, d = self.world, self.world.model, self.scratch
+            mujoco.mj_resetData(m, d)
+            q = w.gripper_float_qpos
+            d.qpos[q : q + 7] = [0, 0, 0, 1, 0, 0, 0]  # float frame = tcp frame = world
+            mujoco.mj_kinematics(m, d)
+            far = max(
+                float(np.linalg.norm(self.grip.world(d, i)[0], axis=1).max())
+                for i in range(len(self.grip.geoms))
+            )
+            # the fingers move relative to the tcp by at most their stroke
+            self._lever = far + w.gripper.max_width  # type: ignore[union-attr]
+        return self._lever
+
+    def tcp_points(self, width: float) -> list[NDArray[np.float64]]:
+        """Per gripper geom, (k, 3) vertices in the tcp frame covering the whole finger stroke
+        from ``width`` to closed (2FG7: slide fingers, so the hull of both ends is exact)."""
+        key = float(width)
+        hit = self._tcp_points.get(key)
+        if hit is None:
+            w, m, d = self.world, self.world.model, self.scratch
+            gr = w.gripper
+            assert gr is not None and gr.kind == "2fg7"
+            mujoco.mj_resetData(m, d)
+            q = w.gripper_float_qpos
+            d.qpos[q : q + 7] = [0, 0, 0, 1, 0, 0, 0]  # float frame = tcp frame = world
+            travel = (gr.max_width - gr.min_width) / 2
+            open_q = (gr.max_width - min(max(key, gr.min_width), gr.max_width)) / 2
+            sets: list[list[NDArray[np.float64]]] = [[] for _ in self.grip.geoms]
+            for fq in (open_q, travel):
+                d.qpos[self.grip_qpos] = fq
+                mujoco.mj_kinematics(m, d)
+                for i in range(len(self.grip.geoms)):
+                    sets[i].append(self.grip.world(d, i)[0])
+            hit = [np.concatenate(s, axis=0) for s in sets]
+            self._tcp_points[key] = hit
+        return hit
+
+    def object_points(self) -> list[NDArray[np.float64]]:
+        """Per object collision geom, (k, 3) vertices in the object frame."""
+        if self._obj_points is None:
+            w, m, d = self.world, self.world.model, self.scratch
+            mujoco.mj_resetData(m, d)
+            d.qpos[w.object_qpos : w.object_qpos + 7] = [0, 0, 0, 1, 0, 0, 0]
+            mujoco.mj_kinematics(m, d)
+            self._obj_points = [self.obj.world(d, i)[0] for i in range(len(self.obj.geoms))]
+        return self._obj_points
+
+
+def _trial_world(model: TrialModel, params: TrialParams) -> _TrialWorld:
+    cache: dict[tuple[str, TrialParams], _TrialWorld] | None = getattr(_LOCAL, "worlds", None)
     if cache is None:
         cache = _LOCAL.worlds = {}
     key = (model.token, params)
-    w = cache.get(key)
-    if w is None:
+    tw = cache.get(key)
+    if tw is None:
         mesh = trimesh.Trimesh(np.array(model.vertices), np.array(model.faces), process=False)
         w = build_world(
             WorldConfig(
@@ -259,12 +419,27 @@ def _world_for(model: TrialModel, params: TrialParams) -> SimWorld:
         )
         if len(cache) > 8:
             cache.clear()
-        cache[key] = w
-    return w
+        tw = cache[key] = _TrialWorld(w)
+    return tw
 
 
-def _move_mocap(world: SimWorld, start: NDArray[np.float64], end: NDArray[np.float64], t: float):
-    """Move the gripper's tcp in a straight line (fixed orientation) over ``t`` seconds."""
+def _world_for(model: TrialModel, params: TrialParams) -> SimWorld:
+    """The cached compiled world of a model and parameters (one per thread)."""
+    return _trial_world(model, params).world
+
+
+def _move_mocap(
+    world: SimWorld,
+    start: NDArray[np.float64],
+    end: NDArray[np.float64],
+    t: float,
+    check: Callable[[], bool] | None = None,
+) -> bool:
+    """Move the gripper's tcp in a straight line (fixed orientation) over ``t`` seconds.
+
+    ``check`` (fast method) is called every ``_CHECK_EVERY`` steps; the motion stops and True
+    is returned as soon as it answers True.
+    """
     m, d = world.model, world.data
     n = max(1, int(round(t / m.opt.timestep)))
     mid = m.body_mocapid[world.gripper_mocap_body]
@@ -277,6 +452,26 @@ def _move_mocap(world: SimWorld, start: NDArray[np.float64], end: NDArray[np.flo
     for k in range(n):
         d.mocap_pos[mid] = path[k]
         mujoco.mj_step(m, d)
+        if check is not None and (k + 1) % _CHECK_EVERY == 0 and check():
+            return True
+    return False
+
+
+def _step_checked(world: SimWorld, n: int, check: Callable[[], bool] | None) -> bool:
+    """``n`` physics steps (the same steps as one ``mj_step(nstep=n)``), with ``check`` every
+    ``_CHECK_EVERY`` steps; True when ``check`` stopped them."""
+    m, d = world.model, world.data
+    if check is None:
+        mujoco.mj_step(m, d, nstep=n)
+        return False
+    done = 0
+    while done < n:
+        k = min(_CHECK_EVERY, n - done)
+        mujoco.mj_step(m, d, nstep=k)
+        done += k
+        if k == _CHECK_EVERY and check():
+            return True
+    return False
 
 
 def _touches_table(world: SimWorld) -> bool:
@@ -294,12 +489,243 @@ def _touches_table(world: SimWorld) -> bool:
     return bool(np.any(hit))
 
 
+def _touches_table_fast(tw: _TrialWorld) -> bool:
+    """:func:`_touches_table` with the gripper's body mask precomputed (same answer)."""
+    w = tw.world
+    m, d = w.model, w.data
+    mujoco.mj_forward(m, d)
+    nc = d.ncon
+    if nc == 0:
+        return False
+    g1 = d.contact.geom1[:nc]
+    g2 = d.contact.geom2[:nc]
+    b1 = tw.is_grip_body[m.geom_bodyid[g1]]
+    b2 = tw.is_grip_body[m.geom_bodyid[g2]]
+    return bool(np.any(((g1 == w.table_geom) & b2) | ((g2 == w.table_geom) & b1)))
+
+
+def _quat_angle(q1: NDArray[np.float64], q2: NDArray[np.float64]) -> float:
+    """Rotation angle (rad) between two unit quaternions."""
+    c = abs(float(np.dot(q1, q2)))
+    return 2.0 * math.acos(min(1.0, c))
+
+
+class _ReleaseCheck:
+    """Early stop of the fast method: the object is released for good.
+
+    Fires when, at two consecutive checks, (1) no gripper geom touches anything outside the
+    gripper (neither the object nor the table), (2) the gripper's own joints are at rest (the
+    2F-85's linkage) or closing (the 2FG7's slide fingers), (3) the object is at rest, and (4)
+    the hull of every gripper geom, swept along the rest of its motion (to the end of the
+    lift, a translation, plus for a 2FG7 finger the rest of its stroke to the limit), is
+    ``_RELEASE_MARGIN`` plus the tilt allowance away from every object collision geom along a
+    separating axis. Then nothing can touch the object again: it stays on the table and the
+    attempt fails (lift < ``success_lift``), whatever the rest of the simulation does.
+    Reads the kinematics of the last step (one 2 ms step old), never calls ``mj_forward``,
+    so checking does not change the trajectory.
+    """
+
+    def __init__(self, tw: _TrialWorld, final_tcp: NDArray[np.float64]) -> None:
+        self.tw = tw
+        self.final = np.asarray(final_tcp[:3, 3], dtype=np.float64)
+        self.passes = 0
+        self.fired_at = -1.0
+        self.wait = 0  # checks to skip the sweep test after it found no separation
+
+    def cheap(self) -> bool:
+        """Conditions (1)-(3) (a few microseconds)."""
+        tw = self.tw
+        w = tw.world
+        m, d = w.model, w.data
+        od = w.object_dof
+        v = d.qvel[od : od + 6]
+        lin = float(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        ang = float(v[3] * v[3] + v[4] * v[4] + v[5] * v[5])
+        if lin > 0.005**2 or ang > 0.05**2:
+            return False
+        nc = d.ncon
+        if nc:
+            gb = tw.is_grip_body
+            b1 = gb[m.geom_bodyid[d.contact.geom1[:nc]]]
+            b2 = gb[m.geom_bodyid[d.contact.geom2[:nc]]]
+            if (b1 != b2).any():
+                return False
+        if len(tw.grip_dof):
+            qv = d.qvel[tw.grip_dof]
+            if tw.slide_only:
+                if qv.min() < -tw.finger_rest_tol:  # a finger opening
+                    return False
+            elif np.abs(qv).max() > tw.finger_rest_tol:
+                return False
+        return True
+
+    def separated(self) -> bool:
+        tw = self.tw
+        w = tw.world
+        d = w.data
+        rem = self.final - d.site_xpos[w.tcp_site]
+        mid = w.model.body_mocapid[w.gripper_mocap_body]
+        tq = np.empty(4)
+        mujoco.mju_mat2Quat(tq, d.site_xmat[w.tcp_site])
+        # the weld turns a tilted gripper back onto its target: allow for that motion too
+        margin = _RELEASE_MARGIN + tw.lever() * _quat_angle(tq, d.mocap_quat[mid])
+        rn = float(np.linalg.norm(rem))
+        rhat = rem / rn if rn > 1e-9 else np.zeros(3)
+        objs = [tw.obj.world(d, j) for j in range(len(tw.obj.geoms))]
+        m = w.model
+        for i in range(len(tw.grip.geoms)):
+            gpts, grot = tw.grip.world(d, i)
+            moves = [rem]
+            j = tw.slide_joint[i]
+            if j >= 0:  # the rest of the finger's stroke, towards its closing limit
+                left = max(0.0, float(m.jnt_range[j][1] - d.qpos[m.jnt_qposadr[j]]))
+                stroke = left * d.xaxis[j]
+                moves = [rem, stroke, rem + stroke]
+            sweep = np.concatenate([gpts] + [gpts + v[None, :] for v in moves], axis=0)
+            # the sweep's edges: the geom's edges and the motion's direction
+            gedges = np.concatenate([tw.grip.edges[i] @ grot.T, rhat[None, :]])
+            for j, (opts, orot) in enumerate(objs):
+                faces = np.concatenate(
+                    [
+                        tw.grip.normals[i] @ grot.T,
+                        tw.obj.normals[j] @ orot.T,
+                        cross_all(rhat[None, :], tw.grip.edges[i] @ grot.T),
+                    ]
+                )
+                axes = candidate_axes(gedges, tw.obj.edges[j] @ orot.T, extra=faces)
+                if not separated(sweep, opts, axes, margin):
+                    return False
+        return True
+
+    def __call__(self) -> bool:
+        if not self.cheap():
+            self.passes = 0
+            return False
+        self.passes += 1
+        if self.passes < 2:
+            return False
+        if self.wait > 0:
+            self.wait -= 1
+            return False
+        if self.separated():
+            self.fired_at = float(self.tw.world.data.time)
+            return True
+        self.wait = 2  # the geometry changes little in 20 ms: test again in 60 ms
+        return False
+
+
+def miss_gap(
+    model: TrialModel,
+    pose: ArrayLike,
+    grasp: ArrayLike,
+    width: float,
+    params: TrialParams | None = None,
+) -> float:
+    """Clearance (m) between the object at rest at ``pose`` and the gripper's whole attempt.
+
+    The smallest, over every gripper collision geom and object collision geom, of the largest
+    separating-axis gap between the object geom's hull and the hull of the gripper geom swept
+    over the pre-grasp, grasp and lifted tcp poses with the fingers anywhere between the
+    opening ``width`` and closed (2FG7 slide fingers: that hull contains every position the
+    geom takes). Positive: that far apart; negative: they overlap. 2FG7 only (-inf for the
+    2F-85, whose linkage turns its fingers on arcs that this hull need not contain).
+    """
+    prm = params or TrialParams()
+    if prm.gripper != "2fg7":
+        return -math.inf
+    tw = _trial_world(model, prm)
+    p = np.asarray(pose, dtype=np.float64)
+    g = np.asarray(grasp, dtype=np.float64)
+    t_obj = pose_to_transform(model.stable_transforms, int(round(p[0])), p[1], p[2], p[3])
+    rg = g[:3, :3]
+    pre = g[:3, 3] - prm.approach_distance * g[:3, 2]
+    up = g[:3, 3] + np.array([0.0, 0.0, prm.lift_height])
+    ro = t_obj[:3, :3]
+    objs = [pts @ ro.T + t_obj[:3, 3] for pts in tw.object_points()]
+    motion = np.array([g[:3, 2], [0.0, 0.0, 1.0]])  # approach, lift
+    worst = math.inf
+    for i, local in enumerate(tw.tcp_points(width)):
+        rot_pts = local @ rg.T
+        sweep = np.concatenate([rot_pts + pre, rot_pts + g[:3, 3], rot_pts + up], axis=0)
+        # the finger stroke is along the tcp y axis, already a box edge direction
+        gedges = np.concatenate([tw.grip.edges[i] @ rg.T, motion])
+        for j, opts in enumerate(objs):
+            faces = np.concatenate(
+                [
+                    tw.grip.normals[i] @ rg.T,
+                    tw.obj.normals[j] @ ro.T,
+                    cross_all(motion, gedges),
+                ]
+            )
+            axes = candidate_axes(gedges, tw.obj.edges[j] @ ro.T, extra=faces)
+            worst = min(worst, separation_gap(sweep, opts, axes))
+            if worst < -0.05:  # deep overlap: no need to look at the other geoms
+                return worst
+    return worst
+
+
+def certain_miss(
+    model: TrialModel,
+    pose: ArrayLike,
+    grasp: ArrayLike,
+    width: float,
+    params: TrialParams | None = None,
+) -> bool:
+    """Whether an attempt fails for certain without simulating it (2FG7 only).
+
+    True when :func:`miss_gap` exceeds ``_MARGIN``: nothing of the gripper comes within 5 mm
+    of the object during the attempt, so nothing touches the object, it stays on the table
+    and the attempt fails (lift < ``success_lift``).
+    """
+    return miss_gap(model, pose, grasp, width, params) > _MARGIN
+
+
+class _PairSkip:
+    """Which seeded attempts of one pair :func:`certain_miss` decides, cheaply.
+
+    The gap at the nominal pose is computed once. A trial's noise moves every object point
+    by at most ``delta = |(dx, dy)| + |dyaw| * r`` (``r``: the object's largest horizontal
+    distance from its yaw axis), so its gap lies within ``gap0 +- delta`` for a fixed axis set:
+    ``gap0 - delta > margin`` proves the miss without another test; ``gap0 + delta`` below
+    the margin makes the full test pointless (it could only answer "not certain"); only the
+    trials in between get the full test.
+    """
+
+    def __init__(self, model: TrialModel, pose_idx: int, grasp_idx: int, prm: TrialParams):
+        self.model, self.prm = model, prm
+        self.grasp = model.grasps[grasp_idx]
+        self.width = float(model.widths[grasp_idx])
+        self.nominal = np.asarray(model.poses[pose_idx], dtype=np.float64)
+        self.active = prm.gripper == "2fg7"
+        if self.active:
+            self.gap0 = miss_gap(model, self.nominal, self.grasp, self.width, prm)
+            c = int(round(self.nominal[0]))
+            tw = _trial_world(model, prm)
+            st = model.stable_transforms[c]
+            pts = np.concatenate(tw.object_points()) @ st[:3, :3].T + st[:3, 3]
+            self.radius = float(np.max(np.linalg.norm(pts[:, :2], axis=1)))
+
+    def __call__(self, pose: NDArray[np.float64]) -> bool:
+        if not self.active:
+            return False
+        d = pose - self.nominal
+        delta = float(math.hypot(d[2], d[3]) + abs(d[1]) * self.radius)
+        if self.gap0 - delta > _MARGIN:
+            return True
+        if self.gap0 + delta < _MARGIN:
+            return False
+        return certain_miss(self.model, pose, self.grasp, self.width, self.prm)
+
+
 def run_trial(
     model: TrialModel,
     pose: ArrayLike,
     grasp: ArrayLike,
     width: float,
     params: TrialParams | None = None,
+    *,
+    method: TrialMethod = "fast",
+    early_stop: bool = True,
 ) -> TrialOutcome:
     """One grasp attempt at an exact pose (add noise before calling).
 
@@ -311,9 +737,22 @@ def run_trial(
         ``world -> tcp``.
     width : float
         Opening before closing (m).
+    method : {"fast", "reference"}
+        "reference" is the code path before issue #16: it simulates the 2F-85's opening
+        (0.3 s) in every attempt and always runs the whole protocol. "fast" opens the 2F-85
+        from a state computed once per width and stops early (``early_stop``) when the object
+        is released for good (:class:`_ReleaseCheck`). Timestep, solver, contact geometry and
+        the protocol's timings are the same; for the 2FG7 the two simulate identical steps up
+        to the early stop.
+    early_stop : bool
+        Fast method only: stop as soon as the failure is certain (False: always the whole
+        protocol, for checking the early stop).
     """
+    if method not in TRIAL_METHODS:
+        raise ValueError(f"method must be one of {TRIAL_METHODS}, got {method!r}")
     prm = params or TrialParams()
-    world = _world_for(model, prm)
+    tw = _trial_world(model, prm)
+    world = tw.world
     m, d = world.model, world.data
     gr = world.gripper
     assert gr is not None
@@ -321,6 +760,7 @@ def run_trial(
     g = np.asarray(grasp, dtype=np.float64)
     if p.shape != (4,) or g.shape != (4, 4):
         raise ValueError("pose must be (4,) and grasp (4, 4)")
+    fast = method == "fast"
     mujoco.mj_resetData(m, d)
     # the object first (at rest at its pose), then the gripper at the pre-grasp pose, opened
     t_obj = pose_to_transform(model.stable_transforms, int(round(p[0])), p[1], p[2], p[3])
@@ -337,25 +777,42 @@ def run_trial(
             m.joint(world.gripper_prefix + "right_finger_joint").qposadr[0],
         ]
         d.qpos[fj] = open_q
+    elif fast:
+        qpos, qvel = tw.opened_linkage(width)
+        d.qpos[tw.grip_qpos] = qpos
+        d.qvel[tw.grip_dof] = qvel
+        mujoco.mj_forward(m, d)
     else:
         mujoco.mj_step(m, d, nstep=max(1, int(round(0.3 / m.opt.timestep))))  # open the linkage
         world.teleport_gripper(pre)
     n_settle = max(1, int(round(prm.settle_time / m.opt.timestep)))
     mujoco.mj_step(m, d, nstep=n_settle)
     _move_mocap(world, pre, g, prm.approach_time)
-    if _touches_table(world):
+    if _touches_table_fast(tw) if fast else _touches_table(world):
         return TrialOutcome(False, 0.0, "gripper touches the table at the grasp pose")
     err = float(np.linalg.norm(world.tcp_pose()[:3, 3] - g[:3, 3]))
     if err > prm.reach_tolerance:
         return TrialOutcome(
             False, 0.0, f"gripper blocked {err * 1000:.1f} mm before the grasp pose"
         )
-    gr.close()
-    mujoco.mj_step(m, d, nstep=max(1, int(round(prm.close_time / m.opt.timestep))))
     up = g.copy()
     up[2, 3] += prm.lift_height
-    _move_mocap(world, g, up, prm.lift_time)
-    mujoco.mj_step(m, d, nstep=max(1, int(round(prm.hold_time / m.opt.timestep))))
+    check = _ReleaseCheck(tw, up) if (fast and early_stop) else None
+    gr.close()
+    stopped = _step_checked(world, max(1, int(round(prm.close_time / m.opt.timestep))), check)
+    stopped = stopped or _move_mocap(world, g, up, prm.lift_time, check)
+    stopped = stopped or _step_checked(
+        world, max(1, int(round(prm.hold_time / m.opt.timestep))), check
+    )
+    if stopped:
+        assert check is not None
+        lift = float(d.xpos[world.object_body][2]) - z0
+        return TrialOutcome(
+            False,
+            lift,
+            f"object lifted only {lift * 1000:.1f} mm (released for good at "
+            f"t = {check.fired_at:.2f} s: stopped early)",
+        )
     mujoco.mj_forward(m, d)
     lift = float(d.xpos[world.object_body][2]) - z0
     touching = gr.pad_contacts(world.object_body)
@@ -377,6 +834,93 @@ def noisy_pose(pose: ArrayLike, sigma: float, rng: np.random.Generator) -> NDArr
     return p
 
 
+def wilson_interval(
+    successes: ArrayLike, trials: ArrayLike, z: float = 1.959963984540054
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Wilson score interval of a success rate, vectorised (default 95 %).
+
+    Parameters
+    ----------
+    successes, trials : (...,) int
+        Counts (trials >= 1; cells with 0 trials give NaN).
+
+    Returns
+    -------
+    lo, hi : (...,) float
+        Bounds in [0, 1].
+    """
+    s = np.asarray(successes, dtype=np.float64)
+    n = np.asarray(trials, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = s / n
+        z2 = z * z
+        centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+        half = z / (1 + z2 / n) * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    return np.clip(centre - half, 0.0, 1.0), np.clip(centre + half, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class PairResult:
+    """The attempts of one (pose, grasp) pair: counts of successes, attempts, and attempts
+    decided without physics (:func:`certain_miss`)."""
+
+    pose_idx: int
+    grasp_idx: int
+    successes: int
+    trials: int
+    skipped: int = 0
+
+
+def run_pair_result(
+    model: TrialModel,
+    pose_idx: int,
+    grasp_idx: int,
+    n_trials: int,
+    sigma: float,
+    seed: int,
+    params: TrialParams | None = None,
+    *,
+    method: TrialMethod = "fast",
+    adaptive: float | None = None,
+    min_trials: int = 10,
+) -> PairResult:
+    """The attempts of one pair, in order ``k = 0, 1, ...`` (each seeded by
+    :func:`trial_seed`), so the result never depends on scheduling.
+
+    Parameters
+    ----------
+    adaptive : float, optional
+        Stop before ``n_trials`` once at least ``min_trials`` were run and the 95 % Wilson
+        interval of the success rate is narrower than this width.
+    method : {"fast", "reference"}
+        See :func:`run_trial`; "fast" also decides certain misses without physics.
+    """
+    if n_trials < 1:
+        raise ValueError("n_trials must be >= 1")
+    if sigma < 0:
+        raise ValueError("sigma must be >= 0")
+    if adaptive is not None and not 0 < adaptive <= 1:
+        raise ValueError("adaptive (Wilson interval width) must be in (0, 1]")
+    prm = params or TrialParams()
+    grasp = model.grasps[grasp_idx]
+    width = float(model.widths[grasp_idx])
+    skip = _PairSkip(model, pose_idx, grasp_idx, prm) if method == "fast" else None
+    succ = skipped = n = 0
+    for k in range(n_trials):
+        rng = trial_seed(seed, pose_idx, grasp_idx, k)
+        p = noisy_pose(model.poses[pose_idx], sigma, rng)
+        if skip is not None and skip(p):
+            skipped += 1
+        else:
+            succ += int(run_trial(model, p, grasp, width, prm, method=method).success)
+        n = k + 1
+        if adaptive is not None and n >= min_trials and n < n_trials:
+            lo, hi = wilson_interval(succ, n)
+            if float(hi - lo) < adaptive:
+                break
+    return PairResult(int(pose_idx), int(grasp_idx), succ, n, skipped)
+
+
 def run_pair(
     model: TrialModel,
     pose_idx: int,
@@ -385,35 +929,68 @@ def run_pair(
     sigma: float,
     seed: int,
     params: TrialParams | None = None,
+    *,
+    method: TrialMethod = "fast",
 ) -> tuple[int, int, int]:
     """All attempts of one (pose, grasp) pair; returns ``(pose_idx, grasp_idx, successes)``."""
-    if n_trials < 1:
-        raise ValueError("n_trials must be >= 1")
-    if sigma < 0:
-        raise ValueError("sigma must be >= 0")
-    succ = 0
-    for k in range(n_trials):
-        rng = trial_seed(seed, pose_idx, grasp_idx, k)
-        p = noisy_pose(model.poses[pose_idx], sigma, rng)
-        out = run_trial(model, p, model.grasps[grasp_idx], float(model.widths[grasp_idx]), params)
-        succ += int(out.success)
-    return pose_idx, grasp_idx, succ
+    r = run_pair_result(model, pose_idx, grasp_idx, n_trials, sigma, seed, params, method=method)
+    return r.pose_idx, r.grasp_idx, r.successes
 
 
-# ----------------------------------------------------------------------------- process pool
-_POOL_MODEL: TrialModel | None = None
+def run_chunk(
+    model: TrialModel,
+    pairs: NDArray[np.int64],
+    n_trials: int,
+    sigma: float,
+    seed: int,
+    params: TrialParams | None = None,
+    method: TrialMethod = "fast",
+    adaptive: float | None = None,
+    min_trials: int = 10,
+) -> NDArray[np.int64]:
+    """One task: the pairs of a chunk. Returns (k, 5) int rows ``[pose, grasp, successes,
+    trials, skipped]`` (see :func:`run_pair_result`)."""
+    out = np.zeros((len(pairs), 5), dtype=np.int64)
+    for r, (p, g) in enumerate(np.asarray(pairs, dtype=np.int64).reshape(-1, 2)):
+        res = run_pair_result(
+            model,
+            int(p),
+            int(g),
+            n_trials,
+            sigma,
+            seed,
+            params,
+            method=method,
+            adaptive=adaptive,
+            min_trials=min_trials,
+        )
+        out[r] = (res.pose_idx, res.grasp_idx, res.successes, res.trials, res.skipped)
+    return out
 
 
-def _pool_init(model: TrialModel) -> None:
-    global _POOL_MODEL
-    _POOL_MODEL = model
+@dataclass
+class GraspTrialResult:
+    """The outcome of :func:`run_grasp_trials_result`; (P, G) arrays, NaN / 0 where not run.
 
+    Attributes
+    ----------
+    gamma : (P, G) float
+        Success fractions.
+    successes, trials, skipped : (P, G) int
+        Counts per cell (``skipped``: attempts decided without physics).
+    interval : (P, G, 2) float
+        95 % Wilson interval of each cell's success rate.
+    resumed_chunks, total_chunks : int
+        Chunks read back from the chunk folder / all chunks of the run.
+    """
 
-def _pool_pair(
-    pose_idx: int, grasp_idx: int, n: int, sigma: float, seed: int, params: TrialParams
-) -> tuple[int, int, int]:
-    assert _POOL_MODEL is not None
-    return run_pair(_POOL_MODEL, pose_idx, grasp_idx, n, sigma, seed, params)
+    gamma: NDArray[np.float64]
+    successes: NDArray[np.int64]
+    trials: NDArray[np.int64]
+    skipped: NDArray[np.int64]
+    interval: NDArray[np.float64]
+    resumed_chunks: int = 0
+    total_chunks: int = 0
 
 
 def run_grasp_trials(
@@ -428,6 +1005,10 @@ def run_grasp_trials(
     pairs: Sequence[tuple[int, int]] | None = None,
     progress: bool = True,
     on_result: Callable[[int, int, int], None] | None = None,
+    method: TrialMethod = "fast",
+    adaptive: float | None = None,
+    chunk_pairs: int = 16,
+    chunk_dir: str | None = None,
 ) -> NDArray[np.float64]:
     """The grasp-score matrix ``Gamma`` (P, G): success fraction of ``trials`` noisy attempts.
 
@@ -435,7 +1016,7 @@ def run_grasp_trials(
     ----------
     model : TrialModel
     trials : int
-        Attempts per (pose, grasp) pair (the paper: 100).
+        Attempts per (pose, grasp) pair (the paper: 100; the most with ``adaptive``).
     noise : float
         Standard deviation of the pose noise (m for x, y; rad for yaw).
     workers : int
@@ -447,16 +1028,61 @@ def run_grasp_trials(
     pairs : sequence of (pose_idx, grasp_idx), optional
         Only these pairs (others stay NaN); default all.
     progress : bool
-        Show a tqdm progress bar (per pair).
+        Show a tqdm progress bar (pairs, with ETA).
     on_result : callable, optional
         Called with ``(pose_idx, grasp_idx, successes)`` as results arrive.
+    method : {"fast", "reference"}
+        See :func:`run_trial`.
+    adaptive : float, optional
+        Wilson-interval width at which a pair stops early (see :func:`run_pair_result`).
+    chunk_pairs : int
+        Pairs per task.
+    chunk_dir : path, optional
+        Keep every finished chunk there and resume from them (see
+        :mod:`voa_sim_bridge.trial_chunks`).
 
     Returns
     -------
     (P, G) float64
         Success fractions in [0, 1] (NaN for pairs not run).
     """
-    from tqdm.auto import tqdm
+    return run_grasp_trials_result(
+        model,
+        trials,
+        noise,
+        workers,
+        scheduler,
+        seed=seed,
+        params=params,
+        pairs=pairs,
+        progress=progress,
+        on_result=on_result,
+        method=method,
+        adaptive=adaptive,
+        chunk_pairs=chunk_pairs,
+        chunk_dir=chunk_dir,
+    ).gamma
+
+
+def run_grasp_trials_result(
+    model: TrialModel,
+    trials: int,
+    noise: float,
+    workers: int = 1,
+    scheduler: Any = None,
+    *,
+    seed: int = 0,
+    params: TrialParams | None = None,
+    pairs: Sequence[tuple[int, int]] | None = None,
+    progress: bool = True,
+    on_result: Callable[[int, int, int], None] | None = None,
+    method: TrialMethod = "fast",
+    adaptive: float | None = None,
+    chunk_pairs: int = 16,
+    chunk_dir: str | None = None,
+) -> GraspTrialResult:
+    """:func:`run_grasp_trials` with the counts and Wilson intervals of every cell."""
+    from voa_sim_bridge.trial_chunks import run_chunks
 
     if trials < 1:
         raise ValueError("trials must be >= 1")
@@ -464,6 +1090,12 @@ def run_grasp_trials(
         raise ValueError("noise must be a finite value >= 0")
     if workers < 1:
         raise ValueError("workers must be >= 1")
+    if method not in TRIAL_METHODS:
+        raise ValueError(f"method must be one of {TRIAL_METHODS}, got {method!r}")
+    if adaptive is not None and not 0 < adaptive <= 1:
+        raise ValueError("adaptive (Wilson interval width) must be in (0, 1]")
+    if chunk_pairs < 1:
+        raise ValueError("chunk_pairs must be >= 1")
     prm = params or TrialParams()
     todo = (
         [(p, g) for p in range(model.n_poses) for g in range(model.n_grasps)]
@@ -473,60 +1105,38 @@ def run_grasp_trials(
     for p, g in todo:
         if not (0 <= p < model.n_poses and 0 <= g < model.n_grasps):
             raise ValueError(f"pair ({p}, {g}) out of range")
-    gamma = np.full((model.n_poses, model.n_grasps), np.nan)
-    bar = tqdm(total=len(todo), desc="grasp trials", unit="pair", disable=not progress)
+    shape = (model.n_poses, model.n_grasps)
+    succ = np.zeros(shape, dtype=np.int64)
+    n = np.zeros(shape, dtype=np.int64)
+    skipped = np.zeros(shape, dtype=np.int64)
 
-    def record(res: tuple[int, int, int]) -> None:
-        p, g, s = res
-        gamma[p, g] = s / trials
-        if on_result is not None:
-            on_result(p, g, s)
-        bar.update(1)
+    def record(rows: NDArray[np.int64]) -> None:
+        for p, g, s, k, sk in rows:
+            succ[p, g], n[p, g], skipped[p, g] = s, k, sk
+            if on_result is not None:
+                on_result(int(p), int(g), int(s))
 
-    try:
-        if scheduler is not None:
-            _run_dask(scheduler, model, todo, trials, noise, seed, prm, record)
-        elif workers == 1:
-            for p, g in todo:
-                record(run_pair(model, p, g, trials, noise, seed, prm))
-        else:
-            with ProcessPoolExecutor(
-                max_workers=workers, initializer=_pool_init, initargs=(model,)
-            ) as ex:
-                futs = [ex.submit(_pool_pair, p, g, trials, noise, seed, prm) for p, g in todo]
-                for f in as_completed(futs):
-                    record(f.result())
-    finally:
-        bar.close()
-    return gamma
-
-
-def _run_dask(
-    scheduler: Any,
-    model: TrialModel,
-    todo: list[tuple[int, int]],
-    trials: int,
-    noise: float,
-    seed: int,
-    prm: TrialParams,
-    record: Callable[[tuple[int, int, int]], None],
-) -> None:
-    from distributed import Client
-    from distributed import as_completed as dask_as_completed
-
-    own = not isinstance(scheduler, Client)
-    client = Client(scheduler) if own else scheduler
-    try:
-        model_f = client.scatter(model, broadcast=True)
-        futs = [
-            client.submit(run_pair, model_f, p, g, trials, noise, seed, prm, pure=False)
-            for p, g in todo
-        ]
-        for f in dask_as_completed(futs):
-            record(f.result())
-    finally:
-        if own:
-            client.close()
+    resumed, total = run_chunks(
+        model,
+        np.asarray(todo, dtype=np.int64).reshape(-1, 2),
+        trials,
+        noise,
+        seed,
+        prm,
+        method,
+        adaptive,
+        record,
+        workers=workers,
+        scheduler=scheduler,
+        chunk_pairs=chunk_pairs,
+        chunk_dir=chunk_dir,
+        progress=progress,
+    )
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gamma = np.where(n > 0, succ / np.maximum(n, 1), np.nan)
+    lo, hi = wilson_interval(succ, n)
+    interval = np.stack([np.where(n > 0, lo, np.nan), np.where(n > 0, hi, np.nan)], axis=-1)
+    return GraspTrialResult(gamma, succ, n, skipped, interval, resumed, total)
 
 
 # ----------------------------------------------------------------------------- voa_core glue

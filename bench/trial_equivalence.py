@@ -1,0 +1,102 @@
+"""Do the fast grasp trials (#16) give the reference trials' scores? A two-sample test per cell.
+
+For each object (shipped specs; default the HOLDER with its 2FG7 and the CUP with its 2F-85),
+a seeded random subset of pose-grasp pairs is run with ``--trials N`` on the reference code
+path (before issue #16) and on the fast one, with independent seeds (root seed 0 and 1), so
+the two matrices are independent samples. Per cell, Fisher's exact test of "same success
+probability"; under that hypothesis the p-values are uniform (Fisher's test is conservative on
+counts, so they pile towards 1). Printed: the p-value histogram (10 bins over [0, 1]), the
+number of cells below 0.05 against the 5 % expected by chance, and the mean scores.
+
+Pairs are drawn among those whose analytic score (the spec's provider) is positive, so that
+most cells are not 0 / N on both sides (such a cell says nothing: p = 1).
+
+Run: ``PYTHONPATH=ros2_ws/src/voa_sim_bridge .venv/bin/python bench/trial_equivalence.py``
+(``--pairs 24 --trials 40``: about 5 min on two busy cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--specs", default="endstop_holder_lidar,mug_lidar")
+    ap.add_argument("--pairs", type=int, default=24, help="pairs per object")
+    ap.add_argument("--trials", type=int, default=40, help="trials per cell and method")
+    ap.add_argument("--noise", type=float, default=0.01)
+    ap.add_argument("--workers", type=int, default=1)
+    args = ap.parse_args()
+
+    from scipy.stats import fisher_exact
+
+    from voa_core.artifact import build_model
+    from voa_core.spec import load_spec
+    from voa_sim_bridge.grasp_trials import run_grasp_trials_result, trial_setup
+
+    all_p: list[float] = []
+    for name in [s for s in args.specs.split(",") if s]:
+        art = build_model(load_spec(name), progress=False)
+        tm, prm = trial_setup(
+            art.mesh,
+            art.stable.transforms,
+            art.pose_set.as_array(),
+            art.grasps.poses,
+            art.grasps.widths,
+            art.gripper,
+        )
+        rng = np.random.default_rng(16)
+        cand = np.argwhere(np.asarray(art.grasp_scores) > 0)
+        pick = cand[rng.choice(len(cand), size=min(args.pairs, len(cand)), replace=False)]
+        pairs = [(int(p), int(g)) for p, g in pick]
+        out = {}
+        for method, seed in (("reference", 0), ("fast", 1)):
+            t0 = time.perf_counter()
+            out[method] = run_grasp_trials_result(
+                tm,
+                args.trials,
+                args.noise,
+                args.workers,
+                seed=seed,
+                params=prm,
+                pairs=pairs,
+                progress=False,
+                method=method,  # type: ignore[arg-type]
+            )
+            dt = time.perf_counter() - t0
+            print(f"{name}: {method} {len(pairs)} pairs x {args.trials} in {dt:.0f} s")
+        ps = []
+        for p, g in pairs:
+            a = int(out["reference"].successes[p, g])
+            b = int(out["fast"].successes[p, g])
+            n = args.trials
+            ps.append(float(fisher_exact([[a, n - a], [b, n - b]])[1]))
+        ps_a = np.array(ps)
+        ref = np.array([out["reference"].gamma[p, g] for p, g in pairs])
+        fast = np.array([out["fast"].gamma[p, g] for p, g in pairs])
+        informative = int(np.sum((ref > 0) | (fast > 0)))
+        print(
+            f"{name} ({prm.gripper}): {len(pairs)} cells ({informative} not 0/N on both sides), "
+            f"mean score reference {ref.mean():.3f} fast {fast.mean():.3f}; Fisher p < 0.05 in "
+            f"{int(np.sum(ps_a < 0.05))} cells (chance: {0.05 * len(pairs):.1f}); p histogram "
+            f"(10 bins over [0, 1]): {np.histogram(ps_a, bins=10, range=(0, 1))[0].tolist()}"
+        )
+        counts = [
+            (int(out["reference"].successes[p, g]), int(out["fast"].successes[p, g]))
+            for p, g in pairs
+        ]
+        print(f"  per cell reference/fast successes: {counts}")
+        all_p.extend(ps)
+    allp = np.array(all_p)
+    print(
+        f"all objects: {len(allp)} cells, p < 0.05 in {int(np.sum(allp < 0.05))}; p histogram "
+        f"{np.histogram(allp, bins=10, range=(0, 1))[0].tolist()}"
+    )
+
+
+if __name__ == "__main__":
+    main()
