@@ -175,3 +175,23 @@ def test_cli_show_prints_one_line_and_exits_2(art: Path, capsys) -> None:
     lines = captured.err.splitlines()
     assert len(lines) == 1
     assert lines[0].startswith("voa show: error: ") and "arrays.npz: sensor_poses" in lines[0]
+
+
+def test_grasp_score_trials_and_intervals_round_trip_and_are_checked(art: Path) -> None:
+    from dataclasses import replace
+
+    m = load_artifact(art, mmap=False)
+    assert m.grasp_score_trials is None and m.grasp_score_interval is None
+    n = np.full(m.grasp_scores.shape, 7, dtype=np.int64)
+    ci = np.stack([m.grasp_scores * 0.5, np.minimum(m.grasp_scores + 0.1, 1.0)], axis=-1)
+    save_artifact(art, replace(m, grasp_score_trials=n, grasp_score_interval=ci))
+    back = load_artifact(art)
+    np.testing.assert_array_equal(back.grasp_score_trials, n)
+    np.testing.assert_array_equal(back.grasp_score_interval, ci)
+
+    def cut(a: dict[str, np.ndarray]) -> None:
+        a["grasp_score_interval"] = a["grasp_score_interval"][..., :1]
+
+    _rewrite_arrays(art, cut)
+    err = _error(art)
+    assert err.field == "grasp_score_interval" and "shape" in err.problem
