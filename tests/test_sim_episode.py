@@ -165,9 +165,27 @@ def test_protective_stop_during_the_grasp(probe, launch_node, artifacts) -> None
         # slow (0.1 rad/s): the stop, checked at the 5-Hz sensor rate, lands in the pre-grasp
         actor_params={"joint_speed": 0.1},
     )
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    diagnostics = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, 50)
     _, outcome, _, _, _ = _episode(probe, procs, art, "holder-pstop-0", seed=3)
     assert outcome.executed and not outcome.success
     assert "ProtectiveStop" in outcome.reason and outcome.reason.startswith("pre_grasp")
+
+    # The actor's driver status on /diagnostics (execution ur, over DDS) reports the stop.
+    def arm_status() -> list:
+        return [st for a in diagnostics for st in a.status if st.name.endswith("UR arm")]
+
+    probe.spin_until(
+        lambda: any(st.level == DiagnosticStatus.ERROR for st in arm_status()),
+        10.0,
+        "the actor's UR arm status at ERROR",
+        procs,
+    )
+    stopped = next(st for st in arm_status() if st.level == DiagnosticStatus.ERROR)
+    values = {kv.key: kv.value for kv in stopped.values}
+    assert values["safety_mode"] == "PROTECTIVE_STOP", values
+    assert stopped.hardware_id == "127.0.0.1"
     # No motion program reached the controller after the protective stop: the controller
     # refuses (and logs) any program sent while the protective stop holds.
     log = procs[0].log_text().splitlines()
