@@ -2,21 +2,54 @@
 
 Plain Python (no ROS): the helper node calls :meth:`VoaPlanner.decide` with the actor's
 belief; the ``~/compute_voa`` service calls the same method.
+
+Two helper models (issue #15):
+
+``shared`` (default, the paper's evaluated case)
+    One belief (the actor's), the noise-free predicted observation: Eq. voasimple by
+    :func:`voa_core.voa.voa_all` on the artifact's similarity stack. Exact (no standard error).
+``own``
+    The helper's own belief and stochastic sensor model, the actor's own update: the general
+    VOA estimated by :class:`voa_core.helper_voa.OwnModelVoa` (seeded Monte Carlo, a standard
+    error per configuration).
+
+Cost and stopping: the cost of each configuration is ``sensing_cost`` (every configuration
+alike) or, with a :class:`voa_core.sensing_cost.TravelCost`, ``base + per_metre * distance +
+per_radian * rotation`` from the sensor's current pose; the choice is
+:func:`voa_core.sequential.next_observation` (``argmax VOA - cost`` while positive and fewer
+than ``max_observations`` observations were taken). With one observation allowed and a
+constant cost this is exactly the former rule (:func:`voa_core.voa.choose_assistance`).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+import zlib
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from voa_core.belief import as_belief
-from voa_core.voa import best_grasp, choose_assistance, voa_all
+from voa_core.helper_voa import OwnModelVoa
+from voa_core.sensing_cost import TravelCost
+from voa_core.sequential import next_observation
+from voa_core.voa import best_grasp, voa_all
 
-__all__ = ["VoaDecision", "VoaPlanner"]
+__all__ = ["HELPER_MODELS", "VoaDecision", "VoaPlanner", "decision_seed"]
+
+HELPER_MODELS = ("shared", "own")
+
+
+def decision_seed(seed: int, episode_id: str, step: int) -> int:
+    """Seed of one decision: a function of the node's ``seed``, the episode and the step only,
+    so an episode's decisions are reproducible whatever ran before it."""
+    return int(
+        np.random.SeedSequence(
+            [int(seed), zlib.crc32(episode_id.encode()), int(step)]
+        ).generate_state(1)[0]
+    )
 
 
 @dataclass(frozen=True)
@@ -28,15 +61,26 @@ class VoaDecision:
     voa : ndarray, shape (X,), float64
         VOA of every configuration (grasp-success probability units; may be negative).
     config_index : int or None
-        Configuration to sense from, or None when no VOA exceeds the sensing cost.
+        Configuration to sense from, or None when no net VOA is positive (or the budget is
+        spent).
     expected_without_help : float
-        Expected success of the grasp the actor would choose now, under the belief.
+        Expected success of the grasp the actor would choose now, under the (helper's) belief.
     expected_with_help : float
         ``expected_without_help + voa[config_index]`` (equal to it without assistance).
     no_help_grasp : int
         That grasp's index.
     decision_time : float
         Seconds spent (wall clock).
+    stderr : ndarray, shape (X,), float64
+        Standard error of ``voa`` (zeros for the exact ``shared`` model).
+    costs : ndarray, shape (X,), float64
+        Cost charged for each configuration.
+    helper_model : str
+        ``'shared'`` or ``'own'``.
+    reason : str
+        ``'assist'``, ``'no_gain'`` or ``'budget_spent'`` (:mod:`voa_core.sequential`).
+    observations_taken : int
+        Observations delivered in the episode before this decision.
     """
 
     voa: NDArray[np.float64]
@@ -45,6 +89,11 @@ class VoaDecision:
     expected_with_help: float
     no_help_grasp: int
     decision_time: float
+    stderr: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    costs: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    helper_model: str = "shared"
+    reason: str = ""
+    observations_taken: int = 0
 
     @property
     def assist(self) -> bool:
@@ -61,11 +110,31 @@ class VoaPlanner:
     similarity_stack : ndarray or memmap, shape (X, P, P)
         ``S_x[k, j] = omega(O_hat(p_j, x), O_hat(p_k, x))`` for the actor's update function.
     sensing_cost : float
-        The helper assists only when the best VOA exceeds this (success-probability units).
+        Cost of an observation from any configuration (success-probability units) when no
+        ``travel`` cost is given.
+    own_model : voa_core.helper_voa.OwnModelVoa, optional
+        The helper's own model (``helper_model = 'own'``); None: ``'shared'``.
+    n_samples : int
+        Monte Carlo samples per configuration of the own model.
+    travel : voa_core.sensing_cost.TravelCost, optional
+        Cost from the sensor's current pose; needs ``config_poses``.
+    config_poses : array_like, shape (X, 4, 4), optional
+        Sensor pose of every configuration (world, metres).
+    max_observations : int
+        Observations per episode (1: the paper's one-shot decision).
     """
 
     def __init__(
-        self, grasp_scores: ArrayLike, similarity_stack: Any, sensing_cost: float = 0.0
+        self,
+        grasp_scores: ArrayLike,
+        similarity_stack: Any,
+        sensing_cost: float = 0.0,
+        *,
+        own_model: OwnModelVoa | None = None,
+        n_samples: int = 32,
+        travel: TravelCost | None = None,
+        config_poses: ArrayLike | None = None,
+        max_observations: int = 1,
     ) -> None:
         self.grasp_scores = np.asarray(grasp_scores, dtype=np.float64)
         if self.grasp_scores.ndim != 2:
@@ -78,6 +147,39 @@ class VoaPlanner:
             raise ValueError("sensing_cost must be finite")
         self.similarity_stack = similarity_stack
         self.sensing_cost = float(sensing_cost)
+        if own_model is not None and (
+            own_model.num_configs != shape[0] or own_model.num_poses != n
+        ):
+            raise ValueError(
+                f"own_model has {own_model.num_configs} configurations and {own_model.num_poses}"
+                f" poses, the similarity stack {shape[0]} and {n}"
+            )
+        self.own_model = own_model
+        if isinstance(n_samples, bool) or int(n_samples) != n_samples or n_samples < 1:
+            raise ValueError(f"n_samples must be an integer >= 1, got {n_samples!r}")
+        self.n_samples = int(n_samples)
+        if travel is not None and not travel.is_constant and config_poses is None:
+            raise ValueError("a travel cost needs config_poses")
+        self.travel = travel
+        self.config_poses = None if config_poses is None else np.asarray(config_poses, float)
+        if self.config_poses is not None and self.config_poses.shape != (shape[0], 4, 4):
+            raise ValueError(
+                f"config_poses must be ({shape[0]}, 4, 4), got {self.config_poses.shape}"
+            )
+        if isinstance(max_observations, bool) or int(max_observations) != max_observations:
+            raise ValueError(f"max_observations must be an integer, got {max_observations!r}")
+        if max_observations < 1:
+            raise ValueError(f"max_observations must be >= 1, got {max_observations}")
+        self.max_observations = int(max_observations)
+
+    @property
+    def helper_model(self) -> str:
+        return "shared" if self.own_model is None else "own"
+
+    @property
+    def sequential(self) -> bool:
+        """True when the helper may take more than one observation per episode."""
+        return self.max_observations > 1
 
     @property
     def num_configs(self) -> int:
@@ -87,8 +189,44 @@ class VoaPlanner:
     def num_poses(self) -> int:
         return int(self.grasp_scores.shape[0])
 
-    def decide(self, belief: ArrayLike, sensing_cost: float | None = None) -> VoaDecision:
-        """VOA of every configuration for ``belief`` (P,) and the configuration to take.
+    def costs(self, current_pose: ArrayLike | None, sensing_cost: float | None = None) -> NDArray:
+        """Cost of every configuration (X,) from ``current_pose`` ((4, 4) or None)."""
+        if self.travel is None:
+            cost = self.sensing_cost if sensing_cost is None else float(sensing_cost)
+            return np.full(self.num_configs, cost)
+        poses = (
+            self.config_poses
+            if self.config_poses is not None
+            else np.tile(np.eye(4), (self.num_configs, 1, 1))
+        )
+        return self.travel.costs(poses, current_pose)
+
+    def decide(
+        self,
+        belief: ArrayLike,
+        sensing_cost: float | None = None,
+        *,
+        helper_belief: ArrayLike | None = None,
+        current_pose: ArrayLike | None = None,
+        observations_taken: int = 0,
+        seed: int | None = 0,
+    ) -> VoaDecision:
+        """VOA of every configuration for the actor's ``belief`` (P,) and the one to take.
+
+        Parameters
+        ----------
+        belief : array_like, shape (P,)
+            The actor's current belief.
+        sensing_cost : float, optional
+            Overrides ``sensing_cost`` (constant cost only).
+        helper_belief : array_like, shape (P,), optional
+            The helper's own belief (``own`` model); default ``belief``.
+        current_pose : array_like, shape (4, 4), optional
+            The sensor's pose now, for the travel cost.
+        observations_taken : int
+            Observations already delivered in this episode.
+        seed : int, optional
+            Seed of the own model's samples.
 
         Raises
         ------
@@ -99,10 +237,18 @@ class VoaPlanner:
         b = as_belief(belief)
         if b.shape != (self.num_poses,):
             raise ValueError(f"belief has {b.shape[0]} weights, the pose set {self.num_poses}")
-        cost = self.sensing_cost if sensing_cost is None else float(sensing_cost)
-        voa = voa_all(b, self.grasp_scores, self.similarity_stack)
-        g0, without = best_grasp(b, self.grasp_scores)
-        choice = choose_assistance(voa, cost)
+        if self.own_model is None:
+            voa = voa_all(b, self.grasp_scores, self.similarity_stack)
+            stderr = np.zeros_like(voa)
+            g0, without = best_grasp(b, self.grasp_scores)
+        else:
+            b_h = b if helper_belief is None else as_belief(helper_belief, self.num_poses)
+            est = self.own_model.estimate(b_h, b, n_samples=self.n_samples, seed=seed)
+            voa, stderr = est.voa, est.stderr
+            g0, without = est.no_help_grasp, est.expected_without_help
+        costs = self.costs(current_pose, sensing_cost)
+        step = next_observation(voa, costs, observations_taken, self.max_observations)
+        choice = step.config_index
         with_help = without + (float(voa[choice]) if choice is not None else 0.0)
         return VoaDecision(
             voa=voa,
@@ -111,4 +257,9 @@ class VoaPlanner:
             expected_with_help=with_help,
             no_help_grasp=int(g0),
             decision_time=time.perf_counter() - start,
+            stderr=stderr,
+            costs=costs,
+            helper_model=self.helper_model,
+            reason=step.reason,
+            observations_taken=int(observations_taken),
         )

@@ -13,3 +13,9 @@ float64 expected_score_with_help     # expected grasp success after the chosen o
 float64 sensing_cost             # cost the best VOA had to exceed, grasp-success units
 bool assist                      # true: the helper senses from config_index and sends it
 float64 decision_time            # s spent computing the VOA of all configurations
+float64[] voa_stderr             # (|X|,) standard error of voa; 0: exact (helper_model "shared")
+float64[] costs                  # (|X|,) cost of an observation from each configuration now
+string helper_model              # "shared" (actor's belief, noise-free O_hat) or "own"
+bool sequential                  # true: the helper decides again after each observation; the actor grasps after its final word (assist false) or decision_timeout
+int32 observations_taken         # observations the helper delivered in this episode before this decision
+string reason                    # "assist", "no_gain", "budget_spent", "wrong object", "no_actor_belief", ...
