@@ -610,7 +610,7 @@ class _ReleaseCheck:
         if self.separated():
             self.fired_at = float(self.tw.world.data.time)
             return True
-        self.wait = 2  # the geometry changes little in 20 ms: test again in 60 ms
+        self.wait = 4  # the geometry changes little in 20 ms: test again in 100 ms
         return False
 
 
