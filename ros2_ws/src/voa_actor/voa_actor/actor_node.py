@@ -3,7 +3,11 @@
 Per ``/voa/episode``: start from the drop prior of the artifact and publish it (latched) on
 ``/voa/actor_belief``; wait for the helper's ``SensorChoice``. If it assists, wait for the
 ``Assistance`` (``assistance_timeout``), validate the observation, update the belief and
-publish it; then choose the grasp of maximal expected score and execute it through the UR5e
+publish it. A sequential helper (``SensorChoice.sequential``) decides again after every
+observation: the actor then waits for its next ``SensorChoice`` (``decision_timeout``) and
+grasps after the final one (``assist = false``); an observation it rejects is answered with
+its unchanged belief (``source: rejected_observation``) so the helper can go on. Then it
+chooses the grasp of maximal expected score and executes it through the UR5e
 URScript driver and the 2FG7 client (``execution: ur``) or only plan and check it
 (``execution: dry_run``), and publish ``GraspOutcome``. Without a decision or an observation in
 time, the actor grasps on its current belief. A rejected observation (wrong object,
@@ -78,6 +82,9 @@ class _EpisodeInbox:
     choice: SensorChoice | None = None
     assistance: Assistance | None = None
     event: threading.Event = field(default_factory=threading.Event)
+    #: Messages received so far: a sequential helper sends several choices and observations.
+    n_choices: int = 0
+    n_assistance: int = 0
 
 
 def scan_to_ranges(msg: Any, model: ObjectModel) -> np.ndarray:
@@ -322,6 +329,7 @@ class ActorNode(Node):
             box = self._inbox_for(msg.episode_id)
             if box is not None:
                 box.choice = msg
+                box.n_choices += 1
                 box.event.set()
 
     def _on_assistance(self, msg: Assistance) -> None:
@@ -329,6 +337,7 @@ class ActorNode(Node):
             box = self._inbox_for(msg.episode_id)
             if box is not None:
                 box.assistance = msg
+                box.n_assistance += 1
                 box.event.set()
                 return
             self._reject(
@@ -377,22 +386,49 @@ class ActorNode(Node):
         self.belief.reset()
         self._publish_belief(ep.episode_id, "prior")
         assisted, config = False, -1
-        if not self._wait_inbox(lambda b: b.choice is not None, self.decision_timeout):
-            self.get_logger().warning(
-                f"episode {ep.episode_id}: no SensorChoice within {self.decision_timeout} s; "
-                "grasping on the prior"
-            )
-        elif self._inbox.choice is not None and self._inbox.choice.assist:
-            if self._wait_inbox(lambda b: b.assistance is not None, self.assistance_timeout):
-                assert self._inbox.assistance is not None
-                assisted, config = self._apply(self._inbox.assistance)
-            else:
+        seen_choices = seen_obs = 0
+        # One round per helper decision; a one-shot helper (sequential false) makes one. A
+        # sequential helper decides again after every observation: the actor grasps after
+        # its final word (assist false) or when a decision or an observation is late.
+        while True:
+            if not self._wait_inbox(
+                lambda b, n=seen_choices: b.n_choices > n, self.decision_timeout
+            ):
+                self.get_logger().warning(
+                    f"episode {ep.episode_id}: no SensorChoice within {self.decision_timeout} s; "
+                    f"grasping on the {'prior' if seen_choices == 0 else 'current belief'}"
+                )
+                break
+            with self._inbox_lock:
+                choice, seen_choices = self._inbox.choice, self._inbox.n_choices
+            assert choice is not None
+            if not choice.assist:
+                self.get_logger().info(
+                    f"episode {ep.episode_id}: the helper declined to assist"
+                    if seen_obs == 0
+                    else f"episode {ep.episode_id}: the helper's final word after {seen_obs} "
+                    f"observations ({choice.reason})"
+                )
+                break
+            if not self._wait_inbox(
+                lambda b, n=seen_obs: b.n_assistance > n, self.assistance_timeout
+            ):
                 self.get_logger().warning(
                     f"episode {ep.episode_id}: no observation within {self.assistance_timeout} "
                     "s; grasping on the current belief"
                 )
-        else:
-            self.get_logger().info(f"episode {ep.episode_id}: the helper declined to assist")
+                break
+            with self._inbox_lock:
+                msg, seen_obs = self._inbox.assistance, self._inbox.n_assistance
+            assert msg is not None
+            used, cfg = self._apply(msg)
+            if used:
+                assisted, config = True, cfg
+            elif choice.sequential:
+                # The helper waits for a belief after each observation: say it is unchanged.
+                self._publish_belief(ep.episode_id, "rejected_observation")
+            if not choice.sequential:
+                break
         self._grasp(ep, assisted, config)
 
     def _apply(self, msg: Assistance) -> tuple[bool, int]:

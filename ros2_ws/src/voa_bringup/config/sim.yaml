@@ -15,6 +15,20 @@
     place_service: voa/sim/place_sensor
     move_timeout: 10.0
     observation_timeout: 10.0
+    # Issue #15; these defaults are the paper's decision: shared belief, noise-free O_hat, one
+    # observation, the same cost (sensing_cost, or cost_base when set) for every configuration.
+    helper_model: shared         # own: the helper's own belief and the noise model below
+    range_noise_std: 0.0         # m, own model: lidar range noise
+    beam_dropout: 0.0            # own model: probability that a beam is not measured (NaN)
+    depth_noise_std: 0.0         # m, own model: depth noise
+    n_samples: 32                # own model: Monte Carlo samples per configuration
+    seed: 0                      # own model: seed (with the episode id and the step)
+    cost_per_metre: 0.0          # cost per metre of sensor travel (success probability)
+    cost_per_radian: 0.0         # cost per radian of sensor rotation
+    max_observations: 1          # > 1: sequential, decide again after each observation
+    belief_timeout: 10.0         # s, sequential: wait for the actor's updated belief
+    travel_speed: 0.0            # m/s of the simulated mover (0: placed at once)
+    turn_speed: 0.0              # rad/s of the simulated mover (0: turned at once)
 /**/voa_actor:
   ros__parameters:
     execution: ur                # the real URScript/RTDE driver, against the simulated controller

@@ -9,8 +9,25 @@ that lost too many of the object's beams, NaN, is counted and skipped:
 :mod:`voa_core.scan_coverage`), and publish it as ``Assistance``. ``~/compute_voa`` answers
 the same computation for any belief.
 
+Helper model and sequential sensing (issue #15): ``helper_model`` ``shared`` (default: the
+actor's belief, the noise-free prediction, the paper's VOA) or ``own`` (the helper's own belief,
+starting from the artifact's drop prior and updated with its own observations, and its own
+stochastic sensor model ``range_noise_std`` / ``beam_dropout`` / ``depth_noise_std``; the
+general VOA estimated with ``n_samples`` samples per configuration, seeded by ``seed``, the
+episode and the step). The cost of an observation is ``cost_base + cost_per_metre * distance +
+cost_per_radian * rotation`` from the mover's current pose (``cost_base`` defaults to
+``sensing_cost``). With ``max_observations > 1`` the helper is sequential: after each
+``Assistance`` it waits (``belief_timeout``) for the actor's updated belief, decides again, and
+ends with a ``SensorChoice`` with ``assist = false`` and the reason (``no_gain``,
+``budget_spent``, ...); its ``SensorChoice`` messages say ``sequential = true`` so the actor
+waits for that final word.
+
 Parameters (all declared with units in their descriptors): ``artifact_dir``,
-``update_function``, ``sensing_cost``, ``mover``, ``move_timeout``, ``observation_timeout``,
+``update_function``, ``sensing_cost``, ``helper_model``, ``range_noise_std``,
+``beam_dropout``, ``depth_noise_std``, ``n_samples``, ``seed``, ``cost_base``,
+``cost_per_metre``, ``cost_per_radian``, ``max_observations``, ``belief_timeout``,
+``travel_speed`` and ``turn_speed`` (simulated mover), ``sensor_start_config``, ``mover``,
+``move_timeout``, ``observation_timeout``,
 ``settle_time``, ``min_measured_fraction``, ``scan_topic``, ``depth_topic``,
 ``camera_info_topic``, ``place_service``, ``arrival_topic``, ``camera_arm_host`` and ports,
 the camera arm's ``camera_arm_safety.*`` limits and ``camera_arm_tcp_offset``.
@@ -34,10 +51,14 @@ from visualization_msgs.msg import MarkerArray
 
 from voa_core import names
 from voa_core.artifact import ObjectModel, load_artifact
+from voa_core.depth_image import depth_to_metres, downsample_depth
+from voa_core.helper_voa import OwnModelVoa
 from voa_core.scan_coverage import DEFAULT_MIN_MEASURED_FRACTION, scan_coverage
+from voa_core.sensing_cost import TravelCost
+from voa_core.sensor_noise import StochasticSensorModel
 from voa_drivers.ur.safety import PARAMETER_DESCRIPTIONS, SafetyLimits
 from voa_helper.markers import build_markers
-from voa_helper.planner import VoaDecision, VoaPlanner
+from voa_helper.planner import HELPER_MODELS, VoaDecision, VoaPlanner, decision_seed
 from voa_helper.sensor_movers import (
     MOVER_NAMES,
     CameraArmMover,
@@ -80,6 +101,57 @@ class HelperNode(Node):
         update = p("update_function", "", _desc("similarity of the actor's update; '' = first"))
         self.sensing_cost = float(
             p("sensing_cost", 0.0, _desc("VOA must exceed this to assist (success prob.)")).value
+        )
+        helper_model = str(
+            p("helper_model", "shared", _desc(f"VOA model: {', '.join(HELPER_MODELS)}")).value
+        )
+        if helper_model not in HELPER_MODELS:
+            raise ValueError(f"helper_model must be one of {HELPER_MODELS}, got {helper_model!r}")
+        noise = StochasticSensorModel(
+            range_noise_std=float(
+                p("range_noise_std", 0.0, _desc("own model: lidar range noise std, m")).value
+            ),
+            beam_dropout=float(
+                p("beam_dropout", 0.0, _desc("own model: P(lidar beam not measured)")).value
+            ),
+            depth_noise_std=float(
+                p("depth_noise_std", 0.0, _desc("own model: depth noise std, m")).value
+            ),
+        )
+        n_samples = int(p("n_samples", 32, _desc("own model: samples per configuration")).value)
+        self.seed = int(p("seed", 0, _desc("own model: seed (with episode id and step)")).value)
+        cost_base = float(
+            p(
+                "cost_base",
+                self.sensing_cost,
+                _desc("fixed cost of an observation, success prob. (default sensing_cost)"),
+            ).value
+        )
+        travel = TravelCost(
+            base=cost_base,
+            per_metre=float(
+                p("cost_per_metre", 0.0, _desc("cost per metre of sensor travel")).value
+            ),
+            per_radian=float(
+                p("cost_per_radian", 0.0, _desc("cost per radian of sensor rotation")).value
+            ),
+        )
+        max_observations = int(
+            p("max_observations", 1, _desc("observations per episode; > 1: sequential")).value
+        )
+        self.belief_timeout = float(
+            p("belief_timeout", 10.0, _desc("s to wait for the actor's updated belief")).value
+        )
+        travel_speed = float(
+            p("travel_speed", 0.0, _desc("simulated mover speed, m/s (0: instant)")).value
+        )
+        turn_speed = float(
+            p("turn_speed", 0.0, _desc("simulated mover turn rate, rad/s (0: instant)")).value
+        )
+        start_config = int(
+            p(
+                "sensor_start_config", -1, _desc("configuration the sensor starts at; -1 unknown")
+            ).value
         )
         mover_name = p("mover", "simulated", _desc(f"sensor mover: {', '.join(MOVER_NAMES)}"))
         self.move_timeout = float(p("move_timeout", 30.0, _desc("s allowed to move")).value)
@@ -127,15 +199,32 @@ class HelperNode(Node):
         # The camera arm's own safety limits (never the actor's gripper TCP): parameters
         # camera_arm_safety.<name> and camera_arm_tcp_offset (default: the artifact's camera).
         self.camera_arm_limits = self._declare_camera_arm_limits()
+        stack = self.model.similarity[self.update_function]
+        own = None
+        if helper_model == "own":
+            own = OwnModelVoa(
+                self.model.grasp_scores,
+                self.model.similarity_input(),
+                self._similarity,
+                noise,
+                deterministic_likelihood=stack,
+                min_measured_fraction=self.min_measured_fraction,
+            )
         self.planner = VoaPlanner(
             self.model.grasp_scores,
-            self.model.similarity[self.update_function],
+            stack,
             self.sensing_cost,
+            own_model=own,
+            n_samples=n_samples,
+            travel=travel,
+            config_poses=self.model.sensor_poses,
+            max_observations=max_observations,
         )
         self.get_logger().info(
             f"loaded {self.model.object_id} ({self.model.sensor_type}): |P|={self.model.n_poses} "
             f"|G|={self.model.n_grasps} |X|={self.model.n_configs}, update "
-            f"{self.update_function}, cost {self.sensing_cost}"
+            f"{self.update_function}, helper model {helper_model} ({noise}, {n_samples} "
+            f"samples), cost {travel}, max_observations {max_observations}"
         )
 
         self._cb = ReentrantCallbackGroup()
@@ -181,6 +270,20 @@ class HelperNode(Node):
         self.mover = self._make_mover(
             mover_name.value, place_service, arrival_topic, arm_host, arm_script, arm_rtde, arm_dash
         )
+        if isinstance(self.mover, SimulatedMover):
+            if travel_speed < 0 or turn_speed < 0:
+                raise ValueError("travel_speed and turn_speed must be >= 0 (0: instant)")
+            self.mover.travel_speed, self.mover.turn_speed = travel_speed, turn_speed
+        if start_config >= 0:
+            if start_config >= self.model.n_configs:
+                raise ValueError(
+                    f"sensor_start_config {start_config} not in [0, {self.model.n_configs})"
+                )
+            self.mover.current_pose = np.array(self.model.sensor_poses[start_config])
+        # The actor's beliefs per episode, counted, so a sequential episode can wait for the
+        # one that follows its observation.
+        self._belief_cv = threading.Condition()
+        self._beliefs: dict[str, tuple[int, PoseBelief]] = {}
         self._joint_states: JointStatePublisher | None = None
         if isinstance(self.mover, CameraArmMover):
             ctrl = self.mover.controller
@@ -275,6 +378,12 @@ class HelperNode(Node):
 
     def _on_belief(self, msg: PoseBelief) -> None:
         self._show_belief(msg)
+        with self._belief_cv:
+            count = self._beliefs.get(msg.episode_id, (0, msg))[0] + 1
+            self._beliefs[msg.episode_id] = (count, msg)
+            while len(self._beliefs) > 64:  # keep the recent episodes only
+                self._beliefs.pop(next(iter(self._beliefs)))
+            self._belief_cv.notify_all()
         if msg.source != "prior" or msg.episode_id in self._handled:
             return
         self._handled.add(msg.episode_id)
@@ -318,6 +427,8 @@ class HelperNode(Node):
                 self.get_logger().error(f"episode {msg.episode_id}: {exc!r}")
 
     def _assist(self, belief_msg: PoseBelief) -> None:
+        """One episode: decide, sense, send; with a sequential helper, again on the actor's
+        updated belief until the stop rule or the budget ends it (final ``assist = false``)."""
         ep = belief_msg.episode_id
         if belief_msg.object_id != self.model.object_id:
             self.get_logger().error(
@@ -326,17 +437,56 @@ class HelperNode(Node):
             )
             self._publish_choice(belief_msg, None, decline_reason="wrong object")
             return
-        decision = self.planner.decide(np.asarray(belief_msg.weights, dtype=np.float64))
-        self.decisions += 1
-        self._publish_choice(belief_msg, decision)
-        self._publish_markers(decision=decision)
-        if not decision.assist:
-            self.get_logger().info(
-                f"episode {ep}: max VOA {decision.voa.max():.4f} <= cost {self.sensing_cost}: "
-                "no assistance"
+        actor_belief = np.asarray(belief_msg.weights, dtype=np.float64)
+        # The helper's own belief starts from its own prior (the artifact's drop prior).
+        helper_belief = np.asarray(self.model.pose_set.weights, dtype=np.float64)
+        own = self.planner.own_model
+        taken = 0
+        while True:
+            decision = self.planner.decide(
+                actor_belief,
+                helper_belief=helper_belief if own is not None else None,
+                current_pose=self.mover.current_pose,
+                observations_taken=taken,
+                seed=decision_seed(self.seed, ep, taken),
             )
-            return
-        x = int(decision.config_index)  # type: ignore[arg-type]
+            self.decisions += 1
+            self._publish_choice(belief_msg, decision)
+            self._publish_markers(decision=decision)
+            if not decision.assist:
+                self.get_logger().info(
+                    f"episode {ep}: max VOA {decision.voa.max():.4f}, costs "
+                    f"{decision.costs.min():.4f}..{decision.costs.max():.4f}, {taken} "
+                    f"observations: no (further) assistance ({decision.reason})"
+                )
+                return
+            x = int(decision.config_index)  # type: ignore[arg-type]
+            with self._belief_cv:
+                seen = self._beliefs.get(ep, (0, belief_msg))[0]
+            sent = self._observe(ep, x)
+            if not self.planner.sequential:
+                return
+            if sent is None:
+                self._publish_choice(belief_msg, None, decline_reason="no_observation")
+                return
+            taken += 1
+            if own is not None:
+                obs = self._observation_array(sent)
+                if obs is not None:
+                    helper_belief = own.helper_update(helper_belief, obs, x).posterior
+            updated = self._wait_actor_belief(ep, seen, self.belief_timeout)
+            if updated is None:
+                self.get_logger().error(
+                    f"episode {ep}: no updated belief from the actor within "
+                    f"{self.belief_timeout} s; stopping"
+                )
+                self._publish_choice(belief_msg, None, decline_reason="no_actor_belief")
+                return
+            actor_belief = np.asarray(updated.weights, dtype=np.float64)
+
+    def _observe(self, ep: str, x: int) -> Any | None:
+        """Move to configuration ``x``, take a usable observation, publish ``Assistance``;
+        the sensor message sent, or None (the reason is logged)."""
         pose = self.model.sensor_poses[x]
         goal = PoseStamped()
         goal.header.frame_id = names.WORLD_FRAME
@@ -346,7 +496,7 @@ class HelperNode(Node):
         moved = self.mover.move_to(x, pose, self.move_timeout)
         if not moved.success:
             self.get_logger().error(f"episode {ep}: sensor mover failed: {moved.message}")
-            return
+            return None
         arrived = time.monotonic()
         self._show_sensor(pose if moved.reached is None else moved.reached)
         obs = self._usable_observation(ep, x, arrived + self.settle_time)
@@ -355,7 +505,7 @@ class HelperNode(Node):
                 f"episode {ep}: no usable observation within {self.observation_timeout} s after "
                 "arrival"
             )
-            return
+            return None
         _, sensor_msg, info = obs
         out = Assistance()
         out.header.stamp = self.get_clock().now().to_msg()
@@ -373,6 +523,43 @@ class HelperNode(Node):
                 out.camera_info = info
         self.pub_assist.publish(out)
         self.get_logger().info(f"episode {ep}: sent the observation from configuration {x}")
+        return sensor_msg
+
+    def _wait_actor_belief(self, ep: str, seen: int, timeout: float) -> PoseBelief | None:
+        """The actor's next belief of episode ``ep`` (after ``seen`` of them), or None."""
+        deadline = time.monotonic() + timeout
+        with self._belief_cv:
+            while True:
+                count, msg = self._beliefs.get(ep, (0, None))
+                if count > seen and msg is not None:
+                    return msg
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._belief_cv.wait(left)
+
+    def _observation_array(self, sensor_msg: Any) -> np.ndarray | None:
+        """A sent observation in the form the similarity compares (lidar ranges (B,) float32
+        m; depth downsampled (h, w) float32 m, 0 = invalid), or None if it cannot be read."""
+        try:
+            if self.model.sensor_type == "lidar":
+                return np.asarray(sensor_msg.ranges, dtype=np.float32)
+            depth = depth_to_metres(
+                sensor_msg.encoding,
+                sensor_msg.width,
+                sensor_msg.height,
+                sensor_msg.step,
+                sensor_msg.is_bigendian,
+                bytes(sensor_msg.data),
+            )
+            return (
+                downsample_depth(depth, self.model.downsample)
+                if self.model.downsample > 1
+                else depth
+            )
+        except ValueError as exc:
+            self.get_logger().warning(f"own belief not updated: {exc}")
+            return None
 
     def _usable_observation(self, ep: str, x: int, not_before: float) -> tuple | None:
         """The first observation after ``not_before`` (monotonic s) that the actor can use,
@@ -424,10 +611,17 @@ class HelperNode(Node):
         msg.sensor_type = self.model.sensor_type
         msg.update_function = self.update_function
         msg.sensing_cost = self.sensing_cost
+        msg.helper_model = self.planner.helper_model
+        msg.sequential = self.planner.sequential
         if decision is None:
             msg.config_index = -1
             msg.assist = False
+            msg.reason = decline_reason
         else:
+            msg.voa_stderr = [float(v) for v in decision.stderr]
+            msg.costs = [float(v) for v in decision.costs]
+            msg.observations_taken = int(decision.observations_taken)
+            msg.reason = decision.reason
             msg.voa = [float(v) for v in decision.voa]
             msg.expected_score_without_help = decision.expected_without_help
             msg.expected_score_with_help = decision.expected_with_help
@@ -436,6 +630,8 @@ class HelperNode(Node):
             msg.config_index = -1 if decision.config_index is None else int(decision.config_index)
             if decision.config_index is not None:
                 msg.sensor_pose = matrix_to_pose_msg(self.model.sensor_poses[decision.config_index])
+                # The cost the chosen configuration's VOA had to exceed.
+                msg.sensing_cost = float(decision.costs[decision.config_index])
         self.pub_choice.publish(msg)
 
     # -- TF and markers ---------------------------------------------------------------------

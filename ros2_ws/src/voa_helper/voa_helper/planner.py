@@ -190,8 +190,9 @@ class VoaPlanner:
         return int(self.grasp_scores.shape[0])
 
     def costs(self, current_pose: ArrayLike | None, sensing_cost: float | None = None) -> NDArray:
-        """Cost of every configuration (X,) from ``current_pose`` ((4, 4) or None)."""
-        if self.travel is None:
+        """Cost of every configuration (X,) from ``current_pose`` ((4, 4) or None); a given
+        ``sensing_cost`` overrides the model (the same cost for every configuration)."""
+        if sensing_cost is not None or self.travel is None:
             cost = self.sensing_cost if sensing_cost is None else float(sensing_cost)
             return np.full(self.num_configs, cost)
         poses = (
@@ -218,7 +219,7 @@ class VoaPlanner:
         belief : array_like, shape (P,)
             The actor's current belief.
         sensing_cost : float, optional
-            Overrides ``sensing_cost`` (constant cost only).
+            Overrides the cost model: this cost for every configuration.
         helper_belief : array_like, shape (P,), optional
             The helper's own belief (``own`` model); default ``belief``.
         current_pose : array_like, shape (4, 4), optional

@@ -17,7 +17,11 @@ One interface, four ways, selected by the helper node's ``mover`` parameter:
     The sensor is already where it must be (fixed sensor, replay, dry runs).
 
 Every mover waits with a named timeout and returns a :class:`MoveResult`; none raises on a
-failed move (the helper then declines to assist and says why).
+failed move (the helper then declines to assist and says why). Every mover reports where its
+sensor is (:attr:`SensorMover.current_pose`, world, None until known): the pose it last
+reached, or for the mobile base the last arrival it heard; the helper's travel cost starts
+from it. The simulated mover can take time like a real one: ``distance / travel_speed +
+rotation / turn_speed`` seconds from its current pose before it places the sensor.
 """
 
 from __future__ import annotations
@@ -62,6 +66,9 @@ class SensorMover(ABC):
     """Moves the sensor to a configuration and reports when it is there."""
 
     name: str = ""
+    #: Where the sensor is now, (4, 4) sensor -> world, or None while unknown; every mover
+    #: sets it to the pose it reached after a successful move.
+    current_pose: NDArray[np.float64] | None = None
 
     @abstractmethod
     def move_to(self, config_index: int, pose: NDArray[np.float64], timeout: float) -> MoveResult:
@@ -79,6 +86,7 @@ class NoMover(SensorMover):
     name = "none"
 
     def move_to(self, config_index: int, pose: NDArray[np.float64], timeout: float) -> MoveResult:
+        self.current_pose = np.array(pose, dtype=np.float64)
         return MoveResult(True, "sensor assumed in place", pose)
 
 
@@ -95,18 +103,47 @@ class SimulatedMover(SensorMover):
 
     name = "simulated"
 
-    def __init__(self, node: Any, service: str = names.PLACE_SENSOR_SERVICE) -> None:
+    def __init__(
+        self,
+        node: Any,
+        service: str = names.PLACE_SENSOR_SERVICE,
+        travel_speed: float = 0.0,
+        turn_speed: float = 0.0,
+    ) -> None:
         from voa_interfaces.srv import PlaceSensor
 
         self._srv_type = PlaceSensor
         self._node = node
         self._client = node.create_client(PlaceSensor, service)
         self._service = service
+        #: m/s and rad/s of the simulated travel (0: placed at once).
+        self.travel_speed = float(travel_speed)
+        self.turn_speed = float(turn_speed)
+        self._cancelled = threading.Event()
+
+    def travel_time(self, pose: NDArray[np.float64]) -> float:
+        """Seconds the move from :attr:`current_pose` to ``pose`` takes (0 when unknown)."""
+        from voa_core.sensing_cost import pose_distance
+
+        if self.current_pose is None:
+            return 0.0
+        dist, angle = pose_distance(self.current_pose, pose)
+        t = 0.0
+        if self.travel_speed > 0:
+            t += float(dist) / self.travel_speed
+        if self.turn_speed > 0:
+            t += float(angle) / self.turn_speed
+        return t
 
     def move_to(self, config_index: int, pose: NDArray[np.float64], timeout: float) -> MoveResult:
         from voa_ros_common.conversions import matrix_to_pose_msg
 
         deadline = time.monotonic() + timeout
+        travel = self.travel_time(pose)
+        if travel > timeout:
+            return MoveResult(False, f"the move takes {travel:.2f} s, more than {timeout} s")
+        if self._cancelled.wait(travel):  # the simulated drive, interruptible
+            return MoveResult(False, "mover cancelled")
         if not self._client.wait_for_service(timeout_sec=max(0.0, timeout)):
             return MoveResult(False, f"service {self._service} not available after {timeout} s")
         req = self._srv_type.Request()
@@ -125,7 +162,13 @@ class SimulatedMover(SensorMover):
             return MoveResult(False, getattr(res, "message", "service call failed"))
         from voa_ros_common.conversions import pose_msg_to_matrix
 
-        return MoveResult(True, res.message, pose_msg_to_matrix(res.reached.pose))
+        reached = pose_msg_to_matrix(res.reached.pose)
+        self.current_pose = reached
+        return MoveResult(True, res.message, reached)
+
+    def cancel(self) -> None:
+        """Stop a simulated drive in progress."""
+        self._cancelled.set()
 
 
 class MobileLidarMover(SensorMover):
@@ -162,6 +205,7 @@ class MobileLidarMover(SensorMover):
         from voa_ros_common.conversions import pose_msg_to_matrix
 
         self._arrived = pose_msg_to_matrix(msg.pose)
+        self.current_pose = self._arrived  # the base says where it is, goal or not
         self._event.set()
 
     def move_to(self, config_index: int, pose: NDArray[np.float64], timeout: float) -> MoveResult:
@@ -235,6 +279,7 @@ class ManualMover(SensorMover):
             if self._event.wait(timeout):
                 if self._cancelled.is_set():
                     return MoveResult(False, "cancelled while waiting for the operator")
+                self.current_pose = np.array(pose, dtype=np.float64)
                 return MoveResult(True, "operator confirmed", pose)
             return MoveResult(False, f"operator did not confirm within {timeout} s")
         finally:
@@ -295,7 +340,9 @@ class CameraArmMover(SensorMover):
         try:
             self._controller.movej(self._q[config_index], timeout=timeout)
         except Exception as exc:  # the driver's error tree; report, never retry blindly
+            self.current_pose = None  # stopped somewhere on the way
             return MoveResult(False, f"camera arm: {exc}")
+        self.current_pose = np.array(pose, dtype=np.float64)
         return MoveResult(True, "camera arm in place", pose)
 
     def cancel(self) -> None:
