@@ -14,6 +14,8 @@ bool success                     # object lifted and held (measured); false if n
 string reason                    # "" on success, else e.g. "protective_stop", "no_grip_detected"
 string failed_step               # "" on success; else "plan", "connect" or the grasp step:
                                  # open, pre_grasp, approach, close, lift, retreat
-string[] steps_completed         # grasp steps carried out before the failure (all on success)
+string[] steps_completed         # grasp steps carried out: those before a driver failure;
+                                 # all six when the sequence ran through (on success, and
+                                 # after a grip that caught nothing: failed_step "close")
 int32 commands_sent              # arm programs + gripper commands sent; -1 = unknown
 float64[] belief                 # (|P|,) the belief the grasp was chosen on
