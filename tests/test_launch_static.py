@@ -194,6 +194,16 @@ def test_a_missing_artifact_is_an_error(tmp_path: Path) -> None:
     assert check_artifact(tmp_path) == tmp_path
 
 
+def test_an_artifact_of_another_object_or_sensor_is_an_error(tmp_path: Path) -> None:
+    """``sensor:=depth`` with the lidar artifact's folder stops the launch, naming both."""
+    (tmp_path / "model.yaml").write_text("object_id: mug\nsensor_type: lidar\n")
+    assert check_artifact(tmp_path, "mug", "lidar") == tmp_path
+    with pytest.raises(ParameterFileError, match="'mug' with sensor 'lidar', not 'depth'"):
+        check_artifact(tmp_path, "mug", "depth")
+    with pytest.raises(ParameterFileError, match="not 'marker' \\(object_id\\)"):
+        check_artifact(tmp_path, "marker", "lidar")
+
+
 @pytest.mark.parametrize("launch_file", ["sim.launch.py", "lab.launch.py"])
 def test_launch_files_stop_on_missing_files_and_take_rviz_and_namespace(launch_file: str) -> None:
     """The launch files resolve their parameter files and the artifact through the checked

@@ -79,7 +79,7 @@ def _nodes(context, *_args, **_kwargs):
     # Raised here, the error ends the launch before any node starts (no half-configured graph).
     # Each node gets its sections as a dict (node_parameters): that holds in a namespace too.
     files = [str(f) for f in parameter_files("lab", obj, sensor, os.path.join(share, "config"))]
-    artifact = str(check_artifact(artifact))
+    artifact = str(check_artifact(artifact, obj, sensor))
     robot = {
         "robot_host": LaunchConfiguration("robot_ip").perform(context),
         "gripper_host": LaunchConfiguration("gripper_ip").perform(context),

@@ -30,7 +30,7 @@ def _nodes(context, *_args, **_kwargs):
     # Raised here, the error ends the launch before any node starts (no half-configured graph).
     # Each node gets its sections as a dict (node_parameters): that holds in a namespace too.
     files = [str(f) for f in parameter_files("sim", obj, sensor, os.path.join(share, "config"))]
-    common = {"artifact_dir": str(check_artifact(artifact))}
+    common = {"artifact_dir": str(check_artifact(artifact, obj, sensor))}
     nodes = [
         Node(
             package="voa_sim_bridge",

@@ -94,14 +94,32 @@ def parameter_files(
     return files
 
 
-def check_artifact(path: str | Path) -> Path:
-    """``path`` if it holds an artifact (``model.yaml`` from ``voa prepare``), else an error."""
+def check_artifact(
+    path: str | Path, object_name: str | None = None, sensor: str | None = None
+) -> Path:
+    """``path`` if it holds an artifact (``model.yaml`` from ``voa prepare``) of
+    ``object_name`` and ``sensor`` (when given), else an error naming what is there."""
     p = Path(path).expanduser()
-    if not (p / "model.yaml").is_file():
+    meta_path = p / "model.yaml"
+    if not meta_path.is_file():
         raise ParameterFileError(
             f"artifact_dir {str(p)!r} holds no artifact (no model.yaml): build it with "
             f"`voa prepare <spec> --out {p}` or pass artifact_dir:=<folder>"
         )
+    try:
+        meta = yaml.safe_load(meta_path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ParameterFileError(f"{meta_path}: not YAML ({exc})") from exc
+    if not isinstance(meta, dict):
+        raise ParameterFileError(f"{meta_path}: not a mapping")
+    for field, want in (("object_id", object_name), ("sensor_type", sensor)):
+        have = meta.get(field)
+        if want is not None and have != want:
+            raise ParameterFileError(
+                f"artifact_dir {str(p)!r} is an artifact of {meta.get('object_id')!r} with "
+                f"sensor {meta.get('sensor_type')!r}, not {want!r} ({field}): pass the "
+                f"artifact_dir of {object_name}_{sensor}"
+            )
     return p
 
 
