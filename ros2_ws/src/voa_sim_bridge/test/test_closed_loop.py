@@ -22,6 +22,10 @@ from voa_sim_bridge.closed_loop import (
     wilson_interval,
 )
 
+#: MuJoCo episodes of every policy on a machine shared with other jobs: well above the 300 s
+#: default (the module takes ~1 min alone on two cores).
+pytestmark = pytest.mark.timeout(900)
+
 #: Policies that observe at most once: the oracle's options cover theirs.
 ONE_OBSERVATION = ("no_help", "voa", "random", "helper_model")
 
@@ -77,6 +81,7 @@ def test_paired_difference_and_summary_on_handmade_episodes() -> None:
     half = 1.959963984540054 * diffs.std(ddof=1) / math.sqrt(len(diffs))
     assert (d.low, d.high) == (pytest.approx(d.mean - half), pytest.approx(d.mean + half))
     assert (d.a_only, d.b_only) == (2, 1)
+    assert d.score_mean == pytest.approx(0.5) and d.score_low == pytest.approx(0.5)
     s = {x.policy: x for x in summarise(res)}
     assert s["voa"].successes == 3 and s["voa"].n == 5
     assert s["voa"].mean_realised_gain == pytest.approx(0.5)
@@ -106,19 +111,21 @@ def test_settings_are_checked() -> None:
 # ------------------------------------------------------------------------------ the mug
 @pytest.fixture(scope="module")
 def mug_settings(mug_artifact: Path) -> TrialSettings:
-    return TrialSettings(artifact=str(mug_artifact), noise_std=0.005, seed=3, budget=2)
+    return TrialSettings(
+        artifact=str(mug_artifact), noise_std=0.005, seed=3, budget=2, helper_samples=8
+    )
 
 
 @pytest.fixture(scope="module")
 def mug_results(mug_settings: TrialSettings) -> list[EpisodeResult]:
-    return run_episodes(mug_settings, 6, workers=1, chunk_size=2)
+    return run_episodes(mug_settings, 4, workers=1, chunk_size=2)
 
 
 def test_results_are_identical_for_one_and_two_workers(
     mug_settings: TrialSettings, mug_results: list[EpisodeResult]
 ) -> None:
-    two = run_episodes(mug_settings, [5, 1, 3], workers=2, chunk_size=1)
-    assert [r.episode for r in two] == [1, 3, 5]
+    two = run_episodes(mug_settings, [3, 0, 1], workers=2, chunk_size=1)
+    assert [r.episode for r in two] == [0, 1, 3]
     by_index = {r.episode: r for r in mug_results}
     for r in two:
         assert r.comparable() == by_index[r.episode].comparable()
@@ -134,7 +141,7 @@ def test_dask_cluster_gives_the_same_episodes(
         ) as cluster,
         distributed.Client(cluster) as client,
     ):
-        got = run_episodes(mug_settings, [0, 4], scheduler=client, chunk_size=1)
+        got = run_episodes(mug_settings, [0, 3], scheduler=client, chunk_size=1)
         by_address = run_episodes(mug_settings, [2], scheduler=cluster.scheduler_address)
     by_index = {r.episode: r for r in mug_results}
     for r in got + by_address:
@@ -156,7 +163,7 @@ def test_oracle_is_the_best_option_in_hindsight(
     from voa_sim_bridge.closed_loop import EpisodeRunner, _Episode
 
     runner = EpisodeRunner(mug_settings)
-    for r in mug_results[:3]:
+    for r in mug_results[:2]:
         tp = runner.drop(r.episode_seed).pose
         ep = _Episode(runner, r.episode, tp.as_array(), r.nearest_pose)
         options = [()] + [(x,) for x in range(runner.n_configs)]

@@ -306,15 +306,17 @@ def _run_md(run: dict[str, Any]) -> list[str]:
         lines += [
             "",
             "Paired differences on the same drops (success a - success b, 95 % normal "
-            "interval; a only / b only = episodes only one of them succeeded):",
+            "interval; a only / b only = episodes only one of them succeeded; the same for "
+            "Gamma at the true pose):",
             "",
-            "| a - b | mean | 95 % interval | a only | b only |",
-            "|---|---|---|---|---|",
+            "| a - b | success | 95 % interval | a only | b only | Gamma | 95 % interval |",
+            "|---|---|---|---|---|---|---|",
         ]
         for p in run["paired"]:
             lines.append(
                 f"| {p['a']} - {p['b']} | {_f(p['mean'])} | [{_f(p['low'])}, {_f(p['high'])}] "
-                f"| {p['a_only']} | {p['b_only']} |"
+                f"| {p['a_only']} | {p['b_only']} | {_f(p['score_mean'])} | "
+                f"[{_f(p['score_low'])}, {_f(p['score_high'])}] |"
             )
     lines += [
         "",

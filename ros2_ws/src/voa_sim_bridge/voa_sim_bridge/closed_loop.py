@@ -970,6 +970,9 @@ class PairedDifference:
         Mean difference and its 95 % normal-approximation interval.
     a_only, b_only : int
         Episodes where only ``a`` / only ``b`` succeeded (the discordant pairs).
+    score_mean, score_low, score_high : float
+        The same for the grasp-score model's view, ``Gamma[t, g_a] - Gamma[t, g_b]`` (episodes
+        with a nearest pose).
     """
 
     a: str
@@ -979,6 +982,9 @@ class PairedDifference:
     high: float
     a_only: int
     b_only: int
+    score_mean: float = math.nan
+    score_low: float = math.nan
+    score_high: float = math.nan
 
 
 def paired_difference(
@@ -988,14 +994,24 @@ def paired_difference(
     sa = np.array([r.outcomes[a].success for r in results], dtype=np.float64)
     sb = np.array([r.outcomes[b].success for r in results], dtype=np.float64)
     d = sa - sb
+    if d.size == 0:
+        return PairedDifference(a, b, math.nan, math.nan, math.nan, 0, 0)
+    mean, lo, hi = _mean_interval(d, z)
+    g = np.array([r.outcomes[a].model_score - r.outcomes[b].model_score for r in results])
+    s_mean, s_lo, s_hi = _mean_interval(g[np.isfinite(g)], z)
+    return PairedDifference(
+        a, b, mean, lo, hi, int((d > 0).sum()), int((d < 0).sum()), s_mean, s_lo, s_hi
+    )
+
+
+def _mean_interval(d: NDArray[np.float64], z: float) -> tuple[float, float, float]:
+    """Mean and its normal-approximation interval ``mean -+ z s / sqrt(n)`` (NaN if n < 2)."""
     n = d.size
     if n == 0:
-        return PairedDifference(a, b, math.nan, math.nan, math.nan, 0, 0)
+        return math.nan, math.nan, math.nan
     mean = float(d.mean())
     half = z * float(d.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
-    return PairedDifference(
-        a, b, mean, mean - half, mean + half, int((d > 0).sum()), int((d < 0).sum())
-    )
+    return mean, mean - half, mean + half
 
 
 def _nanmean(v: Sequence[float]) -> float:
