@@ -207,3 +207,102 @@ def test_travel_cost_changes_the_choice(probe, launch_node, mug_artifact) -> Non
     assert choices[0].config_index == s != x_star
     np.testing.assert_allclose(choices[0].costs, per_metre * d, atol=1e-9)
     assert outcome.config_index == s
+
+
+def test_two_actors_the_larger_net_voa_is_served_first(probe, launch_node, mug_artifact) -> None:
+    """Two actors in namespaces a and b with different update functions (tau1, tau2): the
+    helper serves the one whose best net VOA is larger first, then the other, one observation
+    each (max_observations), and ends each with its final word (budget_spent)."""
+    from voa_core.voa import voa_all
+    from voa_interfaces.msg import Assistance, Episode, GraspOutcome, SensorChoice
+    from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
+
+    model, _, _ = _model(mug_artifact)
+    prior = np.asarray(model.pose_set.weights)
+    functions = {"a": "lidar_equivalence", "b": UPDATE}
+    voa = {
+        ns: voa_all(prior, model.grasp_scores, np.asarray(model.similarity[fn]))
+        for ns, fn in functions.items()
+    }
+    assert min(v.max() for v in voa.values()) > 0 and voa["a"].max() != voa["b"].max()
+    first = max(voa, key=lambda ns: voa[ns].max())
+    second = "b" if first == "a" else "a"
+    procs = [
+        launch_node(
+            "predicted_sensor",
+            python_node(
+                "voa_sim_bridge.predicted_sensor_node",
+                params={"artifact_dir": str(mug_artifact), "true_pose_index": 0},
+            ),
+        ),
+        launch_node(
+            "helper",
+            bringup_node(
+                "voa_helper.helper_node",
+                params={
+                    "artifact_dir": str(mug_artifact),
+                    "actor_namespaces": ["a", "b"],
+                    "actor_update_functions": [functions["a"], functions["b"]],
+                    "actor_gather_time": 3.0,
+                },
+            ),
+        ),
+    ]
+    for ns, fn in functions.items():
+        procs.append(
+            launch_node(
+                f"actor_{ns}",
+                bringup_node(
+                    "voa_actor.actor_node",
+                    params={
+                        "artifact_dir": str(mug_artifact),
+                        "execution": "dry_run",
+                        "update_function": fn,
+                        "decision_timeout": 40.0,
+                    },
+                    namespace=ns,
+                ),
+            )
+        )
+    choices = {
+        ns: probe.collect(SensorChoice, f"/{ns}/{names.SENSOR_CHOICE_TOPIC}", QOS_LATCHED)
+        for ns in functions
+    }
+    assists = {
+        ns: probe.collect(Assistance, f"/{ns}/{names.ASSISTANCE_TOPIC}", QOS_RELIABLE)
+        for ns in functions
+    }
+    outcomes = {
+        ns: probe.collect(GraspOutcome, f"/{ns}/{names.GRASP_OUTCOME_TOPIC}", QOS_RELIABLE)
+        for ns in functions
+    }
+    pubs = {
+        ns: probe.episode_publisher(
+            episode_readers=1, belief_readers=1, timeout=30.0, processes=procs, namespace=f"/{ns}"
+        )
+        for ns in functions
+    }
+    for ns, pub in pubs.items():
+        pub.publish(Episode(episode_id=f"two-{ns}", object_id="mug", drop_height=0.2))
+    for ns in functions:
+        probe.wait_for_messages(outcomes[ns], 1, f"a GraspOutcome in /{ns}", TIMEOUT_EPISODE, procs)
+    probe.spin_until(
+        lambda: all(len(choices[ns]) >= 2 for ns in functions), 10.0, "final words", procs
+    )
+
+    def stamp(m) -> float:
+        return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+
+    for ns in functions:
+        cs = choices[ns]
+        assert [(c.assist, c.reason) for c in cs] == [(True, "assist"), (False, "budget_spent")]
+        assert all(c.sequential for c in cs)
+        assert cs[0].update_function == functions[ns]
+        np.testing.assert_allclose(cs[0].voa, voa[ns], atol=1e-9)
+        assert cs[0].config_index == int(np.argmax(voa[ns]))
+        assert len(assists[ns]) == 1 and outcomes[ns][0].assisted
+    # The larger net VOA first: its choice and its observation before the other's choice.
+    assert stamp(choices[first][0]) < stamp(choices[second][0])
+    assert stamp(assists[first][0]) < stamp(choices[second][0])
+    # The first actor's final word comes at the decision that serves the second.
+    assert stamp(choices[first][1]) <= stamp(choices[second][0]) + 1e-3

@@ -39,6 +39,7 @@ import queue
 import sys
 import threading
 import time
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -56,6 +57,7 @@ from voa_core.helper_voa import OwnModelVoa
 from voa_core.scan_coverage import DEFAULT_MIN_MEASURED_FRACTION, scan_coverage
 from voa_core.sensing_cost import TravelCost
 from voa_core.sensor_noise import StochasticSensorModel
+from voa_core.sequential import SequentialScheduler
 from voa_drivers.ur.safety import PARAMETER_DESCRIPTIONS, SafetyLimits
 from voa_helper.markers import build_markers
 from voa_helper.planner import HELPER_MODELS, VoaDecision, VoaPlanner, decision_seed
@@ -88,6 +90,25 @@ from voa_ros_common.tf import (
 
 def _desc(text: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=text)
+
+
+def _in(namespace: str, name: str) -> str:
+    """``name`` in an actor's ``namespace`` ('' = the helper's own; relative unless absolute)."""
+    ns = namespace.rstrip("/")
+    return f"{ns}/{name}" if ns else name
+
+
+@dataclass
+class _ActorLink:
+    """One actor the helper serves: its namespace, update function, planner and publishers."""
+
+    index: int
+    namespace: str
+    update_function: str
+    planner: VoaPlanner
+    similarity: Any
+    pub_choice: Any
+    pub_assist: Any
 
 
 class HelperNode(Node):
@@ -153,6 +174,23 @@ class HelperNode(Node):
                 "sensor_start_config", -1, _desc("configuration the sensor starts at; -1 unknown")
             ).value
         )
+        actor_namespaces = list(
+            p(
+                "actor_namespaces",
+                [""],
+                _desc("namespaces of the actors served (relative to the helper's); [''] = its own"),
+            ).value
+        )
+        actor_functions = list(
+            p(
+                "actor_update_functions",
+                [""],
+                _desc("each actor's update function ('' = update_function), as actor_namespaces"),
+            ).value
+        )
+        self.gather_time = float(
+            p("actor_gather_time", 1.0, _desc("s to collect the actors' priors (several)")).value
+        )
         mover_name = p("mover", "simulated", _desc(f"sensor mover: {', '.join(MOVER_NAMES)}"))
         self.move_timeout = float(p("move_timeout", 30.0, _desc("s allowed to move")).value)
         self.observation_timeout = float(
@@ -199,49 +237,75 @@ class HelperNode(Node):
         # The camera arm's own safety limits (never the actor's gripper TCP): parameters
         # camera_arm_safety.<name> and camera_arm_tcp_offset (default: the artifact's camera).
         self.camera_arm_limits = self._declare_camera_arm_limits()
-        stack = self.model.similarity[self.update_function]
-        own = None
-        if helper_model == "own":
-            own = OwnModelVoa(
-                self.model.grasp_scores,
-                self.model.similarity_input(),
-                self._similarity,
-                noise,
-                deterministic_likelihood=stack,
-                min_measured_fraction=self.min_measured_fraction,
+        if not actor_namespaces:
+            actor_namespaces = [""]
+        if actor_functions == [""]:
+            actor_functions = [""] * len(actor_namespaces)
+        if len(actor_functions) != len(actor_namespaces):
+            raise ValueError(
+                f"actor_update_functions has {len(actor_functions)} entries for "
+                f"{len(actor_namespaces)} actor_namespaces"
             )
-        self.planner = VoaPlanner(
-            self.model.grasp_scores,
-            stack,
-            self.sensing_cost,
-            own_model=own,
+        if len(set(actor_namespaces)) != len(actor_namespaces):
+            raise ValueError(f"actor_namespaces repeats a namespace: {actor_namespaces}")
+        self._planner_args = dict(
+            helper_model=helper_model,
+            noise=noise,
             n_samples=n_samples,
             travel=travel,
-            config_poses=self.model.sensor_poses,
             max_observations=max_observations,
+        )
+        planners: dict[str, VoaPlanner] = {}
+        for fn in actor_functions:
+            name = fn or self.update_function
+            if name not in self.model.similarity:
+                raise ValueError(f"update function {name!r} not in the artifact (has {functions})")
+            if name not in planners:
+                planners[name] = self._make_planner(name)
+        self.planner = (
+            planners[self.update_function]
+            if (self.update_function in planners)
+            else self._make_planner(self.update_function)
         )
         self.get_logger().info(
             f"loaded {self.model.object_id} ({self.model.sensor_type}): |P|={self.model.n_poses} "
             f"|G|={self.model.n_grasps} |X|={self.model.n_configs}, update "
             f"{self.update_function}, helper model {helper_model} ({noise}, {n_samples} "
-            f"samples), cost {travel}, max_observations {max_observations}"
+            f"samples), cost {travel}, max_observations {max_observations}, actors "
+            f"{actor_namespaces}"
         )
-
         self._cb = ReentrantCallbackGroup()
-        self.pub_choice = self.create_publisher(
-            SensorChoice, names.SENSOR_CHOICE_TOPIC, QOS_LATCHED
-        )
         self.pub_goal = self.create_publisher(PoseStamped, names.SENSOR_GOAL_TOPIC, QOS_RELIABLE)
         self.pub_markers = self.create_publisher(MarkerArray, names.MARKERS_TOPIC, QOS_LATCHED)
         self._setup_tf()
-        self.pub_assist = self.create_publisher(Assistance, names.ASSISTANCE_TOPIC, QOS_RELIABLE)
-        self.create_subscription(
-            PoseBelief,
-            names.ACTOR_BELIEF_TOPIC,
-            self._on_belief,
-            QOS_LATCHED,
-            callback_group=self._cb,
-        )
+        # One link per actor served: its topics (in its namespace), update function, planner.
+        self.actors: list[_ActorLink] = []
+        for i, (ns, fn) in enumerate(zip(actor_namespaces, actor_functions, strict=True)):
+            name = fn or self.update_function
+            link = _ActorLink(
+                index=i,
+                namespace=ns,
+                update_function=name,
+                planner=planners[name],
+                similarity=self.model.similarity_function(name),
+                pub_choice=self.create_publisher(
+                    SensorChoice, _in(ns, names.SENSOR_CHOICE_TOPIC), QOS_LATCHED
+                ),
+                pub_assist=self.create_publisher(
+                    Assistance, _in(ns, names.ASSISTANCE_TOPIC), QOS_RELIABLE
+                ),
+            )
+            self.actors.append(link)
+            self.create_subscription(
+                PoseBelief,
+                _in(ns, names.ACTOR_BELIEF_TOPIC),
+                lambda msg, link=link: self._on_belief(msg, link),
+                QOS_LATCHED,
+                callback_group=self._cb,
+            )
+        # Compatibility: the first actor's publishers under their former names.
+        self.pub_choice = self.actors[0].pub_choice
+        self.pub_assist = self.actors[0].pub_assist
         self.create_service(
             ComputeVoa, names.COMPUTE_VOA_SERVICE, self._on_compute_voa, callback_group=self._cb
         )
@@ -283,15 +347,15 @@ class HelperNode(Node):
         # The actor's beliefs per episode, counted, so a sequential episode can wait for the
         # one that follows its observation.
         self._belief_cv = threading.Condition()
-        self._beliefs: dict[str, tuple[int, PoseBelief]] = {}
+        self._beliefs: dict[tuple[int, str], tuple[int, PoseBelief]] = {}
         self._joint_states: JointStatePublisher | None = None
         if isinstance(self.mover, CameraArmMover):
             ctrl = self.mover.controller
             self._joint_states = JointStatePublisher(
                 self, ur_joint_reader(ctrl, lambda: ctrl.rtde.connected), CAMERA_ARM_PREFIX
             )
-        self._episodes: queue.Queue[PoseBelief | None] = queue.Queue()
-        self._handled: set[str] = set()
+        self._episodes: queue.Queue[tuple[_ActorLink, PoseBelief] | None] = queue.Queue()
+        self._handled: set[tuple[int, str]] = set()
         self._worker = threading.Thread(target=self._run_episodes, name="helper-episodes")
         self._worker.start()
         self.decisions = 0
@@ -310,6 +374,31 @@ class HelperNode(Node):
         )
 
     # -- construction helpers ---------------------------------------------------------------
+    def _make_planner(self, update_function: str) -> VoaPlanner:
+        """The planner for an actor whose update function is ``update_function``."""
+        a = self._planner_args
+        stack = self.model.similarity[update_function]
+        own = None
+        if a["helper_model"] == "own":
+            own = OwnModelVoa(
+                self.model.grasp_scores,
+                self.model.similarity_input(),
+                self.model.similarity_function(update_function),
+                a["noise"],
+                deterministic_likelihood=stack,
+                min_measured_fraction=self.min_measured_fraction,
+            )
+        return VoaPlanner(
+            self.model.grasp_scores,
+            stack,
+            self.sensing_cost,
+            own_model=own,
+            n_samples=a["n_samples"],
+            travel=a["travel"],
+            config_poses=self.model.sensor_poses,
+            max_observations=a["max_observations"],
+        )
+
     def _declare_camera_arm_limits(self) -> SafetyLimits:
         """Declare the camera arm's ``camera_arm_safety.<name>`` (defaults: the driver's) and
         ``camera_arm_tcp_offset`` (default: the camera frame of a depth artifact, else the
@@ -376,18 +465,19 @@ class HelperNode(Node):
         with self._obs_lock:
             self._latest = (time.monotonic(), msg, self._camera_info)
 
-    def _on_belief(self, msg: PoseBelief) -> None:
+    def _on_belief(self, msg: PoseBelief, link: _ActorLink) -> None:
         self._show_belief(msg)
+        key = (link.index, msg.episode_id)
         with self._belief_cv:
-            count = self._beliefs.get(msg.episode_id, (0, msg))[0] + 1
-            self._beliefs[msg.episode_id] = (count, msg)
-            while len(self._beliefs) > 64:  # keep the recent episodes only
+            count = self._beliefs.get(key, (0, msg))[0] + 1
+            self._beliefs[key] = (count, msg)
+            while len(self._beliefs) > 64 * len(self.actors):  # the recent episodes only
                 self._beliefs.pop(next(iter(self._beliefs)))
             self._belief_cv.notify_all()
-        if msg.source != "prior" or msg.episode_id in self._handled:
+        if msg.source != "prior" or key in self._handled:
             return
-        self._handled.add(msg.episode_id)
-        self._episodes.put(msg)
+        self._handled.add(key)
+        self._episodes.put((link, msg))
 
     def _on_compute_voa(self, req: ComputeVoa.Request, res: ComputeVoa.Response) -> Any:
         res.best_index = -1
@@ -417,33 +507,56 @@ class HelperNode(Node):
 
     # -- the episode flow (worker thread) ----------------------------------------------------
     def _run_episodes(self) -> None:
+        deferred: list[tuple[_ActorLink, PoseBelief]] = []
         while True:
-            msg = self._episodes.get()
-            if msg is None:
+            item = deferred.pop(0) if deferred else self._episodes.get()
+            if item is None:
                 return
+            batch = [item]
+            if len(self.actors) > 1:
+                # Several actors: the priors that arrive within actor_gather_time are served
+                # together (one per actor; a second episode of an actor waits for the next).
+                deadline = time.monotonic() + self.gather_time
+                while len(batch) < len(self.actors):
+                    try:
+                        more = self._episodes.get(timeout=max(0.0, deadline - time.monotonic()))
+                    except queue.Empty:
+                        break
+                    if more is None:
+                        self._episodes.put(None)
+                        break
+                    if any(link is more[0] for link, _ in batch):
+                        deferred.append(more)
+                    else:
+                        batch.append(more)
             try:
-                self._assist(msg)
+                if len(batch) == 1 and len(self.actors) == 1:
+                    self._assist(*batch[0])
+                else:
+                    self._assist_many(batch)
             except Exception as exc:  # one bad episode must not kill the helper
-                self.get_logger().error(f"episode {msg.episode_id}: {exc!r}")
+                eps = ", ".join(m.episode_id for _, m in batch)
+                self.get_logger().error(f"episode {eps}: {exc!r}")
 
-    def _assist(self, belief_msg: PoseBelief) -> None:
+    def _assist(self, link: _ActorLink, belief_msg: PoseBelief) -> None:
         """One episode: decide, sense, send; with a sequential helper, again on the actor's
         updated belief until the stop rule or the budget ends it (final ``assist = false``)."""
         ep = belief_msg.episode_id
+        planner = link.planner
         if belief_msg.object_id != self.model.object_id:
             self.get_logger().error(
                 f"episode {ep}: belief for {belief_msg.object_id!r}, artifact is "
                 f"{self.model.object_id!r}; not assisting"
             )
-            self._publish_choice(belief_msg, None, decline_reason="wrong object")
+            self._publish_choice(link, belief_msg, None, decline_reason="wrong object")
             return
         actor_belief = np.asarray(belief_msg.weights, dtype=np.float64)
         # The helper's own belief starts from its own prior (the artifact's drop prior).
         helper_belief = np.asarray(self.model.pose_set.weights, dtype=np.float64)
-        own = self.planner.own_model
+        own = planner.own_model
         taken = 0
         while True:
-            decision = self.planner.decide(
+            decision = planner.decide(
                 actor_belief,
                 helper_belief=helper_belief if own is not None else None,
                 current_pose=self.mover.current_pose,
@@ -451,7 +564,7 @@ class HelperNode(Node):
                 seed=decision_seed(self.seed, ep, taken),
             )
             self.decisions += 1
-            self._publish_choice(belief_msg, decision)
+            self._publish_choice(link, belief_msg, decision)
             self._publish_markers(decision=decision)
             if not decision.assist:
                 self.get_logger().info(
@@ -461,30 +574,115 @@ class HelperNode(Node):
                 )
                 return
             x = int(decision.config_index)  # type: ignore[arg-type]
-            with self._belief_cv:
-                seen = self._beliefs.get(ep, (0, belief_msg))[0]
-            sent = self._observe(ep, x)
-            if not self.planner.sequential:
+            seen = self._belief_count(link, ep)
+            sent = self._observe(link, ep, x)
+            if not planner.sequential:
                 return
             if sent is None:
-                self._publish_choice(belief_msg, None, decline_reason="no_observation")
+                self._publish_choice(link, belief_msg, None, "no_observation", taken)
                 return
             taken += 1
             if own is not None:
                 obs = self._observation_array(sent)
                 if obs is not None:
                     helper_belief = own.helper_update(helper_belief, obs, x).posterior
-            updated = self._wait_actor_belief(ep, seen, self.belief_timeout)
+            updated = self._wait_actor_belief(link, ep, seen, self.belief_timeout)
             if updated is None:
                 self.get_logger().error(
                     f"episode {ep}: no updated belief from the actor within "
                     f"{self.belief_timeout} s; stopping"
                 )
-                self._publish_choice(belief_msg, None, decline_reason="no_actor_belief")
+                self._publish_choice(link, belief_msg, None, "no_actor_belief", taken)
                 return
             actor_belief = np.asarray(updated.weights, dtype=np.float64)
 
-    def _observe(self, ep: str, x: int) -> Any | None:
+    def _assist_many(self, batch: list[tuple[_ActorLink, PoseBelief]]) -> None:
+        """Several actors' episodes at once: per decision the (actor, configuration) of largest
+        net VOA (:class:`voa_core.sequential.SequentialScheduler`, ``max_observations`` per
+        actor); an actor whose best net VOA is not positive gets its final ``assist = false``."""
+        for link, msg in list(batch):
+            if msg.object_id != self.model.object_id:
+                self.get_logger().error(
+                    f"episode {msg.episode_id} ({link.namespace!r}): belief for "
+                    f"{msg.object_id!r}, artifact is {self.model.object_id!r}; not assisting"
+                )
+                self._publish_choice(link, msg, None, decline_reason="wrong object")
+                batch.remove((link, msg))
+        if not batch:
+            return
+        k = len(batch)
+        actor_b = [np.asarray(m.weights, dtype=np.float64) for _, m in batch]
+        prior = np.asarray(self.model.pose_set.weights, dtype=np.float64)
+        helper_b = [prior.copy() for _ in batch]
+        sched = SequentialScheduler(k, max_per_actor=batch[0][0].planner.max_observations)
+        while not sched.done:
+            decisions = []
+            for i, (link, m) in enumerate(batch):
+                own = link.planner.own_model
+                decisions.append(
+                    link.planner.decide(
+                        actor_b[i],
+                        helper_belief=helper_b[i] if own is not None else None,
+                        current_pose=self.mover.current_pose,
+                        observations_taken=0,  # the scheduler keeps each actor's budget
+                        seed=decision_seed(self.seed, m.episode_id, sched.taken[i]),
+                    )
+                )
+            self.decisions += 1
+            choice = sched.decide([d.voa for d in decisions], [d.costs for d in decisions])
+            for i in choice.declined:
+                link, m = batch[i]
+                spent = sched.taken[i] >= link.planner.max_observations
+                final = replace(
+                    decisions[i],
+                    config_index=None,
+                    expected_with_help=decisions[i].expected_without_help,
+                    reason="budget_spent" if spent else "no_gain",
+                    observations_taken=sched.taken[i],
+                )
+                self._publish_choice(link, m, final, sequential=True)
+                self.get_logger().info(
+                    f"episode {m.episode_id} ({link.namespace!r}): final word after "
+                    f"{sched.taken[i]} observations ({final.reason})"
+                )
+            if not choice.assist:
+                continue
+            i = int(choice.actor)  # type: ignore[arg-type]
+            x = int(choice.config_index)  # type: ignore[arg-type]
+            link, m = batch[i]
+            chosen = replace(
+                decisions[i],
+                config_index=x,
+                expected_with_help=decisions[i].expected_without_help + float(decisions[i].voa[x]),
+                reason="assist",
+                observations_taken=sched.taken[i],
+            )
+            self._publish_choice(link, m, chosen, sequential=True)
+            self._publish_markers(decision=chosen)
+            seen = self._belief_count(link, m.episode_id)
+            sent = self._observe(link, m.episode_id, x)
+            sched.observed(i)
+            if sent is None:
+                self._publish_choice(link, m, None, "no_observation", sched.taken[i], True)
+                sched.finished.add(i)
+                continue
+            own = link.planner.own_model
+            if own is not None:
+                obs = self._observation_array(sent)
+                if obs is not None:
+                    helper_b[i] = own.helper_update(helper_b[i], obs, x).posterior
+            updated = self._wait_actor_belief(link, m.episode_id, seen, self.belief_timeout)
+            if updated is None:
+                self._publish_choice(link, m, None, "no_actor_belief", sched.taken[i], True)
+                sched.finished.add(i)
+                continue
+            actor_b[i] = np.asarray(updated.weights, dtype=np.float64)
+
+    def _belief_count(self, link: _ActorLink, ep: str) -> int:
+        with self._belief_cv:
+            return self._beliefs.get((link.index, ep), (0, None))[0]
+
+    def _observe(self, link: _ActorLink, ep: str, x: int) -> Any | None:
         """Move to configuration ``x``, take a usable observation, publish ``Assistance``;
         the sensor message sent, or None (the reason is logged)."""
         pose = self.model.sensor_poses[x]
@@ -499,7 +697,7 @@ class HelperNode(Node):
             return None
         arrived = time.monotonic()
         self._show_sensor(pose if moved.reached is None else moved.reached)
-        obs = self._usable_observation(ep, x, arrived + self.settle_time)
+        obs = self._usable_observation(ep, x, arrived + self.settle_time, link.similarity)
         if obs is None:
             self.get_logger().error(
                 f"episode {ep}: no usable observation within {self.observation_timeout} s after "
@@ -521,16 +719,19 @@ class HelperNode(Node):
             out.depth = sensor_msg
             if info is not None:
                 out.camera_info = info
-        self.pub_assist.publish(out)
-        self.get_logger().info(f"episode {ep}: sent the observation from configuration {x}")
+        link.pub_assist.publish(out)
+        where = f" to {link.namespace!r}" if len(self.actors) > 1 else ""
+        self.get_logger().info(f"episode {ep}: sent the observation from configuration {x}{where}")
         return sensor_msg
 
-    def _wait_actor_belief(self, ep: str, seen: int, timeout: float) -> PoseBelief | None:
+    def _wait_actor_belief(
+        self, link: _ActorLink, ep: str, seen: int, timeout: float
+    ) -> PoseBelief | None:
         """The actor's next belief of episode ``ep`` (after ``seen`` of them), or None."""
         deadline = time.monotonic() + timeout
         with self._belief_cv:
             while True:
-                count, msg = self._beliefs.get(ep, (0, None))
+                count, msg = self._beliefs.get((link.index, ep), (0, None))
                 if count > seen and msg is not None:
                     return msg
                 left = deadline - time.monotonic()
@@ -561,7 +762,9 @@ class HelperNode(Node):
             self.get_logger().warning(f"own belief not updated: {exc}")
             return None
 
-    def _usable_observation(self, ep: str, x: int, not_before: float) -> tuple | None:
+    def _usable_observation(
+        self, ep: str, x: int, not_before: float, similarity: Any = None
+    ) -> tuple | None:
         """The first observation after ``not_before`` (monotonic s) that the actor can use,
         within ``observation_timeout``: a scan that lost too many of configuration ``x``'s
         object beams (NaN, :mod:`voa_core.scan_coverage`, the actor's rule) is counted and the
@@ -578,7 +781,7 @@ class HelperNode(Node):
             coverage = scan_coverage(
                 ranges,
                 predicted,
-                self._similarity,
+                self._similarity if similarity is None else similarity,
                 min_measured_fraction=self.min_measured_fraction,
             )
             if coverage.usable:
@@ -601,7 +804,13 @@ class HelperNode(Node):
         return None
 
     def _publish_choice(
-        self, belief_msg: PoseBelief, decision: VoaDecision | None, decline_reason: str = ""
+        self,
+        link: _ActorLink,
+        belief_msg: PoseBelief,
+        decision: VoaDecision | None,
+        decline_reason: str = "",
+        observations_taken: int = 0,
+        sequential: bool | None = None,
     ) -> None:
         msg = SensorChoice()
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -609,14 +818,15 @@ class HelperNode(Node):
         msg.episode_id = belief_msg.episode_id
         msg.object_id = self.model.object_id
         msg.sensor_type = self.model.sensor_type
-        msg.update_function = self.update_function
+        msg.update_function = link.update_function
         msg.sensing_cost = self.sensing_cost
-        msg.helper_model = self.planner.helper_model
-        msg.sequential = self.planner.sequential
+        msg.helper_model = link.planner.helper_model
+        msg.sequential = link.planner.sequential if sequential is None else sequential
         if decision is None:
             msg.config_index = -1
             msg.assist = False
             msg.reason = decline_reason
+            msg.observations_taken = int(observations_taken)
         else:
             msg.voa_stderr = [float(v) for v in decision.stderr]
             msg.costs = [float(v) for v in decision.costs]
@@ -632,7 +842,7 @@ class HelperNode(Node):
                 msg.sensor_pose = matrix_to_pose_msg(self.model.sensor_poses[decision.config_index])
                 # The cost the chosen configuration's VOA had to exceed.
                 msg.sensing_cost = float(decision.costs[decision.config_index])
-        self.pub_choice.publish(msg)
+        link.pub_choice.publish(msg)
 
     # -- TF and markers ---------------------------------------------------------------------
     def _setup_tf(self) -> None:
