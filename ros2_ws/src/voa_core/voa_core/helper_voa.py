@@ -98,7 +98,9 @@ class HelperVoaEstimate:
         Standard error of ``voa`` (0 for a noise-free model, NaN with ``n_samples = 1``).
     deterministic_voa : ndarray, shape (X,), float64
         The control variate ``sum_p beta_h(p) c_x(p)``: the VOA if the helper expected the
-        noise-free ``O_hat_h`` (with shared beliefs and ``O_hat_h = O_hat_a``, Eq. voasimple).
+        noise-free ``O_hat_h`` (with shared beliefs and ``O_hat_h = O_hat_a``, Eq. voasimple;
+        computed in float32 when the model is noisy, so a float32 near-tie may pick another
+        grasp than :func:`voa_core.voa.voa_all` would).
     n_samples : int
         Samples ``(p, o)`` per configuration.
     degenerate_fraction : ndarray, shape (X,), float64
