@@ -127,6 +127,12 @@ def _write(path: Path) -> Path:
                     sensing_cost=0.0,
                     assist=assisted,
                     decision_time=0.001,
+                    voa_stderr=np.zeros(len(voa)),
+                    costs=np.zeros(len(voa)),
+                    helper_model="shared",
+                    sequential=False,
+                    observations_taken=0,
+                    reason="assist" if assisted else "no_gain",
                 ),
             )
             w.write(
