@@ -64,6 +64,17 @@ def best_time(fn: Callable[[], object], repeats: int) -> float:
     return best
 
 
+def best_cpu(fn: Callable[[], object], repeats: int) -> float:
+    """Minimum CPU time (s, all threads of this process) of ``repeats`` calls: what a call
+    costs, without the time spent waiting for a core that other processes hold."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t0)
+    return best
+
+
 def synthetic_lidar(n_x: int, n_p: int, n_g: int, seed: int) -> dict[str, np.ndarray]:
     """Predicted scans (X, P, 360) float32 [m], grasp scores (P, G), beliefs and poses."""
     rng = np.random.default_rng(seed)
@@ -118,12 +129,16 @@ def main(argv: list[str] | None = None) -> int:
     est = model.estimate(b_h, b_a, n_samples=n_s, seed=0)
     t_own = best_time(lambda: model.estimate(b_h, b_a, n_samples=n_s, seed=0), reps)
     t_det = best_time(lambda: voa_all(b_a, gamma, stack), reps)
+    c_own = best_cpu(lambda: model.estimate(b_h, b_a, n_samples=n_s, seed=0), reps)
+    c_det = best_cpu(lambda: voa_all(b_a, gamma, stack), reps)
     good = t_own < 0.050
     ok &= good
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cpus")
     print(
         f"[own]        |X|={n_x} |P|={n_p} |G|={n_g} B={N_BEAMS}, {n_s} samples/config: "
         f"own-model estimate {1e3 * t_own:.1f} ms (target < 50 ms) {'PASS' if good else 'FAIL'}; "
-        f"deterministic voa_all {1e3 * t_det:.1f} ms -> ratio {t_own / t_det:.2f}x; "
+        f"deterministic voa_all {1e3 * t_det:.1f} ms -> ratio {t_own / t_det:.2f}x; CPU time "
+        f"{1e3 * c_own:.1f} ms vs {1e3 * c_det:.1f} ms; "
         f"construction {1e3 * t_build:.0f} ms (once per artifact); median stderr "
         f"{np.median(est.stderr):.4f}, max |voa - deterministic| "
         f"{np.max(np.abs(est.voa - est.deterministic_voa)):.4f}"
@@ -145,13 +160,15 @@ def main(argv: list[str] | None = None) -> int:
 
     step = redecide()
     t_seq = best_time(redecide, reps)
+    c_seq = best_cpu(redecide, reps)
     good = t_seq < 0.020
     ok &= good
     print(
         f"[sequential] re-decision after one observation (helper update, estimate on both "
         f"posteriors, travel cost, stop rule): {1e3 * t_seq:.1f} ms (target < 20 ms) "
-        f"{'PASS' if good else 'FAIL'}; {1e3 * t_seq / (1e3 * t_det):.2f}x the deterministic "
-        f"decision; next: {step.reason} {step.config_index}"  # type: ignore[attr-defined]
+        f"{'PASS' if good else 'FAIL'}; {t_seq / t_det:.2f}x the deterministic "
+        f"decision; CPU time {1e3 * c_seq:.1f} ms; next: {step.reason} "  # type: ignore[attr-defined]
+        f"{step.config_index}"  # type: ignore[attr-defined]
     )
 
     small = synthetic_lidar(2, 32, 16, seed=2)
