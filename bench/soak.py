@@ -245,6 +245,7 @@ class Soak:
         self.fault_events: list[dict[str, Any]] = []
         self.inbox: dict[str, list[Any]] = collections.defaultdict(list)
         self.ballast = disk / "ballast.bin"
+        self.peaks: dict[str, list[dict[str, Any]]] = collections.defaultdict(list)
 
     # -- processes -------------------------------------------------------------------------
     def _argv(self, name: str) -> list[str]:
@@ -294,6 +295,14 @@ class Soak:
 
     def kill(self, name: str) -> None:
         proc = self.procs[name]
+        # the peak of this process, which the end-of-run figure cannot show
+        self.peaks[name].append(
+            {
+                "generation": self.generation[name] - 1,
+                "episode": self.episode_id,
+                **proc_memory(proc.pid),
+            }
+        )
         os.killpg(proc.pid, signal.SIGKILL)
         proc.popen.wait(10.0)
 
@@ -707,7 +716,15 @@ class Soak:
                     lambda: self.start("helper", "restart after SIGKILL (soak fault)"),
                 )
             elif fault.kind == "disk_nearly_full":
-                self.procs["recorder"]._planned = True  # type: ignore[attr-defined]
+                rec = self.procs["recorder"]
+                rec._planned = True  # type: ignore[attr-defined]
+                self.peaks["recorder"].append(
+                    {
+                        "generation": self.generation["recorder"] - 1,
+                        "episode": ep_id,
+                        **proc_memory(rec.pid),
+                    }
+                )
                 disk_info.update(self.fill_disk())
 
         def outcome() -> Any:
@@ -796,6 +813,7 @@ class Soak:
             "disk": disk_info,
             "recovery": recovery,
             "actor_log": actor_lines[-6:],
+            "rss": self.memory(),
             "wall_s": time.time() - t_wall0,
         }
 
@@ -950,6 +968,7 @@ def summarise(run: dict[str, Any], msgs: dict[str, Any], soak: Soak) -> dict[str
         "restarts": restarts,
         "exits": soak.exits,
         "unplanned_exits": len(unplanned),
+        "peaks_before_planned_exit": dict(soak.peaks),
         "rss_start": run["rss_start"],
         "rss_end": run["rss_end"],
         "wall_s": run["wall_s"],
@@ -1043,6 +1062,23 @@ def markdown(
             f"| {n} | {a.get('VmHWM', float('nan')):.1f} | "
             f"{b.get('VmHWM', float('nan')):.1f} | generation {b.get('generation')} |"
         )
+    lines += ["", "Peak RSS of processes ended by a fault (read just before), MB:", ""]
+    for n, peaks in s["peaks_before_planned_exit"].items():
+        vals = ", ".join(f"{p.get('VmHWM', float('nan')):.1f}" for p in peaks)
+        lines.append(f"* {n}: {vals}")
+    marks = sorted({0, len(eps) // 4, len(eps) // 2, 3 * len(eps) // 4, len(eps) - 1})
+    lines += [
+        "",
+        "VmHWM after episodes " + ", ".join(str(i) for i in marks) + " (MB, "
+        "generation in brackets):",
+        "",
+    ]
+    for n in s["rss_start"]:
+        vals = []
+        for i in marks:
+            r = eps[i]["rss"].get(n, {}) if i < len(eps) else {}
+            vals.append(f"{r.get('VmHWM', float('nan')):.1f} [{r.get('generation')}]")
+        lines.append(f"* {n}: " + ", ".join(vals))
     lines += [
         "",
         "## Episodes",
@@ -1101,7 +1137,7 @@ def soak_main(args: argparse.Namespace, argv: list[str]) -> int:
                 shutil.copytree(bag, out / "bags" / bag.name)
         subprocess.run(["umount", str(disk)], check=False)
     summary = summarise(run, msgs, soak)
-    command = "bash scripts/netns_run.sh .venv/bin/python bench/soak.py " + " ".join(argv)
+    command = ".venv/bin/python bench/soak.py " + " ".join(argv)
     (out / "soak.json").write_text(
         json.dumps(
             {"command": command, "summary": summary, "messages": msgs, "episodes": run["episodes"]},
