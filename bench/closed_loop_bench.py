@@ -4,9 +4,12 @@ Runs the closed-loop episodes of :mod:`voa_sim_bridge.closed_loop` (every policy
 on one artifact and prints, all measured in this run:
 
 * episodes per minute per core with 1 worker (the runner's start-up, i.e. loading the artifact
-  and building the MuJoCo worlds, timed apart and excluded);
+  and building the MuJoCo worlds, timed apart and excluded), by the wall clock and per minute
+  of CPU time (the process's own CPU time: the figure of one idle core, whatever else runs on
+  the machine; the load average is printed next to it);
 * the same with 2 local worker processes (start-up included, as ``voa trial --workers 2``
-  pays it) per core, and its speed-up over 1 worker;
+  pays it; CPU time of the workers from ``getrusage(RUSAGE_CHILDREN)``) per core, and its
+  wall-clock speed-up over 1 worker;
 * where an episode's time goes: the drop, the sensor readings, the helper's decisions (VOA,
   own-model VOA), the grasp attempts in MuJoCo (and how many per episode), the rest.
 
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -109,24 +113,32 @@ def main() -> int:
         run_episode_chunk(settings, [])  # builds this process's runner (cached)
         startup = time.perf_counter() - t0
         _instrument(totals, counts)
-        t0 = time.perf_counter()
+        load0 = os.getloadavg()[0]
+        t0, c0 = time.perf_counter(), time.process_time()
         one = run_episode_chunk(settings, list(range(n)))
-        t1 = time.perf_counter() - t0
-        rate1 = 60.0 * n / t1
+        t1, cpu1 = time.perf_counter() - t0, time.process_time() - c0
+        rate1, cpu_rate1 = 60.0 * n / t1, 60.0 * n / cpu1
         print(
-            f"1 worker : {rate1:7.1f} episodes/min/core ({n} episodes in {t1:.1f} s; runner "
-            f"start-up {startup:.1f} s, excluded)"
+            f"1 worker : {rate1:7.1f} episodes/min/core by the wall clock, {cpu_rate1:.1f} per "
+            f"CPU-minute ({n} episodes in {t1:.1f} s wall, {cpu1:.1f} s CPU; load average "
+            f"{load0:.1f} at the start; runner start-up {startup:.1f} s, excluded)"
         )
 
-        t0 = time.perf_counter()
+        ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0, c0 = time.perf_counter(), time.process_time()
         two = run_episodes(settings, n, workers=2, chunk_size=2)
         t2 = time.perf_counter() - t0
+        ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu2 = (ru1.ru_utime + ru1.ru_stime - ru0.ru_utime - ru0.ru_stime) + (
+            time.process_time() - c0
+        )
         rate2 = 60.0 * n / t2
         same = [a.comparable() for a in one] == [b.comparable() for b in two]
         print(
-            f"2 workers: {rate2 / 2:7.1f} episodes/min/core ({rate2:.1f} episodes/min in "
-            f"{t2:.1f} s, start-up of both processes included); speed-up {rate2 / rate1:.2f}x "
-            f"over 1 worker; identical results: {same}"
+            f"2 workers: {rate2 / 2:7.1f} episodes/min/core by the wall clock, "
+            f"{60.0 * n / cpu2:.1f} per CPU-minute ({rate2:.1f} episodes/min in {t2:.1f} s, "
+            f"start-up of both processes included); speed-up {rate2 / rate1:.2f}x over 1 worker; "
+            f"identical results: {same}"
         )
 
         print(f"per episode (1 worker, {t1 / n * 1000:.0f} ms):")
@@ -149,7 +161,10 @@ def main() -> int:
             f"  {'rest (updates, bookkeeping)':<27s} {1000 * rest / n:8.1f} ms  "
             f"({100 * rest / t1:4.1f} %)"
         )
-        print(f"closed-loop trials throughput: {rate1:.1f} episodes per minute per core")
+        print(
+            f"closed-loop trials throughput: {cpu_rate1:.1f} episodes per minute per core "
+            f"(CPU time, 1 worker; {rate1:.1f} by the wall clock at load {load0:.1f})"
+        )
     return 0 if same else 1
 
 
