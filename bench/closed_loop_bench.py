@@ -1,6 +1,6 @@
 """Closed-loop trials throughput (issue #15): episodes per minute per core of ``voa trial``.
 
-Runs the closed-loop episodes of :mod:`voa_sim_bridge.closed_loop` (every policy on each drop)
+Runs the closed-loop episodes of :mod:`voa_trials.closed_loop` (every policy on each drop)
 on one artifact and prints, all measured in this run:
 
 * episodes per minute per core with 1 worker (the runner's start-up, i.e. loading the artifact
@@ -94,7 +94,7 @@ def main() -> int:
     ap.add_argument("--noise", type=float, default=0.005, help="reading noise std (m)")
     args = ap.parse_args()
 
-    from voa_sim_bridge.closed_loop import (
+    from voa_trials.closed_loop import (
         POLICIES,
         TrialSettings,
         run_episode_chunk,

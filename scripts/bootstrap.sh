@@ -153,7 +153,7 @@ fi
 
 # ---------------------------------------------------------------------------------------------
 step "install workspace python packages"
-PKGS=(voa_core voa_drivers voa_ros_common voa_recording voa_helper voa_actor voa_sim_bridge voa_bringup)
+PKGS=(voa_core voa_drivers voa_ros_common voa_recording voa_helper voa_actor voa_sim_bridge voa_trials voa_bringup)
 h=$(inputs_hash ros2_ws/src/*/setup.py ros2_ws/src/*/setup.cfg \
     "$STAMPS/pip")
 if ! stamp_ok packages "$h"; then
@@ -167,7 +167,7 @@ step "check"
 "$VENV/bin/python" - <<'EOF'
 import importlib
 for name in ("rclpy", "voa_interfaces.msg", "tf2_msgs.msg", "voa_core", "voa_helper", "voa_actor",
-             "voa_sim_bridge", "voa_bringup", "voa_drivers", "voa_ros_common", "voa_recording", "mujoco", "trimesh", "embreex", "cv2"):
+             "voa_sim_bridge", "voa_trials", "voa_bringup", "voa_drivers", "voa_ros_common", "voa_recording", "mujoco", "trimesh", "embreex", "cv2"):
     importlib.import_module(name)
 EOF
 echo "[setup] ok"

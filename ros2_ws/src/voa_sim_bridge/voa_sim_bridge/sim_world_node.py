@@ -22,7 +22,6 @@ The controller's clock thread steps the physics in real time; every other MuJoCo
 
 from __future__ import annotations
 
-import hashlib
 import sys
 import threading
 from typing import Any
@@ -36,28 +35,29 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from voa_core import names
-from voa_core.artifact import ObjectModel, load_artifact
-from voa_core.poses import wrap_angle
+from voa_core.artifact import load_artifact
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_interfaces.msg import Episode, TruePose
 from voa_interfaces.srv import PlaceSensor
 from voa_ros_common.conversions import matrix_to_pose_msg, mesh_marker, pose_msg_to_matrix
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR
-from voa_sim_bridge.drop import DropResult, classify_pose, drop_object, place_object, settle
-from voa_sim_bridge.grippers import TwoFG7Params, tcp_offset
+from voa_sim_bridge.artifact_world import (
+    collision_parts,
+    drop_from_prior,
+    nearest_pose_index,
+    sim_gripper,
+)
+from voa_sim_bridge.drop import drop_object
 from voa_sim_bridge.mujoco_backend import MuJoCoArmBackend, MuJoCoGripperBackend
 from voa_sim_bridge.scene import build_world
-from voa_sim_bridge.scene_object import ObjectSpec, convex_decomposition
+from voa_sim_bridge.scene_object import ObjectSpec
 from voa_sim_bridge.sensor_messages import depth_messages, scan_message
 from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
 from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
 from voa_sim_bridge.ur_controller import SimulatedURController
 from voa_sim_bridge.world_config import WorldConfig
 
-#: Scales of the nearest-pose search: 1 cm of position weighs like 0.2 rad of yaw.
-NEAREST_POSITION_SCALE_M = 0.01
-NEAREST_YAW_SCALE_RAD = 0.2
 LOOPBACK = ("127.0.0.1", "localhost")
 
 
@@ -67,68 +67,6 @@ TRUE_POSE_MARKER_NS = "true_pose"
 
 def _desc(text: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=text)
-
-
-def nearest_pose_index(model: ObjectModel, category: int, yaw: float, x: float, y: float) -> int:
-    """Closest pose of the artifact's pose set in the same category, -1 if none.
-
-    Distance: ``hypot(dx, dy) / 1 cm + |wrap(dyaw)| / 0.2 rad``; yaw is ignored for
-    categories whose resting shape is a body of revolution about the table normal.
-    """
-    ps = model.pose_set
-    same = np.flatnonzero(ps.category == category)
-    if same.size == 0:
-        return -1
-    d_pos = np.hypot(ps.x[same] - x, ps.y[same] - y) / NEAREST_POSITION_SCALE_M
-    free_yaw = getattr(model.stable, "free_yaw", None)
-    if free_yaw is not None and bool(np.asarray(free_yaw)[category]):
-        d_yaw = 0.0
-    else:
-        d_yaw = np.abs(wrap_angle(ps.yaw[same] - yaw)) / NEAREST_YAW_SCALE_RAD
-    return int(same[np.argmin(d_pos + d_yaw)])
-
-
-def collision_parts(model: ObjectModel, mode: str) -> tuple[str, Any]:
-    """Contact geometry of the object: ``("hull", None)`` or ``("coacd", parts)``.
-
-    ``auto`` decomposes non-convex meshes (MuJoCo collides a mesh through its convex hull, so
-    a mug's cavity would be solid and grasps across its wall impossible); the parts are cached
-    as ``collision_coacd.npz`` in the artifact folder, keyed by the mesh's hash.
-    """
-    if mode not in ("auto", "hull", "coacd"):
-        raise ValueError(f"collision must be auto, hull or coacd, got {mode!r}")
-    mesh = model.mesh
-    if mode == "hull" or (mode == "auto" and mesh.is_convex):
-        return "hull", None
-    key = hashlib.sha256(
-        np.ascontiguousarray(mesh.vertices).tobytes() + np.ascontiguousarray(mesh.faces).tobytes()
-    ).hexdigest()[:16]
-    cache = model.path / "collision_coacd.npz" if model.path is not None else None
-    if cache is not None and cache.exists():
-        with np.load(cache) as z:
-            if str(z["key"]) == key:
-                n = int(z["n"])
-                return "coacd", tuple((z[f"v{i}"], z[f"f{i}"]) for i in range(n))
-    try:
-        parts = convex_decomposition(mesh)
-    except ValueError:
-        if mode == "coacd":
-            raise
-        # CoACD 1.0.14 aborts natively on some meshes (e.g. spray_flask): contacts on the hull.
-        return "hull", None
-    if cache is not None:
-        arrays = {f"v{i}": v for i, (v, _) in enumerate(parts)}
-        arrays.update({f"f{i}": f for i, (_, f) in enumerate(parts)})
-        np.savez(cache, key=key, n=len(parts), **arrays)
-    return "coacd", parts
-
-
-def sim_gripper(model: ObjectModel) -> tuple[str, Any, np.ndarray]:
-    """The simulated gripper for an artifact's gripper model: kind, parameters, and the TCP
-    in the flange (``tool0``) frame as a (4, 4) transform (the actor's ``tcp_offset``)."""
-    kind = "2f85" if model.gripper.name.startswith("robotiq") else "2fg7"
-    params = TwoFG7Params.from_gripper_model(model.gripper) if kind == "2fg7" else TwoFG7Params()
-    return kind, params, tcp_offset(kind, params)
 
 
 class SimWorldNode(Node):
@@ -383,7 +321,7 @@ class SimWorldNode(Node):
                     seed=int(msg.seed),
                 )
             else:
-                result = self._drop_from_prior(point, height, int(msg.seed))
+                result = drop_from_prior(self.world, self.model, point, height, int(msg.seed))
         tp = result.pose
         out = TruePose()
         out.header.stamp = self.get_clock().now().to_msg()
@@ -411,36 +349,6 @@ class SimWorldNode(Node):
             f" s sim: category {tp.category}, yaw {tp.yaw:.2f}, ({tp.x:.3f}, {tp.y:.3f}) m, "
             f"nearest pose {out.nearest_pose_index}"
         )
-
-    def _drop_from_prior(self, point: tuple[float, float], height: float, seed: int) -> Any:
-        """Release the object ``height`` m above a pose drawn from the artifact's drop prior.
-
-        A low drop from a known orientation (what the artifact's prior models): the category,
-        yaw and the offset from the prior's drop point come from a pose of the pose set drawn
-        by its weights (seeded); the object then falls, settles and is classified like any
-        drop.
-        """
-        ps = self.model.pose_set
-        rng = np.random.default_rng(seed)
-        k = int(rng.choice(len(ps), p=np.asarray(ps.weights)))
-        dx = float(ps.x[k] - self.model.poi[0])
-        dy = float(ps.y[k] - self.model.poi[1])
-        t0 = place_object(
-            self.world,
-            self.model.stable.transforms,
-            int(ps.category[k]),
-            float(ps.yaw[k]),
-            point[0] + dx,
-            point[1] + dy,
-        )
-        t0 = t0.copy()
-        t0[2, 3] += height
-        self.world.set_object_pose(t0)
-        settled, sim_time = settle(self.world)
-        pose = classify_pose(
-            self.world.object_pose(), self.model.stable.transforms, self.model.mesh
-        )
-        return DropResult(pose=pose, settled=settled, sim_time=sim_time, initial_transform=t0)
 
     def object_height(self) -> float:
         with self.lock:

@@ -4,12 +4,12 @@ One episode, for every policy, on the same simulated drop:
 
 1. **Drop** (the simulator node's code): the MuJoCo world is reset and the object released
    ``drop_height`` above a pose drawn from the artifact's drop prior with
-   ``numpy.random.default_rng(episode_seed)`` (:meth:`SimWorldNode._drop_from_prior
-   <voa_sim_bridge.sim_world_node.SimWorldNode._drop_from_prior>` itself, called on this
-   module's world; ``drop_mode="random"``: :func:`voa_sim_bridge.drop.drop_object`, as the node
-   with ``drop_mode: random``). It settles and is classified into the true pose ``(c, yaw, x,
-   y)`` and its nearest pose ``t`` of the pose set
-   (:func:`voa_sim_bridge.sim_world_node.nearest_pose_index`).
+   ``numpy.random.default_rng(episode_seed)``
+   (:func:`voa_sim_bridge.artifact_world.drop_from_prior`, the node's own drop, on this
+   module's world; ``drop_mode="random"``: :func:`voa_sim_bridge.drop.drop_object`, as the
+   node with ``drop_mode: random``). It settles and is classified into the true pose
+   ``(c, yaw, x, y)`` and its nearest pose ``t`` of the pose set
+   (:func:`voa_sim_bridge.artifact_world.nearest_pose_index`).
 2. **Decision** (the helper's code): :meth:`voa_helper.planner.VoaPlanner.decide` on the actor's
    prior (the artifact's pose-set weights), or the policy's own rule (below).
 3. **Observation** (the simulator's sensors, as ``voa collect``): the object at its resting pose,
@@ -107,7 +107,6 @@ from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -364,11 +363,11 @@ class EpisodeRunner:
     """
 
     def __init__(self, settings: TrialSettings) -> None:
+        from voa_sim_bridge.artifact_world import collision_parts, sim_gripper
         from voa_sim_bridge.grasp_trials import TrialParams, trial_setup
         from voa_sim_bridge.scene import build_world
         from voa_sim_bridge.scene_object import ObjectSpec
         from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
-        from voa_sim_bridge.sim_world_node import collision_parts, sim_gripper
         from voa_sim_bridge.world_config import WorldConfig
 
         self.settings = settings
@@ -505,9 +504,9 @@ class EpisodeRunner:
     # -- steps -----------------------------------------------------------------------------
     def drop(self, seed: int) -> Any:
         """Reset the world and drop the object as the simulator node does; a DropResult."""
+        from voa_sim_bridge.artifact_world import drop_from_prior
         from voa_sim_bridge.drop import drop_object
         from voa_sim_bridge.mujoco_base import mujoco
-        from voa_sim_bridge.sim_world_node import SimWorldNode
 
         m = self.model
         mujoco.mj_resetData(self.world.model, self.world.data)
@@ -521,11 +520,8 @@ class EpisodeRunner:
                 height=self.settings.drop_height,
                 seed=int(seed),
             )
-        # The node's own method: it reads only ``model`` and ``world`` of the node.
-        host = SimpleNamespace(model=m, world=self.world)
-        return SimWorldNode._drop_from_prior(  # type: ignore[arg-type]
-            host, point, self.settings.drop_height, int(seed)
-        )
+        # the sim_world node's own drop (voa_sim_bridge.artifact_world.drop_from_prior)
+        return drop_from_prior(self.world, m, point, self.settings.drop_height, int(seed))
 
     def observe(self, x: int, rng: np.random.Generator) -> NDArray[np.float32]:
         """The reading from configuration ``x`` of the object where it rests, at the actor's
@@ -540,7 +536,7 @@ class EpisodeRunner:
 
     def run(self, episode: int) -> EpisodeResult:
         """Episode ``episode`` for every policy of the settings."""
-        from voa_sim_bridge.sim_world_node import nearest_pose_index
+        from voa_sim_bridge.artifact_world import nearest_pose_index
 
         t_start = time.perf_counter()
         s = self.settings
@@ -820,7 +816,7 @@ def run_episodes(
     """
     from tqdm.auto import tqdm
 
-    from voa_sim_bridge.sim_world_node import collision_parts
+    from voa_sim_bridge.artifact_world import collision_parts
 
     idx = list(range(int(episodes))) if isinstance(episodes, (int, np.integer)) else list(episodes)
     if any(int(i) < 0 for i in idx) or len(set(idx)) != len(idx):

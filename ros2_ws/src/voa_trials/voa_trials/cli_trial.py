@@ -1,7 +1,7 @@
 """``voa trial ARTIFACT... --episodes N --out DIR``: closed-loop trials per assistance policy.
 
 Runs ``N`` simulated episodes per policy on the same seeded drops (the episode, the policies and
-why it is the node graph's behaviour: :mod:`voa_sim_bridge.closed_loop`) and writes into
+why it is the node graph's behaviour: :mod:`voa_trials.closed_loop`) and writes into
 ``DIR``:
 
 - ``trial.md``: per artifact, grasp success per policy with 95 % Wilson intervals, mean
@@ -16,8 +16,8 @@ why it is the node graph's behaviour: :mod:`voa_sim_bridge.closed_loop`) and wri
 Spreads the episodes over ``--workers`` local processes or a Dask cluster (``--scheduler
 tcp://host:port``), like ``voa grasp-scores``; results are identical whatever the worker count.
 
-Registration: this package declares ``trial = voa_sim_bridge.cli_trial:add_parser`` in the
-``voa_core.cli`` entry-point group; without it, ``python -m voa_sim_bridge.cli_trial ...``.
+Registration: this package declares ``trial = voa_trials.cli_trial:add_parser`` in the
+``voa_core.cli`` entry-point group; without it, ``python -m voa_trials.cli_trial ...``.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ PAIRS = (
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
-    from voa_sim_bridge.closed_loop import POLICIES
+    from voa_trials.closed_loop import POLICIES
 
     p.add_argument("artifacts", nargs="+", metavar="ARTIFACT", help="object-model artifact dirs")
     p.add_argument("--out", required=True, help="output directory")
@@ -134,7 +134,7 @@ def run_trials(
     """
     from voa_core.artifact import load_artifact
     from voa_core.evaluation import artifact_hash
-    from voa_sim_bridge.closed_loop import (
+    from voa_trials.closed_loop import (
         DEFAULT_UPDATE_FUNCTION,
         POLICIES,
         TrialSettings,
@@ -186,7 +186,7 @@ def _run_record(
     workers: int,
     scheduler: str | None,
 ) -> dict[str, Any]:
-    from voa_sim_bridge.closed_loop import paired_difference, settings_dict, summarise
+    from voa_trials.closed_loop import paired_difference, settings_dict, summarise
 
     present = set(results[0].outcomes) if results else set()
     pairs = [paired_difference(results, a, b) for a, b in PAIRS if {a, b} <= present]
@@ -460,7 +460,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Stand-alone entry point (``python -m voa_sim_bridge.cli_trial``)."""
+    """Stand-alone entry point (``python -m voa_trials.cli_trial``)."""
     parser = argparse.ArgumentParser(prog="voa trial", description=__doc__.splitlines()[0])
     _configure(parser)
     args = parser.parse_args(argv)

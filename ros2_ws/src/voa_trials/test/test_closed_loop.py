@@ -1,4 +1,4 @@
-"""Closed-loop trials (``voa_sim_bridge.closed_loop``, ``voa trial``): statistics, seeding,
+"""Closed-loop trials (``voa_trials.closed_loop``, ``voa trial``): statistics, seeding,
 determinism over worker counts and schedulers, the oracle's bound, and a small run on the mug."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from voa_sim_bridge.closed_loop import (
+from voa_trials.closed_loop import (
     POLICIES,
     EpisodeResult,
     PolicyOutcome,
@@ -160,7 +160,7 @@ def test_oracle_is_the_best_option_in_hindsight(
     mug_settings: TrialSettings, mug_results: list[EpisodeResult]
 ) -> None:
     """Exhaustively: execute the grasp of every option (no observation, each configuration)."""
-    from voa_sim_bridge.closed_loop import EpisodeRunner, _Episode
+    from voa_trials.closed_loop import EpisodeRunner, _Episode
 
     runner = EpisodeRunner(mug_settings)
     for r in mug_results[:2]:
@@ -206,7 +206,7 @@ def test_sequential_starts_with_the_voa_choice_and_keeps_the_budget(
 
 
 def test_cli_writes_markdown_json_and_plot(mug_artifact: Path, tmp_path: Path) -> None:
-    from voa_sim_bridge.cli_trial import main
+    from voa_trials.cli_trial import main
 
     out = tmp_path / "trial"
     code = main(
