@@ -341,6 +341,31 @@ def test_socket_closed_mid_program_reconnects_but_does_not_resend():
             assert ur.state().robot_mode == 7
 
 
+def test_a_fault_that_drops_every_socket_still_stops_the_program():
+    """The dashboard socket drops with the others: the first ``stop`` fails, the driver sends
+    it again on a fresh connection, and the program ends part-way (it is not left running to
+    its target)."""
+
+    def drop_all(sim: SimulatedURController) -> None:
+        sim.drop_connections("script", "rtde", "dashboard")
+
+    with _sim_at_fault(drop_all, realtime_factor=SLOW) as sim:
+        with _controller(sim) as ur:
+            ur.state()
+            assert ur.dashboard is not None
+            ur.dashboard.robotmode()  # the dashboard connection is open when the fault hits
+            with pytest.raises(ConnectionLost, match="not resent"):
+                ur.movej(HOME + 0.3)
+            assert _dashboard_commands(sim)[-1] == "stop"
+            deadline = time.monotonic() + 1.0
+            while ur.state().runtime_state == 2 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert ur.state().runtime_state == 1  # stopped, long before the 4-s move's end
+            moved = float(np.max(np.abs(ur.state().actual_q - HOME)))
+            assert moved < 0.25, moved  # short of the 0.3-rad target
+            _assert_no_resend(sim, 1)
+
+
 def test_garbage_rtde_packets_raise_protocol_error():
     garbage = SimulatedURController.inject_rtde_garbage
     with (

@@ -96,6 +96,8 @@ STATE_AGE_PERIODS = 6
 MIN_STATE_AGE_S = 0.05
 #: Warn when the controller TCP differs from the model TCP by more than this (m).
 TCP_MISMATCH_WARN_M = 0.005
+#: Dashboard ``stop`` attempts after a fault (each on a fresh connection) before the ``stopj``.
+DASHBOARD_STOP_ATTEMPTS = 2
 #: Nominal rotation speed used only for movel timeout estimates (rad/s, rad/s^2).
 _NOMINAL_ROT_SPEED, _NOMINAL_ROT_ACC = 0.5, 0.5
 
@@ -373,17 +375,20 @@ class URController:
         return self._cancel.is_set()
 
     def _halt_cancelled(self, label: str) -> None:
-        reason = f"{label}: {self._cancel_reason}"
-        if self._dashboard is not None:
-            self._stop_after_fault(reason)
-            return
+        self._stop_after_fault(f"{label}: {self._cancel_reason}")
+
+    def _send_stopj(self, reason: str) -> bool:
+        """Replace the running program by one ``stopj`` (a new program on the script port ends
+        the one running); whether it was sent."""
         prog, _ = self._new_program("stop")
         prog.add(urscript.stopj(self.limits.max_joint_acc))
         try:
             self._send(prog)
-            _LOG.error("%s; stopj program sent", reason)
         except VoaDriverError as exc:
             _LOG.error("%s; stopj program failed: %s", reason, exc)
+            return False
+        _LOG.error("%s; stopj program sent", reason)
+        return True
 
     @property
     def rtde(self) -> RTDEClient:
@@ -486,14 +491,23 @@ class URController:
         return st.fields.get(f"output_int_register_{self.done_register}") == token
 
     def _stop_after_fault(self, reason: str) -> None:
-        if self._dashboard is None:
-            _LOG.error("%s; no dashboard configured, the program is not stopped", reason)
-            return
-        try:
-            self._dashboard.stop()
-            _LOG.error("%s; dashboard stop sent", reason)
-        except VoaDriverError as exc:
-            _LOG.error("%s; dashboard stop failed: %s", reason, exc)
+        """Stop the program after a fault, whatever else failed: the dashboard ``stop``, once
+        more on a fresh connection if the socket had dropped (a fault often drops every
+        socket), then a ``stopj`` program over the script port; with no dashboard, the
+        ``stopj`` at once."""
+        if self._dashboard is not None:
+            errors: list[str] = []
+            for _ in range(DASHBOARD_STOP_ATTEMPTS):
+                try:
+                    self._dashboard.stop()
+                except VoaDriverError as exc:
+                    errors.append(str(exc))
+                    self._dashboard.close()  # the next attempt connects again
+                    continue
+                _LOG.error("%s; dashboard stop sent", reason)
+                return
+            reason = f"{reason}; dashboard stop failed ({'; '.join(errors)})"
+        self._send_stopj(reason)
 
     def _reconnect_note(self) -> str:
         try:
