@@ -221,9 +221,11 @@ def test_free_space_below_min_free_mb_stops_with_every_message_written(
     rec = launch_node("recorder", argv)
     pub, String = _publisher(probe, rec)
     i = 0
+    sent_at: list[int] = []  # system clock [ns] of each publish
     end = time.monotonic() + TIMEOUT_EXIT
     while rec.alive():
         assert time.monotonic() < end, "the recorder did not stop on low free space"
+        sent_at.append(time.time_ns())
         pub.publish(String(data=str(i)))
         i += 1
         probe.spin(PUBLISH_PERIOD)
@@ -233,7 +235,8 @@ def test_free_space_below_min_free_mb_stops_with_every_message_written(
     assert code == 2, log[-3000:]
     m = re.search(
         r"recording stopped: 1\.0 MB free .* below min_free_mb 50; the bag is "
-        r"closed with (\d+) messages .*0 messages lost",
+        r"closed with (\d+) messages .*every message received before the stop at (\d+) ns "
+        r".*; (\d+) messages received after the stop are not recorded",
         log,
     )
     assert m, log[-3000:]
@@ -242,3 +245,9 @@ def test_free_space_below_min_free_mb_stops_with_every_message_written(
     r = BagReader(bag)
     got = [int(msg.msg.data) for msg in r.messages([TOPIC])]
     assert not r.damage and got and got == list(range(len(got))) and len(got) == int(m.group(1))
+    # Nothing received before the stop is lost: every message published well before it (the
+    # loopback delivers in well under 0.1 s) is in the bag; the rest are counted.
+    stop_ns = int(m.group(2))
+    before = sum(1 for t in sent_at if t < stop_ns - 100_000_000)
+    assert len(got) >= before, (len(got), before)
+    assert len(got) + int(m.group(3)) <= i

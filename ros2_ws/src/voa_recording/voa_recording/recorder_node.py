@@ -23,7 +23,9 @@ order of arrival even when the executor handles several pending messages at once
 Disk space and write errors: the recorder refuses to start (exit code 1) when the file
 system of ``output`` has less than ``min_free_mb`` free, and checks it again at every poll
 (each ``min(0.1, segment_seconds / 4)`` s). When the free space falls below it, the recorder
-writes what it buffered (that margin is what ``min_free_mb`` keeps), closes the bag and exits
+takes the stop time, keeps taking for :data:`LOW_SPACE_DRAIN_S` the messages received before
+it (still in the subscriptions' queues), writes them and what it buffered (that margin is what
+``min_free_mb`` keeps), counts the messages received after the stop, closes the bag and exits
 with :data:`voa_ros_common.node_runner.EXIT_NODE_FAILED` (2). When a write fails (a full disk,
 a file-size limit, an I/O error) the bag is closed likewise: every finished segment stays
 readable and listed in ``metadata.yaml``, no temporary file is left, the error log says how
@@ -75,6 +77,8 @@ DEFAULT_TOPICS = [
     names.SCAN_TOPIC,
     f"{names.CAMERA_DEPTH_NAMESPACE}/*",
 ]
+#: s the recorder keeps taking queued messages after free space fell below min_free_mb.
+LOW_SPACE_DRAIN_S = 0.5
 #: Smallest reader queue of a recorded topic (messages).
 MIN_READER_DEPTH = 50
 
@@ -207,6 +211,10 @@ class RecorderNode(Node):
         self.min_free_mb = float(
             p("min_free_mb", 100.0, _desc("MB free below which recording stops")).value
         )
+        #: (stop time ns since the epoch, free MB, monotonic end of the drain) once free space
+        #: fell below min_free_mb; messages received after the stop are counted in after_stop.
+        self._low_space: tuple[int, float, float] | None = None
+        self.after_stop = 0
         if storage != "mcap":
             raise ValueError(f"storage {storage!r} unsupported: the recorder writes mcap")
         if not self.min_free_mb >= 0.0:
@@ -272,6 +280,9 @@ class RecorderNode(Node):
 
         def on_message(data: bytes, info: Any) -> None:
             ts = int(info.get("received_timestamp", 0)) if isinstance(info, dict) else 0
+            if self._low_space is not None and (ts <= 0 or ts > self._low_space[0]):
+                self.after_stop += 1  # arrived after the low-space stop: counted, not written
+                return
             try:
                 self.writer.write(topic, ts if ts > 0 else self.get_clock().now().nanoseconds, data)
             except BagWriteError as exc:
@@ -280,9 +291,17 @@ class RecorderNode(Node):
         return on_message
 
     def _poll(self) -> None:
-        """Write a due segment; stop recording when free space falls below ``min_free_mb``."""
-        free = free_mb(self.writer.path)
-        if free < self.min_free_mb:
+        """Write a due segment; stop recording when free space falls below ``min_free_mb``.
+
+        The stop has two phases. At the trip the stop time is taken; for
+        :data:`LOW_SPACE_DRAIN_S` more the executor keeps taking the messages already in the
+        subscriptions' queues (received before the stop, so they belong in the bag: the
+        margin ``min_free_mb`` keeps is for them), and messages received after the stop are
+        counted, not written. Then the bag is closed and the node ends (exit code 2)."""
+        if self._low_space is not None:
+            stop_ns, free, drain_end = self._low_space
+            if time.monotonic() < drain_end:
+                return
             buffered = self.writer.messages_buffered
             try:
                 self.writer.close()  # writes the buffered messages into the kept margin
@@ -291,10 +310,20 @@ class RecorderNode(Node):
             self.get_logger().error(
                 f"recording stopped: {free:.1f} MB free on the disk of {self.writer.path}, "
                 f"below min_free_mb {self.min_free_mb:g}; the bag is closed with "
-                f"{self.writer.messages_written} messages (the last {buffered} written now), "
-                "0 messages lost"
+                f"{self.writer.messages_written} messages (the last {buffered} written now): "
+                f"every message received before the stop at {stop_ns} ns (system clock) is in "
+                f"it; {self.after_stop} messages received after the stop are not recorded"
             )
             raise NodeFailed(f"free space below min_free_mb ({free:.1f} MB)")
+        free = free_mb(self.writer.path)
+        if free < self.min_free_mb:
+            self._low_space = (time.time_ns(), free, time.monotonic() + LOW_SPACE_DRAIN_S)
+            self.get_logger().warning(
+                f"{free:.1f} MB free, below min_free_mb {self.min_free_mb:g}: stopping; "
+                f"writing the messages received until now ({LOW_SPACE_DRAIN_S:g} s to take "
+                "them), then closing the bag"
+            )
+            return
         try:
             self.writer.poll()
         except BagWriteError as exc:
