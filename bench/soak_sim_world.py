@@ -43,27 +43,10 @@ from std_msgs.msg import String
 
 from voa_ros_common.node_runner import run_node
 from voa_sim_bridge.sim_world_node import SimWorldNode
+from voa_sim_bridge.twofg7_server import XMLRPC_METHODS as TWOFG7_METHODS
 
 FAULT_CMD_TOPIC = "/soak/fault_cmd"
 FAULT_EVENTS_TOPIC = "/soak/fault_events"
-#: Every XML-RPC method of the simulated Compute Box (``fail_calls`` makes each fault).
-TWOFG7_METHODS = (
-    "twofg_grip_external",
-    "twofg_grip_internal",
-    "twofg_stop",
-    "twofg_get_external_width",
-    "twofg_get_internal_width",
-    "twofg_get_min_external_width",
-    "twofg_get_max_external_width",
-    "twofg_get_min_internal_width",
-    "twofg_get_max_internal_width",
-    "twofg_get_force",
-    "twofg_get_max_force",
-    "twofg_get_busy",
-    "twofg_get_grip_detected",
-    "twofg_get_status",
-    "cb_is_device_connected",
-)
 SIM_FAULT_KINDS = (
     "ur_socket_drop",
     "ur_protective_stop",

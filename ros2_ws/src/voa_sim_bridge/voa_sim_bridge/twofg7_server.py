@@ -62,6 +62,7 @@ from .ur_controller.arm_backend import GripperBackend, KinematicGripperBackend
 __all__ = [
     "CONNECTION_TIMEOUT_S",
     "SimulatedTwoFG7",
+    "XMLRPC_METHODS",
     "TWOFG_DEVICE_ID",
     "FORCE_RANGE",
     "SPEED_RANGE",
@@ -97,6 +98,26 @@ CONNECTION_TIMEOUT_S = 5.0
 
 _STEP_PERIOD = 0.005
 _JOIN_TIMEOUT = 5.0
+
+
+#: Every XML-RPC method the simulated Compute Box serves (the 2FG7 calls of the URCap).
+XMLRPC_METHODS = (
+    "twofg_grip_external",
+    "twofg_grip_internal",
+    "twofg_stop",
+    "twofg_get_external_width",
+    "twofg_get_internal_width",
+    "twofg_get_min_external_width",
+    "twofg_get_max_external_width",
+    "twofg_get_min_internal_width",
+    "twofg_get_max_internal_width",
+    "twofg_get_force",
+    "twofg_get_max_force",
+    "twofg_get_busy",
+    "twofg_get_grip_detected",
+    "twofg_get_status",
+    "cb_is_device_connected",
+)
 
 
 class _QuietHandler(SimpleXMLRPCRequestHandler):
@@ -199,23 +220,7 @@ class SimulatedTwoFG7:
             allow_none=False,
         )
         srv.register_introspection_functions()
-        for name in (
-            "twofg_grip_external",
-            "twofg_grip_internal",
-            "twofg_stop",
-            "twofg_get_external_width",
-            "twofg_get_internal_width",
-            "twofg_get_min_external_width",
-            "twofg_get_max_external_width",
-            "twofg_get_min_internal_width",
-            "twofg_get_max_internal_width",
-            "twofg_get_force",
-            "twofg_get_max_force",
-            "twofg_get_busy",
-            "twofg_get_grip_detected",
-            "twofg_get_status",
-            "cb_is_device_connected",
-        ):
+        for name in XMLRPC_METHODS:
             srv.register_function(self._wrap(name, getattr(self, name)), name)
         self._server = srv
         t = threading.Thread(
