@@ -171,6 +171,22 @@ def main(argv: list[str] | None = None) -> int:
         f"{step.config_index}"  # type: ignore[attr-defined]
     )
 
+    # The same re-decision with the paper's shared, noise-free model (helper_model: shared):
+    # the VOA of Eq. voasimple on the actor's posterior, the travel cost and the stop rule.
+    def redecide_shared() -> object:
+        return next_observation(
+            voa_all(actor_post, gamma, stack), cost.costs(prob["poses"], here), 1, 3
+        )
+
+    t_seq_shared = best_time(redecide_shared, reps)
+    good_shared = t_seq_shared < 0.020
+    ok &= good_shared
+    print(
+        f"[sequential] shared-model re-decision (VOA on the actor's posterior, travel cost, "
+        f"stop rule): {1e3 * t_seq_shared:.1f} ms (target < 20 ms) "
+        f"{'PASS' if good_shared else 'FAIL'}"
+    )
+
     small = synthetic_lidar(2, 32, 16, seed=2)
     sm = OwnModelVoa(small["gamma"], small["pred"], sim, noise)
     t_vec = best_time(lambda: sm.estimate(small["beta_h"], n_samples=32 * 4, seed=0), reps)
