@@ -96,7 +96,15 @@ HELPER_RESTART_DELAY_S = 2.0  # s between the SIGKILL and the new helper process
 WINDOW_TAIL_S = 1.0  # s after the outcome still counted in the episode's message window
 UNLOCK_DELAY_S = 5.0  # s: the controller refuses to unlock a protective stop sooner
 HOME_TOL_RAD = 0.01
-STOP_MARGIN_S = 0.5  # s before a recorder's logged stop from which messages may be in flight
+#: The recorder's error line when it stops on low free space (voa_recording.recorder_node):
+#: bag messages, those written at the close, the stop time (system clock, ns) and the messages
+#: received after it (counted, not written).
+RECORDER_STOP_RE = re.compile(
+    r"\[(?P<sec>\d+)\.(?P<frac>\d+)\].*recording stopped: .*the bag is closed with "
+    r"(?P<n>\d+) messages \(the last (?P<b>\d+) written now\): every message received "
+    r"before the stop at (?P<stop>\d+) ns \(system clock\) is in it; (?P<k>\d+) messages "
+    r"received after the stop are not recorded"
+)
 
 
 def _respawn_delay() -> float:
@@ -778,9 +786,8 @@ class Soak:
             disk_info["recorder_log"] = [
                 line for line in rec.log_text().splitlines() if "recording stopped" in line
             ][-1:]
-            stamp = re.search(r"\[(\d+)\.(\d+)\]", "".join(disk_info["recorder_log"]))
-            if stamp:  # the recorder's own log time of the stop, ns
-                disk_info["stop_ns"] = int(stamp.group(1)) * 10**9 + int(stamp.group(2)[:9])
+            disk_info["bag"] = self.bags[-1].name
+            disk_info.update(parse_recorder_stop("".join(disk_info["recorder_log"])))
             self.ballast.unlink(missing_ok=True)
             if rec.alive():
                 rec.stop()
@@ -839,6 +846,24 @@ class Soak:
 
 
 # --------------------------------------------------------------------------------- analysis
+def parse_recorder_stop(line: str) -> dict[str, int]:
+    """The recorder's low-space stop line: ``stop_ns`` (the stop time it took, system clock
+    ns: every message it received until then is in the bag), ``bag_messages`` (the bag's
+    total it logged), ``written_at_close``, ``after_stop`` (messages it received after the
+    stop, not written) and ``closed_ns`` (the line's log time: the bag closed). Empty if the
+    line is not there or not in that form."""
+    m = RECORDER_STOP_RE.search(line)
+    if not m:
+        return {}
+    return {
+        "stop_ns": int(m["stop"]),
+        "bag_messages": int(m["n"]),
+        "written_at_close": int(m["b"]),
+        "after_stop": int(m["k"]),
+        "closed_ns": int(m["sec"]) * 10**9 + int(m["frac"].ljust(9, "0")[:9]),
+    }
+
+
 def compare_messages(
     published: list[tuple[str, int, str]],
     bags: list[Path],
@@ -850,14 +875,22 @@ def compare_messages(
 
     A published message is one the soak's subscription received (at soak time t); it counts as
     recorded if a message with the same CDR bytes is in a bag. A bag message is an extra if
-    its recording time lies in a window and no published message has its bytes. Windows of
-    ``disk_nearly_full`` episodes are reported apart (the recorder stops on purpose there),
-    whole and up to ``STOP_MARGIN_S`` before the stop the recorder logged.
+    its recording time lies in a window and no published message has its bytes.
+
+    ``disk_nearly_full`` episodes are reported apart: the recorder stops on purpose there. It
+    logs the stop time it took (system clock ns): every message it received until then must
+    be in the bag, the ones after it are counted by the recorder and not written. The soak's
+    receive time of a message differs from the recorder's (its bag time, the middleware
+    receive time); the run measures that skew on every message both have (recorder time
+    minus soak time) and a message counts as received by the recorder before the stop when
+    its soak time plus the largest skew measured is still before the stop. Messages of the
+    episode between that point and the stop are "at the stop" (which side of it the recorder
+    received them on is not known from outside), later ones "after the stop".
     """
     from voa_core.bags import BagReader
 
     recorded: dict[str, collections.Counter[str]] = collections.defaultdict(collections.Counter)
-    recorded_times: list[tuple[str, int, str]] = []
+    recorded_times: list[tuple[str, int, str, str]] = []  # (topic, bag ns, sha1, bag)
     damage = []
     per_bag = {}
     for bag in bags:
@@ -869,26 +902,41 @@ def compare_messages(
         for m in reader.raw_messages():
             h = hashlib.sha1(m.data).hexdigest()
             recorded[m.topic][h] += 1
-            recorded_times.append((m.topic, m.timestamp, h))
+            recorded_times.append((m.topic, m.timestamp, h, bag.name))
             n += 1
         per_bag[bag.name] = n
         damage += [str(d) for d in reader.damage]
     pub_hashes: dict[str, set[str]] = collections.defaultdict(set)
+    pub_count: collections.Counter[tuple[str, str]] = collections.Counter()
     for topic, _, h in published:
         pub_hashes[topic].add(h)
+        pub_count[(topic, h)] += 1
+
+    # receive-time skew, recorder minus soak, over messages unique on both sides
+    soak_time = {(t, h): ts for t, ts, h in published if pub_count[(t, h)] == 1}
+    skews = [
+        ts - soak_time[(t, h)]
+        for t, ts, h, _ in recorded_times
+        if recorded[t][h] == 1 and (t, h) in soak_time
+    ]
+    skew_max = max(0, max(skews)) if skews else 0
+    skew = {
+        "messages": len(skews),
+        "max_ms": (max(skews) / 1e6) if skews else None,
+        "median_ms": float(np.median(skews) / 1e6) if skews else None,
+        "min_ms": (min(skews) / 1e6) if skews else None,
+        "margin_ms": skew_max / 1e6,
+    }
 
     def disk_full(e: dict[str, Any]) -> bool:
         return e["fault"]["kind"] == "disk_nearly_full" and e["fault"]["fired"]
 
     compared = [tuple(e["window_ns"]) for e in episodes if not disk_full(e)]
     whole = [tuple(e["window_ns"]) for e in episodes if disk_full(e)]
-    # until STOP_MARGIN_S before the recorder's logged stop: everything must be in the bag
-    # ("never a silent loss"); later messages may be in flight when it closes the bag
-    before_stop = [
-        (e["window_ns"][0], e["disk"]["stop_ns"] - int(STOP_MARGIN_S * 1e9))
-        for e in episodes
-        if disk_full(e) and "stop_ns" in e.get("disk", {})
-    ]
+    stopped = [e for e in episodes if disk_full(e) and "stop_ns" in e.get("disk", {})]
+    before_stop = [(e["window_ns"][0], e["disk"]["stop_ns"] - skew_max) for e in stopped]
+    at_stop = [(e["disk"]["stop_ns"] - skew_max + 1, e["disk"]["stop_ns"]) for e in stopped]
+    after_stop = [(e["disk"]["stop_ns"] + 1, e["window_ns"][1]) for e in stopped]
 
     def owner(t: int) -> str:
         for e in episodes:
@@ -899,11 +947,13 @@ def compare_messages(
     def in_any(t: int, ws: list[tuple[int, int]]) -> bool:
         return any(a <= t <= b for a, b in ws)
 
-    result: dict[str, Any] = {"bags": per_bag, "damage": damage}
+    result: dict[str, Any] = {"bags": per_bag, "damage": damage, "skew": skew}
     for label, ws in (
         ("compared", compared),
         ("disk_full_episodes", whole),
         ("disk_full_before_stop", before_stop),
+        ("disk_full_at_stop", at_stop),
+        ("disk_full_after_stop", after_stop),
     ):
         rows = {}
         for topic in sorted(topics):
@@ -911,7 +961,7 @@ def compare_messages(
             missing = [ts for ts, h in pub if recorded[topic][h] == 0]
             extra = [
                 ts
-                for t, ts, h in recorded_times
+                for t, ts, h, _ in recorded_times
                 if t == topic and in_any(ts, ws) and h not in pub_hashes[topic]
             ]
             rows[topic] = {
@@ -924,10 +974,65 @@ def compare_messages(
                 "extra_at": [(ts, owner(ts)) for ts in extra],
             }
         result[label] = rows
+
+    # per full-disk episode: the recorder's own account against the soak's and the bag's
+    stops = []
+    for e in episodes:
+        if not disk_full(e):
+            continue
+        d = e.get("disk", {})
+        row: dict[str, Any] = {"episode": e["episode"], "step": e["fault"]["step"]}
+        row["recorder_exit"] = d.get("recorder_exit")
+        if "stop_ns" not in d:
+            row["parsed"] = False
+            stops.append(row)
+            continue
+        stop, w0, w1 = d["stop_ns"], e["window_ns"][0], e["window_ns"][1]
+        mine = [(t, ts, h) for t, ts, h in published if w0 <= ts <= w1 and t in topics]
+        before = [x for x in mine if x[1] <= stop - skew_max]
+        at = [x for x in mine if stop - skew_max < x[1] <= stop]
+        after = [x for x in mine if x[1] > stop]
+        bag_msgs = [x for x in recorded_times if x[3] == d.get("bag")]
+        row.update(
+            parsed=True,
+            bag=d.get("bag"),
+            stop_s_into_episode=(stop - w0) / 1e9,
+            drain_s=(d["closed_ns"] - stop) / 1e9,
+            received_before_stop=len(before),
+            before_stop_in_bag=sum(recorded[t][h] > 0 for t, _, h in before),
+            at_stop=len(at),
+            at_stop_in_bag=sum(recorded[t][h] > 0 for t, _, h in at),
+            after_stop_soak=len(after),
+            after_stop_until_close_soak=sum(x[1] <= d["closed_ns"] for x in after),
+            after_stop_in_bag=sum(recorded[t][h] > 0 for t, _, h in after),
+            after_stop_recorder=d["after_stop"],
+            bag_messages_logged=d["bag_messages"],
+            bag_messages_read=len(bag_msgs),
+            bag_messages_after_stop=sum(ts > stop for _, ts, _, _ in bag_msgs),
+        )
+        row["lost"] = row["received_before_stop"] - row["before_stop_in_bag"]
+        stops.append(row)
+    result["disk_stops"] = stops
     return result
 
 
-def summarise(run: dict[str, Any], msgs: dict[str, Any], soak: Soak) -> dict[str, Any]:
+def soak_state(soak: Soak) -> dict[str, Any]:
+    """What the summary needs of the soak's bookkeeping, as plain data (saved in raw.json)."""
+    return {
+        "restarts": dict(soak.restarts),
+        "exits": soak.exits,
+        "peaks": dict(soak.peaks),
+        "shutdown_problems": soak.shutdown_problems,
+        "lidar": {
+            "revolutions_written": soak.lidar.revolutions_written,
+            "revolutions_dropped": soak.lidar.revolutions_dropped,
+            "plugs": soak.lidar.plugs,
+            "unplugs": soak.lidar.unplugs,
+        },
+    }
+
+
+def summarise(run: dict[str, Any], msgs: dict[str, Any], soak: dict[str, Any]) -> dict[str, Any]:
     eps = run["episodes"]
     kinds = {
         k: {
@@ -947,12 +1052,12 @@ def summarise(run: dict[str, Any], msgs: dict[str, Any], soak: Soak) -> dict[str
     explained = [e for e in eps if e["has_outcome"] and (e["success"] or e["reason"])]
     restarts = {
         name: {
-            "restarts": len(soak.restarts.get(name, [])),
-            "why": collections.Counter(r["why"] for r in soak.restarts.get(name, [])),
+            "restarts": len(soak["restarts"].get(name, [])),
+            "why": collections.Counter(r["why"] for r in soak["restarts"].get(name, [])),
         }
         for name in ("sim_world", "lds01_driver", "helper", "actor", "recorder")
     }
-    unplanned = [x for x in soak.exits if not x["planned"]]
+    unplanned = [x for x in soak["exits"] if not x["planned"]]
     compared = msgs["compared"]
     return {
         "episodes": len(eps),
@@ -965,20 +1070,43 @@ def summarise(run: dict[str, Any], msgs: dict[str, Any], soak: Soak) -> dict[str
         "recovery_failures": [e["episode"] for e in eps if "failed" in e["recovery"]],
         "messages_equal": all(r["missing"] == 0 and r["extra"] == 0 for r in compared.values()),
         "lost_before_disk_stop": sum(r["missing"] for r in msgs["disk_full_before_stop"].values()),
+        # every fired full-disk episode: the recorder logged its stop line, the bag holds the
+        # messages it says, none received after the stop, and all received before it
+        "disk_stop_problems": [
+            r["episode"]
+            + (
+                ": no stop line in the recorder's log"
+                if not r["parsed"]
+                else f": {r['lost']} lost before the stop"
+                if r["lost"]
+                else f": bag {r['bag_messages_read']} messages, log {r['bag_messages_logged']}"
+                if r["bag_messages_read"] != r["bag_messages_logged"]
+                else f": {r['bag_messages_after_stop']} bag messages after the stop"
+                if r["bag_messages_after_stop"]
+                else f": recorder exit {r['recorder_exit']}"
+            )
+            for r in msgs["disk_stops"]
+            if not r["parsed"]
+            or r["lost"]
+            or r["bag_messages_read"] != r["bag_messages_logged"]
+            or r["bag_messages_after_stop"]
+            or r["recorder_exit"] != 2
+        ],
+        "leftover_programs_stopped": [
+            e["episode"] for e in eps if e["recovery"].get("stopped_program")
+        ],
+        "operator_actions": dict(
+            collections.Counter(k for e in eps for k in e["recovery"] if k != "homed_from")
+        ),
         "restarts": restarts,
-        "exits": soak.exits,
+        "exits": soak["exits"],
         "unplanned_exits": len(unplanned),
-        "peaks_before_planned_exit": dict(soak.peaks),
+        "peaks_before_planned_exit": soak["peaks"],
         "rss_start": run["rss_start"],
         "rss_end": run["rss_end"],
         "wall_s": run["wall_s"],
-        "shutdown_problems": soak.shutdown_problems,
-        "lidar": {
-            "revolutions_written": soak.lidar.revolutions_written,
-            "revolutions_dropped": soak.lidar.revolutions_dropped,
-            "plugs": soak.lidar.plugs,
-            "unplugs": soak.lidar.unplugs,
-        },
+        "shutdown_problems": soak["shutdown_problems"],
+        "lidar": soak["lidar"],
     }
 
 
@@ -998,8 +1126,12 @@ def markdown(
         f"* without an outcome: {', '.join(s['without_outcome']) or 'none'}",
         f"* published == recorded on every recorded topic (non-disk episodes): "
         f"{'yes' if s['messages_equal'] else 'NO'}",
-        f"* messages published until {STOP_MARGIN_S} s before a full-disk stop and missing "
-        f"from the bag: {s['lost_before_disk_stop']}",
+        f"* full-disk stops: messages received before the recorder's stop and missing from "
+        f"the bag: {s['lost_before_disk_stop']}; problems: "
+        f"{'; '.join(s['disk_stop_problems']) or 'none'}",
+        f"* operator actions: {s['operator_actions'] or 'none'}; leftover programs stopped: "
+        f"{len(s['leftover_programs_stopped'])} "
+        f"({', '.join(s['leftover_programs_stopped']) or '-'})",
         f"* unplanned node exits: {s['unplanned_exits']}; operator recoveries failed: "
         f"{', '.join(s['recovery_failures']) or 'none'}",
         "",
@@ -1024,18 +1156,49 @@ def markdown(
         )
     lines += [
         "",
-        "Episodes with a full disk (the recorder stops on purpose): the whole episode, and up "
-        f"to {STOP_MARGIN_S} s before the stop the recorder logged (must all be in the bag):",
+        "Episodes with a full disk (the recorder stops on purpose and logs the stop time it "
+        "took: every message it received before it must be in the bag). Receive-time skew "
+        "recorder minus soak over {messages} messages: median {median_ms} ms, max {max_ms} ms; "
+        "a message counts as received before the stop when its soak time + {margin_ms:.3f} ms "
+        'is before it, "at the stop" within that margin.'.format(
+            **{
+                k: (f"{v:.3f}" if isinstance(v, float) and k != "margin_ms" else v)
+                for k, v in msgs["skew"].items()
+            }
+        ),
         "",
-        "| topic | published (episode) | recorded (episode) | published before the stop | "
-        "recorded of them | missing |",
-        "|---|---|---|---|---|---|",
+        "| episode | step | stop s into episode | received before the stop | in the bag | "
+        "at the stop (in bag) | after the stop: soak saw until close / recorder counted | "
+        "bag read / logged | bag after stop | exit |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in msgs["disk_stops"]:
+        if not r["parsed"]:
+            lines.append(f"| {r['episode']} | {r['step']} | no stop line | | | | | | | |")
+            continue
+        lines.append(
+            f"| {r['episode']} | {r['step']} | {r['stop_s_into_episode']:.2f} | "
+            f"{r['received_before_stop']} | {r['before_stop_in_bag']} | "
+            f"{r['at_stop']} ({r['at_stop_in_bag']}) | "
+            f"{r['after_stop_until_close_soak']} / {r['after_stop_recorder']} | "
+            f"{r['bag_messages_read']} / {r['bag_messages_logged']} | "
+            f"{r['bag_messages_after_stop']} | {r['recorder_exit']} |"
+        )
+    lines += [
+        "",
+        "Per topic over those episodes:",
+        "",
+        "| topic | published (episode) | recorded (episode) | received before the stop | "
+        "in the bag | at the stop | after the stop |",
+        "|---|---|---|---|---|---|---|",
     ]
     for t, r in msgs["disk_full_episodes"].items():
         b = msgs["disk_full_before_stop"][t]
+        at = msgs["disk_full_at_stop"][t]
+        af = msgs["disk_full_after_stop"][t]
         lines.append(
             f"| {t} | {r['published']} | {r['recorded']} | {b['published']} | "
-            f"{b['published'] - b['missing']} | {b['missing']} |"
+            f"{b['published'] - b['missing']} | {at['published']} | {af['published']} |"
         )
     lines += [
         "",
@@ -1129,15 +1292,34 @@ def soak_main(args: argparse.Namespace, argv: list[str]) -> int:
     soak = Soak(args, out, disk)
     try:
         run = soak.run()
-        msgs = compare_messages(soak.published, soak.bags, run["episodes"], soak.recorded_topics)
     finally:
         # the tmpfs vanishes with this mount namespace: keep the bags
         for bag in soak.bags:
             if bag.exists():
                 shutil.copytree(bag, out / "bags" / bag.name)
         subprocess.run(["umount", str(disk)], check=False)
-    summary = summarise(run, msgs, soak)
-    command = ".venv/bin/python bench/soak.py " + " ".join(argv)
+    # everything the report is made of, so that --reanalyse can make it again from the files
+    raw = {
+        "command": ".venv/bin/python bench/soak.py " + " ".join(argv),
+        "run": run,
+        "published": soak.published,
+        "bags": [b.name for b in soak.bags],
+        "recorded_topics": soak.recorded_topics,
+        "state": soak_state(soak),
+    }
+    (out / "raw.json").write_text(json.dumps(raw, default=str))
+    return report(out, json.loads((out / "raw.json").read_text()))
+
+
+def report(out: Path, raw: dict[str, Any]) -> int:
+    """Compare, summarise, write ``soak.json`` and ``soak.md``, print the table; the exit
+    code (0: every episode explained, nothing lost, no unplanned exit)."""
+    run = raw["run"]
+    published = [tuple(p) for p in raw["published"]]
+    bags = [out / "bags" / name for name in raw["bags"]]
+    msgs = compare_messages(published, bags, run["episodes"], raw["recorded_topics"])
+    summary = summarise(run, msgs, raw["state"])
+    command = raw["command"]
     (out / "soak.json").write_text(
         json.dumps(
             {"command": command, "summary": summary, "messages": msgs, "episodes": run["episodes"]},
@@ -1152,6 +1334,7 @@ def soak_main(args: argparse.Namespace, argv: list[str]) -> int:
         summary["with_outcome_and_reason_or_success"] == summary["episodes"]
         and summary["messages_equal"]
         and not summary["lost_before_disk_stop"]
+        and not summary["disk_stop_problems"]
         and not summary["unplanned_exits"]
     )
     return 0 if ok else 1
@@ -1175,7 +1358,15 @@ def main(argv: list[str] | None = None) -> int:
         default=16.0,
         help="the recorder's min_free_mb on that tmpfs (MB)",
     )
+    ap.add_argument(
+        "--reanalyse",
+        metavar="DIR",
+        help="make the report again from DIR/raw.json and DIR/bags of an earlier run",
+    )
     args = ap.parse_args(argv)
+    if args.reanalyse:
+        d = Path(args.reanalyse).resolve()
+        return report(d, json.loads((d / "raw.json").read_text()))
     if os.environ.get("VOA_SOAK_MNTNS") != "1" or not _in_private_netns():
         if os.environ.get("VOA_SOAK_MNTNS") == "1":
             print("[soak] not in the private network namespace", file=sys.stderr)
