@@ -29,6 +29,8 @@ from voa_core import names
 from voa_core.evaluation import EpisodeRecord, episode_stats
 from voa_core.report import grasp_score_at_true_pose, write_episode_report
 
+#: s of spinning after the graph is discovered, before the first episode (see main).
+DISCOVERY_SETTLE_S = 1.0
 TIMEOUT_START = 60.0  # s: nodes up and discovered
 TIMEOUT_EPISODE = 150.0  # s: drop, decision, placement, observation, grasp execution
 
@@ -189,6 +191,11 @@ def run_demo(args: argparse.Namespace) -> int:
             TIMEOUT_START,
             f"the helper subscribing to {names.ACTOR_BELIEF_TOPIC}",
         )
+        # The counts above are this side's matches; a subscriber may match our publisher a
+        # moment later, and a volatile message sent before that is not delivered to it (seen:
+        # the simulator missed the first episode on a loaded machine). Let discovery settle.
+        settle = time.monotonic() + DISCOVERY_SETTLE_S
+        spin_until(lambda: time.monotonic() > settle, TIMEOUT_START, "discovery to settle")
         print(
             f"[demo] {model.object_id} / {model.sensor_type}: |P|={model.n_poses} "
             f"|G|={model.n_grasps} |X|={model.n_configs}; update {update}",
