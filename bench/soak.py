@@ -43,7 +43,8 @@ Report (stdout table, ``soak.json``, ``soak.md`` in ``--out``): episodes, faults
 (armed / fired), episodes that ended with a ``GraspOutcome`` and a reason (or a success),
 messages published (received by the soak's own subscriptions to the recorded topics) vs
 recorded (read back from the bags), node restarts, peak RSS (``VmHWM``) per node at the start
-and at the end.
+and at the end. ``raw.json`` keeps what the report is made of (every message the soak received,
+the episodes, the bookkeeping); ``--reanalyse DIR`` makes the report again from it and the bags.
 """
 
 from __future__ import annotations
@@ -912,12 +913,25 @@ def compare_messages(
         pub_hashes[topic].add(h)
         pub_count[(topic, h)] += 1
 
-    # receive-time skew, recorder minus soak, over messages unique on both sides
+    # receive-time skew, recorder minus soak, over messages unique on both sides that both
+    # received in the same episode window: a latched message a new recorder gets at its start
+    # (long after the soak got it) is no receive-time difference
+    windows = sorted(tuple(e["window_ns"]) for e in episodes)
+
+    def window_of(t: int) -> int:
+        for i, (a, b) in enumerate(windows):
+            if a <= t <= b:
+                return i
+        return -1
+
     soak_time = {(t, h): ts for t, ts, h in published if pub_count[(t, h)] == 1}
     skews = [
         ts - soak_time[(t, h)]
         for t, ts, h, _ in recorded_times
-        if recorded[t][h] == 1 and (t, h) in soak_time
+        if recorded[t][h] == 1
+        and (t, h) in soak_time
+        and window_of(ts) >= 0
+        and window_of(ts) == window_of(soak_time[(t, h)])
     ]
     skew_max = max(0, max(skews)) if skews else 0
     skew = {
@@ -935,7 +949,10 @@ def compare_messages(
     whole = [tuple(e["window_ns"]) for e in episodes if disk_full(e)]
     stopped = [e for e in episodes if disk_full(e) and "stop_ns" in e.get("disk", {})]
     before_stop = [(e["window_ns"][0], e["disk"]["stop_ns"] - skew_max) for e in stopped]
-    at_stop = [(e["disk"]["stop_ns"] - skew_max + 1, e["disk"]["stop_ns"]) for e in stopped]
+    at_stop = [
+        (max(e["window_ns"][0], e["disk"]["stop_ns"] - skew_max + 1), e["disk"]["stop_ns"])
+        for e in stopped
+    ]
     after_stop = [(e["disk"]["stop_ns"] + 1, e["window_ns"][1]) for e in stopped]
 
     def owner(t: int) -> str:
@@ -1096,7 +1113,9 @@ def summarise(run: dict[str, Any], msgs: dict[str, Any], soak: dict[str, Any]) -
             e["episode"] for e in eps if e["recovery"].get("stopped_program")
         ],
         "operator_actions": dict(
-            collections.Counter(k for e in eps for k in e["recovery"] if k != "homed_from")
+            collections.Counter(
+                "homed" if k == "homed_from" else k for e in eps for k in e["recovery"]
+            )
         ),
         "restarts": restarts,
         "exits": soak["exits"],
@@ -1167,9 +1186,9 @@ def markdown(
             }
         ),
         "",
-        "| episode | step | stop s into episode | received before the stop | in the bag | "
-        "at the stop (in bag) | after the stop: soak saw until close / recorder counted | "
-        "bag read / logged | bag after stop | exit |",
+        "| episode | step | stop s into episode | received before the stop (soak time) | "
+        "in the bag | of them within the margin | after the stop until the close: soak saw / "
+        "recorder counted | bag messages read / logged | bag messages after the stop | exit |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in msgs["disk_stops"]:
@@ -1178,8 +1197,8 @@ def markdown(
             continue
         lines.append(
             f"| {r['episode']} | {r['step']} | {r['stop_s_into_episode']:.2f} | "
-            f"{r['received_before_stop']} | {r['before_stop_in_bag']} | "
-            f"{r['at_stop']} ({r['at_stop_in_bag']}) | "
+            f"{r['received_before_stop'] + r['at_stop']} | "
+            f"{r['before_stop_in_bag'] + r['at_stop_in_bag']} | {r['at_stop']} | "
             f"{r['after_stop_until_close_soak']} / {r['after_stop_recorder']} | "
             f"{r['bag_messages_read']} / {r['bag_messages_logged']} | "
             f"{r['bag_messages_after_stop']} | {r['recorder_exit']} |"
