@@ -171,14 +171,39 @@ def test_move_to_the_current_position_waits_for_the_program():
         assert len(sim.programs_received) == 2
 
 
-def test_running_program_is_never_replaced_blindly():
+def test_a_timed_out_program_is_stopped_without_a_dashboard_too():
     with _sim_at_fault(SimulatedURController.stall_motion) as sim:
         with _controller(sim, dashboard_port=None) as ur:
             with pytest.raises(MotionTimeout):
                 ur.movej(HOME + 0.3, timeout=0.5)
-            # Without a dashboard the stalled program still runs: refuse to replace it.
-            with pytest.raises(RobotNotReady, match="another program is running"):
-                ur.movej(HOME)
+            # No dashboard: the stalled program is replaced by a stopj, never left running.
+            _wait_for_programs(sim, 2)
+            programs = sim.programs_received
+            assert len(programs) == 2 and "stopj(" in programs[1] and "movej" not in programs[1]
+            deadline = time.monotonic() + 2.0
+            while ur.state().runtime_state == 2 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert ur.state().runtime_state == 1
+        _assert_no_resend(sim, 2)
+
+
+def test_running_program_is_never_replaced_blindly():
+    """A program this driver did not start (here: another client's slow move) is running:
+    the next motion is refused, nothing is sent."""
+    with _sim(SLOW) as sim:
+        with _controller(sim, dashboard_port=None) as other, _controller(sim) as ur:
+            mover = threading.Thread(target=other.movej, args=(HOME + 0.3,))
+            mover.start()
+            try:
+                deadline = time.monotonic() + 3.0
+                while ur.state().runtime_state != 2 and time.monotonic() < deadline:
+                    time.sleep(0.02)
+                assert ur.state().runtime_state == 2
+                with pytest.raises(RobotNotReady, match="another program is running"):
+                    ur.movej(HOME)
+                assert len(sim.programs_received) == 1
+            finally:
+                mover.join(timeout=20.0)
         _assert_no_resend(sim, 1)
 
 
