@@ -24,6 +24,7 @@ __all__ = [
     "NEAREST_YAW_SCALE_RAD",
     "collision_parts",
     "drop_from_prior",
+    "object_sensor",
     "nearest_pose_index",
     "sim_gripper",
 ]
@@ -124,3 +125,43 @@ def drop_from_prior(
     settled, sim_time = settle(world)
     pose = classify_pose(world.object_pose(), model.stable.transforms, model.mesh)
     return DropResult(pose=pose, settled=settled, sim_time=sim_time, initial_transform=t0)
+
+
+def object_sensor(
+    world: SimWorld, model: ObjectModel, noise_std: float, seed: int | None
+) -> tuple[Any, Any]:
+    """The artifact's sensor in ``world``, seeing the object only (no robot; the table only
+    where the lidar spec says ``sensor.table``), as ``voa collect`` observes.
+
+    Returns
+    -------
+    (SimLidar or None, SimDepthCamera or None)
+        One of the two, by ``model.sensor_type``; Gaussian reading noise ``noise_std`` [m].
+
+    Raises
+    ------
+    ValueError
+        A lidar artifact without its lidar model, or a depth artifact without intrinsics.
+    """
+    from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
+
+    if model.sensor_type == "lidar":
+        lm = model.lidar
+        if lm is None:
+            raise ValueError("lidar artifact without a lidar model")
+        params = LidarParams(
+            n_beams=lm.n_beams,
+            angle_min=lm.angle_min,
+            range_min=lm.range_min,
+            range_max=lm.range_max,
+            noise_std=noise_std,
+            hit_table=bool((model.spec.get("sensor") or {}).get("table", False)),
+            hit_robot=False,
+        )
+        return SimLidar(world, params, seed=seed), None
+    if model.intrinsics is None:
+        raise ValueError("depth artifact without intrinsics")
+    camera = SimDepthCamera(
+        world, noise_std=noise_std, show_table=False, show_robot=False, seed=seed
+    )
+    return None, camera

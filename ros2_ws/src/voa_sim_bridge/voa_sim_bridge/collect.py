@@ -24,7 +24,6 @@ Observation backends
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -67,9 +66,9 @@ class MujocoObserver:
         placement_xy: float = 0.0,
         placement_yaw: float = 0.0,
     ) -> None:
+        from voa_sim_bridge.artifact_world import object_sensor
         from voa_sim_bridge.scene import build_world
         from voa_sim_bridge.scene_object import ObjectSpec
-        from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
         from voa_sim_bridge.world_config import WorldConfig
 
         if noise_std < 0 or placement_xy < 0 or placement_yaw < 0:
@@ -92,29 +91,7 @@ class MujocoObserver:
                 lidar=model.sensor_type == "lidar",
             )
         )
-        self._lidar: Any = None
-        self._camera: Any = None
-        if model.sensor_type == "lidar":
-            lm = model.lidar
-            assert lm is not None
-            hit_table = bool((model.spec.get("sensor") or {}).get("table", False))
-            self._lidar = SimLidar(
-                self.world,
-                LidarParams(
-                    n_beams=lm.n_beams,
-                    angle_min=lm.angle_min,
-                    range_min=lm.range_min,
-                    range_max=lm.range_max,
-                    noise_std=noise_std,
-                    hit_table=hit_table,
-                    hit_robot=False,
-                ),
-                seed=seed,
-            )
-        else:
-            self._camera = SimDepthCamera(
-                self.world, noise_std=noise_std, show_table=False, show_robot=False, seed=seed
-            )
+        self._lidar, self._camera = object_sensor(self.world, model, noise_std, seed)
 
     def placement(self, k: int) -> tuple[NDArray[np.float64], tuple[float, float, float]]:
         """Where pose ``k`` is actually placed: (4, 4) object -> world and (dx, dy, dyaw)."""

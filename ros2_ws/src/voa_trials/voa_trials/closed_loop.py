@@ -363,11 +363,10 @@ class EpisodeRunner:
     """
 
     def __init__(self, settings: TrialSettings) -> None:
-        from voa_sim_bridge.artifact_world import collision_parts, sim_gripper
+        from voa_sim_bridge.artifact_world import collision_parts, object_sensor, sim_gripper
         from voa_sim_bridge.grasp_trials import TrialParams, trial_setup
         from voa_sim_bridge.scene import build_world
         from voa_sim_bridge.scene_object import ObjectSpec
-        from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
         from voa_sim_bridge.world_config import WorldConfig
 
         self.settings = settings
@@ -412,35 +411,7 @@ class EpisodeRunner:
                 lidar=model.sensor_type == "lidar",
             )
         )
-        self._lidar: Any = None
-        self._camera: Any = None
-        if model.sensor_type == "lidar":
-            lm = model.lidar
-            if lm is None:
-                raise ValueError("lidar artifact without a lidar model")
-            self._lidar = SimLidar(
-                self.world,
-                LidarParams(
-                    n_beams=lm.n_beams,
-                    angle_min=lm.angle_min,
-                    range_min=lm.range_min,
-                    range_max=lm.range_max,
-                    noise_std=settings.noise_std,
-                    hit_table=bool((model.spec.get("sensor") or {}).get("table", False)),
-                    hit_robot=False,
-                ),
-                seed=None,
-            )
-        else:
-            if cam is None:
-                raise ValueError("depth artifact without intrinsics")
-            self._camera = SimDepthCamera(
-                self.world,
-                noise_std=settings.noise_std,
-                show_table=False,
-                show_robot=False,
-                seed=None,
-            )
+        self._lidar, self._camera = object_sensor(self.world, model, settings.noise_std, None)
 
         kind, _, t_tool0_tcp = sim_gripper(model)
         margin = float(model.spec.get("grasps", {}).get("pre_grasp_margin", 0.0075))
