@@ -347,6 +347,8 @@ class HelperNode(Node):
         # The actor's beliefs per episode, counted, so a sequential episode can wait for the
         # one that follows its observation.
         self._belief_cv = threading.Condition()
+        # set by destroy_node: a worker waiting for the actor's belief gives up at once
+        self._stopping = threading.Event()
         self._beliefs: dict[tuple[int, str], tuple[int, PoseBelief]] = {}
         self._joint_states: JointStatePublisher | None = None
         if isinstance(self.mover, CameraArmMover):
@@ -734,6 +736,8 @@ class HelperNode(Node):
                 count, msg = self._beliefs.get((link.index, ep), (0, None))
                 if count > seen and msg is not None:
                     return msg
+                if self._stopping.is_set():
+                    return None
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return None
@@ -895,6 +899,9 @@ class HelperNode(Node):
         self.pub_markers.publish(arr)
 
     def destroy_node(self) -> None:
+        self._stopping.set()
+        with self._belief_cv:
+            self._belief_cv.notify_all()
         self._episodes.put(None)
         self.mover.cancel()  # a sensor arm mid-move stops instead of finishing the move
         if self._worker.is_alive():
