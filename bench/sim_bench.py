@@ -153,6 +153,109 @@ def _cpu_rate(fn, n_trials: int) -> tuple[float, float]:
     return 60 * n_trials / (time.process_time() - c0), time.perf_counter() - t0
 
 
+def _step_stages(tm, prm, pairs) -> None:
+    """Where a step's time goes: MuJoCo's own stage timers over one reference attempt per
+    pair, with contacts and solver iterations per step (read by a control callback, which
+    MuJoCo calls once a step). The timer callback is Python, so small stages read high."""
+    from voa_sim_bridge.grasp_trials import _world_for, noisy_pose, run_trial, trial_seed
+    from voa_sim_bridge.mujoco_base import mujoco
+
+    data = _world_for(tm, prm).data
+    ncon: list[int] = []
+    niter: list[int] = []
+
+    def per_step(_m, d) -> None:
+        ncon.append(int(d.ncon))
+        niter.append(int(d.solver_niter[0]))
+
+    total = np.zeros(len(data.timer))
+    mujoco.set_mjcb_time(lambda: time.perf_counter() * 1e6)
+    mujoco.set_mjcb_control(per_step)
+    try:
+        for p, g in pairs:
+            pose = noisy_pose(tm.poses[p], 0.01, trial_seed(0, p, g, 0))
+            run_trial(tm, pose, tm.grasps[g], float(tm.widths[g]), prm, method="reference")
+            total += [data.timer[k].duration for k in range(len(data.timer))]
+    finally:
+        mujoco.set_mjcb_time(None)
+        mujoco.set_mjcb_control(None)
+    t = mujoco.mjtTimer
+    step = total[t.mjTIMER_STEP]
+    share = {
+        "position": total[t.mjTIMER_POSITION],
+        "of it collision": total[t.mjTIMER_POS_COLLISION],
+        "velocity": total[t.mjTIMER_VELOCITY],
+        "actuation": total[t.mjTIMER_ACTUATION],
+        "constraint solve": total[t.mjTIMER_CONSTRAINT],
+        "integration": total[t.mjTIMER_ADVANCE],
+    }
+    parts = ", ".join(f"{k} {100 * v / step:.0f} %" for k, v in share.items())
+    print(
+        f"  one step ({len(pairs)} reference attempts, MuJoCo's timers): {parts}; "
+        f"{np.mean(ncon):.1f} contacts (at most {max(ncon)}) and {np.mean(niter):.2f} solver "
+        f"iterations per step"
+    )
+
+
+def _step_budget(tm, prm, pairs, per: int) -> None:
+    """Physics steps per attempt: reference, fast, and the protocol's floor for an exact method.
+
+    Per attempt (same seeds as above): the steps each path simulated (``data.time`` over the
+    timestep at its end; 0 for an attempt decided without physics) and the floor: attempts
+    decided at the grasp pose (blocked, table) need the settle and approach; an attempt that
+    still holds the object at the end of the close needs the close too (the slip or the lift
+    happens after it, and no exact method knows it before simulating it); a success needs
+    every step. With the reference's CPU time per step, the floor bounds what any exact
+    speed-up of these attempts can reach.
+    """
+    from voa_sim_bridge.grasp_trials import (
+        _world_for,
+        certain_miss,
+        noisy_pose,
+        run_trial,
+        trial_seed,
+    )
+
+    dt = prm.timestep
+    n_pre = round(prm.settle_time / dt) + round(prm.approach_time / dt)
+    n_close = round(prm.close_time / dt)
+    n_full = n_pre + n_close + round(prm.lift_time / dt) + round(prm.hold_time / dt)
+    data = _world_for(tm, prm).data
+    ref, fast, floor = [], [], []
+    cpu_ref = 0.0
+    for p, g in pairs:
+        grasp, width = tm.grasps[g], float(tm.widths[g])
+        for k in range(per):
+            pose = noisy_pose(tm.poses[p], 0.01, trial_seed(0, p, g, k))
+            c0 = time.process_time()
+            out = run_trial(tm, pose, grasp, width, prm, method="reference")
+            cpu_ref += time.process_time() - c0
+            ref.append(round(data.time / dt))
+            if certain_miss(tm, pose, grasp, width, prm):
+                fast.append(0)
+                floor.append(0)
+                continue
+            run_trial(tm, pose, grasp, width, prm, method="fast")
+            fast.append(round(data.time / dt))
+            if out.success:
+                floor.append(n_full)
+            elif out.reason.startswith("gripper"):
+                floor.append(n_pre)
+            else:
+                floor.append(min(fast[-1], n_pre + n_close))
+    _step_stages(tm, prm, pairs[:20])
+    ref_a, fast_a, floor_a = (np.array(x, dtype=float) for x in (ref, fast, floor))
+    us = 1e6 * cpu_ref / ref_a.sum()
+    print(
+        f"  physics steps per attempt ({len(ref)} attempts): reference {ref_a.mean():.0f}, "
+        f"fast {fast_a.mean():.0f}, floor of an exact method {floor_a.mean():.0f} (full protocol "
+        f"{n_full}); reference CPU {us:.1f} us per step -> an exact method stays above "
+        f"{1e3 * floor_a.mean() * us / 1e6:.2f} ms per attempt, i.e. at most "
+        f"{ref_a.mean() / max(floor_a.mean(), 1e-9):.2f}x the reference's rate per core "
+        f"(steps of equal cost; the reference's Python overhead aside)"
+    )
+
+
 def _grasp_trials(quick: bool) -> None:
     """Grasp trials per minute per core: the reference code path (before #16) against the
     fast one (early stop, cached 2F-85 opening, no-physics misses), on the same seeded trials;
@@ -251,6 +354,7 @@ def _grasp_trials(quick: bool) -> None:
         f"{h_fast / h_ref:.2f}x ({skipped} trials decided without physics; matrices "
         f"{'identical' if same else 'DIFFERENT'})"
     )
+    _step_budget(tm, tprm, pairs, per)
     n_all = tm.n_poses * tm.n_grasps * 100
     print(
         f"  the paper's protocol for it ({tm.n_poses} x {tm.n_grasps} pairs x 100 trials = "

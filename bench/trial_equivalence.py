@@ -11,6 +11,10 @@ number of cells below 0.05 against the 5 % expected by chance, and the mean scor
 Pairs are drawn among those whose analytic score (the spec's provider) is positive, so that
 most cells are not 0 / N on both sides (such a cell says nothing: p = 1).
 
+``--timestep DT`` checks a physics change instead: the reference path at the shipped timestep
+(2 ms) against the reference path at ``DT``, with the CPU time of each (a larger timestep is
+the one change that would cut the steps of every attempt).
+
 Run: ``PYTHONPATH=ros2_ws/src/voa_sim_bridge .venv/bin/python bench/trial_equivalence.py``
 (``--pairs 24 --trials 40``: about 5 min on two busy cores).
 """
@@ -30,7 +34,11 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=40, help="trials per cell and method")
     ap.add_argument("--noise", type=float, default=0.01)
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument(
+        "--timestep", type=float, default=None, help="compare the reference at this timestep (s)"
+    )
     args = ap.parse_args()
+    from dataclasses import replace
 
     from scipy.stats import fisher_exact
 
@@ -54,21 +62,30 @@ def main() -> None:
         pick = cand[rng.choice(len(cand), size=min(args.pairs, len(cand)), replace=False)]
         pairs = [(int(p), int(g)) for p, g in pick]
         out = {}
-        for method, seed in (("reference", 0), ("fast", 1)):
-            t0 = time.perf_counter()
-            out[method] = run_grasp_trials_result(
+        if args.timestep is None:
+            runs = (("reference", "reference", 0, prm), ("fast", "fast", 1, prm))
+        else:
+            other = replace(prm, timestep=args.timestep)
+            runs = (("reference", "reference", 0, prm), ("fast", "reference", 1, other))
+        second = "fast" if args.timestep is None else f"reference at {1e3 * args.timestep:g} ms"
+        for label, method, seed, run_prm in runs:
+            t0, c0 = time.perf_counter(), time.process_time()
+            out[label] = run_grasp_trials_result(
                 tm,
                 args.trials,
                 args.noise,
                 args.workers,
                 seed=seed,
-                params=prm,
+                params=run_prm,
                 pairs=pairs,
                 progress=False,
                 method=method,  # type: ignore[arg-type]
             )
-            dt = time.perf_counter() - t0
-            print(f"{name}: {method} {len(pairs)} pairs x {args.trials} in {dt:.0f} s")
+            dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+            print(
+                f"{name}: {method} at {1e3 * run_prm.timestep:g} ms, {len(pairs)} pairs x "
+                f"{args.trials} in {dt:.0f} s ({cpu:.0f} CPU s in this process)"
+            )
         ps = []
         for p, g in pairs:
             a = int(out["reference"].successes[p, g])
@@ -81,7 +98,7 @@ def main() -> None:
         informative = int(np.sum((ref > 0) | (fast > 0)))
         print(
             f"{name} ({prm.gripper}): {len(pairs)} cells ({informative} not 0/N on both sides), "
-            f"mean score reference {ref.mean():.3f} fast {fast.mean():.3f}; Fisher p < 0.05 in "
+            f"mean score reference {ref.mean():.3f} {second} {fast.mean():.3f}; Fisher p < 0.05 in "
             f"{int(np.sum(ps_a < 0.05))} cells (chance: {0.05 * len(pairs):.1f}); p histogram "
             f"(10 bins over [0, 1]): {np.histogram(ps_a, bins=10, range=(0, 1))[0].tolist()}"
         )
@@ -89,7 +106,7 @@ def main() -> None:
             (int(out["reference"].successes[p, g]), int(out["fast"].successes[p, g]))
             for p, g in pairs
         ]
-        print(f"  per cell reference/fast successes: {counts}")
+        print(f"  per cell reference/{second} successes: {counts}")
         all_p.extend(ps)
     allp = np.array(all_p)
     print(
