@@ -9,7 +9,9 @@ Each figure is printed with a baseline measured in the same run:
 * grasp trials per minute per core (CPU time of this process) on the reference code path
   (before issue #16) vs the fast one, on the same seeded trials: the 2F-85 on a box and a
   random sample of the shipped HOLDER spec's pairs (2FG7), with the estimate for the paper's
-  protocol and with ``--adaptive``; then 1 vs 2 worker processes (same seeded matrix).
+  protocol and with ``--adaptive``; then 1 vs 2 worker processes (same seeded matrix);
+* for the HOLDER attempts, physics steps per attempt (reference, fast, and the floor that any
+  method keeping the physics and the protocol needs) and MuJoCo's timers of one step.
 
 Run: ``PYTHONPATH=ros2_ws/src/voa_sim_bridge .venv/bin/python bench/sim_bench.py`` (about 2-3 min
 on two cores; ``--quick`` halves the work; ``--trials-only`` runs only the grasp-trial part).
