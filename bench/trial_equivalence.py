@@ -22,9 +22,16 @@ Run: ``PYTHONPATH=ros2_ws/src/voa_sim_bridge .venv/bin/python bench/trial_equiva
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
+
+
+def _cpu_s() -> float:
+    """CPU seconds of this process and of its finished children (the worker pool)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def main() -> None:
@@ -69,7 +76,7 @@ def main() -> None:
             runs = (("reference", "reference", 0, prm), ("fast", "reference", 1, other))
         second = "fast" if args.timestep is None else f"reference at {1e3 * args.timestep:g} ms"
         for label, method, seed, run_prm in runs:
-            t0, c0 = time.perf_counter(), time.process_time()
+            t0, c0 = time.perf_counter(), _cpu_s()
             out[label] = run_grasp_trials_result(
                 tm,
                 args.trials,
@@ -81,10 +88,10 @@ def main() -> None:
                 progress=False,
                 method=method,  # type: ignore[arg-type]
             )
-            dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+            dt, cpu = time.perf_counter() - t0, _cpu_s() - c0
             print(
                 f"{name}: {method} at {1e3 * run_prm.timestep:g} ms, {len(pairs)} pairs x "
-                f"{args.trials} in {dt:.0f} s ({cpu:.0f} CPU s in this process)"
+                f"{args.trials} in {dt:.0f} s ({cpu:.0f} CPU s, worker processes included)"
             )
         ps = []
         for p, g in pairs:
@@ -107,6 +114,17 @@ def main() -> None:
             for p, g in pairs
         ]
         print(f"  per cell reference/{second} successes: {counts}")
+        sa = int(sum(a for a, _ in counts))
+        sb = int(sum(b for _, b in counts))
+        total = len(pairs) * args.trials
+        pooled = float(fisher_exact([[sa, total - sa], [sb, total - sb]])[1])
+        higher = sum(b > a for a, b in counts)
+        lower = sum(b < a for a, b in counts)
+        # many small per-cell shifts in one direction: only the pooled counts show them
+        print(
+            f"  pooled: {sa} / {total} against {sb} / {total}, Fisher p = {pooled:.3f}; "
+            f"{second} higher in {higher} cells, lower in {lower}"
+        )
         all_p.extend(ps)
     allp = np.array(all_p)
     print(
