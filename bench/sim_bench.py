@@ -146,13 +146,26 @@ def main() -> None:
     _grasp_trials(args.quick)
 
 
-def _cpu_rate(fn, n_trials: int) -> tuple[float, float]:
-    """Runs ``fn`` once; returns (trials per CPU-minute of this process, wall seconds). CPU
-    time of the one process is the per-core figure, and is what other programs sharing the
-    machine disturb least."""
-    c0, t0 = time.process_time(), time.perf_counter()
-    fn()
-    return 60 * n_trials / (time.process_time() - c0), time.perf_counter() - t0
+def _interleaved_rates(model, prm, pairs, n_trials: int, noise: float = 0.01):
+    """Reference against fast on the same seeded attempts, pair by pair in alternating order,
+    so that a change of the machine's speed during the run (this VM's varies by up to 2x)
+    falls on both methods alike. Returns ({method: trials per CPU-minute of this process},
+    {method: (P, G) scores}, attempts the fast path decided without physics)."""
+    from voa_sim_bridge.grasp_trials import run_pair_result
+
+    methods = ("reference", "fast")
+    cpu = dict.fromkeys(methods, 0.0)
+    gamma = {m: np.full((model.n_poses, model.n_grasps), np.nan) for m in methods}
+    skipped = 0
+    for i, (p, g) in enumerate(pairs):
+        for m in methods if i % 2 == 0 else methods[::-1]:
+            c0 = time.process_time()
+            r = run_pair_result(model, p, g, n_trials, noise, 0, prm, method=m)
+            cpu[m] += time.process_time() - c0
+            gamma[m][p, g] = r.successes / r.trials
+            skipped += r.skipped if m == "fast" else 0
+    rates = {m: 60 * len(pairs) * n_trials / cpu[m] for m in methods}
+    return rates, gamma, skipped
 
 
 def _step_stages(tm, prm, pairs) -> None:
@@ -291,18 +304,9 @@ def _grasp_trials(quick: bool) -> None:
     total = n_trials * 4
     # warm-up: builds and caches the trial world in this process (forked workers inherit it)
     run_grasp_trials(model, 1, 0.0, pairs=[(0, 0)], params=prm, progress=False)
-    mats = {}
-
-    def box_run(method: str):
-        def fn() -> None:
-            mats[method] = run_grasp_trials(
-                model, n_trials, 0.01, params=prm, progress=False, method=method
-            )
-
-        return fn
-
-    ref_rate, _ = _cpu_rate(box_run("reference"), total)
-    fast_rate, _ = _cpu_rate(box_run("fast"), total)
+    box_pairs = [(p, g) for p in range(model.n_poses) for g in range(model.n_grasps)]
+    rates, mats, _ = _interleaved_rates(model, prm, box_pairs, n_trials)
+    ref_rate, fast_rate = rates["reference"], rates["fast"]
     sim_s = prm.settle_time + prm.approach_time + prm.close_time + prm.lift_time + prm.hold_time
     print(
         f"grasp trials (2F-85, box, {total} trials, noise 0.01; one full trial simulates "
@@ -346,10 +350,9 @@ def _grasp_trials(quick: bool) -> None:
 
         return fn
 
-    h_ref, _ = _cpu_rate(holder_run("reference"), n_pairs * per)
-    h_fast, _ = _cpu_rate(holder_run("fast"), n_pairs * per)
-    same = np.array_equal(res[("reference", None)].gamma, res[("fast", None)].gamma, True)
-    skipped = int(res[("fast", None)].skipped.sum())
+    rates, hmats, skipped = _interleaved_rates(tm, tprm, pairs, per)
+    h_ref, h_fast = rates["reference"], rates["fast"]
+    same = np.array_equal(hmats["reference"], hmats["fast"], True)
     print(
         f"grasp trials (2FG7, shipped endstop_holder_lidar, {n_pairs} random pairs x {per}, "
         f"noise 0.01): reference {h_ref:.0f}/min/core, fast {h_fast:.0f}/min/core: "
