@@ -50,6 +50,7 @@ __all__ = [
     "ObjectResult",
     "format_number",
     "grasp_score_at_true_pose",
+    "json_safe",
     "write_episode_report",
     "write_report",
 ]
@@ -91,13 +92,15 @@ def format_number(v: Any, digits: int = 2) -> str:
     return "-" if not math.isfinite(f) else f"{f:.{digits}f}"
 
 
-def _json(v: Any) -> Any:
+def json_safe(v: Any) -> Any:
+    """``v`` with numpy scalars and arrays as plain Python, non-finite floats as None, paths
+    as strings and dict keys as strings: what ``json.dumps`` writes as strict JSON."""
     if isinstance(v, np.ndarray):
-        return _json(v.tolist())
+        return json_safe(v.tolist())
     if isinstance(v, (list, tuple)):
-        return [_json(x) for x in v]
+        return [json_safe(x) for x in v]
     if isinstance(v, dict):
-        return {str(k): _json(x) for k, x in v.items()}
+        return {str(k): json_safe(x) for k, x in v.items()}
     if isinstance(v, (np.floating, float)):
         f = float(v)
         return f if math.isfinite(f) else None
@@ -431,7 +434,7 @@ def write_report(out_dir: str | Path, rep: EvaluationReport) -> Path:
         "table_two_average": avg,
         "episodes": [s.__dict__ for s in rep.episode_stats],
     }
-    (out / "tables.json").write_text(json.dumps(_json(tables), indent=1))
+    (out / "tables.json").write_text(json.dumps(json_safe(tables), indent=1))
     return report
 
 
@@ -485,7 +488,8 @@ def write_episode_report(
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "episodes.json").write_text(json.dumps([_json(asdict(r)) for r in records], indent=1))
+    episodes = [json_safe(asdict(r)) for r in records]
+    (out / "episodes.json").write_text(json.dumps(episodes, indent=1))
     lines = [
         f"# VOA-Grasp demo: {model.object_id} with the {model.sensor_type}",
         "",

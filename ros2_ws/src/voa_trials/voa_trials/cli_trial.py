@@ -252,25 +252,11 @@ _LABELS = {
 }
 
 
-def _f(v: Any, digits: int = 3) -> str:
-    if v is None:
-        return "-"
-    x = float(v)
-    return "-" if not math.isfinite(x) else f"{x:.{digits}f}"
+def _num(v: Any, digits: int = 3) -> str:
+    """Table cell in the evaluation report's format (``-`` for NaN / None)."""
+    from voa_core.report import format_number
 
-
-def _json_safe(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {str(k): _json_safe(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_json_safe(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        return float(v) if math.isfinite(float(v)) else None
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v
+    return format_number(v, digits)
 
 
 def _run_md(run: dict[str, Any]) -> list[str]:
@@ -297,10 +283,10 @@ def _run_md(run: dict[str, Any]) -> list[str]:
     for r in run["summary"]:
         lines.append(
             f"| {_LABELS.get(r['policy'], r['policy'])} | {r['successes']}/{r['n']} | "
-            f"{_f(r['success_rate'])} | [{_f(r['wilson_low'])}, {_f(r['wilson_high'])}] | "
-            f"{_f(r['mean_observations'], 2)} | {_f(r['mean_decision_time_ms'], 2)} | "
-            f"{_f(r['mean_model_score'])} | {_f(r['mean_predicted_voa'])} | "
-            f"{_f(r['mean_realised_gain'])} | {_f(r['mean_physical_gain'])} |"
+            f"{_num(r['success_rate'])} | [{_num(r['wilson_low'])}, {_num(r['wilson_high'])}] | "
+            f"{_num(r['mean_observations'], 2)} | {_num(r['mean_decision_time_ms'], 2)} | "
+            f"{_num(r['mean_model_score'])} | {_num(r['mean_predicted_voa'])} | "
+            f"{_num(r['mean_realised_gain'])} | {_num(r['mean_physical_gain'])} |"
         )
     if run["paired"]:
         lines += [
@@ -314,9 +300,10 @@ def _run_md(run: dict[str, Any]) -> list[str]:
         ]
         for p in run["paired"]:
             lines.append(
-                f"| {p['a']} - {p['b']} | {_f(p['mean'])} | [{_f(p['low'])}, {_f(p['high'])}] "
-                f"| {p['a_only']} | {p['b_only']} | {_f(p['score_mean'])} | "
-                f"[{_f(p['score_low'])}, {_f(p['score_high'])}] |"
+                f"| {p['a']} - {p['b']} | {_num(p['mean'])} | "
+                f"[{_num(p['low'])}, {_num(p['high'])}] | {p['a_only']} | {p['b_only']} | "
+                f"{_num(p['score_mean'])} | "
+                f"[{_num(p['score_low'])}, {_num(p['score_high'])}] |"
             )
     lines += [
         "",
@@ -328,7 +315,7 @@ def _run_md(run: dict[str, Any]) -> list[str]:
     for c in run["calibration"]:
         lines.append(
             f"| [{c['gamma_low']:.2f}, {c['gamma_high']:.2f}) | {c['n']} | "
-            f"{_f(c['mean_gamma'])} | {_f(c['success_rate'])} |"
+            f"{_num(c['mean_gamma'])} | {_num(c['success_rate'])} |"
         )
     return lines + [""]
 
@@ -396,9 +383,11 @@ def _plots(doc: dict[str, Any], out: Path) -> list[Path]:
 def write_trial_report(out: str | Path, doc: dict[str, Any]) -> Path:
     """Write ``trial.md``, ``trial.json`` and the plots of ``doc`` (:func:`run_trials`) into
     ``out``; returns the path of ``trial.md``."""
+    from voa_core.report import json_safe
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "trial.json").write_text(json.dumps(_json_safe(doc), indent=1) + "\n")
+    (out / "trial.json").write_text(json.dumps(json_safe(doc), indent=1) + "\n")
     plots = _plots(doc, out / "plots")
     lines = [
         "# Closed-loop trials",
