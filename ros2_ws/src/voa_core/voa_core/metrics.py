@@ -34,6 +34,7 @@ from voa_core.similarity import depth_masks, lidar_returns
 from voa_core.voa import _as_scores, best_grasp, chosen_grasps, max_voa_configuration
 
 __all__ = [
+    "WILSON_Z_95",
     "ZERO_ATOL",
     "ConfigurationEvaluation",
     "DepthIoUStats",
@@ -44,7 +45,11 @@ __all__ = [
     "depth_iou_stats",
     "evaluate_configurations",
     "lidar_abs_error_mm",
+    "wilson_interval",
 ]
+
+#: Two-sided 95 % standard-normal quantile (the Wilson intervals' default).
+WILSON_Z_95 = 1.959963984540054
 
 #: Values within ZERO_ATOL (grasp-score units) of 0 count as 0 in delta* and the advantage.
 ZERO_ATOL = 1e-12
@@ -360,3 +365,28 @@ def depth_iou_stats(predicted: ArrayLike, real: ArrayLike) -> DepthIoUStats:
     return DepthIoUStats(
         per_pose=iou, mean=float(iou.mean()), min=float(iou.min()), max=float(iou.max())
     )
+
+
+def wilson_interval(
+    successes: ArrayLike, trials: ArrayLike, z: float = WILSON_Z_95
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Wilson score interval of a success rate, vectorised (default 95 %).
+
+    Parameters
+    ----------
+    successes, trials : (...,) int
+        Counts (trials >= 1; cells with 0 trials give NaN).
+
+    Returns
+    -------
+    lo, hi : (...,) float
+        Bounds in [0, 1].
+    """
+    s = np.asarray(successes, dtype=np.float64)
+    n = np.asarray(trials, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = s / n
+        z2 = z * z
+        centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+        half = z / (1 + z2 / n) * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    return np.clip(centre - half, 0.0, 1.0), np.clip(centre + half, 0.0, 1.0)

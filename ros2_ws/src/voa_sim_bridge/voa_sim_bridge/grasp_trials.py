@@ -51,6 +51,7 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 
+from voa_core.metrics import wilson_interval
 from voa_sim_bridge.drop import pose_to_transform
 from voa_sim_bridge.grippers import TwoFG7Params
 from voa_sim_bridge.mujoco_base import matrix_to_pos_quat, mujoco
@@ -832,31 +833,6 @@ def noisy_pose(pose: ArrayLike, sigma: float, rng: np.random.Generator) -> NDArr
         p[2] += e[1]
         p[3] += e[2]
     return p
-
-
-def wilson_interval(
-    successes: ArrayLike, trials: ArrayLike, z: float = 1.959963984540054
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Wilson score interval of a success rate, vectorised (default 95 %).
-
-    Parameters
-    ----------
-    successes, trials : (...,) int
-        Counts (trials >= 1; cells with 0 trials give NaN).
-
-    Returns
-    -------
-    lo, hi : (...,) float
-        Bounds in [0, 1].
-    """
-    s = np.asarray(successes, dtype=np.float64)
-    n = np.asarray(trials, dtype=np.float64)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p = s / n
-        z2 = z * z
-        centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-        half = z / (1 + z2 / n) * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    return np.clip(centre - half, 0.0, 1.0), np.clip(centre + half, 0.0, 1.0)
 
 
 @dataclass(frozen=True)

@@ -118,6 +118,8 @@ from voa_core.artifact import ObjectModel, load_artifact
 from voa_core.depth_image import downsample_depth
 from voa_core.evaluation import artifact_hash
 from voa_core.helper_voa import OwnModelVoa
+from voa_core.metrics import WILSON_Z_95
+from voa_core.metrics import wilson_interval as wilson_bounds
 from voa_core.sensor_noise import StochasticSensorModel
 from voa_core.sequential import next_observation
 from voa_core.transforms import yaw_matrix
@@ -161,7 +163,7 @@ STREAM_RANDOM = 2
 STREAM_HELPER = 3
 
 #: Two-sided 95 % standard-normal quantile of the Wilson interval.
-WILSON_Z = 1.959963984540054
+WILSON_Z = WILSON_Z_95
 
 #: The actor node's grasp geometry defaults (m): pre-grasp stand-off and lift.
 ACTOR_APPROACH_DISTANCE = 0.10
@@ -849,7 +851,8 @@ def _run_dask(
 
 # ------------------------------------------------------------------------------- statistics
 def wilson_interval(successes: int, n: int, z: float = WILSON_Z) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion.
+    """Wilson score interval of a binomial proportion: :func:`voa_core.metrics.wilson_interval`
+    for one count, checked, with the exact bounds 0 at ``successes = 0`` and 1 at ``n``.
 
     Parameters
     ----------
@@ -866,14 +869,9 @@ def wilson_interval(successes: int, n: int, z: float = WILSON_Z) -> tuple[float,
         raise ValueError(f"need 0 <= successes <= n, got {successes}, {n}")
     if n == 0:
         return math.nan, math.nan
-    p = successes / n
-    z2 = z * z
-    denom = 1.0 + z2 / n
-    centre = (p + z2 / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / denom
-    # the exact bounds at 0 and n (the formula gives them up to rounding)
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == n else min(1.0, centre + half)
+    lo, hi = wilson_bounds(successes, n, z)
+    low = 0.0 if successes == 0 else float(lo)
+    high = 1.0 if successes == n else float(hi)
     return low, high
 
 
