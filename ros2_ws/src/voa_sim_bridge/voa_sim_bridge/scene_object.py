@@ -20,6 +20,7 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
+from voa_sim_bridge import DEFAULT_OBJECT_MASS_KG
 from voa_sim_bridge.mujoco_base import GROUP_OBJECT, GROUP_ROBOT_COLLISION, mujoco
 
 try:  # optional: only collision="coacd" needs it
@@ -47,7 +48,7 @@ class ObjectSpec:
     """
 
     mesh: trimesh.Trimesh
-    mass: float = 0.15
+    mass: float = DEFAULT_OBJECT_MASS_KG
     friction: tuple[float, float, float] = (1.0, 0.01, 0.0005)
     collision: Literal["hull", "coacd"] = "hull"
     #: Precomputed convex parts (vertices (n, 3), faces (m, 3)) for ``collision="coacd"``;

@@ -42,6 +42,7 @@ from voa_interfaces.srv import PlaceSensor
 from voa_ros_common.conversions import matrix_to_pose_msg, mesh_marker, pose_msg_to_matrix
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR
+from voa_sim_bridge import DEFAULT_DROP_HEIGHT_M, DEFAULT_OBJECT_MASS_KG
 from voa_sim_bridge.artifact_world import (
     collision_parts,
     drop_from_prior,
@@ -100,7 +101,9 @@ class SimWorldNode(Node):
                 _desc("initial joints (rad)"),
             ).value
         ]
-        self.object_mass = float(p("object_mass", 0.15, _desc("object mass (kg)")).value)
+        self.object_mass = float(
+            p("object_mass", DEFAULT_OBJECT_MASS_KG, _desc("object mass (kg)")).value
+        )
         collision_mode = p("collision", "auto", _desc("object contacts: auto, hull, coacd")).value
         self.drop_mode = p(
             "drop_mode",
@@ -308,7 +311,7 @@ class SimWorldNode(Node):
         point = (msg.drop_point.x, msg.drop_point.y)
         if point == (0.0, 0.0):
             point = (float(self.model.poi[0]), float(self.model.poi[1]))
-        height = msg.drop_height if msg.drop_height > 0 else 0.1
+        height = msg.drop_height if msg.drop_height > 0 else DEFAULT_DROP_HEIGHT_M
         # The drop steps the world directly (faster than real time); the controller's clock
         # waits on the lock meanwhile.
         with self.lock:

@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from voa_sim_bridge import DEFAULT_DROP_HEIGHT_M
+
 __all__ = ["add_parser", "main", "run", "run_trials", "write_trial_report"]
 
 #: Default reading noise per sensor [m]: those of ``voa reproduce`` (and its ``voa collect``).
@@ -85,7 +87,9 @@ def _configure(p: argparse.ArgumentParser) -> None:
         default="prior",
         help="as the simulator node: release in a pose of the drop prior, or any orientation",
     )
-    p.add_argument("--drop-height", type=float, default=0.1, help="release height (m)")
+    p.add_argument(
+        "--drop-height", type=float, default=DEFAULT_DROP_HEIGHT_M, help="release height (m)"
+    )
     p.add_argument("--budget", type=int, default=3, help="observations of the sequential policy")
     p.add_argument(
         "--helper-samples",
@@ -120,7 +124,7 @@ def run_trials(
     chunk_size: int = 4,
     sensing_cost: float = 0.0,
     drop_mode: str = "prior",
-    drop_height: float = 0.1,
+    drop_height: float = DEFAULT_DROP_HEIGHT_M,
     budget: int = 3,
     helper_samples: int = 32,
     progress: bool = False,

@@ -127,6 +127,7 @@ from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_core.ur5e_kinematics import matrix_to_pose_vector
 from voa_core.voa import best_grasp, choose_assistance
 from voa_helper.planner import VoaPlanner
+from voa_sim_bridge import DEFAULT_DROP_HEIGHT_M, DEFAULT_OBJECT_MASS_KG
 
 __all__ = [
     "DEFAULT_UPDATE_FUNCTION",
@@ -164,13 +165,6 @@ STREAM_HELPER = 3
 
 #: Two-sided 95 % standard-normal quantile of the Wilson interval.
 WILSON_Z = WILSON_Z_95
-
-#: The actor node's grasp geometry defaults (m): pre-grasp stand-off and lift.
-ACTOR_APPROACH_DISTANCE = 0.10
-ACTOR_LIFT_HEIGHT = 0.15
-#: The simulator node's defaults: drop height (m) and object mass (kg).
-SIM_DROP_HEIGHT = 0.1
-SIM_OBJECT_MASS = 0.15
 
 
 @dataclass(frozen=True)
@@ -216,8 +210,8 @@ class TrialSettings:
     policies: tuple[str, ...] = POLICIES
     sensing_cost: float = 0.0
     drop_mode: str = "prior"
-    drop_height: float = SIM_DROP_HEIGHT
-    object_mass: float = SIM_OBJECT_MASS
+    drop_height: float = DEFAULT_DROP_HEIGHT_M
+    object_mass: float = DEFAULT_OBJECT_MASS_KG
     collision: str = "auto"
     budget: int = 3
     helper_samples: int = 32
@@ -417,6 +411,13 @@ class EpisodeRunner:
 
         kind, _, t_tool0_tcp = sim_gripper(model)
         margin = float(model.spec.get("grasps", {}).get("pre_grasp_margin", 0.0075))
+        # the actor node's defaults: stand-off and lift of GraspGeometry
+        self.geometry = GraspGeometry(
+            base_in_world=yaw_matrix(*DEFAULT_ACTOR_BASE_IN_WORLD),
+            tcp_offset=matrix_to_pose_vector(t_tool0_tcp),
+            home_q=np.asarray(UR5E_HOME_Q, dtype=np.float64),
+            open_margin_mm=2000.0 * margin,
+        )
         self.trial_model, self.trial_params = trial_setup(
             mesh=model.mesh,
             stable_transforms=model.stable.transforms,
@@ -428,21 +429,14 @@ class EpisodeRunner:
             pre_grasp_margin=margin,
             mass=settings.object_mass,
             params=TrialParams(
-                approach_distance=ACTOR_APPROACH_DISTANCE, lift_height=ACTOR_LIFT_HEIGHT
+                approach_distance=self.geometry.approach_distance,
+                lift_height=self.geometry.lift_height,
             ),
             collision="hull",
         )
         if parts is not None:
             # the simulator's cached CoACD parts (trial_setup would decompose the mesh again)
             self.trial_model = replace(self.trial_model, parts=parts)
-        self.geometry = GraspGeometry(
-            base_in_world=yaw_matrix(*DEFAULT_ACTOR_BASE_IN_WORLD),
-            tcp_offset=matrix_to_pose_vector(t_tool0_tcp),
-            home_q=np.asarray(UR5E_HOME_Q, dtype=np.float64),
-            approach_distance=ACTOR_APPROACH_DISTANCE,
-            lift_height=ACTOR_LIFT_HEIGHT,
-            open_margin_mm=2000.0 * margin,
-        )
 
     @property
     def n_configs(self) -> int:
