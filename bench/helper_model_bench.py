@@ -37,9 +37,9 @@ import argparse
 import os
 import sys
 import time
-from collections.abc import Callable
 
 import numpy as np
+from voa_bench import best_time
 
 from voa_core import similarity as simlib
 from voa_core.belief import bayes_update
@@ -52,27 +52,6 @@ from voa_core.voa import voa_all
 
 N_BEAMS = 360
 WINDOW = 40
-
-
-def best_time(fn: Callable[[], object], repeats: int) -> float:
-    """Minimum wall time (s) of ``repeats`` calls (the uncontended window on a shared box)."""
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-def best_cpu(fn: Callable[[], object], repeats: int) -> float:
-    """Minimum CPU time (s, all threads of this process) of ``repeats`` calls: what a call
-    costs, without the time spent waiting for a core that other processes hold."""
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t0)
-    return best
 
 
 def synthetic_lidar(n_x: int, n_p: int, n_g: int, seed: int) -> dict[str, np.ndarray]:
@@ -129,8 +108,10 @@ def main(argv: list[str] | None = None) -> int:
     est = model.estimate(b_h, b_a, n_samples=n_s, seed=0)
     t_own = best_time(lambda: model.estimate(b_h, b_a, n_samples=n_s, seed=0), reps)
     t_det = best_time(lambda: voa_all(b_a, gamma, stack), reps)
-    c_own = best_cpu(lambda: model.estimate(b_h, b_a, n_samples=n_s, seed=0), reps)
-    c_det = best_cpu(lambda: voa_all(b_a, gamma, stack), reps)
+    c_own = best_time(
+        lambda: model.estimate(b_h, b_a, n_samples=n_s, seed=0), reps, time.process_time
+    )
+    c_det = best_time(lambda: voa_all(b_a, gamma, stack), reps, time.process_time)
     good = t_own < 0.050
     ok &= good
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cpus")
@@ -160,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
 
     step = redecide()
     t_seq = best_time(redecide, reps)
-    c_seq = best_cpu(redecide, reps)
+    c_seq = best_time(redecide, reps, time.process_time)
     good = t_seq < 0.020
     ok &= good
     print(

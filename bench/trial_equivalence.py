@@ -68,55 +68,50 @@ def main() -> None:
         cand = np.argwhere(np.asarray(art.grasp_scores) > 0)
         pick = cand[rng.choice(len(cand), size=min(args.pairs, len(cand)), replace=False)]
         pairs = [(int(p), int(g)) for p, g in pick]
-        out = {}
         if args.timestep is None:
-            runs = (("reference", "reference", 0, prm), ("fast", "fast", 1, prm))
+            second, other = "fast", ("fast", prm)
         else:
-            other = replace(prm, timestep=args.timestep)
-            runs = (("reference", "reference", 0, prm), ("fast", "reference", 1, other))
-        second = "fast" if args.timestep is None else f"reference at {1e3 * args.timestep:g} ms"
-        for label, method, seed, run_prm in runs:
+            second = f"reference at {1e3 * args.timestep:g} ms"
+            other = ("reference", replace(prm, timestep=args.timestep))
+        samples = []
+        for seed, (method, run_prm) in enumerate((("reference", prm), other)):
             t0, c0 = time.perf_counter(), _cpu_s()
-            out[label] = run_grasp_trials_result(
-                tm,
-                args.trials,
-                args.noise,
-                args.workers,
-                seed=seed,
-                params=run_prm,
-                pairs=pairs,
-                progress=False,
-                method=method,  # type: ignore[arg-type]
+            samples.append(
+                run_grasp_trials_result(
+                    tm,
+                    args.trials,
+                    args.noise,
+                    args.workers,
+                    seed=seed,
+                    params=run_prm,
+                    pairs=pairs,
+                    progress=False,
+                    method=method,  # type: ignore[arg-type]
+                )
             )
             dt, cpu = time.perf_counter() - t0, _cpu_s() - c0
             print(
                 f"{name}: {method} at {1e3 * run_prm.timestep:g} ms, {len(pairs)} pairs x "
                 f"{args.trials} in {dt:.0f} s ({cpu:.0f} CPU s, worker processes included)"
             )
-        ps = []
-        for p, g in pairs:
-            a = int(out["reference"].successes[p, g])
-            b = int(out["fast"].successes[p, g])
-            n = args.trials
-            ps.append(float(fisher_exact([[a, n - a], [b, n - b]])[1]))
+        first, last = samples
+        n = args.trials
+        counts = [(int(first.successes[p, g]), int(last.successes[p, g])) for p, g in pairs]
+        ps = [float(fisher_exact([[a, n - a], [b, n - b]])[1]) for a, b in counts]
         ps_a = np.array(ps)
-        ref = np.array([out["reference"].gamma[p, g] for p, g in pairs])
-        fast = np.array([out["fast"].gamma[p, g] for p, g in pairs])
-        informative = int(np.sum((ref > 0) | (fast > 0)))
+        ref = np.array([first.gamma[p, g] for p, g in pairs])
+        alt = np.array([last.gamma[p, g] for p, g in pairs])
+        informative = int(np.sum((ref > 0) | (alt > 0)))
         print(
             f"{name} ({prm.gripper}): {len(pairs)} cells ({informative} not 0/N on both sides), "
-            f"mean score reference {ref.mean():.3f} {second} {fast.mean():.3f}; Fisher p < 0.05 in "
+            f"mean score reference {ref.mean():.3f} {second} {alt.mean():.3f}; Fisher p < 0.05 in "
             f"{int(np.sum(ps_a < 0.05))} cells (chance: {0.05 * len(pairs):.1f}); p histogram "
             f"(10 bins over [0, 1]): {np.histogram(ps_a, bins=10, range=(0, 1))[0].tolist()}"
         )
-        counts = [
-            (int(out["reference"].successes[p, g]), int(out["fast"].successes[p, g]))
-            for p, g in pairs
-        ]
         print(f"  per cell reference/{second} successes: {counts}")
-        sa = int(sum(a for a, _ in counts))
-        sb = int(sum(b for _, b in counts))
-        total = len(pairs) * args.trials
+        sa = sum(a for a, _ in counts)
+        sb = sum(b for _, b in counts)
+        total = len(pairs) * n
         pooled = float(fisher_exact([[sa, total - sa], [sb, total - sb]])[1])
         higher = sum(b > a for a, b in counts)
         lower = sum(b < a for a, b in counts)

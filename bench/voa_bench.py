@@ -47,13 +47,17 @@ from voa_core.voa import voa_all, voa_reference_loop
 GB = 1e9
 
 
-def best_time(fn: Callable[[], object], repeats: int) -> float:
-    """Minimum wall time (s) of ``repeats`` calls."""
+def best_time(
+    fn: Callable[[], object], repeats: int, clock: Callable[[], float] = time.perf_counter
+) -> float:
+    """Minimum time (s) of ``repeats`` calls by ``clock``: wall time by default (the
+    uncontended window on a shared box); ``time.process_time`` gives CPU time (all threads of
+    this process), what a call costs without waiting for a core other processes hold."""
     best = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 
