@@ -192,6 +192,7 @@ def evaluate(
         if info.get("backend"):
             notes.append(
                 f"{b}: {key[0]} ({key[1]}) observations from the '{info['backend']}' backend, "
+                f"twin profile '{info.get('twin_profile', 'ideal')}', "
                 f"noise std {info.get('noise_std', 0)} m, placement error std "
                 f"{info.get('placement_xy_std', 0)} m / {info.get('placement_yaw_std', 0)} rad"
             )

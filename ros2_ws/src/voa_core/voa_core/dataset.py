@@ -15,7 +15,10 @@ on :data:`~voa_core.names.DATASET_INFO_TOPIC` (``/voa/dataset/info``) hold the s
 mapping: ``format: voa_dataset``, ``version: 1``, ``object_id``, ``sensor_type``,
 ``artifact_dir``, ``artifact_hash`` (:func:`voa_core.evaluation.artifact_hash`),
 ``pose_set_id`` (:func:`voa_core.artifact.pose_set_id`), ``n_poses``, ``n_configs``,
-``backend``, ``noise_std``, ``placement_xy_std``, ``placement_yaw_std``, ``seed``. Then per pose
+``backend``, ``noise_std``, ``placement_xy_std``, ``placement_yaw_std``, ``seed``, and
+``twin_profile`` (the name of the twin's imperfection profile the readings were simulated with,
+``ideal`` for none; absent from lab recordings) with ``twin_profile_params`` (its parameters as
+a mapping). Then per pose
 ``k`` (episode id :func:`dataset_episode_id`, ``<object>-dataset-k<k:05d>``):
 
 - :data:`~voa_core.names.TRUE_POSE_TOPIC` (``/voa/sim/true_pose``)
@@ -253,6 +256,7 @@ def write_dataset(
     noise_std: float = 0.0,
     seed: int = 0,
     placement: tuple[float, float] = (0.0, 0.0),
+    twin_profile: dict[str, Any] | None = None,
     poses: Sequence[int] | None = None,
     configs: Sequence[int] | None = None,
     start_ns: int | None = None,
@@ -270,6 +274,8 @@ def write_dataset(
     backend_name, noise_std, seed, placement
         Recorded in the dataset description (``placement``: xy m and yaw rad std). The
         observer's ``placement(k)`` method, if it has one, gives the true poses.
+    twin_profile : mapping, optional
+        The simulator's imperfection profile (``name`` and its parameters); None = ``ideal``.
     poses, configs : sequence of int, optional
         Subsets (default: all).
     start_ns : int, optional
@@ -306,6 +312,8 @@ def write_dataset(
         "placement_xy_std": float(placement[0]),
         "placement_yaw_std": float(placement[1]),
         "seed": int(seed),
+        "twin_profile": str((twin_profile or {}).get("name", "ideal")),
+        "twin_profile_params": dict(twin_profile or {}),
     }
     text = yaml.safe_dump(info, sort_keys=False)
     placed = getattr(observer, "placement", None)

@@ -351,7 +351,9 @@ def write_report(out_dir: str | Path, rep: EvaluationReport) -> Path:
         ]
         for res in rep.objects:
             if res.table_one:
-                md += [f"### {res.model.object_id} ({res.model.sensor_type})", ""]
+                prof = (res.dataset.info or {}).get("twin_profile") if res.dataset else None
+                where = f", twin profile `{prof}`" if prof else ""
+                md += [f"### {res.model.object_id} ({res.model.sensor_type}){where}", ""]
                 md += _table_one_md(res) + [""]
     if all_rows:
         md += ["## Table II: benefit of choosing the configuration by VOA", ""]

@@ -9,3 +9,7 @@ OBSERVATION_BACKENDS = ("mujoco", "predicted")
 #: values without importing MuJoCo.
 DEFAULT_OBJECT_MASS_KG = 0.15
 DEFAULT_DROP_HEIGHT_M = 0.1
+
+#: Names of the twin's imperfection profiles (:data:`voa_sim_bridge.twin_imperfections.PROFILES`,
+#: tested equal); here so that command lines list them without importing the module.
+TWIN_PROFILE_NAMES = ("ideal", "lab", "datasheet")

@@ -128,7 +128,11 @@ def drop_from_prior(
 
 
 def object_sensor(
-    world: SimWorld, model: ObjectModel, noise_std: float, seed: int | None
+    world: SimWorld,
+    model: ObjectModel,
+    noise_std: float,
+    seed: int | None,
+    profile: Any = None,
 ) -> tuple[Any, Any]:
     """The artifact's sensor in ``world``, seeing the object only (no robot; the table only
     where the lidar spec says ``sensor.table``), as ``voa collect`` observes.
@@ -136,7 +140,9 @@ def object_sensor(
     Returns
     -------
     (SimLidar or None, SimDepthCamera or None)
-        One of the two, by ``model.sensor_type``; Gaussian reading noise ``noise_std`` [m].
+        One of the two, by ``model.sensor_type``; Gaussian reading noise ``noise_std`` [m]
+        and the reading errors of the twin profile ``profile`` (a name or a
+        :class:`~voa_sim_bridge.twin_imperfections.TwinProfile`; None = ``ideal``).
 
     Raises
     ------
@@ -144,7 +150,9 @@ def object_sensor(
         A lidar artifact without its lidar model, or a depth artifact without intrinsics.
     """
     from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
+    from voa_sim_bridge.twin_imperfections import get_profile
 
+    prof = get_profile(profile)
     if model.sensor_type == "lidar":
         lm = model.lidar
         if lm is None:
@@ -157,11 +165,17 @@ def object_sensor(
             noise_std=noise_std,
             hit_table=bool((model.spec.get("sensor") or {}).get("table", False)),
             hit_robot=False,
+            errors=prof.lidar,
         )
         return SimLidar(world, params, seed=seed), None
     if model.intrinsics is None:
         raise ValueError("depth artifact without intrinsics")
     camera = SimDepthCamera(
-        world, noise_std=noise_std, show_table=False, show_robot=False, seed=seed
+        world,
+        noise_std=noise_std,
+        show_table=False,
+        show_robot=False,
+        seed=seed,
+        errors=prof.depth,
     )
     return None, camera

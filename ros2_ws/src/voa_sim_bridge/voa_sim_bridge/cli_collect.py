@@ -17,7 +17,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from voa_sim_bridge import OBSERVATION_BACKENDS
+from voa_sim_bridge import OBSERVATION_BACKENDS, TWIN_PROFILE_NAMES
 
 __all__ = ["add_parser", "main", "run"]
 
@@ -40,6 +40,13 @@ def _configure(p: argparse.ArgumentParser) -> None:
         "--placement-yaw", type=float, default=0.0, help="object placement error std (rad)"
     )
     p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument(
+        "--profile",
+        choices=TWIN_PROFILE_NAMES,
+        default="ideal",
+        help="the twin's imperfections (sensor, placement, mesh scale, calibration errors); "
+        "'lab' matches the paper's lab Table I for HOLDER (docs/reproduction.md)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
     p.set_defaults(func=run)
 
@@ -69,12 +76,14 @@ def run(args: argparse.Namespace) -> int:
         placement_xy=float(args.placement_xy),
         placement_yaw=float(args.placement_yaw),
         seed=args.seed,
+        profile=args.profile,
         progress=not args.quiet,
     )
     if not args.quiet:
         print(
             f"wrote {out}: {model.object_id}/{model.sensor_type}, {model.n_poses} poses x "
-            f"{model.n_configs} configurations ({args.backend}) in {time.perf_counter() - t0:.1f} s"
+            f"{model.n_configs} configurations ({args.backend}, twin profile {args.profile}) "
+            f"in {time.perf_counter() - t0:.1f} s"
         )
     return 0
 

@@ -15,6 +15,11 @@ Observation backends
     object only). Optional Gaussian reading noise (m) and placement error (xy m and yaw rad
     std: the object of pose ``k`` is placed at ``(x + dx, y + dy, yaw + dyaw)``, one draw per
     pose, seeded by ``(seed, k)``, as an operator misplacing the object would), all seeded.
+    A twin profile (:mod:`voa_sim_bridge.twin_imperfections`, ``ideal`` by default) adds the
+    lab's imperfections: the real object scaled against its mesh and each configuration's
+    calibration offset (one draw per seed), a hand placement error per pose ``k``, the
+    sensor's repeatability per (pose, configuration) and the sensor's reading errors per
+    reading, each from its own stream keyed by ``(seed, k, x)``.
 ``predicted``
     The artifact's own predicted observations plus seeded Gaussian noise
     (:class:`voa_core.dataset.PredictedObserver`): a physics-free stand-in (fast; for tests and
@@ -31,6 +36,18 @@ from numpy.typing import NDArray
 from voa_core.artifact import ObjectModel
 from voa_core.dataset import Observer, PredictedObserver, write_dataset
 from voa_sim_bridge import OBSERVATION_BACKENDS
+from voa_sim_bridge.twin_imperfections import (
+    STREAM_OBJECT_PLACEMENT,
+    STREAM_READING,
+    STREAM_SENSOR_PLACEMENT,
+    SessionDraw,
+    TwinProfile,
+    get_profile,
+    perturb_object_pose,
+    perturb_sensor_pose,
+    scaled_pose,
+    stream,
+)
 
 __all__ = ["MujocoObserver", "collect_dataset", "make_observer"]
 
@@ -65,6 +82,7 @@ class MujocoObserver:
         seed: int = 0,
         placement_xy: float = 0.0,
         placement_yaw: float = 0.0,
+        profile: str | TwinProfile | None = None,
     ) -> None:
         from voa_sim_bridge.artifact_world import object_sensor
         from voa_sim_bridge.scene import build_world
@@ -77,6 +95,15 @@ class MujocoObserver:
         self.seed = int(seed)
         self.placement_xy = float(placement_xy)
         self.placement_yaw = float(placement_yaw)
+        self.profile = get_profile(profile)
+        lidar = model.sensor_type == "lidar"
+        self._planar = lidar
+        self.session = SessionDraw.draw(self.profile, self.seed, model.n_configs, planar=lidar)
+        self._vertices = np.asarray(model.mesh.vertices, dtype=np.float64)
+        mesh = model.mesh
+        if self.session.mesh_scale != 1.0:
+            mesh = model.mesh.copy()
+            mesh.apply_scale(self.session.mesh_scale)
         cam = None
         if model.sensor_type == "depth":
             cam = model.intrinsics
@@ -84,27 +111,50 @@ class MujocoObserver:
                 raise ValueError("depth artifact without intrinsics")
         self.world = build_world(
             WorldConfig(
-                obj=ObjectSpec(model.mesh),
+                obj=ObjectSpec(mesh),
                 arm=False,
                 gripper=None,
                 camera=cam,
                 lidar=model.sensor_type == "lidar",
             )
         )
-        self._lidar, self._camera = object_sensor(self.world, model, noise_std, seed)
+        self._lidar, self._camera = object_sensor(self.world, model, noise_std, seed, self.profile)
 
     def placement(self, k: int) -> tuple[NDArray[np.float64], tuple[float, float, float]]:
-        """Where pose ``k`` is actually placed: (4, 4) object -> world and (dx, dy, dyaw)."""
-        return _placement(self.model, k, self.placement_xy, self.placement_yaw, self.seed)
+        """Where pose ``k`` is actually placed: (4, 4) object -> world and (dx, dy, dyaw),
+        the ``--placement-*`` error and the profile's hand placement error together."""
+        t, (dx, dy, dyaw) = _placement(
+            self.model, k, self.placement_xy, self.placement_yaw, self.seed
+        )
+        if self.profile.placement.is_ideal:
+            return t, (dx, dy, dyaw)
+        rng = stream(self.seed, STREAM_OBJECT_PLACEMENT, k)
+        t, (ex, ey, eyaw) = perturb_object_pose(t, self.profile, rng)
+        return t, (dx + ex, dy + ey, dyaw + eyaw)
 
     def observe(self, k: int, x: int) -> NDArray[np.float32]:
-        self.world.set_object_pose(self.placement(k)[0])
+        t_obj = self.placement(k)[0]
         pose = self.model.sensor_poses[x]
+        if self.profile.is_ideal:
+            self.world.set_object_pose(t_obj)
+            if self._lidar is not None:
+                out: NDArray[np.float32] = self._lidar.scan(pose)
+                return out
+            depth: NDArray[np.float32] = self._camera.render(pose)
+            return depth
+        self.world.set_object_pose(scaled_pose(t_obj, self._vertices, self.session.mesh_scale))
+        real_pose = perturb_sensor_pose(
+            pose,
+            self.profile,
+            self.session,
+            x,
+            stream(self.seed, STREAM_SENSOR_PLACEMENT, k, x),
+            planar=self._planar,
+        )
+        err_rng = stream(self.seed, STREAM_READING, k, x)
         if self._lidar is not None:
-            out: NDArray[np.float32] = self._lidar.scan(pose)
-            return out
-        depth: NDArray[np.float32] = self._camera.render(pose)
-        return depth
+            return self._lidar.scan(real_pose, errors_rng=err_rng)
+        return self._camera.render(real_pose, errors_rng=err_rng)
 
     def close(self) -> None:
         if self._camera is not None:
@@ -119,20 +169,23 @@ def make_observer(
     seed: int = 0,
     placement_xy: float = 0.0,
     placement_yaw: float = 0.0,
+    profile: str | TwinProfile | None = None,
 ) -> Observer:
     """The observer of ``backend`` (one of :data:`voa_sim_bridge.OBSERVATION_BACKENDS`).
 
     Raises
     ------
     ValueError
-        Unknown backend, or a placement error for the ``predicted`` backend (it cannot move
-        the object off the pose set).
+        Unknown backend, or a placement error or a twin profile other than ``ideal`` for the
+        ``predicted`` backend (it cannot move the object off the pose set).
     """
     if backend == "mujoco":
-        return MujocoObserver(model, noise_std, seed, placement_xy, placement_yaw)
+        return MujocoObserver(model, noise_std, seed, placement_xy, placement_yaw, profile)
     if backend == "predicted":
         if placement_xy or placement_yaw:
             raise ValueError("the predicted backend has no placement error (use mujoco)")
+        if not get_profile(profile).is_ideal:
+            raise ValueError("the predicted backend has no twin profile but 'ideal' (use mujoco)")
         return PredictedObserver(model, noise_std, seed)
     raise ValueError(f"backend must be one of {OBSERVATION_BACKENDS}, got {backend!r}")
 
@@ -146,6 +199,7 @@ def collect_dataset(
     placement_xy: float = 0.0,
     placement_yaw: float = 0.0,
     seed: int = 0,
+    profile: str | TwinProfile | None = None,
     progress: bool = False,
 ) -> Path:
     """Observe every pose from every configuration with ``backend`` into the bag ``out``.
@@ -163,6 +217,9 @@ def collect_dataset(
         Object placement error std [m], [rad] (``mujoco`` only), >= 0.
     seed : int
         Noise and placement seed.
+    profile : str or TwinProfile, optional
+        The twin's imperfections (:data:`voa_sim_bridge.twin_imperfections.PROFILES`);
+        default ``ideal``.
     progress : bool
         tqdm progress bar.
 
@@ -170,7 +227,8 @@ def collect_dataset(
     -------
     Path of the bag.
     """
-    obs = make_observer(model, backend, noise_std, seed, placement_xy, placement_yaw)
+    prof = get_profile(profile)
+    obs = make_observer(model, backend, noise_std, seed, placement_xy, placement_yaw, prof)
     try:
         return write_dataset(
             model,
@@ -180,6 +238,7 @@ def collect_dataset(
             noise_std=noise_std,
             seed=seed,
             placement=(placement_xy, placement_yaw),
+            twin_profile=prof.as_dict(),
             progress=progress,
         )
     finally:

@@ -13,14 +13,19 @@ index.
 Range values follow REP 117: ``+inf`` where no surface lies within ``range_max``, ``-inf`` where
 the surface is closer than ``range_min`` (the real LDS-01 driver reports 0.0 for both; our lidar
 driver converts). Gaussian range noise (``noise_std``, m) is added to hits before the limits are
-applied.
+applied. ``LidarParams.errors`` (a :class:`~voa_sim_bridge.twin_imperfections.LidarErrorModel`)
+adds the LDS-01's own errors (range bias and noise by datasheet band, packet angle jitter, lost
+returns at grazing incidence and off dark patches as no return, lost packets as NaN,
+millimetre quantisation); ``None`` or an all-zero model leaves the reading as before, bit for
+bit.
 
 Depth image
 -----------
 ``SimDepthCamera.render`` returns a float32 (height, width) image of z-depth in metres along the
 optical axis of ``camera_depth_optical_frame``, 0 where no surface is seen within the far clip
 (the decoded-array convention of :mod:`voa_core.depth_image`; its 32FC1 message carries NaN
-there, REP 118). Optional Gaussian noise (m) on valid pixels. Rendering uses
+there, REP 118). Optional Gaussian noise (m) on valid pixels, and the D4xx's errors of a
+:class:`~voa_sim_bridge.twin_imperfections.DepthErrorModel` (``errors``). Rendering uses
 ``mujoco.Renderer`` offscreen with ``MUJOCO_GL`` chosen by :func:`world.select_gl_backend`.
 The renderer may be called from any thread (one at a time; hold ``world.lock``): with EGL its
 context is released after every frame. Measured here: EGL (Mesa llvmpipe) and OSMesa both give
@@ -37,6 +42,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from voa_sim_bridge.mujoco_base import GROUP_OBJECT, GROUP_ROBOT_VISUAL, GROUP_TABLE, mujoco
 from voa_sim_bridge.sim_world import SimWorld
+from voa_sim_bridge.twin_imperfections import (
+    DepthErrorModel,
+    LidarErrorModel,
+    apply_depth_errors,
+    apply_lidar_range_errors,
+    lidar_beam_angles_jittered,
+    lidar_incidence,
+)
 
 __all__ = [
     "LidarParams",
@@ -112,6 +125,8 @@ class LidarParams:
         Gaussian range noise, m.
     hit_object, hit_table, hit_robot : bool
         Which geometry the beams see (geom groups 0, 1, 2). The sensor's own body never.
+    errors : LidarErrorModel or None
+        The LDS-01's reading errors (:mod:`voa_sim_bridge.twin_imperfections`); None = none.
     """
 
     n_beams: int = 360
@@ -122,6 +137,7 @@ class LidarParams:
     hit_object: bool = True
     hit_table: bool = False
     hit_robot: bool = False
+    errors: LidarErrorModel | None = None
 
     def __post_init__(self) -> None:
         if self.n_beams <= 0:
@@ -172,14 +188,20 @@ class SimLidar:
         """Move the lidar (its ``laser`` frame) to a (4, 4) pose in ``world``."""
         self.world.set_lidar_pose(t_world_laser)
 
-    def raw_distances(self) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
-        """Noise-free hit distances (m, -1 for no hit) and hit geom ids, each (n_beams,)."""
+    def raw_distances(
+        self, angles: NDArray[np.float64] | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
+        """Noise-free hit distances (m, -1 for no hit) and hit geom ids, each (n_beams,), of the
+        nominal beams or of beams at ``angles`` (rad, (n_beams,))."""
         m, d = self.world.model, self.world.data
         mujoco.mj_kinematics(m, d)
         body = self.world.lidar_body
         origin = d.xpos[body].copy()
         rot = d.xmat[body].reshape(3, 3)
-        vec = np.ascontiguousarray((self._local @ rot.T).reshape(-1))
+        local = self._local
+        if angles is not None:
+            local = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1)
+        vec = np.ascontiguousarray((local @ rot.T).reshape(-1))
         mujoco.mj_multiRay(
             m,
             d,
@@ -197,7 +219,10 @@ class SimLidar:
         return self._dist.copy(), self._geomid.copy()
 
     def scan(
-        self, t_world_laser: ArrayLike | None = None, rng: np.random.Generator | None = None
+        self,
+        t_world_laser: ArrayLike | None = None,
+        rng: np.random.Generator | None = None,
+        errors_rng: np.random.Generator | None = None,
     ) -> NDArray[np.float32]:
         """One revolution.
 
@@ -207,23 +232,41 @@ class SimLidar:
             Move the sensor first.
         rng : numpy Generator, optional
             Noise source (default: the instance's seeded generator).
+        errors_rng : numpy Generator, optional
+            Source of the ``params.errors`` draws (default: ``rng``, then the instance's).
 
         Returns
         -------
         (n_beams,) float32
-            Ranges (m) in LaserScan order, REP 117 (+inf no return, -inf below range_min).
+            Ranges (m) in LaserScan order, REP 117 (+inf no return, -inf below range_min,
+            NaN for the beams of a lost packet).
         """
         if t_world_laser is not None:
             self.set_pose(t_world_laser)
-        dist, _ = self.raw_distances()
         p = self.params
-        hit = dist >= 0
-        r = np.where(hit, dist, np.inf)
+        errs = p.errors if (p.errors is not None and not p.errors.is_ideal) else None
+        if errs is None:
+            dist, _ = self.raw_distances()
+            hit = dist >= 0
+            r = np.where(hit, dist, np.inf)
+            lost = None
+        else:
+            ge = errors_rng if errors_rng is not None else (rng if rng is not None else self._rng)
+            true_angles = lidar_beam_angles_jittered(self.angles, errs, ge)
+            dist, geom = self.raw_distances(true_angles)
+            hit = dist >= 0
+            body = self.world.model.geom_bodyid[np.maximum(geom, 0)]
+            on_object = hit & (body == self.world.object_body)
+            inc = lidar_incidence(true_angles, dist, geom)
+            r, hit, lost = apply_lidar_range_errors(dist, hit, on_object, inc, errs, ge)
+            r = np.where(hit, r, np.inf)
         if p.noise_std > 0:
             g = rng if rng is not None else self._rng
             r = np.where(hit, r + g.normal(0.0, p.noise_std, size=r.shape), r)
         r = np.where(hit & (r > p.range_max), np.inf, r)
         r = np.where(hit & (r < p.range_min), -np.inf, r)
+        if lost is not None:
+            r = np.where(lost, np.nan, r)
         return r.astype(np.float32)
 
 
@@ -243,6 +286,8 @@ class SimDepthCamera:
         Whether the table (group 1) and the robot visuals (group 2) appear in the image.
     seed : int or None
         Seed of the noise generator.
+    errors : DepthErrorModel or None
+        The D4xx's reading errors (:mod:`voa_sim_bridge.twin_imperfections`); None = none.
     """
 
     def __init__(
@@ -252,6 +297,7 @@ class SimDepthCamera:
         show_table: bool = True,
         show_robot: bool = True,
         seed: int | None = 0,
+        errors: DepthErrorModel | None = None,
     ) -> None:
         if world.camera_id < 0 or world.config.camera is None:
             raise ValueError("the world has no depth camera (WorldConfig.camera=None)")
@@ -260,6 +306,7 @@ class SimDepthCamera:
         self.world = world
         self.intrinsics = world.config.camera
         self.noise_std = noise_std
+        self.errors = errors if (errors is not None and not errors.is_ideal) else None
         self._rng = np.random.default_rng(seed)
         k = self.intrinsics
         _ensure_offscreen_gl()
@@ -288,9 +335,13 @@ class SimDepthCamera:
         self.world.set_camera_pose(t_world_optical)
 
     def render(
-        self, t_world_optical: ArrayLike | None = None, rng: np.random.Generator | None = None
+        self,
+        t_world_optical: ArrayLike | None = None,
+        rng: np.random.Generator | None = None,
+        errors_rng: np.random.Generator | None = None,
     ) -> NDArray[np.float32]:
-        """One depth frame.
+        """One depth frame (``errors_rng``: source of the ``errors`` draws, default ``rng``,
+        then the instance's generator).
 
         Returns
         -------
@@ -314,7 +365,11 @@ class SimDepthCamera:
         if self.noise_std > 0:
             g = rng if rng is not None else self._rng
             depth = depth + g.normal(0.0, self.noise_std, size=depth.shape).astype(np.float32)
-        return np.where(valid, depth, np.float32(0.0)).astype(np.float32)
+        out = np.where(valid, depth, np.float32(0.0)).astype(np.float32)
+        if self.errors is not None:
+            ge = errors_rng if errors_rng is not None else (rng if rng is not None else self._rng)
+            out = apply_depth_errors(out, self.errors, ge, float(self.intrinsics.fx))
+        return out
 
     def close(self) -> None:
         """Release the GL context (idempotent)."""
