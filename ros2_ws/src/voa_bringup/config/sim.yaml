@@ -7,7 +7,8 @@
     dashboard_port: 29999
     gripper_port: 41414
     lidar_rate: 5.0              # Hz, as the LDS-01 (300 rpm)
-    lidar_noise_std: 0.0         # m
+    lidar_noise_std: 0.0         # m, extra Gaussian range noise on top of the profile
+    twin_profile: lab            # the twin's imperfections: lab (the paper's lab errors), ideal, datasheet
     drop_mode: prior             # release in a pose of the drop prior (random: any orientation)
 /**/voa_helper:
   ros__parameters:

@@ -16,6 +16,13 @@ ROS side:
 * ``/scan`` (``sensor_msgs/LaserScan``, REP 117, LDS-01 angles, ``lidar_rate`` Hz) or
   ``/camera/depth/image_raw`` 32FC1 + ``camera_info`` from the current sensor pose.
 
+The twin's imperfections (``twin_profile``, default ``lab``:
+:mod:`voa_sim_bridge.twin_imperfections`): the object in the world is the real object scaled
+against the artifact's mesh and each configuration's mount is off by its calibration error
+(one draw per ``seed``); every sensor placement adds the mover's repeatability error (keyed by
+the episode's seed and the placement's number in the episode) and every reading the sensor's
+own errors (keyed by the placement and the reading's number). ``ideal`` is the exact twin.
+
 The controller's clock thread steps the physics in real time; every other MuJoCo access holds
 ``world.lock``.
 """
@@ -55,6 +62,16 @@ from voa_sim_bridge.scene import build_world
 from voa_sim_bridge.scene_object import ObjectSpec
 from voa_sim_bridge.sensor_messages import depth_messages, scan_message
 from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
+from voa_sim_bridge.twin_imperfections import (
+    DEFAULT_PROFILE,
+    STREAM_READING,
+    STREAM_SENSOR_PLACEMENT,
+    SessionDraw,
+    get_profile,
+    perturb_sensor_pose,
+    scaled_object,
+    stream,
+)
 from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
 from voa_sim_bridge.ur_controller import SimulatedURController
 from voa_sim_bridge.world_config import WorldConfig
@@ -126,6 +143,13 @@ class SimWorldNode(Node):
         self._pstop_fired = False
         self._log_seen = 0
         seed = int(p("seed", 0, _desc("sensor noise seed")).value)
+        self.profile = get_profile(
+            p(
+                "twin_profile",
+                DEFAULT_PROFILE,
+                _desc("the twin's imperfections: ideal, lab (the paper's lab errors), datasheet"),
+            ).value
+        )
         if host not in LOOPBACK:
             raise ValueError(f"the simulated controller binds loopback only, got {host!r}")
         if not path:
@@ -135,8 +159,15 @@ class SimWorldNode(Node):
         gripper_kind, gripper_params, _ = sim_gripper(m)
         intr = m.intrinsics if m.sensor_type == "depth" else None
         collision, parts = collision_parts(m, collision_mode)
+        self.session = SessionDraw.draw(
+            self.profile, seed, m.n_configs, planar=m.sensor_type == "lidar"
+        )
+        real_mesh, parts = scaled_object(m.mesh, parts, self.session.mesh_scale)
+        self._placements = 0
+        self._readings = 0
+        self._episode_seed = 0
         config = WorldConfig(
-            obj=ObjectSpec(mesh=m.mesh, mass=self.object_mass, collision=collision, parts=parts),
+            obj=ObjectSpec(mesh=real_mesh, mass=self.object_mass, collision=collision, parts=parts),
             arm=True,
             arm_base=tuple(base),  # type: ignore[arg-type]
             gripper=gripper_kind,
@@ -175,6 +206,7 @@ class SimWorldNode(Node):
                 range_min=lm.range_min if lm else 0.12,
                 range_max=lm.range_max if lm else 3.5,
                 noise_std=noise,
+                errors=self.profile.lidar,
             )
             self.lidar = SimLidar(self.world, params, seed=seed)
             self.pub_scan = self.create_publisher(LaserScan, names.SCAN_TOPIC, QOS_SENSOR)
@@ -205,7 +237,8 @@ class SimWorldNode(Node):
         self.get_logger().info(
             f"sim world: {m.object_id} ({m.sensor_type}), gripper {gripper_kind}; UR controller "
             f"on {host}:{self.controller.script_port}/{self.controller.rtde_port}/"
-            f"{self.controller.dashboard_port}, 2FG7 on {host}:{self.twofg7.port}"
+            f"{self.controller.dashboard_port}, 2FG7 on {host}:{self.twofg7.port}; twin profile "
+            f"{self.profile.name} (object scale {self.session.mesh_scale:.4f})"
         )
 
     # -- sensors ------------------------------------------------------------------------------
@@ -247,6 +280,7 @@ class SimWorldNode(Node):
                 show_table=False,
                 show_robot=False,
                 seed=self._seed,
+                errors=self.profile.depth,
             )
         period = 1.0 / self.lidar_rate
         try:
@@ -269,17 +303,38 @@ class SimWorldNode(Node):
             res.success, res.message = False, f"bad target pose: {exc}"
             return res
         self.sensor_pose = pose
-        self._set_sensor_pose(pose)
+        real = pose
+        if not self.profile.is_ideal:
+            # where the mover really put it; the mover reports the commanded pose, as a real
+            # mover reports what it believes
+            self._placements += 1
+            real = perturb_sensor_pose(
+                pose,
+                self.profile,
+                self.session,
+                int(req.config_index),
+                stream(self._seed, STREAM_SENSOR_PLACEMENT, self._episode_seed, self._placements),
+                planar=self.model.sensor_type == "lidar",
+            )
+        self._set_sensor_pose(real)
         res.success = True
         res.message = "sensor placed"
         res.reached = req.target
         return res
 
+    def _reading_rng(self) -> Any:
+        if self.profile.is_ideal:
+            return None
+        self._readings += 1
+        return stream(
+            self._seed, STREAM_READING, self._episode_seed, self._placements, self._readings
+        )
+
     def _publish_sensor(self) -> None:
         now = self.get_clock().now()
         if self.lidar is not None:
             with self.lock:
-                ranges = self.lidar.scan()
+                ranges = self.lidar.scan(errors_rng=self._reading_rng())
             lp = self.lidar.params
             self.pub_scan.publish(
                 scan_message(
@@ -294,7 +349,7 @@ class SimWorldNode(Node):
             )
         elif self.camera is not None:
             with self.lock:
-                depth = self.camera.render()
+                depth = self.camera.render(errors_rng=self._reading_rng())
             header = Header(stamp=now.to_msg(), frame_id=names.DEPTH_OPTICAL_FRAME)
             img, info = depth_messages(depth, self.camera.intrinsics, header)
             self.pub_depth.publish(img)
@@ -312,6 +367,7 @@ class SimWorldNode(Node):
         if point == (0.0, 0.0):
             point = (float(self.model.poi[0]), float(self.model.poi[1]))
         height = msg.drop_height if msg.drop_height > 0 else DEFAULT_DROP_HEIGHT_M
+        self._episode_seed, self._placements, self._readings = int(msg.seed), 0, 0
         # The drop steps the world directly (faster than real time); the controller's clock
         # waits on the lock meanwhile.
         with self.lock:

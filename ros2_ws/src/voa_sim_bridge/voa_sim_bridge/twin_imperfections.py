@@ -78,6 +78,7 @@ __all__ = [
     "perturb_object_pose",
     "perturb_sensor_pose",
     "scaled_pose",
+    "scaled_object",
     "stream",
     "LDS01_BEAMS_PER_PACKET",
 ]
@@ -539,6 +540,18 @@ def scaled_pose(
     z = v @ t[2, :3]
     t[2, 3] += float(z.min()) * (1.0 - scale)
     return t
+
+
+def scaled_object(mesh: Any, parts: Any, scale: float) -> tuple[Any, Any]:
+    """The real object's mesh and convex parts (vertices scaled about the object origin);
+    the inputs themselves when ``scale`` is 1."""
+    if scale == 1.0:
+        return mesh, parts
+    m = mesh.copy()
+    m.apply_scale(scale)
+    if parts is not None:
+        parts = tuple((np.asarray(v, dtype=np.float64) * scale, f) for v, f in parts)
+    return m, parts
 
 
 # --------------------------------------------------------------------------------------------

@@ -35,12 +35,16 @@ from typing import Any
 
 import numpy as np
 
-from voa_sim_bridge import DEFAULT_DROP_HEIGHT_M
+from voa_sim_bridge import DEFAULT_DROP_HEIGHT_M, TWIN_PROFILE_NAMES
 
 __all__ = ["add_parser", "main", "run", "run_trials", "write_trial_report"]
 
-#: Default reading noise per sensor [m]: those of ``voa reproduce`` (and its ``voa collect``).
+#: Default reading noise per sensor [m] under the ``ideal`` twin profile: those of ``voa
+#: reproduce`` (and its ``voa collect``). Under any other profile the sensor's errors are the
+#: profile's, and the extra Gaussian noise defaults to 0.
 DEFAULT_NOISE = {"lidar": 0.005, "depth": 0.002}
+#: ``voa trial``'s twin profile: the lab's imperfections (docs/reproduction.md).
+DEFAULT_TRIAL_PROFILE = "lab"
 #: Bins of ``Gamma[t, g]`` for the calibration table (right-open, the last closed).
 CALIBRATION_BINS = (0.0, 0.01, 0.25, 0.5, 0.75, 1.0)
 #: Policy pairs compared episode by episode: (a, b) reports success(a) - success(b).
@@ -69,10 +73,25 @@ def _configure(p: argparse.ArgumentParser) -> None:
         help="the actor's similarity (default: lidar_exp_norm / depth_iou, as the launch files)",
     )
     p.add_argument(
-        "--lidar-noise", type=float, default=DEFAULT_NOISE["lidar"], help="range noise std (m)"
+        "--profile",
+        choices=TWIN_PROFILE_NAMES,
+        default=DEFAULT_TRIAL_PROFILE,
+        help="the twin's imperfections (default lab: the paper's lab errors; ideal: the exact "
+        "twin with the Gaussian noise below)",
     )
     p.add_argument(
-        "--depth-noise", type=float, default=DEFAULT_NOISE["depth"], help="depth noise std (m)"
+        "--lidar-noise",
+        type=float,
+        default=None,
+        help=f"extra Gaussian range noise std (m); default {DEFAULT_NOISE['lidar']} under "
+        "--profile ideal, else 0",
+    )
+    p.add_argument(
+        "--depth-noise",
+        type=float,
+        default=None,
+        help=f"extra Gaussian depth noise std (m); default {DEFAULT_NOISE['depth']} under "
+        "--profile ideal, else 0",
     )
     p.add_argument("--seed", type=int, default=0, help="root seed of the drops, noise, draws")
     p.add_argument("--workers", type=int, default=1, help="local worker processes")
@@ -127,6 +146,7 @@ def run_trials(
     drop_height: float = DEFAULT_DROP_HEIGHT_M,
     budget: int = 3,
     helper_samples: int = 32,
+    profile: str = "ideal",
     progress: bool = False,
 ) -> dict[str, Any]:
     """Run the trials of every artifact and write the report (see the module docstring).
@@ -149,7 +169,8 @@ def run_trials(
         raise ValueError("--episodes must be >= 1")
     if workers < 1:
         raise ValueError("--workers must be >= 1")
-    noise = {**DEFAULT_NOISE, **(noise or {})}
+    base_noise = DEFAULT_NOISE if profile == "ideal" else {"lidar": 0.0, "depth": 0.0}
+    noise = {**base_noise, **{k: v for k, v in (noise or {}).items() if v is not None}}
     runs = []
     for art in artifacts:
         model = load_artifact(art)
@@ -165,6 +186,7 @@ def run_trials(
             budget=int(budget),
             helper_samples=int(helper_samples),
             artifact_sha=artifact_hash(model),
+            twin_profile=profile,
         )
         t0 = time.perf_counter()
         results = run_episodes(
@@ -273,7 +295,8 @@ def _run_md(run: dict[str, Any]) -> list[str]:
         "",
         f"{n} episodes per policy; |P| = {sz['poses']}, |G| = {sz['grasps']}, "
         f"|X| = {sz['configs']}; update function {s['update_function']}; grasp scores: "
-        f"{prov}; reading noise {s['noise_std']} m; drop {s['drop_mode']} from "
+        f"{prov}; twin profile {s.get('twin_profile', 'ideal')}; extra reading noise "
+        f"{s['noise_std']} m; drop {s['drop_mode']} from "
         f"{s['drop_height']} m; sensing cost {s['sensing_cost']}; budget k = {s['budget']}; "
         f"helper-model samples {s['helper_samples']}; seed {s['seed']}; "
         f"{run['elapsed_s']:.0f} s on {run['scheduler'] or str(run['workers']) + ' worker(s)'} "
@@ -420,7 +443,7 @@ def run(args: argparse.Namespace) -> int:
     """Handler of ``voa trial``; returns the exit code."""
     policies = [p for p in args.policies.split(",") if p]
     for v in (args.lidar_noise, args.depth_noise):
-        if not (math.isfinite(v) and v >= 0):
+        if v is not None and not (math.isfinite(v) and v >= 0):
             raise ValueError("--lidar-noise and --depth-noise must be finite values >= 0")
     t0 = time.perf_counter()
     doc = run_trials(
@@ -439,6 +462,7 @@ def run(args: argparse.Namespace) -> int:
         drop_height=args.drop_height,
         budget=args.budget,
         helper_samples=args.helper_samples,
+        profile=args.profile,
         progress=not args.quiet,
     )
     if not args.quiet:

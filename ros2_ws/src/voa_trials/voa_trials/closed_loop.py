@@ -162,6 +162,8 @@ STREAM_DROP = 0
 STREAM_NOISE = 1
 STREAM_RANDOM = 2
 STREAM_HELPER = 3
+STREAM_TWIN_PLACEMENT = 4
+STREAM_TWIN_READING = 5
 
 #: Two-sided 95 % standard-normal quantile of the Wilson interval.
 WILSON_Z = WILSON_Z_95
@@ -201,6 +203,11 @@ class TrialSettings:
     artifact_sha : str
         :func:`voa_core.evaluation.artifact_hash` of the artifact; checked by every worker when
         given ("" = not checked).
+    twin_profile : str
+        The twin's imperfections (:data:`voa_sim_bridge.twin_imperfections.PROFILES`): the
+        object scaled against its mesh and the configurations' calibration offsets (drawn from
+        ``seed``), the sensor's placement error and reading errors per reading (drawn from
+        ``(seed, i, x, j)``). ``ideal`` = the exact twin (``voa trial`` defaults to ``lab``).
     """
 
     artifact: str
@@ -216,6 +223,7 @@ class TrialSettings:
     budget: int = 3
     helper_samples: int = 32
     artifact_sha: str = ""
+    twin_profile: str = "ideal"
 
     def __post_init__(self) -> None:
         bad = [p for p in self.policies if p not in POLICIES]
@@ -235,6 +243,9 @@ class TrialSettings:
             raise ValueError("budget and helper_samples must be >= 1")
         if self.collision not in ("auto", "hull", "coacd"):
             raise ValueError(f"collision must be auto, hull or coacd, got {self.collision!r}")
+        from voa_sim_bridge.twin_imperfections import get_profile
+
+        get_profile(self.twin_profile)  # an unknown name fails here, not in a worker
 
 
 @dataclass(frozen=True)
@@ -363,6 +374,7 @@ class EpisodeRunner:
         from voa_sim_bridge.grasp_trials import TrialParams, trial_setup
         from voa_sim_bridge.scene import build_world
         from voa_sim_bridge.scene_object import ObjectSpec
+        from voa_sim_bridge.twin_imperfections import SessionDraw, get_profile, scaled_object
         from voa_sim_bridge.world_config import WorldConfig
 
         self.settings = settings
@@ -392,14 +404,21 @@ class EpisodeRunner:
         self._own_model: OwnModelVoa | None = None
 
         collision, parts = collision_parts(model, settings.collision)
+        self.profile = get_profile(settings.twin_profile)
+        self.session = SessionDraw.draw(
+            self.profile, settings.seed, model.n_configs, planar=model.sensor_type == "lidar"
+        )
+        # the real object: its mesh scaled by the session's draw, in the drop, the readings and
+        # the grasp attempts alike (the actor predicts with the artifact's mesh)
+        real_mesh, real_parts = scaled_object(model.mesh, parts, self.session.mesh_scale)
         cam = model.intrinsics if model.sensor_type == "depth" else None
         self.world = build_world(
             WorldConfig(
                 obj=ObjectSpec(
-                    mesh=model.mesh,
+                    mesh=real_mesh,
                     mass=settings.object_mass,
                     collision=collision,  # type: ignore[arg-type]
-                    parts=parts,
+                    parts=real_parts,
                 ),
                 arm=False,
                 gripper=None,
@@ -407,7 +426,9 @@ class EpisodeRunner:
                 lidar=model.sensor_type == "lidar",
             )
         )
-        self._lidar, self._camera = object_sensor(self.world, model, settings.noise_std, None)
+        self._lidar, self._camera = object_sensor(
+            self.world, model, settings.noise_std, None, self.profile
+        )
 
         kind, _, t_tool0_tcp = sim_gripper(model)
         margin = float(model.spec.get("grasps", {}).get("pre_grasp_margin", 0.0075))
@@ -419,7 +440,7 @@ class EpisodeRunner:
             open_margin_mm=2000.0 * margin,
         )
         self.trial_model, self.trial_params = trial_setup(
-            mesh=model.mesh,
+            mesh=real_mesh,
             stable_transforms=model.stable.transforms,
             poses=model.pose_set.as_array(),
             grasp_poses=model.grasps.poses,
@@ -434,9 +455,9 @@ class EpisodeRunner:
             ),
             collision="hull",
         )
-        if parts is not None:
+        if real_parts is not None:
             # the simulator's cached CoACD parts (trial_setup would decompose the mesh again)
-            self.trial_model = replace(self.trial_model, parts=parts)
+            self.trial_model = replace(self.trial_model, parts=real_parts)
 
     @property
     def n_configs(self) -> int:
@@ -490,14 +511,33 @@ class EpisodeRunner:
         # the sim_world node's own drop (voa_sim_bridge.artifact_world.drop_from_prior)
         return drop_from_prior(self.world, m, point, self.settings.drop_height, int(seed))
 
-    def observe(self, x: int, rng: np.random.Generator) -> NDArray[np.float32]:
+    def observe(
+        self,
+        x: int,
+        rng: np.random.Generator,
+        placement_rng: np.random.Generator | None = None,
+        errors_rng: np.random.Generator | None = None,
+    ) -> NDArray[np.float32]:
         """The reading from configuration ``x`` of the object where it rests, at the actor's
-        resolution: (B,) ranges [m] or (H', W') depth [m] (0 = invalid)."""
+        resolution: (B,) ranges [m] or (H', W') depth [m] (0 = invalid). ``rng``: the Gaussian
+        reading noise; ``placement_rng`` / ``errors_rng``: the twin profile's sensor placement
+        and reading errors (unused under ``ideal``)."""
+        from voa_sim_bridge.twin_imperfections import perturb_sensor_pose
+
         pose = self.model.sensor_poses[int(x)]
+        if not self.profile.is_ideal:
+            pose = perturb_sensor_pose(
+                pose,
+                self.profile,
+                self.session,
+                int(x),
+                placement_rng,
+                planar=self.model.sensor_type == "lidar",
+            )
         if self._lidar is not None:
-            out: NDArray[np.float32] = self._lidar.scan(pose, rng=rng)
+            out: NDArray[np.float32] = self._lidar.scan(pose, rng=rng, errors_rng=errors_rng)
             return out
-        depth = self._camera.render(pose, rng=rng)
+        depth = self._camera.render(pose, rng=rng, errors_rng=errors_rng)
         ds = int(self.model.downsample)
         return downsample_depth(depth, ds) if ds > 1 else depth
 
@@ -558,8 +598,14 @@ class _Episode:
         """The ``j``-th reading from configuration ``x`` in this episode (seeded, cached)."""
         key = (int(x), int(j))
         if key not in self.readings:
-            rng = _stream(self.runner.settings.seed, self.index, STREAM_NOISE, x, j)
-            self.readings[key] = self.runner.observe(x, rng)
+            seed = self.runner.settings.seed
+            rng = _stream(seed, self.index, STREAM_NOISE, x, j)
+            self.readings[key] = self.runner.observe(
+                x,
+                rng,
+                _stream(seed, self.index, STREAM_TWIN_PLACEMENT, x, j),
+                _stream(seed, self.index, STREAM_TWIN_READING, x, j),
+            )
         return self.readings[key]
 
     def decision(self) -> Any:
