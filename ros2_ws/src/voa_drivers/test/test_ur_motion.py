@@ -32,6 +32,7 @@ from voa_drivers.ur import (
     URController,
 )
 from voa_drivers.ur.motion import estimate_duration
+from voa_drivers.ur.rtde import MAX_CLOCK_DRIFT
 from voa_drivers.ur.script_sender import LINGER_S
 from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
 from voa_sim_bridge.ur_controller import (
@@ -110,6 +111,9 @@ def _grip_calls(grip: SimulatedTwoFG7) -> list[tuple]:
 def _controller(sim: SimulatedURController, **kw) -> URController:
     kw.setdefault("timeouts", FAST)
     kw.setdefault("dashboard_port", sim.dashboard_port)
+    # A simulation slower than real time is a controller clock falling behind the wall clock:
+    # the driver must be told, or every state would look older than it is.
+    kw.setdefault("clock_drift", max(MAX_CLOCK_DRIFT, 1.0 - sim.realtime_factor))
     return URController("127.0.0.1", rtde_port=sim.rtde_port, script_port=sim.script_port, **kw)
 
 

@@ -62,6 +62,7 @@ from . import urscript
 from .dashboard import DASHBOARD_PORT, DashboardClient
 from .rtde import (
     DEFAULT_OUTPUTS,
+    MAX_CLOCK_DRIFT,
     RTDE_PORT,
     RobotMode,
     RobotState,
@@ -246,10 +247,15 @@ class URController:
         the same TCP is active in the robot installation; movel targets and completion use the
         controller's TCP.
     max_state_age : float, optional
-        Oldest RTDE state (s since it was received) that a decision may use: the ready and
-        protective-stop checks and the start point of a motion. Default
-        ``max(MIN_STATE_AGE_S, STATE_AGE_PERIODS / rtde_frequency)``. A motion whose newest state
-        is older, after waiting ``timeouts.state`` for a fresh one, is refused.
+        Oldest RTDE state (s since the controller produced it, by its ``timestamp``; see
+        :meth:`RTDEClient.age`) that a decision may use: the ready and protective-stop checks
+        and the start point of a motion. Default
+        ``max(MIN_STATE_AGE_S, STATE_AGE_PERIODS / rtde_frequency)``. The state must also have
+        arrived after the buffered ones were drained. A motion whose newest state is older,
+        after waiting ``timeouts.state`` for a fresh one, is refused.
+    clock_drift : float
+        Passed to :class:`RTDEClient` (s per s the controller clock may fall behind the local
+        one; raise it only for a simulated controller slower than real time).
 
     Notes
     -----
@@ -280,6 +286,7 @@ class URController:
         allow_replace_running: bool = False,
         set_tcp_in_program: bool = True,
         max_state_age: float | None = None,
+        clock_drift: float = MAX_CLOCK_DRIFT,
     ) -> None:
         self.host = host
         self.limits = limits if limits is not None else SafetyLimits()
@@ -308,7 +315,9 @@ class URController:
         variables = list(DEFAULT_OUTPUTS)
         if done_register is not None:
             variables.append(f"output_int_register_{done_register}")
-        self._rtde = RTDEClient(host, rtde_port, frequency=rtde_frequency, variables=variables)
+        self._rtde = RTDEClient(
+            host, rtde_port, frequency=rtde_frequency, variables=variables, clock_drift=clock_drift
+        )
         self._sender = ScriptSender(host, script_port)
         self._dashboard = (
             DashboardClient(host, dashboard_port) if dashboard_port is not None else None
@@ -427,21 +436,24 @@ class URController:
         return st
 
     def _fresh_state(self, wait: float) -> RobotState:
-        """The newest state the controller sent, no older than :attr:`max_state_age`."""
+        """A state that arrived after the buffered ones were drained and is no older than
+        :attr:`max_state_age` by the controller's clock."""
         deadline = time.monotonic() + wait
         st = self._rtde.read_latest(wait)
-        if st is None:
-            raise DriverTimeout(f"no RTDE state from {self.host} within {wait} s")
-        while (age := self._rtde.age(st)) > self.max_state_age:
+        while st is None or (age := self._rtde.age(st)) > self.max_state_age:
             left = deadline - time.monotonic()
-            nxt = self._rtde.read(left) if left > 0 else None
+            nxt = self._rtde.read_latest(left) if left > 0 else None
             if nxt is None:
+                newest = st if st is not None else self._rtde.last_state
+                if newest is None:
+                    raise DriverTimeout(f"no RTDE state from {self.host} within {wait} s")
+                age = self._rtde.age(newest)
                 raise DriverTimeout(
-                    f"newest RTDE state from {self.host} is {age:.3f} s old (max_state_age "
-                    f"{self.max_state_age} s) and no newer one came within {wait} s: the stream "
-                    "stalled; nothing was sent"
+                    f"newest RTDE state from {self.host} is {age:.3f} s old by the controller "
+                    f"clock (max_state_age {self.max_state_age} s) and no newer one came within "
+                    f"{wait} s: the stream stalled; nothing was sent"
                 )
-            st = self._rtde.read_latest(0.0) or nxt
+            st = nxt
         return st
 
     def raise_if_cancelled(self) -> None:

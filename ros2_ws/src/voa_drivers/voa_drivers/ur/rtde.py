@@ -22,6 +22,14 @@ Framing is strict: a packet shorter than its header, an unknown type, a payload 
 not match the recipe, or a wrong recipe id raises :class:`~voa_drivers.errors.ProtocolError` and
 closes the socket (the stream cannot be trusted after it). :meth:`RTDEClient.reconnect` opens a
 new session.
+
+Age of a state is measured on the controller's clock (the ``timestamp`` output, seconds since the
+controller started), not from when this client read the bytes: after an idle spell the kernel
+holds seconds of packages that all look new when they are read. The controller clock is mapped to
+the local ``time.monotonic()`` clock by the smallest ``receive time - timestamp`` offset seen in
+the session (the package that travelled fastest), which may rise by at most ``clock_drift``
+seconds per second (the two clocks' rate difference). A ``timestamp`` that runs backwards, or is
+not finite, is a :class:`~voa_drivers.errors.ProtocolError`.
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ from __future__ import annotations
 import collections
 import enum
 import logging
+import math
 import re
 import select
 import socket
@@ -79,6 +88,9 @@ MAX_PACKET_SIZE = 65535
 #: Bytes per ``recv`` when draining a backlog, and drain rounds before giving the newest.
 DRAIN_CHUNK = 1 << 20
 MAX_DRAIN_ROUNDS = 20
+#: Default bound on how fast the controller clock may fall behind the local monotonic clock
+#: (s per s): crystal tolerances are ~1e-4 and NTP slews the local clock by at most 5e-4.
+MAX_CLOCK_DRIFT = 1e-3
 HEADER = struct.Struct(">HB")
 
 #: Default output recipe: what the motion layer needs.
@@ -357,6 +369,11 @@ class RTDEClient:
         :class:`RobotState` to be complete.
     connect_timeout, reply_timeout : float
         Seconds (see :data:`CONNECT_TIMEOUT_S`, :data:`REPLY_TIMEOUT_S`).
+    clock_drift : float
+        How fast (s per s, in [0, 1]) the controller clock may fall behind the local one
+        before :meth:`age` overstates ages (default :data:`MAX_CLOCK_DRIFT`). A simulated
+        controller running slower than real time needs ``1 - realtime_factor``; 1 trusts the
+        controller clock only for order (ages are then measured from the newest timestamp seen).
 
     Use as a context manager, or call :meth:`connect` and :meth:`close` (idempotent).
     """
@@ -370,9 +387,12 @@ class RTDEClient:
         variables: Sequence[str] = DEFAULT_OUTPUTS,
         connect_timeout: float = CONNECT_TIMEOUT_S,
         reply_timeout: float = REPLY_TIMEOUT_S,
+        clock_drift: float = MAX_CLOCK_DRIFT,
     ) -> None:
         if not (0.0 < float(frequency) <= 500.0):
             raise ValueError(f"RTDE frequency must be in (0, 500] Hz, got {frequency}")
+        if not (0.0 <= float(clock_drift) <= 1.0):
+            raise ValueError(f"clock_drift must be in [0, 1] s/s, got {clock_drift}")
         self.host = host
         self.port = int(port)
         self.frequency = float(frequency)
@@ -384,6 +404,13 @@ class RTDEClient:
         self.types: list[str] = []
         self.text_messages: list[tuple[int, str, str]] = []
         self.packets_received = 0
+        self.clock_drift = float(clock_drift)
+        #: Newest data package parsed (None before the first).
+        self.last_state: RobotState | None = None
+        # min over packages of (receive time - timestamp - clock_drift * receive time): the
+        # offset estimate at local time t is this + clock_drift * t (see the module docstring).
+        self._offset_base: float | None = None
+        self._last_timestamp: float | None = None
         self._sock: socket.socket | None = None
         self._reader = PacketReader()
         self._unpacker: struct.Struct | None = None
@@ -426,6 +453,9 @@ class RTDEClient:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._sock = sock
         self._reader = PacketReader()
+        # A new session may face a restarted controller (its clock starts again at 0).
+        self._offset_base = None
+        self._last_timestamp = None
         try:
             self._handshake()
         except BaseException:
@@ -621,8 +651,39 @@ class RTDEClient:
             else:
                 values[name] = flat[i]
                 i += 1
+        received_at = self._reader.last_received_at
+        ts = values.get("timestamp")
+        if ts is not None:
+            self._observe_timestamp(float(ts), received_at)
         self.packets_received += 1
-        return RobotState.from_fields(values, received_at=self._reader.last_received_at)
+        st = RobotState.from_fields(values, received_at=received_at)
+        self.last_state = st
+        return st
+
+    def _observe_timestamp(self, ts: float, received_at: float) -> None:
+        """Check that the controller clock runs forwards and update the clock offset."""
+        if not math.isfinite(ts):
+            self.close()
+            raise ProtocolError(f"RTDE timestamp {ts} is not a finite number of seconds")
+        if self._last_timestamp is not None and ts < self._last_timestamp:
+            self.close()
+            raise ProtocolError(
+                f"RTDE timestamp ran backwards from {self._last_timestamp:.4f} s to {ts:.4f} s "
+                "(controller restarted, or a corrupted stream); the stream is not trusted"
+            )
+        self._last_timestamp = ts
+        base = received_at - ts - self.clock_drift * received_at
+        if self._offset_base is None or base < self._offset_base:
+            self._offset_base = base
+
+    def clock_offset(self, now: float | None = None) -> float | None:
+        """Local ``time.monotonic()`` minus controller time (s), as estimated at ``now``: the
+        smallest ``receive time - timestamp`` seen this session, each allowed to have grown by
+        ``clock_drift`` per second since; None before the first timestamped package."""
+        if self._offset_base is None:
+            return None
+        t = time.monotonic() if now is None else now
+        return self._offset_base + self.clock_drift * t
 
     def read(self, timeout: float | None = 0.1) -> RobotState | None:
         """The next data package, or None if none arrived within ``timeout`` seconds.
@@ -669,33 +730,48 @@ class RTDEClient:
         return moved
 
     def read_latest(self, timeout: float = 0.5) -> RobotState | None:
-        """The newest data package the controller has sent, or None if none came in ``timeout``.
+        """The first data package that arrives after every buffered one was read, or None if
+        none arrived within ``timeout`` s (the stream stalled; :attr:`last_state` then holds
+        the newest buffered package).
 
         Drains the socket, not only this client's buffer: every package the kernel holds is
-        parsed and the newest kept. When a backlog was drained, the peer's send buffer may still
-        hold older packages in flight, so it waits one RTDE period and drains again, until a
-        round brings at most one package (the steady stream) or :data:`MAX_DRAIN_ROUNDS` pass.
+        parsed. When a backlog was drained, the peer's send buffer may still hold older packages
+        in flight, so it waits one RTDE period and drains again, until a round brings at most
+        one package (the steady stream) or :data:`MAX_DRAIN_ROUNDS` pass. Then it waits for a
+        package that arrives after the socket was found empty: a buffered package looks new
+        when it is read, however long it waited (costs at most one RTDE period). Check
+        :meth:`age` as well: a package can also arrive late.
         """
         deadline = time.monotonic() + max(0.0, timeout)
-        newest: RobotState | None = None
         for _ in range(MAX_DRAIN_ROUNDS):
             self._drain_socket()
             drained = 0
-            while (st := self.read(0.0)) is not None:
-                newest, drained = st, drained + 1
-            if newest is None:
-                newest = self.read(max(0.0, deadline - time.monotonic()))
-                if newest is None:
-                    return None
-                continue
+            while self.read(0.0) is not None:
+                drained += 1
             if drained <= 1:
                 break
             time.sleep(1.0 / self.frequency)
-        return newest
+        fresh = self.read(max(0.0, deadline - time.monotonic()))
+        if fresh is None:
+            return None
+        # Packages that came in the same chunk as the fresh one are newer still.
+        while (st := self.read(0.0)) is not None:
+            fresh = st
+        return fresh
 
     def age(self, state: RobotState, now: float | None = None) -> float:
-        """Seconds since ``state`` was received (``time.monotonic()`` clock)."""
-        return (time.monotonic() if now is None else now) - state.received_at
+        """Seconds (local ``time.monotonic()`` clock) since the controller produced ``state``.
+
+        The controller ``timestamp`` mapped to the local clock by :meth:`clock_offset`; never
+        less than the time since the package was received. Without a ``timestamp`` in the
+        recipe, only the time since it was received.
+        """
+        t = time.monotonic() if now is None else now
+        received_age = t - state.received_at
+        offset = self.clock_offset(t)
+        if offset is None or not math.isfinite(state.timestamp):
+            return received_age
+        return max(received_age, t - (state.timestamp + offset))
 
     def pause(self) -> None:
         """Send RTDE pause and wait for its acceptance (data packages in between are dropped)."""

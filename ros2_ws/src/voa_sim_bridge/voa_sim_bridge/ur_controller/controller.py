@@ -153,7 +153,7 @@ class SimulatedURController:
     :meth:`stall_motion` (the arm never reaches its target, the program keeps playing);
     :meth:`abort_program` (the program ends early, as after a runtime error);
     :meth:`drop_connections` (the servers close their client connections);
-    :meth:`inject_rtde_garbage`, :meth:`silence_rtde` / :meth:`resume_rtde`,
+    :meth:`inject_rtde_garbage`, :meth:`silence_rtde` / :meth:`delay_rtde` / :meth:`resume_rtde`,
     :meth:`refuse_rtde_protocol`, :meth:`send_rtde_text_message` (RTDE stream faults);
     ``program_end_delay`` and a settable :attr:`realtime_factor` (slow or fast programs).
     Records for assertions: :attr:`programs_received`, ``dashboard_server.commands_received``,
@@ -878,8 +878,15 @@ class SimulatedURController:
         :meth:`resume_rtde`); connections stay open and requests are still answered."""
         self.rtde_faults.silence(seconds)
 
+    def delay_rtde(self, seconds: float) -> None:
+        """Every RTDE data package goes out ``seconds`` of wall time after it was due, in order
+        and at the stream's pace (a stalled link delivering its backlog late); the packages'
+        ``timestamp`` stays the time they were produced. ``0`` or :meth:`resume_rtde` ends it
+        (the held packages then go out at once)."""
+        self.rtde_faults.delay(seconds)
+
     def resume_rtde(self) -> None:
-        """End :meth:`silence_rtde`."""
+        """End :meth:`silence_rtde` and :meth:`delay_rtde`."""
         self.rtde_faults.resume()
 
     def refuse_rtde_protocol(self, refuse: bool = True) -> None:

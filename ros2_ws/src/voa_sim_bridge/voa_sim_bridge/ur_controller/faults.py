@@ -2,9 +2,10 @@
 
 :class:`RTDEFaults` only *holds* the faults; they are set through the fault-injection methods
 of :class:`~.controller.SimulatedURController` (``inject_rtde_garbage``, ``silence_rtde``,
-``resume_rtde``, ``refuse_rtde_protocol``, ``send_rtde_text_message``) and applied by
-:class:`~.rtde_server.RTDEServer`, which reads them through :class:`~.ports.ControllerPort`.
-Every member is thread-safe (set from a test or the clock thread, read by the RTDE threads).
+``delay_rtde``, ``resume_rtde``, ``refuse_rtde_protocol``, ``send_rtde_text_message``) and
+applied by :class:`~.rtde_server.RTDEServer`, which reads them through
+:class:`~.ports.ControllerPort`. Every member is thread-safe (set from a test or the clock
+thread, read by the RTDE threads).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ class RTDEFaults:
         self._lock = threading.Lock()
         self.refuse_protocol = False
         self._silenced_until: float | None = None
+        self._delay_s = 0.0
         self._garbage: list[bytes] = []
         self._texts: list[tuple[str, str, int]] = []
 
@@ -63,9 +65,24 @@ class RTDEFaults:
             self._silenced_until = time.monotonic() + span
 
     def resume(self) -> None:
-        """End a silence."""
+        """End a silence and a delay (packages held by a delay then go out at once)."""
         with self._lock:
             self._silenced_until = None
+            self._delay_s = 0.0
+
+    # --- delay -----------------------------------------------------------------------------
+    def delay(self, seconds: float) -> None:
+        """Hold every data package ``seconds`` of wall time after it was due, then send it (in
+        order): a stalled link that later delivers its backlog, paced as it was produced."""
+        if not (math.isfinite(seconds) and seconds >= 0):
+            raise ValueError(f"seconds must be finite and >= 0, got {seconds}")
+        with self._lock:
+            self._delay_s = float(seconds)
+
+    def delay_s(self) -> float:
+        """Current delay of data packages (s of wall time; 0 = none)."""
+        with self._lock:
+            return self._delay_s
 
     def silenced(self) -> bool:
         """True while data packages are withheld."""

@@ -33,6 +33,7 @@ with the newest state, so a client paced for the real controller keeps up. Types
 
 from __future__ import annotations
 
+import collections
 import logging
 import socket
 import struct
@@ -291,6 +292,13 @@ class _Connection:
         # queued text messages are for every connection.
         self.garbage_seen = server.controller.rtde_faults.garbage_count()
         self.texts_seen = 0
+        # Data packages held by a delay fault: (wall time to send, bytes), oldest first.
+        self.held: collections.deque[tuple[float, bytes]] = collections.deque()
+
+    def flush_held(self, now: float | None) -> None:
+        """Send the held packages due by ``now`` (wall), or all of them if ``now`` is None."""
+        while self.held and (now is None or self.held[0][0] <= now):
+            self.send(self.held.popleft()[1])
 
     def send(self, data: bytes) -> None:
         with self.send_lock:
@@ -308,8 +316,8 @@ class RTDEServer(TcpServer):
     """RTDE on ``host:port`` for a controller (a :class:`~.ports.ControllerPort`).
 
     The faults in ``controller.rtde_faults`` (:class:`~.faults.RTDEFaults`) are applied to the
-    stream: withheld data packages, garbage instead of a package, queued text messages, refused
-    protocol versions.
+    stream: withheld data packages, delayed data packages, garbage instead of a package, queued
+    text messages, refused protocol versions.
 
     Attributes
     ----------
@@ -510,6 +518,10 @@ class RTDEServer(TcpServer):
         faults = ctl.rtde_faults
         while c.started.is_set() and not c.closed.is_set() and not self.stopping:
             now = time.monotonic()
+            try:
+                c.flush_held(now if faults.delay_s() > 0 else None)
+            except OSError:
+                break
             # Faster than real time the rate is capped in wall time too: a client paced for
             # the real controller's stream is not flooded (each package has the newest state).
             wall_due = ctl.realtime_factor <= 1.0 or now >= next_wall
@@ -542,7 +554,13 @@ class RTDEServer(TcpServer):
             c.garbage_seen += 1
             c.send(garbage[0])
             return
-        c.send(pack(Cmd.DATA_PACKAGE, recipe.pack(state, self.controller.read_registers())))
+        data = pack(Cmd.DATA_PACKAGE, recipe.pack(state, self.controller.read_registers()))
+        delay = faults.delay_s()
+        if delay > 0:
+            c.held.append((time.monotonic() + delay, data))
+        else:
+            c.flush_held(None)
+            c.send(data)
 
     def _on_stop(self) -> None:
         self.controller.notify_waiters()
