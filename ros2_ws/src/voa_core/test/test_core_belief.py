@@ -16,6 +16,7 @@ from voa_core.belief import (
     bayes_update_log,
     bayes_update_rows,
     bayes_update_rows_log,
+    scaled_joint,
     scaled_likelihood,
     uniform,
 )
@@ -175,3 +176,73 @@ def test_log_update_bad_input(log_lik, match) -> None:
         bayes_update_log([0.5, 0.5], log_lik)
     with pytest.raises(ValueError, match=match if match != "shape" else r"\(m, 2\)"):
         bayes_update_rows_log([0.5, 0.5], [log_lik])
+
+
+# ------------------------------------------------- exact log space: the supported maximum (#21)
+
+
+def test_a_row_that_peaks_at_a_zero_weight_pose_still_updates() -> None:
+    """Row (0, -1000, -1001) with prior (0, 0.5, 0.5): the maximum over all poses is at the
+    ruled-out pose 0, and exp(-1000) = 0, so scaling by it loses the update. Over the supported
+    poses the posterior is (0, 1, e^-1) / (1 + e^-1)."""
+    prior = np.array([0.0, 0.5, 0.5])
+    row = np.array([[0.0, -1000.0, -1001.0]])
+    assert not scaled_likelihood(row)[0, 1:].any()  # the all-pose maximum: underflow
+    z = 1.0 + math.exp(-1.0)
+    np.testing.assert_allclose(scaled_joint(prior, row), [[0.0, 1.0, math.exp(-1.0)]])
+    np.testing.assert_allclose(scaled_likelihood(row, prior), [[0.0, 1.0, math.exp(-1.0)]])
+    np.testing.assert_allclose(
+        bayes_update_rows_log(prior, row).posterior, [[0.0, 1 / z, math.exp(-1.0) / z]]
+    )
+    # The prior enters the joint in log space: weights 0.9 / 0.1 shift the ratio by log 9.
+    np.testing.assert_allclose(
+        scaled_joint([0.0, 0.1, 0.9], row), [[0.0, math.exp(1.0) / 9.0, 1.0]], rtol=1e-12
+    )
+    # Every supported entry -inf: degenerate, all 0 (the caller keeps the prior).
+    np.testing.assert_array_equal(scaled_joint(prior, [[0.0, -np.inf, -np.inf]]), 0.0)
+    with pytest.raises(ValueError, match="last axis"):
+        scaled_joint(prior, [[0.0, 1.0]])
+
+
+@st.composite
+def _prior_and_log_rows(draw):  # type: ignore[no-untyped-def]
+    n = draw(st.integers(1, 6))
+    m = draw(st.integers(1, 4))
+    # Weights 0 or >= 1e-3 and logs >= -40: prior x exp(L) >= 4e-21, the direct product does
+    # not underflow (a subnormal weight times e^-1 would, and then only the log form is right).
+    w = draw(hnp.arrays(np.float64, n, elements=st.floats(1e-3, 1.0)))
+    zero = draw(hnp.arrays(np.bool_, n))
+    w = np.where(zero, 0.0, w)
+    if not w.sum() > 0.0:
+        w[draw(st.integers(0, n - 1))] = 1.0
+    ll = draw(hnp.arrays(np.float64, (m, n), elements=st.floats(-40.0, 5.0)))
+    lost = draw(hnp.arrays(np.bool_, (m, n)))
+    return w, np.where(lost, -np.inf, ll)
+
+
+@settings(max_examples=300, deadline=None)
+@given(_prior_and_log_rows(), st.floats(-800.0, 800.0))
+def test_log_space_posterior_equals_the_direct_product(pair, offset: float) -> None:
+    """Property: where prior x exp(L) does not underflow, the log-space posterior (whatever
+    constant is added to a row: here up to +-800, far outside exp's range) equals the direct
+    product's, and both call the same rows degenerate."""
+    prior, ll = pair
+    direct = bayes_update_rows(prior, np.exp(ll))
+    shifted = ll + offset
+    logs = bayes_update_rows_log(prior, shifted)
+    joint = scaled_joint(prior, shifted)
+    tot = joint.sum(axis=1)
+    np.testing.assert_array_equal(logs.degenerate, direct.degenerate)
+    np.testing.assert_array_equal(tot == 0.0, direct.degenerate)
+    live = ~direct.degenerate
+    np.testing.assert_allclose(logs.posterior, direct.posterior, rtol=1e-9, atol=1e-300)
+    np.testing.assert_allclose(
+        joint[live] / tot[live, None], direct.posterior[live], rtol=1e-9, atol=1e-300
+    )
+    lin = scaled_likelihood(shifted, prior) * as_belief(prior)
+    np.testing.assert_allclose(
+        lin[live] / lin[live].sum(axis=1, keepdims=True),
+        direct.posterior[live],
+        rtol=1e-9,
+        atol=1e-300,
+    )

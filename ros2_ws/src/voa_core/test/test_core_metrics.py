@@ -60,7 +60,7 @@ def test_delta_star_zero_division_rules() -> None:
 
 def test_advantage() -> None:
     """A = delta*(x*) / mean delta*; A = 0 when the mean is 0 (no configuration helps, the
-    paper's 0.00 rows); NaN when a delta* is undefined."""
+    paper's 0.00 rows); NaN when a delta* is undefined (a negative mean: the next test)."""
     assert advantage([0.2, 0.0, 0.1, 0.1], 0) == pytest.approx(0.2 / 0.1)
     assert advantage([0.2, 0.0, 0.1, 0.1], 1) == 0.0
     assert advantage([0.0, 0.0, 0.0], 0) == 0.0
@@ -77,6 +77,19 @@ def test_advantage() -> None:
         advantage([], 0)
     with pytest.raises(ValueError):
         advantage([0.1], True)
+
+
+def test_advantage_with_a_negative_mean_is_undefined() -> None:
+    """mean delta* = (-0.4 + 0.1 - 0.3) / 3 = -0.2 (sensing loses on average). The ratio would
+    rate the worst choice x* = 0 (delta* -0.4) at +2.0, "twice as good as average", and the
+    only gaining one (x* = 1, +0.1) at -0.5: both are NaN. A positive mean keeps the ratio,
+    negative when x* loses: (-0.1) / 0.1 = -1."""
+    v = [-0.4, 0.1, -0.3]
+    assert math.isnan(advantage(v, 0))
+    assert math.isnan(advantage(v, 1))
+    assert advantage([-0.1, 0.3, 0.1], 0) == pytest.approx(-1.0)
+    assert advantage([-1e-13, 0.0], 0) == 0.0  # within ZERO_ATOL of 0: no configuration helps
+    assert math.isnan(advantage([-1e-11, 0.0], 1))  # beyond it: a (tiny) average loss
 
 
 def test_evaluate_configurations_flask() -> None:

@@ -188,6 +188,19 @@ def test_choose_assistance_cost_and_ties() -> None:
     assert choose_assistance([]) is None
 
 
+def test_one_tie_rule_for_every_argmax_over_configurations() -> None:
+    """choose_assistance takes max_voa_configuration's rule on the net VOA: 0.3 and 0.1 + 0.2
+    differ by 5.6e-17 (rounding), a tie, so the lowest index wins; np.argmax would take 2."""
+    rounded = [0.0, 0.3, 0.1 + 0.2]
+    assert int(np.argmax(rounded)) == 2  # float order: 0.1 + 0.2 is the larger
+    assert choose_assistance(rounded) == 1
+    assert max_voa_configuration(rounded) == 1
+    # With a per-configuration cost the rule applies to voa - cost.
+    third = 1.0 / 3.0
+    assert choose_assistance([0.5, third + 0.5, 1.5 - 2 * third], cost=[0.5, 0.5, 0.5]) == 1
+    assert choose_assistance([0.5, 0.7, 0.7 + 1e-9], cost=0.1) == 2  # a real difference
+
+
 def test_max_voa_configuration_is_argmax_whatever_the_sign() -> None:
     """x* for the evaluation: argmax VOA, lowest index on ties (incl. rounding-level ties),
     also when no VOA is positive (choose_assistance then says None)."""
@@ -408,6 +421,41 @@ def test_general_with_log_likelihoods_far_below_underflow() -> None:
         b, b, gamma, lambda i, r: i.copy(), lambda o: np.exp(log_lik(o)), n_samples=2
     )
     assert lin.voa == 0.0 and lin.degenerate_fraction == pytest.approx(1.0)
+
+
+#: The issue-#21 case: three poses, grasp 1 succeeds at poses 0 and 1, grasp 0 at pose 2.
+SHARP_GAMMA = np.array([[0.0, 1.0], [0.0, 1.0], [1.0, 0.0]])
+#: The actor has ruled pose 0 out; the helper believes it most.
+SHARP_ACTOR = np.array([0.0, 0.4, 0.6])
+SHARP_HELPER = np.array([0.8, 0.0, 0.2])
+#: log p(o_k | p_j) of a sharp likelihood (tau3 with sigma = 1 mm on one beam, ranges 0.5,
+#: 0.545, 0.6 m: -d^2 / 2 sigma^2): every off-diagonal entry is below exp's range.
+SHARP_LOG = -np.square(
+    np.subtract.outer(np.array([0.5, 0.545, 0.6]), np.array([0.5, 0.545, 0.6]))
+) / (2 * 0.001**2)
+
+
+def test_general_sharp_likelihood_peaking_at_a_ruled_out_pose() -> None:
+    """By hand: the actor's prior (0, 0.4, 0.6) picks grasp 0 (0.6 > 0.4). True pose 0
+    (helper weight 0.8): the row (0, -1012.5, -5000) peaks at the ruled-out pose 0; over the
+    supported poses the posterior is all on pose 1 (e^-1012.5 * 0.4 vs e^-5000 * 0.6), the
+    actor picks grasp 1, gain Gamma[0, 1] - Gamma[0, 0] = 1. True pose 2 (weight 0.2): the
+    posterior is on pose 2, grasp 0, gain 0. VOA = 0.8 * 1 + 0.2 * 0 = 0.8. Scaling the row
+    by its maximum over all poses rounds the supported entries to 0: a "degenerate" update,
+    grasp 0, VOA 0."""
+    assert SHARP_LOG[0, 1] == pytest.approx(-1012.5) and SHARP_LOG[0, 2] == pytest.approx(-5000)
+    res = value_of_assistance_general(
+        SHARP_HELPER,
+        SHARP_ACTOR,
+        SHARP_GAMMA,
+        lambda idx, rng: idx.copy(),
+        lambda obs: SHARP_LOG[obs],
+        n_samples=3,
+        seed=0,
+        log_likelihood=True,
+    )
+    assert res.voa == pytest.approx(0.8, abs=1e-12)
+    assert res.stderr == 0.0 and res.degenerate_fraction == 0.0
 
 
 def test_general_rejects_bad_callables() -> None:

@@ -58,12 +58,15 @@ def exact_dropout_voa(
     rule: float | None,
     max_redraws: int,
     lost_value: float = np.nan,
+    actor_rule: float = 0.8,
 ) -> np.ndarray:
     """Exact general VOA by enumerating every dropout pattern of every pose (no range noise).
 
     With the coverage rule, a pattern that fails it is redrawn: a usable pattern pi is
     delivered with probability P(pi) * sum_{k=0..R} q^k (q = P(unusable)), and with
-    probability q^(R+1) nothing is delivered (the actor keeps its prior: gain 0).
+    probability q^(R+1) nothing is delivered (the actor keeps its prior: gain 0). A delivered
+    pattern the actor rejects (its own coverage threshold ``actor_rule``, or no beam with a
+    range) is no observation either: gain 0.
     """
     n_x, n_p, n_b = pred.shape
     g0 = g_max_loop(list(beta_a), gamma)
@@ -86,6 +89,11 @@ def exact_dropout_voa(
             exp_gain = 0.0
             for prob, o, ok in patterns:
                 if not ok:
+                    continue
+                actor_ok = np.any(np.isfinite(o) & (o > 0)) and (
+                    scan_coverage(o, pred[x], sim, min_measured_fraction=actor_rule).usable
+                )
+                if not actor_ok:
                     continue
                 lik = sim.matrix(o[None], pred[x])[0]
                 post = bayes_update(beta_a, lik)
@@ -223,18 +231,24 @@ def test_only_beams_without_any_range_are_left_out_and_likelihoods_are_unchanged
 
 def test_undelivered_samples_keep_the_prior_grasp() -> None:
     """Every beam lost with probability 1: no draw passes the rule, every sample is
-    undelivered, the actor grasps on its prior: the true VOA is 0. The estimate is the
-    control variate plus a correction of -c(p_i) per sample, 0 within its error."""
+    undelivered, the actor grasps on its prior: the true VOA is 0. With coefficient 1 the
+    estimate is the control variate plus a correction of -c(p_i) per sample, 0 within its
+    error; the fitted coefficient sees that the gains do not follow c at all (cov 0) and gives
+    plain Monte Carlo: exactly 0."""
     pred, gamma = tiny_lidar()
     sim = simlib.get("lidar_gaussian", sigma=0.01)
     model = OwnModelVoa(gamma, pred, sim, StochasticSensorModel(beam_dropout=1.0), max_redraws=2)
-    est = model.estimate(np.full(3, 1 / 3), n_samples=16, seed=0)
+    est = model.estimate(np.full(3, 1 / 3), n_samples=16, seed=0, control_variate="unit")
     np.testing.assert_array_equal(est.undelivered_fraction, np.ones(2))
+    np.testing.assert_array_equal(est.rejected_fraction, np.zeros(2))
     np.testing.assert_array_equal(est.redraws, np.full(2, 32))
     assert np.all(est.deterministic_voa > 0.1)
     assert np.all(np.abs(est.voa) < 4 * est.stderr)
-    many = model.estimate(np.full(3, 1 / 3), n_samples=4000, seed=1)
+    many = model.estimate(np.full(3, 1 / 3), n_samples=4000, seed=1, control_variate="unit")
     assert np.all(np.abs(many.voa) < 0.02)
+    fitted = model.estimate(np.full(3, 1 / 3), n_samples=16, seed=0)
+    np.testing.assert_array_equal(fitted.voa, np.zeros(2))
+    np.testing.assert_array_equal(fitted.cv_coefficient, np.zeros(2))
 
 
 def test_helper_update_uses_its_own_gaussian_model() -> None:
@@ -287,3 +301,195 @@ def test_stderr_is_nan_with_one_sample_and_bad_input_is_rejected() -> None:
         OwnModelVoa(gamma, pred, sim, noise, max_redraws=-1)
     with pytest.raises(ValueError, match="min_measured_fraction"):
         OwnModelVoa(gamma, pred, sim, noise, min_measured_fraction=1.5)
+
+
+# ------------------------------------------------------------------ issue #21: exact log space
+def test_log_space_sharp_likelihood_peaking_at_a_ruled_out_pose() -> None:
+    """The hand-worked case of test_core_voa (one beam at 0.5, 0.545, 0.6 m; tau3 with
+    sigma = 1 mm, so log-likelihoods -1012.5 and -5000 off the diagonal): actor (0, 0.4, 0.6),
+    helper (0.8, 0, 0.2), VOA 0.8 by hand (true pose 0: the actor's posterior is on pose 1,
+    grasp 1, gain 1; true pose 2: grasp 0, gain 0). The noise-free stack was scaled by the
+    row maximum over all poses, i.e. at the ruled-out pose 0: VOA 0.0."""
+    pred = np.array([[[0.5], [0.545], [0.6]]], dtype=np.float64)
+    gamma = np.array([[0.0, 1.0], [0.0, 1.0], [1.0, 0.0]])
+    sim = simlib.get("lidar_gaussian", sigma=0.001)
+    actor, helper = np.array([0.0, 0.4, 0.6]), np.array([0.8, 0.0, 0.2])
+    ll = sim.log_matrix(pred[0], pred[0])
+    assert ll[0, 1] == pytest.approx(-1012.5) and np.all(np.exp(ll[0, 1:]) == 0.0)
+    free = OwnModelVoa(gamma, pred, sim, StochasticSensorModel(), log_space=True)
+    est = free.estimate(helper, actor, n_samples=4, seed=0)
+    np.testing.assert_allclose(est.voa, [0.8], atol=1e-12)
+    np.testing.assert_array_equal(est.stderr, [0.0])
+    # A noisy model (0.1 mm: far below the 45 mm between poses) samples the same choices.
+    noisy = OwnModelVoa(gamma, pred, sim, StochasticSensorModel(1e-4), log_space=True)
+    got = noisy.estimate(helper, actor, n_samples=64, seed=1)
+    np.testing.assert_allclose(got.deterministic_voa, [0.8], atol=1e-6)
+    np.testing.assert_allclose(got.voa, [0.8], atol=1e-6)
+    assert got.degenerate_fraction[0] == 0.0
+
+
+# ------------------------------------------------------ issue #21: control-variate coefficient
+def _phi(z: float) -> float:
+    return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
+
+
+def exact_margin_voa(
+    pred: np.ndarray,
+    gamma: np.ndarray,
+    margin: float,
+    sd: float,
+    beta_h: np.ndarray,
+    beta_a: np.ndarray,
+) -> float:
+    """Exact general VOA of tau1 (margin rule) under Gaussian range noise, one configuration.
+
+    Per beam the set of hypotheses within the margin of the reading is constant between the
+    breakpoints ``pred[j, b] +- margin``, and beams are independent: the VOA is a finite sum
+    over one interval per beam (probabilities from the normal CDF). Beams without a range in
+    any prediction are left out (no return in every scan: they agree).
+    """
+    beams = np.flatnonzero(np.isfinite(pred).any(axis=0))
+    n_p = pred.shape[0]
+    g0 = g_max_loop(list(beta_a), gamma)
+    per_beam_intervals = []
+    for b in beams:
+        cuts = sorted({float(pred[j, b]) + s * margin for j in range(n_p) for s in (-1, 1)})
+        edges = [-math.inf, *cuts, math.inf]
+        ivs = []
+        for lo, hi in itertools.pairwise(edges):
+            mid = (
+                (lo + hi) / 2
+                if math.isfinite(lo) and math.isfinite(hi)
+                else (hi - 1.0 if math.isfinite(hi) else lo + 1.0)
+            )
+            members = frozenset(j for j in range(n_p) if abs(mid - pred[j, b]) <= margin)
+            ivs.append((lo, hi, members))
+        per_beam_intervals.append(ivs)
+    total = 0.0
+    for p in range(n_p):
+        if beta_h[p] <= 0:
+            continue
+        for combo in itertools.product(*per_beam_intervals):
+            prob = 1.0
+            match = frozenset(range(n_p))
+            for b, (lo, hi, members) in zip(beams, combo, strict=True):
+                prob *= _phi((hi - pred[p, b]) / sd) - _phi((lo - pred[p, b]) / sd)
+                match = match & members
+            w = [beta_a[j] if j in match else 0.0 for j in range(n_p)]
+            g = g_max_loop([v / sum(w) for v in w], gamma) if sum(w) > 0 else g0
+            total += beta_h[p] * prob * (gamma[p, g] - gamma[p, g0])
+    return total
+
+
+@pytest.mark.parametrize("noise_std", [0.004, 0.016])
+def test_fitted_control_variate_never_does_worse_than_either_fixed_coefficient(
+    noise_std: float,
+) -> None:
+    """tau1 (8 mm) on two beams. 4 mm noise: the noise rarely changes the actor's grasp, the
+    gains follow the noise-free ones and coefficient 1 removes most of the variance. 16 mm
+    noise: the reading usually matches no pose (prior kept, gain 0) whatever the noise-free
+    gain c(p) is, so cov(gain, c) < var(c) / 2 and coefficient 1 *adds* variance
+    (var(gain - c) > var(gain)). The fitted coefficient is as good as the better of the two in
+    both, unbiased against the exact value within the Monte Carlo error, and its reported
+    standard error is the spread over seeds."""
+    pred, gamma = tiny_lidar(n_beams=2, n_configs=1)
+    sim = simlib.get("lidar_equivalence", margin=0.008)
+    beta = np.array([0.5, 0.3, 0.2])
+    model = OwnModelVoa(
+        gamma,
+        pred,
+        sim,
+        StochasticSensorModel(range_noise_std=noise_std),
+        min_measured_fraction=None,
+    )
+    exact = exact_margin_voa(pred[0].astype(np.float64), gamma, 0.008, noise_std, beta, beta)
+    n_seeds = 300
+    runs = {
+        cv: [model.estimate(beta, n_samples=32, seed=s, control_variate=cv) for s in range(n_seeds)]
+        for cv in ("unit", "none", "fitted")
+    }
+    v = {cv: np.array([e.voa[0] for e in es]) for cv, es in runs.items()}
+    var = {cv: float(x.var(ddof=1)) for cv, x in v.items()}
+    for cv in ("unit", "none", "fitted"):  # all three unbiased
+        assert abs(v[cv].mean() - exact) < 4 * math.sqrt(var[cv] / n_seeds), (cv, exact)
+    if noise_std == 0.016:
+        assert var["unit"] > 2.0 * var["none"]  # the premise: coefficient 1 adds variance
+        assert var["fitted"] < 0.6 * var["unit"]
+    else:
+        assert var["unit"] < 0.3 * var["none"]  # here coefficient 1 is the good choice
+        assert var["fitted"] < 0.3 * var["none"]
+    assert var["fitted"] < 1.2 * min(var["unit"], var["none"])
+    se = np.array([e.stderr[0] for e in runs["fitted"]])
+    assert se.mean() == pytest.approx(math.sqrt(var["fitted"]), rel=0.2)
+    coef = np.array([e.cv_coefficient[0] for e in runs["fitted"]])
+    assert np.all((coef >= 0.0) & (coef < 1.5))
+
+
+def test_control_variate_choice_is_checked_and_few_samples_use_coefficient_one() -> None:
+    pred, gamma = tiny_lidar()
+    sim = simlib.get("lidar_gaussian", sigma=0.01)
+    model = OwnModelVoa(gamma, pred, sim, StochasticSensorModel(range_noise_std=0.01))
+    b = np.full(3, 1 / 3)
+    three = model.estimate(b, n_samples=3, seed=2)
+    np.testing.assert_array_equal(three.cv_coefficient, np.ones(2))
+    np.testing.assert_array_equal(
+        three.voa, model.estimate(b, n_samples=3, seed=2, control_variate="unit").voa
+    )
+    with pytest.raises(ValueError, match="control_variate"):
+        model.estimate(b, control_variate="optimal")
+
+
+# -------------------------------------------------------- issue #21: scans the actor rejects
+def test_scans_the_actor_rejects_are_no_observation() -> None:
+    """The helper applies no measured-beam rule (None) but the actor does (0.8 of the 4 object
+    beams): a scan that lost any object beam (probability 1 - 0.7^4 = 0.7599) is rejected on
+    receipt and the actor grasps on its prior. The enumerated exact value with that rejection
+    is matched; the value that counts those scans as delivered is far outside the error."""
+    pred, gamma = tiny_lidar()
+    sim = simlib.get("lidar_equivalence", margin=0.008)
+    beta_h, beta_a = np.array([0.5, 0.3, 0.2]), np.array([0.3, 0.3, 0.4])
+    noise = StochasticSensorModel(beam_dropout=0.3)
+    model = OwnModelVoa(gamma, pred, sim, noise, min_measured_fraction=None)
+    est = model.estimate(beta_h, beta_a, n_samples=4000, seed=3)
+    exact = exact_dropout_voa(pred, gamma, sim, 0.3, beta_h, beta_a, None, 0, actor_rule=0.8)
+    counted = exact_dropout_voa(pred, gamma, sim, 0.3, beta_h, beta_a, None, 0, actor_rule=0.0)
+    assert np.all(np.abs(est.voa - exact) < 4 * est.stderr), (est.voa, exact, est.stderr)
+    assert np.all(np.abs(est.voa - counted) > 10 * est.stderr)
+    np.testing.assert_allclose(est.rejected_fraction, 1 - 0.7**4, atol=0.03)
+    np.testing.assert_array_equal(est.undelivered_fraction, np.zeros(2))
+    # The actor's own threshold 0: every delivered scan is used, the "counted" value.
+    lax = OwnModelVoa(
+        gamma, pred, sim, noise, min_measured_fraction=None, actor_min_measured_fraction=0.0
+    )
+    got = lax.estimate(beta_h, beta_a, n_samples=4000, seed=3)
+    assert np.all(np.abs(got.voa - counted) < 4 * got.stderr)
+    # The literal loop applies the same check.
+    ref, ref_se = own_model_voa_loop(
+        gamma, pred, sim, noise, beta_h, beta_a, n_samples=300, seed=4, min_measured_fraction=None
+    )
+    assert np.all(np.abs(ref - exact) < 4 * ref_se)
+
+
+def test_an_empty_depth_image_is_rejected_also_in_the_control_variate() -> None:
+    """Pose 2 is out of the camera's view (empty predicted image). The actor rejects an image
+    without a valid pixel (all_invalid) and keeps its prior (grasp 0). By hand, uniform
+    beliefs, tau5 (IoU): true pose 0 -> grasp 0, gain 0; pose 1 -> grasp 1, gain 0.9 - 0.1 =
+    0.8; pose 2 -> rejected, gain 0: VOA = 0.8 / 3. Counting the empty image as delivered
+    (IoU(empty, empty) = 1 puts the posterior on pose 2, grasp 2, gain 0.8) gave 1.6 / 3."""
+    pred = np.zeros((1, 3, 4, 6), dtype=np.float32)
+    pred[0, 0, 1:3, 0:2] = 0.6
+    pred[0, 1, 1:3, 3:5] = 0.6
+    gamma = 0.1 + 0.8 * np.eye(3)
+    b = np.full(3, 1 / 3)
+    sim = simlib.get("depth_iou")
+    est = OwnModelVoa(gamma, pred, sim, StochasticSensorModel()).estimate(b)
+    np.testing.assert_allclose(est.voa, [0.8 / 3], atol=1e-12)
+    stack = sim.matrix(pred[0], pred[0])[None]
+    assert voa_all(b, gamma, stack)[0] == pytest.approx(1.6 / 3)  # the paper's Eq.: unchanged
+    noise = StochasticSensorModel(depth_noise_std=0.001)
+    noisy = OwnModelVoa(gamma, pred, sim, noise).estimate(b, n_samples=600, seed=0)
+    np.testing.assert_allclose(noisy.deterministic_voa, [0.8 / 3], atol=1e-6)
+    assert abs(noisy.voa[0] - 0.8 / 3) < 4 * noisy.stderr[0] + 1e-12
+    assert noisy.rejected_fraction[0] == pytest.approx(1 / 3, abs=0.06)
+    ref, _ = own_model_voa_loop(gamma, pred, sim, noise, b, n_samples=20, seed=1)
+    np.testing.assert_allclose(ref, [0.8 / 3], atol=1e-12)

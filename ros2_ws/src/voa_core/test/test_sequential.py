@@ -37,8 +37,28 @@ def test_stop_rule() -> None:
         next_observation([0.1], 0.0, 0, -1)
 
 
+def test_ties_follow_max_voa_configuration() -> None:
+    """Rounding-level ties (0.3 vs 0.1 + 0.2, 5.6e-17 apart) go to the lowest index, for
+    configurations and for actors, as voa_core.voa.max_voa_configuration decides x*."""
+    rounded = [0.0, 0.3, 0.1 + 0.2]
+    assert int(np.argmax(rounded)) == 2
+    assert next_observation(rounded, 0.0, 0).config_index == 1
+    c = choose_pair([[0.1 + 0.2], [0.3, 0.0]], [0.0, 0.0])
+    assert max(0.1 + 0.2, 0.3) == 0.1 + 0.2  # actor 0's value is the larger float
+    assert (c.actor, c.config_index) == (0, 0)
+    c = choose_pair([[0.3], [0.1 + 0.2]], [0.0, 0.0])
+    assert (c.actor, c.config_index) == (0, 0)  # actor 1's float is larger by rounding only
+    c = choose_pair([[0.0], rounded], [0.0, 0.0])
+    assert (c.actor, c.config_index) == (1, 1)
+    assert choose_pair([[0.3], [0.3 + 1e-9]], [0.0, 0.0]).actor == 1  # a real difference
+
+
 def run_episode(
-    noise: StochasticSensorModel, true_pose: int, cost: float, budget: int | None
+    noise: StochasticSensorModel,
+    true_pose: int,
+    cost: float,
+    budget: int | None,
+    n_samples: int = 64,
 ) -> list[tuple[str, int | None]]:
     """One helper episode: estimate on the current beliefs, stop rule, the actor's literal
     update with the real (noise-free) observation, the helper's own update, repeat."""
@@ -48,7 +68,7 @@ def run_episode(
     log: list[tuple[str, int | None]] = []
     taken = 0
     while True:
-        est = model.estimate(b_h, b_a, n_samples=64, seed=taken)
+        est = model.estimate(b_h, b_a, n_samples=n_samples, seed=taken)
         step = next_observation(est.voa, cost, taken, budget)
         log.append((step.reason, step.config_index))
         if not step.assist:
@@ -70,6 +90,24 @@ def test_sequential_episode_takes_two_observations_then_stops(
     assert log == [("assist", 0), ("assist", 1), ("no_gain", None)]
     assert run_episode(noise, 3, 0.1, budget=1) == [("assist", 0), ("budget_spent", None)]
     assert run_episode(noise, 3, 0.3, budget=None) == [("no_gain", None)]
+
+
+def test_noise_against_the_margin_changes_the_decision() -> None:
+    """8 mm range noise against tau1's 8 mm margin: a reading farther than the margin from
+    every prediction matches no pose (a degenerate update, the actor keeps its prior grasp), so
+    a reading helps only with probability P(|N(0, 8 mm)| <= 8 mm) = erf(1 / sqrt 2) = 0.683.
+    VOA_A = 0.25 (pose 2's gain 1 when {2, 3} is told from {0, 1}) becomes 0.25 * 0.683 =
+    0.171. At cost 0.21 the noise-free helper senses (0.25 > 0.21) and the noisy one declines
+    (0.171 < 0.21): the noise decides the episode."""
+    noisy = StochasticSensorModel(range_noise_std=0.008)
+    est = OwnModelVoa(GAMMA, PRED, TAU1, noisy, min_measured_fraction=None).estimate(
+        np.full(4, 0.25), n_samples=4000, seed=1
+    )
+    want = 0.25 * math.erf(1 / math.sqrt(2))
+    assert np.all(np.abs(est.voa - want) < 4 * est.stderr), (est.voa, want, est.stderr)
+    assert np.all(est.stderr < 0.01) and np.all(est.degenerate_fraction > 0.25)
+    assert run_episode(StochasticSensorModel(), 3, 0.21, None)[0] == ("assist", 0)
+    assert run_episode(noisy, 3, 0.21, None, n_samples=2000) == [("no_gain", None)]
 
 
 def test_choose_pair_largest_net_voa_and_declines() -> None:

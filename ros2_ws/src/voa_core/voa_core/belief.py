@@ -18,6 +18,18 @@ degenerate only when the likelihood is exactly 0 (``-inf``) for every pose with 
 :func:`scaled_likelihood` converts log rows to linear rows scaled to a maximum of 1 for the
 matrix API (:mod:`voa_core.voa` and :func:`bayes_update_rows`), which is invariant to a positive
 factor per row.
+
+Exact log-space rule (issue #21): with ``L[k, j] = log p(o_k | p_j)`` the posterior row is
+``softmax_j(L[k, j] + log beta(j))``, and the row is shifted by the maximum of ``L[k, j] + log
+beta(j)`` over the poses with ``beta(j) > 0`` only. Shifting by a maximum over *all* poses is
+wrong: when a row peaks at a pose of zero weight far above the supported poses (a sharp
+likelihood, more than ~745 in log units), ``exp`` rounds every supported entry to 0 and a
+well-defined update turns "degenerate". :func:`scaled_joint` applies the rule and returns the
+unnormalised posterior rows (maximum 1 per row) for the matrix products of :mod:`voa_core.voa`
+and :mod:`voa_core.helper_voa`; :func:`bayes_update_log` / :func:`bayes_update_rows_log` follow
+it already (``log 0 = -inf`` takes the zero-weight poses out of the maximum), and
+:func:`scaled_likelihood` takes the maximum over the supported poses when given the ``prior``.
+When every supported entry is ``-inf`` the update is degenerate (the convention above).
 """
 
 from __future__ import annotations
@@ -37,6 +49,7 @@ __all__ = [
     "bayes_update_log",
     "bayes_update_rows",
     "bayes_update_rows_log",
+    "scaled_joint",
     "scaled_likelihood",
     "uniform",
 ]
@@ -326,8 +339,11 @@ def bayes_update_rows_log(prior: ArrayLike, log_likelihood_rows: ArrayLike) -> B
     return BayesRowsResult(posterior=post, degenerate=deg, log_evidence=log_ev)
 
 
-def scaled_likelihood(log_likelihood_rows: ArrayLike) -> NDArray[np.float64]:
-    """Linear likelihood rows from log rows, each scaled so its maximum is 1.
+def scaled_likelihood(
+    log_likelihood_rows: ArrayLike, prior: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    """Linear likelihood rows from log rows, each scaled so its maximum over the supported
+    poses is 1.
 
     Bayes' rule (and so the VOA and every chosen grasp) is unchanged by a positive factor per
     observation, so these rows can replace ``exp(log_likelihood_rows)``, which may underflow to
@@ -338,14 +354,62 @@ def scaled_likelihood(log_likelihood_rows: ArrayLike) -> NDArray[np.float64]:
     ----------
     log_likelihood_rows : array_like, shape (..., n)
         Natural-log likelihoods, ``-inf`` allowed.
+    prior : array_like, shape (n,), optional
+        The belief the rows will update. Given, the maximum is taken over the poses with
+        positive weight only and the zero-weight poses are set to 0 (they carry no posterior
+        weight; a row that peaks at one of them would otherwise round every supported entry to
+        0, see the module notes). None: every pose counts (exact for a prior with full support).
 
     Returns
     -------
     ndarray, same shape, float64 in [0, 1]
-        Rows whose entries are all ``-inf`` stay all 0 (a degenerate update).
+        Rows whose (supported) entries are all ``-inf`` are all 0 (a degenerate update).
     """
     ll = _as_log_likelihood(log_likelihood_rows, "log_likelihood_rows")
     if ll.ndim == 0 or ll.shape[-1] == 0:
         raise ValueError(f"log_likelihood_rows must have a non-empty last axis, got {ll.shape}")
+    if prior is not None:
+        p = as_belief(prior, ll.shape[-1], name="prior")
+        ll = np.where(p > 0, ll, -np.inf)
     mx = ll.max(axis=-1, keepdims=True)
     return np.exp(ll - np.where(np.isfinite(mx), mx, 0.0))
+
+
+def scaled_joint(prior: ArrayLike, log_likelihood_rows: ArrayLike) -> NDArray[np.float64]:
+    """Unnormalised posterior rows ``exp(L + log beta - max_{j: beta(j) > 0}(L + log beta))``.
+
+    The module's exact log-space rule: row ``k`` divided by its sum is
+    ``softmax_j(L[k, j] + log beta(j))``, the posterior after observation ``k``, computed without
+    underflow of the supported poses whatever the scale of ``L``. Use it in place of
+    ``likelihood * beta`` in a matrix product, e.g. ``scaled_joint(beta, L) @ [Gamma | 1]`` is
+    ``[expected scores | evidence]`` up to a positive factor per row.
+
+    Parameters
+    ----------
+    prior : array_like, shape (n,)
+        Belief ``beta`` (non-negative, positive sum; renormalised).
+    log_likelihood_rows : array_like, shape (..., n)
+        ``L``: natural-log likelihoods, ``-inf`` allowed (NaN and ``+inf`` rejected).
+
+    Returns
+    -------
+    ndarray, same shape as ``log_likelihood_rows``, float64 in [0, 1]
+        Each row's maximum is 1; entries of zero-weight poses are 0; a row whose supported
+        entries are all ``-inf`` is all 0 (degenerate: the caller keeps the prior).
+
+    Raises
+    ------
+    ValueError
+        On a bad prior, NaN/+inf, or a last axis that is not ``n`` long.
+    """
+    p = as_belief(prior, name="prior")
+    ll = _as_log_likelihood(log_likelihood_rows, "log_likelihood_rows")
+    if ll.ndim == 0 or ll.shape[-1] != p.shape[0]:
+        raise ValueError(
+            f"log_likelihood_rows must have a last axis of {p.shape[0]} poses, got {ll.shape}"
+        )
+    with np.errstate(divide="ignore"):
+        joint = ll + np.log(p)  # -inf at zero-weight poses: out of the maximum below
+    mx = joint.max(axis=-1, keepdims=True)
+    out: NDArray[np.float64] = np.exp(joint - np.where(np.isfinite(mx), mx, 0.0))
+    return out

@@ -17,11 +17,12 @@ API
 ---
 ``OwnModelVoa(grasp_scores, actor_predicted, actor_similarity, noise, *, helper_predicted=None,
 deterministic_likelihood=None, min_measured_fraction=DEFAULT_MIN_MEASURED_FRACTION,
-max_redraws=20, log_space=False)``; build once per artifact (belief-independent work is done
-here), then per decision:
+actor_min_measured_fraction=DEFAULT_MIN_MEASURED_FRACTION, max_redraws=20, log_space=False)``;
+build once per artifact (belief-independent work is done here), then per decision:
 
-* ``.estimate(helper_belief, actor_belief=None, n_samples=32, seed=None) -> HelperVoaEstimate``
-  with ``.voa`` (X,) and ``.stderr`` (X,) (and diagnostics, see the class);
+* ``.estimate(helper_belief, actor_belief=None, n_samples=32, seed=None,
+  control_variate="fitted") -> HelperVoaEstimate`` with ``.voa`` (X,) and ``.stderr`` (X,) (and
+  diagnostics, see the class);
 * ``.helper_update(helper_belief, observation, x) -> voa_core.belief.BayesResult``: the
   helper's own posterior after a real observation from configuration ``x`` (its own model's
   likelihood, :meth:`StochasticSensorModel.update_similarity`, in log space).
@@ -30,20 +31,41 @@ here), then per decision:
 poses, samples and hypotheses, stratified: ``n_samples`` draws per pose), for tests and
 benchmarks.
 
-Estimator (unbiased, seeded)
-----------------------------
+Estimator (seeded)
+------------------
 A control variate: the deterministic gain ``c_x(p) = Gamma(p, g_det) - Gamma(p, g0)``, with
-``g_det`` the actor's grasp after the noise-free observation ``O_hat_h(p, x)``, is computed for
-every pose exactly (one matrix product per configuration, as :func:`voa_core.voa.voa_all`).
-Then ``n_samples`` pairs ``(p_i, o_i)``, ``p_i ~ beta_h`` i.i.d., ``o_i ~ P_h(.|p_i, x)``, give::
+``g_det`` the actor's grasp after the noise-free observation ``O_hat_h(p, x)`` (``g0`` if the
+actor would reject that observation, below), is computed for every pose exactly (one matrix
+product per configuration, as :func:`voa_core.voa.voa_all`). Then ``n_samples`` pairs
+``(p_i, o_i)``, ``p_i ~ beta_h`` i.i.d., ``o_i ~ P_h(.|p_i, x)``, with ``Y_i = gain_x(p_i, o_i)``
+and ``C_i = c_x(p_i)`` (whose mean ``mu_x = sum_p beta_h(p) c_x(p)`` is known exactly), give::
 
-    VOA_x = sum_p beta_h(p) c_x(p) + mean_i [gain_x(p_i, o_i) - c_x(p_i)]
-    stderr_x = std_i(gain - c, ddof=1) / sqrt(n_samples)        (NaN for n_samples = 1)
+    VOA_x = mean_i [Y_i - b_x (C_i - mu_x)]
 
-Only the correction is random, and it is 0 for every sample whose noise does not change the
-actor's grasp, so a few dozen samples per configuration give a standard error far below that
-of plain Monte Carlo with the same samples. With a noise-free model the estimate is the
-deterministic VOA (paper's Eq. voasimple when the beliefs are shared) with ``stderr = 0``.
+``control_variate`` chooses ``b_x``:
+
+* ``"fitted"`` (default): the variance-optimal coefficient ``b = cov(Y, C) / var(C)``, fitted on
+  the same samples with two-fold *cross-fitting*: the samples are split in halves, each half is
+  corrected with the coefficient fitted on the other half (0 where ``C`` is constant there).
+  A sample's coefficient is then independent of that sample, so each term has expectation
+  ``E[Y]``: no ``O(1/n)`` bias from fitting ``b`` on the data it corrects. When the plain Monte
+  Carlo standard error (``b = 0``) of the same samples is smaller than the cross-fitted one, the
+  plain estimate is used (``cv_coefficient = 0``): ``b = 1`` is not always a good coefficient
+  (e.g. when the noise decides the actor's grasp almost independently of ``c``,
+  ``var(Y - C) = var(Y) + var(C) - 2 cov`` exceeds ``var(Y)``), and an estimated ``b`` can miss
+  too. This choice between two unbiased estimators looks at their sample variances, so it is
+  not exactly unbiased; the bias is below the Monte Carlo error in the tests (measured over
+  hundreds of seeds). With ``n_samples < 4`` there are no halves of two samples to fit on and
+  ``b = 1`` (the classical control variate).
+* ``"unit"``: ``b = 1``, ``VOA_x = mu_x + mean_i (Y_i - C_i)`` (the estimator before issue #21).
+* ``"none"``: ``b = 0``, plain Monte Carlo.
+
+``stderr_x = std_i(Y_i - b_i (C_i - mu_x), ddof=1) / sqrt(n_samples)`` (NaN for
+``n_samples = 1``). With ``b`` near 1 only the correction is random, and it is 0 for every sample
+whose noise does not change the actor's grasp, so a few dozen samples per configuration give a
+standard error far below that of plain Monte Carlo with the same samples. With a noise-free
+model the estimate is the deterministic VOA (paper's Eq. voasimple when the beliefs are shared
+and the actor accepts every predicted observation) with ``stderr = 0``.
 Seeding: ``numpy.random.SeedSequence(seed)`` is split into one stream for the pose draws
 (shared by all configurations: common random numbers, so differences between configurations
 are estimated with less noise) and one per configuration for its observations.
@@ -52,6 +74,14 @@ Delivered observations: the helper sends only a lidar scan that passes the measu
 (:mod:`voa_core.scan_coverage`, ``min_measured_fraction``; ``None`` = no rule) and takes the
 next scan otherwise, so a draw that fails is redrawn, up to ``max_redraws`` times; a sample
 still without a usable scan is *undelivered*: the actor grasps on its prior (gain 0).
+
+Rejected observations: a delivered observation is then checked as the actor checks it on
+receipt (``voa_actor.belief_tracker.ActorBelief.validate``): a lidar scan needs at least
+``actor_min_measured_fraction`` of the object beams measured (the actor's own threshold, which
+need not be the helper's) and one beam with a range (finite, > 0); a depth image one valid
+pixel. A rejected observation is no observation: the actor keeps its prior and grasps ``g0``
+(gain 0), for the samples and for the control variate (a pose whose noise-free ``O_hat_h(p, x)``
+the actor would reject, e.g. an object out of the sensor's view, has ``c_x(p) = 0``).
 
 Beams: only the beams on which some predicted scan (helper's or actor's) holds a finite,
 nonzero range are compared. Elsewhere every prediction and every draw is no-return or NaN, and
@@ -68,22 +98,30 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .belief import BayesResult, _as_likelihood, as_belief, bayes_update_log, scaled_likelihood
+from .belief import BayesResult, _as_likelihood, as_belief, bayes_update_log, scaled_joint
 from .scan_coverage import DEFAULT_MIN_MEASURED_FRACTION, object_beams, scan_coverage
 from .sensor_noise import StochasticSensorModel
 from .similarity import LidarSimilarity, Similarity
 from .voa import _argmax_tol, _as_scores, _check_similarity, _chosen_from_products
 
-__all__ = ["HelperVoaEstimate", "OwnModelVoa", "own_model_voa_loop"]
+__all__ = ["CONTROL_VARIATES", "HelperVoaEstimate", "OwnModelVoa", "own_model_voa_loop"]
 
 #: Working memory of one chunk of configurations in the control-variate product, bytes.
 _CHUNK_BYTES = 64 * 2**20
+
+#: Coefficient rules of the control variate (module docstring): fitted, 1, 0.
+CONTROL_VARIATES = ("fitted", "unit", "none")
+
+#: Below this mean squared deviation (gain units^2) the control variate counts as constant in a
+#: half and its fitted coefficient is 0: the mean of equal floats is not always exactly equal to
+#: them, and a ratio of two rounding errors is no coefficient.
+_VAR_FLOOR = 1e-24
 
 
 @dataclass(frozen=True)
@@ -104,9 +142,12 @@ class HelperVoaEstimate:
     n_samples : int
         Samples ``(p, o)`` per configuration.
     degenerate_fraction : ndarray, shape (X,), float64
-        Fraction of delivered samples whose actor update was degenerate (prior kept).
+        Fraction of accepted samples whose actor update was degenerate (prior kept).
     undelivered_fraction : ndarray, shape (X,), float64
         Fraction of samples without a usable scan after ``max_redraws`` redraws.
+    rejected_fraction : ndarray, shape (X,), float64
+        Fraction of samples delivered but rejected by the actor's validation (no
+        observation: gain 0).
     redraws : ndarray, shape (X,), int64
         Draws rejected by the measured-beam rule.
     no_help_grasp : int
@@ -115,6 +156,10 @@ class HelperVoaEstimate:
         ``sum_p beta_h(p) Gamma(p, g0)``.
     elapsed : float
         Wall time of the estimate [s].
+    cv_coefficient : ndarray, shape (X,), float64
+        The control variate's coefficient ``b_x`` used (module docstring; ``"fitted"``: the mean
+        of the two halves' coefficients, 0 where plain Monte Carlo was used; 0 for a noise-free
+        model, which draws nothing).
     """
 
     voa: NDArray[np.float64]
@@ -127,6 +172,8 @@ class HelperVoaEstimate:
     no_help_grasp: int
     expected_without_help: float
     elapsed: float
+    rejected_fraction: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    cv_coefficient: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
 
 def _relevant_beams(*predicted: NDArray[Any]) -> NDArray[np.bool_]:
@@ -170,6 +217,65 @@ def _check_n_samples(n_samples: int) -> int:
     return int(n_samples)
 
 
+def _fit_coefficient(y: NDArray[np.float64], c: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Least-squares coefficient ``cov(y, c) / var(c)`` per row of ``(X, m)`` samples; 0 where
+    ``c`` is constant (below :data:`_VAR_FLOOR`)."""
+    dc = c - c.mean(axis=1, keepdims=True)
+    dy = y - y.mean(axis=1, keepdims=True)
+    var = np.einsum("xi,xi->x", dc, dc)
+    cov = np.einsum("xi,xi->x", dc, dy)
+    ok = var > _VAR_FLOOR * c.shape[1]
+    return np.where(ok, cov / np.where(ok, var, 1.0), 0.0)
+
+
+def _combine(
+    y: NDArray[np.float64], c: NDArray[np.float64], mu: NDArray[np.float64], rule: str
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Control-variate estimate of ``E[y]`` per configuration (module docstring, Estimator).
+
+    Parameters
+    ----------
+    y, c : ndarray, shape (X, n)
+        Sampled gains and the control variate at the same samples (gain units).
+    mu : ndarray, shape (X,)
+        Exact mean of the control variate.
+    rule : {"fitted", "unit", "none"}
+
+    Returns
+    -------
+    voa, stderr, coefficient : ndarray, shape (X,)
+        ``coefficient``: the ``b`` used (fitted: the mean of the two halves' coefficients, 0
+        where plain Monte Carlo was used).
+    """
+    n_x, n = y.shape
+    dev = c - mu[:, None]
+
+    def with_coefficient(b_per_sample: NDArray[np.float64]) -> tuple[NDArray[Any], NDArray[Any]]:
+        r = y - b_per_sample * dev
+        se = r.std(axis=1, ddof=1) / math.sqrt(n) if n > 1 else np.full(n_x, np.nan)
+        return r.mean(axis=1), se
+
+    if rule == "none":
+        v, se = with_coefficient(np.zeros((n_x, 1)))
+        return v, se, np.zeros(n_x)
+    if rule == "unit" or n < 4:
+        v, se = with_coefficient(np.ones((n_x, 1)))
+        return v, se, np.ones(n_x)
+    h = n // 2
+    b_first = _fit_coefficient(y[:, :h], c[:, :h])
+    b_second = _fit_coefficient(y[:, h:], c[:, h:])
+    # Cross-fitting: each half is corrected with the other half's coefficient.
+    b = np.concatenate(
+        [np.repeat(b_second[:, None], h, axis=1), np.repeat(b_first[:, None], n - h, axis=1)],
+        axis=1,
+    )
+    v_cv, se_cv = with_coefficient(b)
+    v_mc, se_mc = with_coefficient(np.zeros((n_x, 1)))
+    plain = se_mc < se_cv  # plain Monte Carlo is the more precise here
+    coef = np.where(plain, 0.0, 0.5 * (b_first + b_second))
+    return np.where(plain, v_mc, v_cv), np.where(plain, se_mc, se_cv), coef
+
+
 class OwnModelVoa:
     """The helper's own-model VOA over a fixed set of configurations (module docstring).
 
@@ -191,11 +297,17 @@ class OwnModelVoa:
         similarity stack when ``O_hat_h = O_hat_a``); computed here when not given.
     min_measured_fraction : float or None
         The helper's measured-beam rule for lidar draws (None: every draw is delivered).
+    actor_min_measured_fraction : float
+        The actor's threshold in [0, 1] (``ActorBelief(min_measured_fraction=...)``): a
+        delivered scan below it is rejected by the actor, i.e. no observation (module
+        docstring). Default: the actor's default.
     max_redraws : int
         Redraws of a draw that fails the rule before the sample is undelivered, >= 0.
     log_space : bool
-        Compute the actor's likelihood with ``log_matrix`` and scale each row to a maximum of
-        1 (no underflow). Default False: ``matrix``, as the actor node does.
+        Compute the actor's likelihood with ``log_matrix`` and update in log space
+        (:func:`voa_core.belief.scaled_joint`: the row maximum over the poses the actor's belief
+        supports; no underflow). Default False: ``matrix``, as the actor node does. Without a
+        ``deterministic_likelihood`` the noise-free stack is then kept in log form too.
 
     Raises
     ------
@@ -213,6 +325,7 @@ class OwnModelVoa:
         helper_predicted: ArrayLike | None = None,
         deterministic_likelihood: ArrayLike | None = None,
         min_measured_fraction: float | None = DEFAULT_MIN_MEASURED_FRACTION,
+        actor_min_measured_fraction: float = DEFAULT_MIN_MEASURED_FRACTION,
         max_redraws: int = 20,
         log_space: bool = False,
     ) -> None:
@@ -232,6 +345,9 @@ class OwnModelVoa:
             raise ValueError(
                 f"min_measured_fraction must be in [0, 1], got {min_measured_fraction}"
             )
+        if not 0.0 <= float(actor_min_measured_fraction) <= 1.0:
+            bad = actor_min_measured_fraction
+            raise ValueError(f"actor_min_measured_fraction must be in [0, 1], got {bad}")
         if isinstance(max_redraws, bool) or int(max_redraws) != max_redraws or max_redraws < 0:
             raise ValueError(f"max_redraws must be an integer >= 0, got {max_redraws!r}")
         self.sensor = actor_similarity.sensor
@@ -240,6 +356,7 @@ class OwnModelVoa:
         self.min_measured_fraction = (
             None if min_measured_fraction is None else float(min_measured_fraction)
         )
+        self.actor_min_measured_fraction = float(actor_min_measured_fraction)
         self.max_redraws = int(max_redraws)
         self.log_space = bool(log_space)
         self.num_configs = int(a_pred.shape[0])
@@ -265,6 +382,13 @@ class OwnModelVoa:
                 self._helper.append(np.asarray(h_pred[x]))
                 self._sim.append(actor_similarity)
                 self._object.append(None)
+        # The actor's verdict on every noise-free O_hat_h(p, x) (X, P): a rejected one is no
+        # observation in the control variate too.
+        self._det_ok = np.stack(
+            [self._accepted(x, self._helper[x]) for x in range(self.num_configs)]
+        )
+        # Log form (log_space, computed here): scaled per decision over the supported poses.
+        self._det_is_log = deterministic_likelihood is None and self.log_space
         if deterministic_likelihood is None:
             self._det: Any = np.stack(
                 [self._likelihood(x, self._helper[x]) for x in range(self.num_configs)]
@@ -291,14 +415,39 @@ class OwnModelVoa:
     def _likelihood(
         self, x: int, observations: NDArray[Any], cols: NDArray[np.intp] | None = None
     ) -> NDArray[np.float64]:
-        """The actor's likelihood rows ``(m, P or |cols|)`` of observations from config ``x``."""
+        """The actor's likelihood rows ``(m, P or |cols|)`` of observations from config ``x``:
+        natural-log rows (``-inf`` allowed) with ``log_space``, else linear rows."""
         pred = (
             self._actor[x] if cols is None or cols.size == self.num_poses else self._actor[x][cols]
         )
         sim = self._sim[x]
         if self.log_space:
-            return scaled_likelihood(sim.log_matrix(observations, pred))
+            ll: NDArray[np.float64] = np.asarray(
+                sim.log_matrix(observations, pred), dtype=np.float64
+            )
+            return ll
         return _as_likelihood(sim.matrix(observations, pred), name="actor likelihood")
+
+    def _accepted(self, x: int, obs: NDArray[Any]) -> NDArray[np.bool_]:
+        """The actor's content checks of ``ActorBelief.validate`` per observation ``(m,)``.
+
+        Lidar: one beam with a range (finite, > 0) and at least ``actor_min_measured_fraction``
+        of the object beams measured; depth: one valid pixel (finite, > 0). ``obs`` is ``(m,
+        |cols_x|)`` lidar (the beams outside ``cols_x`` hold no range in any prediction, and
+        noise never creates one, so the range check is the same on all beams) or ``(m, H, W)``.
+        """
+        a = np.asarray(obs)
+        with np.errstate(invalid="ignore"):
+            has_value = np.isfinite(a) & (a > 0)
+        any_value = has_value.reshape(a.shape[0], -1).any(axis=1)
+        seen = self._object[x]
+        if seen is None:
+            return np.asarray(any_value)
+        n_seen = int(seen.sum())
+        if n_seen == 0:  # no object beam: nothing can be lost (scan_coverage's fraction 1)
+            return np.asarray(any_value)
+        measured = (~np.isnan(a[:, seen])).sum(axis=1)
+        return np.asarray(any_value & (measured / n_seen >= self.actor_min_measured_fraction))
 
     def _usable(self, x: int, obs: NDArray[Any]) -> NDArray[np.bool_]:
         """The measured-beam rule per draw ``(m,)`` (lidar with a rule; else all True)."""
@@ -332,17 +481,20 @@ class OwnModelVoa:
         self,
         rows: NDArray[np.intp],
         cols: NDArray[np.intp],
-        m: NDArray[np.float64],
+        beta_cols: NDArray[np.float64],
         g0: int,
         exact: bool,
     ) -> NDArray[np.float64]:
-        """Noise-free gains ``c_x(p)`` (X, P) (0 for poses outside ``rows``).
+        """Noise-free gains ``c_x(p)`` (X, P) (0 for poses outside ``rows`` and for noise-free
+        observations the actor would reject).
 
-        One matrix product per chunk of configurations, ``(c |rows|, |cols|) @ (|cols|, G+1)``.
-        ``exact``: in float64 with the tie rule of :mod:`voa_core.voa` (the noise-free estimate
-        *is* this value). Otherwise in float32, twice as fast: a control variate only has to
-        be a fixed function of the pose, so a grasp chosen differently at a float32 near-tie
-        changes the variance, not the expectation, of the estimate.
+        One matrix product per chunk of configurations, ``(c |rows|, |cols|) @ (|cols|, G+1)``
+        with ``beta_cols = beta_a[cols]`` (all positive). ``exact``: in float64 with the tie
+        rule of :mod:`voa_core.voa` (the noise-free estimate *is* this value). Otherwise the
+        product in float32, twice as fast: a control variate only has to be a fixed function of
+        the pose, so a grasp chosen differently at a float32 near-tie changes the variance, not
+        the expectation, of the estimate. A log stack is scaled in float64 first
+        (:func:`voa_core.belief.scaled_joint` over ``cols``, the supported poses).
         """
         gamma = self.grasp_scores
         n_p = self.num_poses
@@ -350,23 +502,33 @@ class OwnModelVoa:
         base = gamma[:, g0]
         gain = np.zeros((n_x, n_p))
         dtype = np.float64 if exact else np.float32
+        if self._det_is_log:  # rows are joint weights already: no prior factor
+            m = np.column_stack([gamma[cols], np.ones(cols.size)])
+        else:
+            m = np.column_stack([beta_cols[:, None] * gamma[cols], beta_cols])
         mm = m.astype(dtype)
         per_cfg = np.dtype(dtype).itemsize * rows.size * (cols.size + 2 * m.shape[1])
         chunk = max(1, _CHUNK_BYTES // max(1, per_cfg))
         src = self._det
-        if not exact and src.dtype != np.float32:
+        if not exact and not self._det_is_log and src.dtype != np.float32:
             if self._det32 is None:  # once: the stack does not depend on the beliefs
                 self._det32 = np.asarray(src, dtype=np.float32)
             src = self._det32
         for start in range(0, n_x, chunk):
-            block = _block(src[start : start + chunk], rows, cols, n_p, dtype)
+            block: NDArray[Any]
+            if self._det_is_log:
+                log_block = _block(src[start : start + chunk], rows, cols, n_p, np.float64)
+                block = np.ascontiguousarray(scaled_joint(beta_cols, log_block), dtype=dtype)
+            else:
+                block = _block(src[start : start + chunk], rows, cols, n_p, dtype)
             c = block.shape[0]
             prod = (block.reshape(c * rows.size, cols.size) @ mm).reshape(c, rows.size, -1)
             if exact:
                 g, _, _ = _chosen_from_products(prod, g0)
             else:  # first maximum, prior's grasp where the evidence is 0: one pass, no copy
                 g = np.where(prod[..., -1] > 0.0, np.argmax(prod[..., :-1], axis=-1), g0)
-            gain[start : start + c, rows] = gamma[rows, g] - base[rows]
+            ok = self._det_ok[start : start + c][:, rows]
+            gain[start : start + c, rows] = np.where(ok, gamma[rows, g] - base[rows], 0.0)
         return gain
 
     # -- the estimate ------------------------------------------------------------------------
@@ -376,6 +538,7 @@ class OwnModelVoa:
         actor_belief: ArrayLike | None = None,
         n_samples: int = 32,
         seed: int | None = None,
+        control_variate: str = "fitted",
     ) -> HelperVoaEstimate:
         """General VOA of every configuration (module docstring: estimator and seeding).
 
@@ -389,6 +552,8 @@ class OwnModelVoa:
             Samples ``(p, o)`` per configuration, >= 1.
         seed : int, optional
             Seeds every draw (None: fresh entropy).
+        control_variate : {"fitted", "unit", "none"}
+            The control variate's coefficient (:data:`CONTROL_VARIATES`, module docstring).
 
         Returns
         -------
@@ -396,6 +561,10 @@ class OwnModelVoa:
         """
         start = time.perf_counter()
         n = _check_n_samples(n_samples)
+        if control_variate not in CONTROL_VARIATES:
+            raise ValueError(
+                f"control_variate must be one of {CONTROL_VARIATES}, got {control_variate!r}"
+            )
         gamma = self.grasp_scores
         n_p = self.num_poses
         beta_h = as_belief(helper_belief, n_p, name="helper_belief")
@@ -405,18 +574,18 @@ class OwnModelVoa:
         g0 = int(_argmax_tol((beta_a @ gamma)[None, :], 1.0)[0])
         rows = np.flatnonzero(beta_h > 0)  # true poses that carry weight
         cols = np.flatnonzero(beta_a > 0)  # hypotheses that carry weight
-        m = np.empty((cols.size, gamma.shape[1] + 1))
-        m[:, :-1] = beta_a[cols, None] * gamma[cols]
-        m[:, -1] = beta_a[cols]
+        beta_cols = beta_a[cols]
         n_x = self.num_configs
         noisy = not self.noise.deterministic_for(self.sensor)
-        gain_det = self._control_variate(rows, cols, m, g0, exact=not noisy)
+        gain_det = self._control_variate(rows, cols, beta_cols, g0, exact=not noisy)
         det_voa = gain_det @ beta_h
         base = gamma[:, g0]
         voa = det_voa.copy()
         stderr = np.zeros(n_x)
         deg_frac = np.zeros(n_x)
         undelivered = np.zeros(n_x)
+        rejected = np.zeros(n_x)
+        coef = np.zeros(n_x)
         redraws = np.zeros(n_x, dtype=np.int64)
         if noisy:
             streams = np.random.SeedSequence(seed).spawn(n_x + 1)
@@ -427,18 +596,26 @@ class OwnModelVoa:
             )
             lik = np.empty((n_x, n, cols.size))
             ok = np.empty((n_x, n), dtype=bool)
+            accepted = np.empty((n_x, n), dtype=bool)
             for x in range(n_x):
                 rng = np.random.Generator(np.random.PCG64(streams[x + 1]))
                 obs, ok[x], redraws[x] = self._draw(x, poses, rng)
-                lik[x] = self._likelihood(x, obs, cols)
+                accepted[x] = ok[x] & self._accepted(x, obs)
+                rows_x = self._likelihood(x, obs, cols)
+                lik[x] = scaled_joint(beta_cols, rows_x) if self.log_space else rows_x
+            if self.log_space:  # joint weights: the prior is in the rows already
+                m = np.column_stack([gamma[cols], np.ones(cols.size)])
+            else:
+                m = np.column_stack([beta_cols[:, None] * gamma[cols], beta_cols])
             # One batched product and argmax for all configurations: (X, n, |cols|) @ m.
             g, deg, _ = _chosen_from_products(np.matmul(lik, m), g0)
-            g = np.where(ok, g, g0)
-            diff = (gamma[poses[None, :], g] - base[poses][None, :]) - gain_det[:, poses]
-            voa = det_voa + diff.mean(axis=1)
-            stderr = diff.std(axis=1, ddof=1) / math.sqrt(n) if n > 1 else np.full(n_x, np.nan)
-            deg_frac = (deg & ok).sum(axis=1) / np.maximum(1, ok.sum(axis=1))
+            g = np.where(accepted, g, g0)  # undelivered or rejected: no observation
+            y = gamma[poses[None, :], g] - base[poses][None, :]
+            c = gain_det[:, poses]
+            voa, stderr, coef = _combine(y, c, det_voa, control_variate)
+            deg_frac = (deg & accepted).sum(axis=1) / np.maximum(1, accepted.sum(axis=1))
             undelivered = 1.0 - ok.mean(axis=1)
+            rejected = (ok & ~accepted).mean(axis=1)
         return HelperVoaEstimate(
             voa=voa,
             stderr=stderr,
@@ -450,6 +627,8 @@ class OwnModelVoa:
             no_help_grasp=g0,
             expected_without_help=float(beta_h @ base),
             elapsed=time.perf_counter() - start,
+            rejected_fraction=rejected,
+            cv_coefficient=coef,
         )
 
     def helper_update(
@@ -498,13 +677,16 @@ def own_model_voa_loop(
     helper_predicted: ArrayLike | None = None,
     min_measured_fraction: float | None = DEFAULT_MIN_MEASURED_FRACTION,
     max_redraws: int = 20,
+    actor_min_measured_fraction: float = DEFAULT_MIN_MEASURED_FRACTION,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Literal transcription of the general VOA, for tests and benchmarks (slow).
 
     For every configuration ``x`` and every pose ``p`` with ``beta_h(p) > 0``: ``n_samples``
     observations drawn one by one from ``noise`` around ``O_hat_h(p, x)`` (each redrawn while
     :func:`voa_core.scan_coverage.scan_coverage` rejects it, at most ``max_redraws`` times;
-    still rejected: the actor keeps its prior); the actor's likelihood of each hypothesis ``j``
+    still rejected: the actor keeps its prior); a delivered observation the actor's validation
+    rejects (``scan_coverage`` with ``actor_min_measured_fraction``, or no range / no valid
+    pixel at all) leaves the actor on its prior too; the actor's likelihood of each hypothesis ``j``
     by one call ``actor_similarity.matrix(o[None], O_hat_a(p_j, x)[None])`` on the full
     observation, Bayes' rule and ``g_max`` by sums over poses and grasps, the gain at the true
     pose. Stratified estimate over poses (no control variate)::
@@ -559,6 +741,21 @@ def own_model_voa_loop(
                         delivered = True
                         break
                 g = g0
+                if delivered:  # the actor's checks on receipt (ActorBelief.validate)
+                    o32 = np.asarray(o, dtype=np.float32)
+                    if not np.any(np.isfinite(o32) & (o32 > 0)):
+                        delivered = False  # all_invalid
+                    elif (
+                        actor_similarity.sensor == "lidar"
+                        and np.any(np.isnan(o32))
+                        and not scan_coverage(
+                            o32,
+                            a_pred[x],
+                            actor_similarity,
+                            min_measured_fraction=actor_min_measured_fraction,
+                        ).usable
+                    ):
+                        delivered = False  # too_few_measured
                 if delivered:
                     lik = [
                         float(actor_similarity.matrix(o[None], a_pred[x][j][None])[0, 0])

@@ -19,6 +19,14 @@ Zero denominators (within :data:`ZERO_ATOL`), as the paper's tables print them:
   undefined: **NaN** (``-`` in tables), never a silent 1.0 or 0.0;
 * the advantage is **0** when ``mean_x delta_star(x) = 0`` (no configuration helps: the paper's
   0.00 rows), and NaN when some ``delta_star`` is NaN (the mean is undefined).
+
+Negative mean (issue #21): the advantage is a ratio to the average configuration and reads as
+"how many times better than choosing at random" only when that average is a gain. With
+``mean_x delta_star(x) < -ZERO_ATOL`` (sensing from an average configuration *loses* score) the
+sign flips: a choice that loses (``delta_star(x*) < 0``) would get a positive ratio, and one that
+gains a negative ratio. The advantage is then **NaN** (``-`` in tables: undefined, as for a 0/0
+delta*), never a number of the wrong sign; delta and delta* of ``x*`` are still reported, and
+they say what happened.
 """
 
 from __future__ import annotations
@@ -143,7 +151,9 @@ def advantage(delta_star_values: ArrayLike, chosen: int) -> float:
     -------
     float
         0.0 when the mean is within :data:`ZERO_ATOL` of 0 (no configuration helps); NaN when
-        any ``delta_star`` is NaN.
+        any ``delta_star`` is NaN, and NaN when the mean is negative (below ``-ZERO_ATOL``: the
+        ratio's sign would invert the verdict, see the module notes). Otherwise the ratio, which
+        is negative when ``x*`` loses score while the average configuration gains.
 
     Raises
     ------
@@ -164,6 +174,8 @@ def advantage(delta_star_values: ArrayLike, chosen: int) -> float:
     mean = float(v.mean())
     if abs(mean) <= ZERO_ATOL:
         return 0.0
+    if mean < 0.0:
+        return math.nan  # a ratio to an average loss has the wrong sign: undefined
     return float(v[chosen]) / mean
 
 

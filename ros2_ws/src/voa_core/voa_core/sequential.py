@@ -22,9 +22,11 @@ Reasons (``StepDecision.reason`` / ``PairChoice.reason``): ``"assist"``, ``"no_g
 best net VOA is not positive), ``"budget_spent"`` (``max_observations`` observations taken, or
 ``max_per_actor`` for that actor), ``"no_actor"`` (every actor already finished).
 
-Ties: the lowest configuration index among equal net VOA (as
-:func:`voa_core.voa.choose_assistance`), then the lowest actor index. Costs are in the VOA's
-units (success probability), e.g. from :class:`voa_core.sensing_cost.TravelCost`.
+Ties: :func:`voa_core.voa.max_voa_configuration` on the net VOA (the lowest configuration
+index within :data:`voa_core.voa.TIE_ATOL` of the maximum, as
+:func:`voa_core.voa.choose_assistance`), then the same rule over the actors' best net VOA (the
+lowest actor index within the tolerance). Costs are in the VOA's units (success probability),
+e.g. from :class:`voa_core.sensing_cost.TravelCost`.
 
 Decision (where the issue is silent): an actor declined once stays declined even if the
 helper's later moves would make it cheaper to serve; the actor is waiting for the helper's
@@ -38,6 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from voa_core.voa import max_voa_configuration
 
 __all__ = [
     "REASONS",
@@ -131,7 +135,7 @@ def next_observation(
         return StepDecision(None, float("nan"), "budget_spent", taken)
     if net.size == 0:
         return StepDecision(None, float("nan"), "no_gain", taken)
-    best = int(np.argmax(net))
+    best = max_voa_configuration(net)
     if not net[best] > 0.0:
         return StepDecision(None, float(net[best]), "no_gain", taken)
     return StepDecision(best, float(net[best]), "assist", taken)
@@ -202,15 +206,15 @@ def choose_pair(
     for i in range(k):
         net = _net(voas[i], costs[i], f"actor {i}")
         if act[i] and net.size:
-            j = int(np.argmax(net))
+            j = max_voa_configuration(net)
             best_net[i], best_cfg[i] = float(net[j]), j
     declined = tuple(i for i in range(k) if act[i] and not best_net[i] > 0.0)
     candidates = [i for i in range(k) if act[i] and best_net[i] > 0.0]
     if not candidates:
         reason = "no_gain" if any(act) else "no_actor"
         return PairChoice(None, None, float("nan"), tuple(best_net), declined, reason)
-    # max() keeps the first of equal values: the lowest actor index on ties.
-    chosen = max(candidates, key=lambda i: best_net[i])
+    # The same tie rule over the candidates' best net VOA: the lowest actor index on ties.
+    chosen = candidates[max_voa_configuration([best_net[i] for i in candidates])]
     return PairChoice(
         chosen, best_cfg[chosen], best_net[chosen], tuple(best_net), declined, "assist"
     )

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from voa_core.belief import _as_likelihood, as_belief, scaled_likelihood
+from voa_core.belief import _as_likelihood, as_belief, scaled_joint
 
 __all__ = [
     "DEFAULT_MAX_CHUNK_BYTES",
@@ -580,9 +580,11 @@ def value_of_assistance_general(
     max_batch : int
         Maximum number of observations sampled and scored per call (bounds memory).
     log_likelihood : bool
-        ``actor_likelihood`` returns log-likelihoods; each row is shifted by its maximum before
-        ``exp`` (:func:`voa_core.belief.scaled_likelihood`), so likelihoods that would underflow
-        in linear space (tau3 with a small sigma) still update the belief.
+        ``actor_likelihood`` returns log-likelihoods ``L``; the posterior rows are
+        ``softmax_j(L[i, j] + log beta_a(j))``, shifted by the row maximum over the poses with
+        ``beta_a(j) > 0`` only (:func:`voa_core.belief.scaled_joint`), so likelihoods that would
+        underflow in linear space (tau3 with a small sigma) still update the belief, also when
+        a row peaks at a pose the actor has ruled out.
 
     Returns
     -------
@@ -606,6 +608,8 @@ def value_of_assistance_general(
     e0 = beta_a @ gamma
     g0 = int(_argmax_tol(e0[None, :], 1.0)[0])
     m = np.column_stack([beta_a[:, None] * gamma, beta_a])
+    # Log path: the rows are already joint (likelihood x prior) weights, so no prior factor.
+    m_joint = np.column_stack([gamma, np.ones(n)])
     poses = np.flatnonzero(beta_h > 0).astype(np.int64)
     true_idx = np.repeat(poses, int(n_samples))
     gains = np.empty(true_idx.shape[0])
@@ -617,17 +621,16 @@ def value_of_assistance_general(
             raise ValueError(
                 f"sample_observation returned {len(obs)} observations for {idx.shape[0]} poses"
             )
-        raw = actor_likelihood(obs)
-        lik = (
-            scaled_likelihood(raw)
-            if log_likelihood
-            else _as_likelihood(raw, name="actor_likelihood output")
-        )
-        if lik.shape != (idx.shape[0], n):
+        raw = np.asarray(actor_likelihood(obs))
+        if raw.shape != (idx.shape[0], n):
             raise ValueError(
-                f"actor_likelihood must return shape ({idx.shape[0]}, {n}), got {lik.shape}"
+                f"actor_likelihood must return shape ({idx.shape[0]}, {n}), got {raw.shape}"
             )
-        g, deg, _ = _chosen_from_products(lik @ m, g0)
+        if log_likelihood:
+            prod = scaled_joint(beta_a, raw) @ m_joint
+        else:
+            prod = _as_likelihood(raw, name="actor_likelihood output") @ m
+        g, deg, _ = _chosen_from_products(prod, g0)
         gains[start : start + idx.shape[0]] = gamma[idx, g] - gamma[idx, g0]
         degs[start : start + idx.shape[0]] = deg
     per_pose = gains.reshape(poses.shape[0], int(n_samples))
@@ -652,7 +655,9 @@ def max_voa_configuration(voa_values: ArrayLike) -> int:
     maximum: the one rule for ``x*`` wherever delta, delta* or the advantage are reported
     (:mod:`voa_core.metrics`, :mod:`voa_core.evaluation`), whether or not ``VOA(x*)`` beats the
     sensing cost. Whether the helper assists is a separate decision
-    (:func:`choose_assistance`).
+    (:func:`choose_assistance`), which applies this same rule to the net VOA ``VOA - cost``,
+    as :func:`voa_core.sequential.next_observation` and :func:`voa_core.sequential.choose_pair`
+    do (one tie rule for every ``argmax`` over configurations, and over actors).
 
     The tolerance makes configurations with equal VOA up to summation order (matrix products of
     different configurations round differently) tie, so the lowest index wins.
@@ -692,8 +697,9 @@ def choose_assistance(voa_values: ArrayLike, cost: ArrayLike = 0.0) -> int | Non
     Returns
     -------
     int or None
-        Index maximising ``voa - cost`` (lowest index on exact ties), or None when no
-        configuration has ``voa > cost`` (then the helper does not assist), including ``X = 0``.
+        ``x = max_voa_configuration(voa - cost)`` (:func:`max_voa_configuration`: the lowest
+        index within :data:`TIE_ATOL` of the maximal net VOA), or None when its net VOA is not
+        positive (then the helper does not assist), including ``X = 0``.
 
     Raises
     ------
@@ -710,6 +716,6 @@ def choose_assistance(voa_values: ArrayLike, cost: ArrayLike = 0.0) -> int | Non
         raise ValueError("voa_values and cost must be finite")
     if v.size == 0:
         return None
-    net = v - c
-    best = int(np.argmax(net))
+    net = np.broadcast_to(v - c, v.shape)
+    best = max_voa_configuration(net)
     return best if net[best] > 0.0 else None
