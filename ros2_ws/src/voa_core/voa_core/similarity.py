@@ -117,15 +117,19 @@ __all__ = [
     "SSIM_FORMS",
     "DepthContour",
     "DepthIoU",
+    "DepthPixelModel",
     "DepthSimilarity",
     "DepthSsimStructure",
     "LidarEquivalence",
+    "LidarBeamModel",
     "LidarExpNorm",
     "LidarGaussian",
+    "LidarReadings",
     "LidarSimilarity",
     "Similarity",
     "depth_masks",
     "get",
+    "likelihood_names",
     "lidar_beams",
     "lidar_returns",
     "mask_iou_matrix",
@@ -770,6 +774,642 @@ class DepthContour(DepthSimilarity):
         return out
 
 
+# ---------------------------------------------------------------------------------------------
+# Calibrated observation likelihoods (issue 21): proper per-beam / per-pixel measurement models.
+# ---------------------------------------------------------------------------------------------
+
+_SQRT_2PI = math.sqrt(2.0 * math.pi)
+#: A likelihood component below ``2**-60`` times the smallest other (additive, > 0) component of
+#: the same beam or pixel cannot change the float64 sum: such Gaussian terms are not evaluated.
+_NEGLIGIBLE_LOG2 = 60.0
+
+
+def _prob(value: float, name: str, *, open_low: bool = False) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and (v > 0.0 if open_low else v >= 0.0) and v <= 1.0):
+        raise ValueError(f"{name} must be in {'(0' if open_low else '[0'}, 1], got {value!r}")
+    return v
+
+
+def _positive(value: float, name: str) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return v
+
+
+def _safe_log(x: float) -> float:
+    return math.log(x) if x > 0.0 else -math.inf
+
+
+def _count_log(count: NDArray[np.float64], log_p: float) -> NDArray[np.float64]:
+    """``count * log_p`` with ``0 * log(0) = 0`` (a category that never occurs costs nothing)."""
+    if log_p == -math.inf:
+        return np.where(count > 0.5, -np.inf, 0.0)
+    return count * log_p
+
+
+def _gauss_cut2(a_max: float, floor: float, sigma: float) -> float:
+    """Squared residual (m^2) beyond which ``a_max exp(-d^2 / 2 sigma^2) < 2**-60 floor``
+    (``inf`` when ``floor`` is 0: every Gaussian term must then be evaluated)."""
+    if floor <= 0.0 or a_max <= 0.0:
+        return math.inf
+    return 2.0 * sigma**2 * max(0.0, math.log(a_max / floor) + _NEGLIGIBLE_LOG2 * math.log(2.0))
+
+
+def _add_gauss(
+    p: NDArray[np.float64],
+    d: NDArray[np.float64],
+    amp: NDArray[np.float64] | float,
+    inv2s2: float,
+    cut2: float,
+) -> None:
+    """``p += amp * exp(-d^2 inv2s2)`` in place, evaluated only where ``d^2 < cut2`` (the other
+    terms are below float64 rounding of ``p``, see :func:`_gauss_cut2`). ``d`` is overwritten."""
+    if not (p.flags.c_contiguous and d.flags.c_contiguous):
+        raise ValueError("_add_gauss needs C-contiguous arrays")
+    np.multiply(d, d, out=d)
+    if math.isinf(cut2):
+        g = np.exp(-inv2s2 * d)
+        g *= amp
+        p += g
+        return
+    idx = np.flatnonzero(d < cut2)
+    if idx.size == 0:
+        return
+    pf, df = p.reshape(-1), d.reshape(-1)
+    g = np.exp(-inv2s2 * df[idx])
+    g *= amp if isinstance(amp, float) else np.broadcast_to(amp, p.shape).reshape(-1)[idx]
+    pf[idx] += g
+
+
+@dataclass(frozen=True)
+class LidarReadings:
+    """Real lidar scans sorted into the beam model's categories (:class:`LidarBeamModel`).
+
+    Attributes
+    ----------
+    z : ndarray, shape (n, B), float64
+        Range used for a return in metres: the reading clipped below at ``min_range``
+        (``-inf`` and finite readings in ``(0, min_range)`` are *too close*, evaluated as a
+        return at ``min_range``); for beams without return a limit (``min_range`` or
+        ``max_range``), never used.
+    ret : ndarray, shape (n, B), bool
+        A return (finite in ``(0, max_range]``, or too close).
+    no_return : ndarray, shape (n, B), bool
+        Measured without return: ``+inf``, ``0.0`` (the LDS-01 "no echo") or beyond
+        ``max_range``.
+    measured : ndarray, shape (n, B), bool
+        Not NaN (``ret | no_return``).
+    """
+
+    z: NDArray[np.float64]
+    ret: NDArray[np.bool_]
+    no_return: NDArray[np.bool_]
+    measured: NDArray[np.bool_]
+
+
+class LidarBeamModel(Similarity):
+    """Per-beam lidar measurement model (Thrun, Burgard & Fox, *Probabilistic Robotics*, 6.3).
+
+    For the real range ``z_i`` of beam ``i`` and the range ``zhat_i`` predicted for pose ``p_j``
+    (both in metres, ``[min_range, max_range]``):
+
+    * predicted return, real return::
+
+          p(z | zhat) = w_hit N(z; zhat, sigma^2) / eta(zhat)
+                      + w_short lambda exp(-lambda z) / (1 - exp(-lambda zhat)) [z < zhat]
+                      + w_rand / (max_range - min_range)
+
+      with ``eta(zhat) = Phi((max_range - zhat) / sigma) - Phi((min_range - zhat) / sigma)``
+      (the hit normalised on ``[min_range, max_range]``; the short reading, an unexpected
+      object in front, normalised on ``[0, zhat]`` as in the book);
+    * predicted return, real no return: ``w_max``;
+    * predicted no return (``zhat = +inf``), real return: ``p_return_when_none /
+      (max_range - min_range)`` (a spurious return, uniform over the range);
+    * predicted no return, real no return: ``1 - p_return_when_none``.
+
+    ``w_hit + w_short + w_max + w_rand = 1``. A scan's log-likelihood is
+    ``log p(o | p_j) = alpha * sum_i log p(z_i | zhat_ij)`` over the measured beams of the
+    real scan, ``alpha`` in ``(0, 1]`` the correlation exponent (about the effective number of
+    independent beams over the number of beams): beams of one scan are not independent (a
+    shared pose offset, the object's surface), so ``alpha = 1`` is overconfident.
+
+    Beam values (module rules, :class:`LidarReadings`): ``NaN`` = not measured, left out of the
+    product; the mask is taken from the **real** scan only (the first argument), so every pose's
+    likelihood of one observation uses the same beams. ``+inf``, ``0.0`` and finite readings
+    beyond ``max_range``: no return. ``-inf`` (too close) and finite readings in ``(0,
+    min_range)``: a return at ``min_range`` (decision: the reading says "something at or
+    inside the minimum range", which is the hit / short / random density at ``min_range``; the
+    short component's mass below ``min_range`` is not given its own category, so the model is a
+    proper density only up to that rare event). The same rules apply to the predicted scans
+    (second argument), which must not contain NaN.
+
+    Parameters
+    ----------
+    sigma : float
+        Hit standard deviation (m), > 0.
+    w_hit, w_short, w_max, w_rand : float
+        Mixture weights for predicted returns, >= 0, summing to 1 (within 1e-6).
+    lambda_short : float
+        Rate of the short-reading exponential (1/m), > 0.
+    p_return_when_none : float
+        Probability of a (uniform) return on a beam predicted to have none, in [0, 1].
+    alpha : float
+        Correlation exponent in (0, 1].
+    min_range, max_range : float
+        Sensor limits (m), ``0 < min_range < max_range < inf`` (LDS-01: 0.12 and 3.5 m). The
+        names follow tau1-tau3 (``LaserScan.range_min`` / ``range_max``).
+
+    Notes
+    -----
+    :meth:`log_likelihood` is ``alpha * sum_i log p(z_i | zhat_ij)`` (a log density in
+    ``log(1/m)`` per return). :meth:`log_matrix` subtracts, for every real scan, a constant
+    ``alpha * sum_i log c(z_i)`` with ``c(z_i) >= sup_zhat p(z_i | zhat)`` an upper bound that
+    depends on the real reading only, so ``matrix = exp(log_matrix)`` is in [0, 1] like the
+    other similarities (it can be stored as float32 and fed to :mod:`voa_core.voa`) while every
+    posterior is unchanged (Bayes' rule cancels a factor per observation). The bound:
+    ``c = max(p_return_when_none / R, w_hit / (sqrt(2 pi) sigma eta_min) + w_short lambda
+    e^{-lambda z} / (1 - e^{-lambda z}) + w_rand / R)`` for a return (``R = max_range -
+    min_range``, ``eta_min = Phi(R / sigma) - 1/2``) and ``max(w_max, 1 - p_return_when_none)``
+    for no return.
+
+    Cost: the pose-independent parts (normalisers, the categorical terms, which are matrix
+    products of the 0/1 category masks) are computed once; the mixture of a real return and a
+    predicted return is evaluated for every pair of scans on the real scan's returns, one
+    ``(n_b, returns)`` array per real scan, with the Gaussian evaluated only within the
+    residual beyond which it is below float64 rounding of the other terms (when ``w_rand > 0``).
+    """
+
+    name: ClassVar[str] = "lidar_beam_model"
+    sensor: ClassVar[str] = "lidar"
+
+    def __init__(
+        self,
+        *,
+        sigma: float = 0.02,
+        w_hit: float = 0.85,
+        w_short: float = 0.05,
+        w_max: float = 0.05,
+        w_rand: float = 0.05,
+        lambda_short: float = 1.0,
+        p_return_when_none: float = 0.02,
+        alpha: float = 1.0,
+        min_range: float = 0.12,
+        max_range: float = 3.5,
+    ) -> None:
+        self.sigma = _positive(sigma, "sigma")
+        self.w_hit = _prob(w_hit, "w_hit")
+        self.w_short = _prob(w_short, "w_short")
+        self.w_max = _prob(w_max, "w_max")
+        self.w_rand = _prob(w_rand, "w_rand")
+        total = self.w_hit + self.w_short + self.w_max + self.w_rand
+        if abs(total - 1.0) > 1e-6:
+            raise ValueError(f"w_hit + w_short + w_max + w_rand must be 1, got {total!r}")
+        self.lambda_short = _positive(lambda_short, "lambda_short")
+        self.p_return_when_none = _prob(p_return_when_none, "p_return_when_none")
+        self.alpha = _prob(alpha, "alpha", open_low=True)
+        lo, hi = float(min_range), float(max_range)
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
+            raise ValueError(
+                f"need 0 < min_range < max_range < inf (metres), got {min_range!r}, {max_range!r}"
+            )
+        self.min_range, self.max_range = lo, hi
+
+    def _single_ndim(self) -> int:
+        return 1
+
+    # -- beam categories ----------------------------------------------------------------------
+
+    def readings(self, scans: ArrayLike, *, allow_nan: bool = True) -> LidarReadings:
+        """Sort scans ``(n, B)`` (m) into the model's categories (see :class:`LidarReadings`).
+
+        Raises
+        ------
+        ValueError
+            On a wrong dimension, finite negative ranges, or NaN with ``allow_nan=False``.
+        """
+        r = _numeric(scans, "scans").astype(np.float64, copy=False)
+        if r.ndim != 2:
+            raise ValueError(f"lidar scans must have shape (n, B), got {r.shape}")
+        # Fast screens (one reduction each), exact checks only when they fire: fmin ignores
+        # NaN; a sum is NaN with a NaN entry (or with both +inf and -inf).
+        if r.size and np.fmin.reduce(r, axis=None) < 0.0 and np.any((r < 0.0) & (r > -np.inf)):
+            raise ValueError("lidar ranges must be >= 0 (use inf/NaN for no return)")
+        with np.errstate(invalid="ignore"):
+            total = float(r.sum()) if not allow_nan else 0.0
+        if math.isnan(total) and np.isnan(r).any():
+            raise ValueError("predicted scans must not contain NaN")
+        measured = ~np.isnan(r)
+        ret = (r != 0.0) & (r <= self.max_range)  # NaN compares False; -inf: too close, a return
+        z = np.fmin(np.maximum(r, self.min_range), self.max_range)  # NaN -> max_range
+        return LidarReadings(z=z, ret=ret, no_return=measured & ~ret, measured=measured)
+
+    @property
+    def _u_range(self) -> float:
+        """Uniform density over the range, 1/m."""
+        return 1.0 / (self.max_range - self.min_range)
+
+    def hit_normaliser(
+        self, zhat: ArrayLike, where: NDArray[np.bool_] | None = None
+    ) -> NDArray[np.float64]:
+        """``eta(zhat)``, the mass of ``N(zhat, sigma^2)`` in ``[min_range, max_range]``.
+
+        Parameters
+        ----------
+        zhat : array_like
+            Predicted ranges (m).
+        where : ndarray of bool, same shape, optional
+            Only these entries are evaluated (the others are 1).
+
+        Returns
+        -------
+        ndarray, same shape, float64 in (0, 1]
+            Evaluated with the normal CDF only within 10 sigma of a limit (beyond, the missing
+            tail is below 1e-23 and ``eta`` is 1 in float64).
+        """
+        zh = np.asarray(zhat, dtype=np.float64)
+        eta = np.ones(zh.shape)
+        lo, hi = self.min_range + 10.0 * self.sigma, self.max_range - 10.0 * self.sigma
+        near = (zh < lo) | (zh > hi)
+        if where is not None:
+            near &= where
+        if near.any():
+            zn = zh[near]
+            eta[near] = (
+                1.0
+                - _ndtr((zn - self.max_range) / self.sigma)
+                - _ndtr((self.min_range - zn) / self.sigma)
+            )
+        return eta
+
+    def _short_scale(self, zhat: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``w_short lambda / (1 - exp(-lambda zhat))`` (1/m) for ``zhat >= min_range > 0``
+        (``1 - exp`` is one ulp of 1 off, relative ``1e-16 / (lambda zhat)``; ``expm1`` is used
+        when ``lambda min_range < 0.01``)."""
+        x = -self.lambda_short * zhat
+        if self.lambda_short * self.min_range < 0.01:
+            den = -np.expm1(x)
+        else:
+            den = np.exp(x, out=x)
+            np.subtract(1.0, den, out=den)
+        return np.divide(self.w_short * self.lambda_short, den, out=den)
+
+    def _predicted_terms(
+        self, zhat: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Hit amplitude ``w_hit / (sqrt(2 pi) sigma eta)`` and short scale ``w_short lambda /
+        (1 - exp(-lambda zhat))`` (both 1/m) of predicted returns ``zhat`` (m, any shape)."""
+        amp = self.w_hit / (_SQRT_2PI * self.sigma) / self.hit_normaliser(zhat)
+        short = self._short_scale(zhat) if self.w_short > 0.0 else np.zeros(zhat.shape)
+        return amp, short
+
+    # -- likelihoods --------------------------------------------------------------------------
+
+    def beam_log_likelihood(self, real: ArrayLike, predicted: ArrayLike) -> NDArray[np.float64]:
+        """``log p(z_i | zhat_i)`` of aligned pairs, beam by beam (no exponent).
+
+        Parameters
+        ----------
+        real : array_like, shape (n, B)
+            Real ranges (m).
+        predicted : array_like, shape (n, B)
+            Predicted ranges (m) of the pose each real scan is compared with (no NaN).
+
+        Returns
+        -------
+        ndarray, shape (n, B), float64
+            Natural log of the density (1/m) or probability of each beam; NaN for the beams
+            the real scan did not measure.
+        """
+        rb = self.readings(real)
+        pb = self.readings(predicted, allow_nan=False)
+        if rb.z.shape != pb.z.shape:
+            raise ValueError(f"real {rb.z.shape} and predicted {pb.z.shape} shapes differ")
+        amp, short = self._predicted_terms(pb.z)
+        z, zh = rb.z, pb.z
+        p = self.w_rand * self._u_range + np.where(
+            z < zh, short * np.exp(-self.lambda_short * z), 0
+        )
+        p += amp * np.exp(-((z - zh) ** 2) / (2.0 * self.sigma**2))
+        p = np.where(pb.ret, p, self.p_return_when_none * self._u_range)
+        p_no = np.where(pb.ret, self.w_max, 1.0 - self.p_return_when_none)
+        out = np.full(z.shape, np.nan)
+        with np.errstate(divide="ignore"):
+            out[rb.ret] = np.log(p[rb.ret])
+            out[rb.no_return] = np.log(p_no[rb.no_return])
+        return out
+
+    def log_likelihood(self, obs_a: ArrayLike, obs_b: ArrayLike) -> NDArray[np.float64]:
+        """``alpha * sum_i log p(z_i | zhat_ij)`` for every real scan and every pose.
+
+        Parameters
+        ----------
+        obs_a : array_like, shape (n_a, B)
+            Real scans (m); their NaN beams are left out for every pose.
+        obs_b : array_like, shape (n_b, B)
+            Predicted scans (m), one per pose, no NaN.
+
+        Returns
+        -------
+        ndarray, shape (n_a, n_b), float64
+            Log-likelihood (``-inf`` where a beam has probability 0 under the pose).
+        """
+        ll, _ = self._log_lik_and_ref(obs_a, obs_b)
+        return ll
+
+    def log_matrix(self, obs_a: ArrayLike, obs_b: ArrayLike) -> NDArray[np.float64]:
+        """:meth:`log_likelihood` minus a per-real-scan bound, ``(n_a, n_b)`` float64 in
+        ``[-inf, 0]`` (Bayes-equivalent to it; see the class notes)."""
+        ll, ref = self._log_lik_and_ref(obs_a, obs_b)
+        with np.errstate(invalid="ignore"):
+            out = ll - ref[:, None]
+        return np.minimum(out, 0.0)
+
+    def matrix(self, obs_a: ArrayLike, obs_b: ArrayLike) -> NDArray[np.float64]:
+        """``exp(log_matrix)``, ``(n_a, n_b)`` float64 in [0, 1] (may underflow to 0: use
+        :meth:`log_matrix` for Bayes updates)."""
+        return np.exp(self.log_matrix(obs_a, obs_b))
+
+    def reference_log_bound(self, real: ArrayLike) -> NDArray[np.float64]:
+        """``log c(z_i)`` per beam ``(n, B)`` of real scans (NaN beams: 0), the pose-independent
+        upper bound of :meth:`log_matrix`; ``-inf`` bounds (a category impossible under every
+        pose) are replaced by 0 so the row stays ``-inf``, not NaN."""
+        return self._ref_beams(self.readings(real))
+
+    def _ref_beams(self, rb: LidarReadings) -> NDArray[np.float64]:
+        u = self._u_range
+        eta_min = float(_ndtr(np.array((self.max_range - self.min_range) / self.sigma))) - 0.5
+        hit_max = self.w_hit / (_SQRT_2PI * self.sigma * eta_min)
+        short_max = np.zeros(rb.z.shape)
+        if self.w_short > 0.0:
+            ez = np.exp(-self.lambda_short * rb.z)
+            short_max = self.w_short * self.lambda_short * ez / -np.expm1(-self.lambda_short * rb.z)
+        c_ret = np.maximum(self.p_return_when_none * u, hit_max + short_max + self.w_rand * u)
+        c_no = max(self.w_max, 1.0 - self.p_return_when_none)
+        out = np.zeros(rb.z.shape)
+        with np.errstate(divide="ignore"):
+            out[rb.ret] = np.log(c_ret[rb.ret])
+            out[rb.no_return] = _safe_log(c_no)
+        out[np.isneginf(out)] = 0.0
+        return out
+
+    def _log_lik_and_ref(
+        self, obs_a: ArrayLike, obs_b: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        rb = self.readings(obs_a)
+        pb = self.readings(obs_b, allow_nan=False)
+        if rb.z.shape[1] != pb.z.shape[1]:
+            raise ValueError(f"scans have {rb.z.shape[1]} and {pb.z.shape[1]} beams")
+        n_a, (n_b, n_beams) = rb.z.shape[0], pb.z.shape
+        # Categorical terms from counts: (real no return | real return) x predicted return in
+        # one matrix product; "x predicted none" is the row total minus it.
+        real_cat = np.concatenate([rb.no_return, rb.ret]).astype(np.float64)
+        both = real_cat @ pb.ret.astype(np.float64).T  # (2 n_a, n_b)
+        rest = real_cat.sum(axis=1)[:, None] - both
+        ll = (
+            _count_log(both[:n_a], _safe_log(self.w_max))
+            + _count_log(rest[:n_a], _safe_log(1.0 - self.p_return_when_none))
+            + _count_log(rest[n_a:], _safe_log(self.p_return_when_none * self._u_range))
+        )
+        # Real return x predicted return: the mixture, evaluated on the (pose, beam) entries
+        # where the pose predicts a return (an object covers a sector: few), per real scan.
+        flat = np.flatnonzero(pb.ret)
+        if flat.size and rb.ret.any():
+            jj = flat // n_beams
+            ii = flat - jj * n_beams
+            zh = pb.z.reshape(-1)[flat]
+            amp, short = self._predicted_terms(zh)
+            ll += self._mixture(rb, jj, ii, zh, amp, short, n_b)
+        ref = self._ref_beams(rb).sum(axis=1)
+        return self.alpha * ll, self.alpha * ref
+
+    def _mixture(
+        self,
+        rb: LidarReadings,
+        jj: NDArray[np.intp],
+        ii: NDArray[np.intp],
+        zh: NDArray[np.float64],
+        amp: NDArray[np.float64],
+        short: NDArray[np.float64],
+        n_b: int,
+    ) -> NDArray[np.float64]:
+        """``sum_i log p(z_ki | zhat_ji)`` over the beams where real scan ``k`` and pose ``j``
+        both have a return, ``(n_a, n_b)``; the predicted returns are the entries ``(jj, ii)``
+        (pose, beam) with ranges ``zh`` and terms ``amp``, ``short`` (1/m)."""
+        n_a = rb.z.shape[0]
+        inv2s2 = 1.0 / (2.0 * self.sigma**2)
+        u_rand = self.w_rand * self._u_range
+        eta_min = float(_ndtr(np.array((self.max_range - self.min_range) / self.sigma))) - 0.5
+        a_max = self.w_hit / (_SQRT_2PI * self.sigma * eta_min)  # >= every amp
+        cut2 = _gauss_cut2(a_max, u_rand, self.sigma)
+        ez_all = np.exp(-self.lambda_short * rb.z)
+        mix = np.zeros((n_a, n_b))
+        for k in range(n_a):
+            sel = rb.ret[k, ii]
+            if sel.all():  # e.g. every predicted return is on a real return
+                i_e, j_e, zh_e, amp_e, short_e = ii, jj, zh, amp, short
+            else:
+                e = np.flatnonzero(sel)
+                if e.size == 0:
+                    continue
+                i_e, j_e, zh_e, amp_e, short_e = ii[e], jj[e], zh[e], amp[e], short[e]
+            z = rb.z[k, i_e]
+            if self.w_short > 0.0:
+                p = short_e * ez_all[k, i_e]
+                p *= z < zh_e
+                p += u_rand
+            else:
+                p = np.full(z.shape, u_rand)
+            _add_gauss(p, zh_e - z, amp_e, inv2s2, cut2)
+            with np.errstate(divide="ignore"):
+                np.log(p, out=p)
+            mix[k] = np.bincount(j_e, weights=p, minlength=n_b)
+        return mix
+
+
+def _ndtr(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    from scipy.special import ndtr
+
+    return np.asarray(ndtr(x), dtype=np.float64)
+
+
+class DepthPixelModel(DepthSimilarity):
+    """Per-pixel depth measurement model on the (downsampled) depth images.
+
+    For pixel ``i`` with real depth ``d_i`` and the depth ``dhat_i`` predicted for pose ``p_j``
+    (metres; a pixel is valid when finite and > 0, the module's rule, so the object mask):
+
+    * valid in both: ``(1 - p_dropout) [w_hit N(d - dhat; 0, sigma^2) + (1 - w_hit) / max_depth]``
+      (a Gaussian residual and a uniform outlier on ``[0, max_depth]``, densities in 1/m);
+    * valid in the prediction, invalid in the real image: ``p_dropout``;
+    * invalid in the prediction, valid in the real image: ``p_spurious / max_depth``;
+    * invalid in both: ``1 - p_spurious``.
+
+    ``log p(o | p_j) = alpha * sum_i log p(d_i | dhat_ij)`` over all pixels, ``alpha`` in
+    ``(0, 1]`` the correlation exponent (neighbouring pixels are strongly correlated; a fitted
+    ``alpha`` is typically far below 1).
+
+    Parameters
+    ----------
+    sigma : float
+        Residual standard deviation (m), > 0.
+    w_hit : float
+        Weight of the Gaussian residual in [0, 1] (the rest is the uniform outlier).
+    p_dropout : float
+        P(real invalid | predicted valid), in [0, 1].
+    p_spurious : float
+        P(real valid | predicted invalid), in [0, 1].
+    alpha : float
+        Correlation exponent in (0, 1].
+    max_depth : float
+        Support (m) of the uniform densities, > 0 (the outlier density is ``1 / max_depth``
+        whatever the depth: readings beyond it are not treated differently).
+
+    Notes
+    -----
+    As for :class:`LidarBeamModel`, :meth:`log_likelihood` is the log density (``log(1/m)``
+    per valid real pixel) and :meth:`log_matrix` subtracts a per-real-image bound ``alpha
+    sum_i log c(d_i)``, ``c = max((1 - p_dropout)(w_hit / (sqrt(2 pi) sigma) + (1 - w_hit) /
+    max_depth), p_spurious / max_depth)`` for a valid real pixel and ``max(p_dropout, 1 -
+    p_spurious)`` for an invalid one, so ``matrix`` is in [0, 1] and Bayes-equivalent.
+    """
+
+    name: ClassVar[str] = "depth_pixel_model"
+
+    def __init__(
+        self,
+        *,
+        sigma: float = 0.01,
+        w_hit: float = 0.9,
+        p_dropout: float = 0.1,
+        p_spurious: float = 0.02,
+        alpha: float = 1.0,
+        max_depth: float = 2.0,
+    ) -> None:
+        self.sigma = _positive(sigma, "sigma")
+        self.w_hit = _prob(w_hit, "w_hit")
+        self.p_dropout = _prob(p_dropout, "p_dropout")
+        self.p_spurious = _prob(p_spurious, "p_spurious")
+        self.alpha = _prob(alpha, "alpha", open_low=True)
+        self.max_depth = _positive(max_depth, "max_depth")
+
+    def _log_consts(self) -> tuple[float, float, float, float]:
+        """log of: valid-both factor ``1 - p_dropout``, ``p_dropout``, ``p_spurious /
+        max_depth`` (1/m), ``1 - p_spurious``."""
+        return (
+            _safe_log(1.0 - self.p_dropout),
+            _safe_log(self.p_dropout),
+            _safe_log(self.p_spurious / self.max_depth),
+            _safe_log(1.0 - self.p_spurious),
+        )
+
+    def pixel_log_likelihood(self, real: ArrayLike, predicted: ArrayLike) -> NDArray[np.float64]:
+        """``log p(d_i | dhat_i)`` of aligned image pairs, pixel by pixel (no exponent).
+
+        Parameters
+        ----------
+        real, predicted : array_like, shape (n, H, W)
+            Depth in metres, 0 / NaN = invalid.
+
+        Returns
+        -------
+        ndarray, shape (n, H, W), float64
+        """
+        dr, vr = _depth64(real)
+        dp, vp = _depth64(predicted)
+        if dr.shape != dp.shape:
+            raise ValueError(f"real {dr.shape} and predicted {dp.shape} shapes differ")
+        l_vv, l_pv, l_rv, l_nn = self._log_consts()
+        g = (
+            self.w_hit
+            / (_SQRT_2PI * self.sigma)
+            * np.exp(-((dr - dp) ** 2) / (2.0 * self.sigma**2))
+            + (1.0 - self.w_hit) / self.max_depth
+        )
+        with np.errstate(divide="ignore"):
+            both = l_vv + np.log(g)
+        return np.select([vr & vp, vp, vr], [both, l_pv, l_rv], default=l_nn)
+
+    def log_likelihood(self, obs_a: ArrayLike, obs_b: ArrayLike) -> NDArray[np.float64]:
+        """``alpha * sum_i log p(d_i | dhat_ij)``, ``(n_a, n_b)`` float64.
+
+        Parameters
+        ----------
+        obs_a : array_like, shape (n_a, H, W)
+            Real depth images (m).
+        obs_b : array_like, shape (n_b, H, W)
+            Predicted depth images (m), one per pose.
+        """
+        ll, _ = self._log_lik_and_ref(obs_a, obs_b)
+        return ll
+
+    def log_matrix(self, obs_a: ArrayLike, obs_b: ArrayLike) -> NDArray[np.float64]:
+        """:meth:`log_likelihood` minus a per-real-image bound, ``(n_a, n_b)`` in ``[-inf, 0]``."""
+        ll, ref = self._log_lik_and_ref(obs_a, obs_b)
+        with np.errstate(invalid="ignore"):
+            out = ll - ref[:, None]
+        return np.minimum(out, 0.0)
+
+    def matrix(self, obs_a: ArrayLike, obs_b: ArrayLike) -> NDArray[np.float64]:
+        """``exp(log_matrix)``, ``(n_a, n_b)`` float64 in [0, 1]."""
+        return np.exp(self.log_matrix(obs_a, obs_b))
+
+    def _ref_pixels(self, vr: NDArray[np.bool_]) -> NDArray[np.float64]:
+        c_valid = max(
+            (1.0 - self.p_dropout)
+            * (self.w_hit / (_SQRT_2PI * self.sigma) + (1.0 - self.w_hit) / self.max_depth),
+            self.p_spurious / self.max_depth,
+        )
+        c_inv = max(self.p_dropout, 1.0 - self.p_spurious)
+        lv, li = _safe_log(c_valid), _safe_log(c_inv)
+        out = np.where(vr, 0.0 if lv == -math.inf else lv, 0.0 if li == -math.inf else li)
+        return out.reshape(vr.shape[0], -1)
+
+    def _log_lik_and_ref(
+        self, obs_a: ArrayLike, obs_b: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        dr, vr = _depth64(obs_a)
+        dp, vp = _depth64(obs_b)
+        self._pair_shapes(dr, dp)
+        n_a, n_b = dr.shape[0], dp.shape[0]
+        fr, vrf = dr.reshape(n_a, -1), vr.reshape(n_a, -1).astype(np.float64)
+        fp, vpf = dp.reshape(n_b, -1), vp.reshape(n_b, -1).astype(np.float64)
+        l_vv, l_pv, l_rv, l_nn = self._log_consts()
+        n_vv = vrf @ vpf.T  # counts from one product and the row / column totals
+        n_pv = vpf.sum(axis=1)[None, :] - n_vv
+        n_rv = vrf.sum(axis=1)[:, None] - n_vv
+        n_nn = vrf.shape[1] - n_vv - n_pv - n_rv
+        ll = (
+            _count_log(n_vv, l_vv)
+            + _count_log(n_pv, l_pv)
+            + _count_log(n_rv, l_rv)
+            + _count_log(n_nn, l_nn)
+        )
+        # Residual mixture on the pixels valid in both, evaluated on the (pose, pixel) entries
+        # where the prediction is valid (the object: few), per real image.
+        a_hit = self.w_hit / (_SQRT_2PI * self.sigma)
+        u = (1.0 - self.w_hit) / self.max_depth
+        inv2s2 = 1.0 / (2.0 * self.sigma**2)
+        cut2 = _gauss_cut2(a_hit, u, self.sigma)
+        jj, ii = np.nonzero(vp.reshape(n_b, -1))
+        dh = fp[jj, ii]
+        vr_flat = vr.reshape(n_a, -1)
+        mix = np.zeros((n_a, n_b))
+        for k in range(n_a):
+            e = np.flatnonzero(vr_flat[k, ii])
+            if e.size == 0:
+                continue
+            p = np.full(e.shape, u)
+            _add_gauss(p, dh[e] - fr[k, ii[e]], a_hit, inv2s2, cut2)
+            with np.errstate(divide="ignore"):
+                np.log(p, out=p)
+            mix[k] = np.bincount(jj[e], weights=p, minlength=n_b)
+        ll += mix
+        ref = self._ref_pixels(vr).sum(axis=1)
+        return self.alpha * ll, self.alpha * ref
+
+
 _REGISTRY: dict[str, type[Similarity]] = {
     cls.name: cls
     for cls in (
@@ -783,9 +1423,23 @@ _REGISTRY: dict[str, type[Similarity]] = {
 }
 
 
+#: The calibrated observation likelihoods (issue 21), also built by :func:`get`. They are kept
+#: out of :func:`names` (the paper's tau1-tau6), which specs and evaluations use as defaults.
+_LIKELIHOOD_REGISTRY: dict[str, type[Similarity]] = {
+    cls.name: cls for cls in (LidarBeamModel, DepthPixelModel)
+}
+
+
 def names() -> list[str]:
     """Valid similarity names, in the paper's order tau1..tau6."""
     return list(_REGISTRY)
+
+
+def likelihood_names() -> list[str]:
+    """Names of the calibrated likelihood models (``lidar_beam_model``, ``depth_pixel_model``),
+    which :func:`get` also builds; not in :func:`names`, so no spec or evaluation computes them
+    unless asked for by name."""
+    return list(_LIKELIHOOD_REGISTRY)
 
 
 def get(name: str, **params: Any) -> Similarity:
@@ -796,7 +1450,9 @@ def get(name: str, **params: Any) -> Similarity:
     name : str
         One of :func:`names`: ``lidar_equivalence`` (tau1), ``lidar_exp_norm`` (tau2),
         ``lidar_gaussian`` (tau3), ``depth_ssim_structure`` (tau4), ``depth_iou`` (tau5),
-        ``depth_contour`` (tau6).
+        ``depth_contour`` (tau6); or one of :func:`likelihood_names`: ``lidar_beam_model``
+        (:class:`LidarBeamModel`), ``depth_pixel_model`` (:class:`DepthPixelModel`), e.g. with
+        the ``params`` of a :func:`voa_core.likelihood_fit.fit_lidar_beam_model` result.
     **params
         Constructor parameters of that class (e.g. ``margin=0.008``, ``sigma=1.0``,
         ``beam_mask='both_finite'``, ``max_range=1.0``, ``k=1.0``).
@@ -815,7 +1471,8 @@ def get(name: str, **params: Any) -> Similarity:
         For an invalid parameter value.
     """
     try:
-        cls = _REGISTRY[name]
+        cls = _REGISTRY[name] if name in _REGISTRY else _LIKELIHOOD_REGISTRY[name]
     except (KeyError, TypeError):
-        raise KeyError(f"unknown similarity {name!r}; valid names: {', '.join(names())}") from None
+        valid = ", ".join(names() + likelihood_names())
+        raise KeyError(f"unknown similarity {name!r}; valid names: {valid}") from None
     return cls(**params)
