@@ -31,7 +31,7 @@ from voa_drivers.ur import (
     SafetyStop,
     URController,
 )
-from voa_drivers.ur.motion import estimate_duration
+from voa_drivers.ur.motion import RTDE_WATCH_PERIOD_S, estimate_duration
 from voa_drivers.ur.rtde import MAX_CLOCK_DRIFT
 from voa_drivers.ur.script_sender import LINGER_S
 from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
@@ -414,6 +414,53 @@ def test_silent_rtde_stream_counts_as_lost():
     ):
         with pytest.raises(ConnectionLost, match="no RTDE package"):
             ur.movej(HOME + 0.3)
+        _assert_no_resend(sim, 1)
+
+
+#: The lab review's stall: RTDE stops at 20 % of a 1.5-rad movej and the reconnect is refused.
+STALL_AT, STALL_MOVE_RAD = 0.2, 1.5
+
+
+def test_a_stalled_stream_with_a_refused_reconnect_stops_first():
+    """The stop goes out within one watch period of the stream counting as lost (stale), not
+    after the reconnect attempts; the reconnect is still tried, and reported, afterwards."""
+
+    def stall() -> None:
+        sim.refuse_rtde_protocol()
+        sim.silence_rtde()
+
+    with _sim(REAL_TIME) as sim, _controller(sim) as ur:
+        sim.when_motion_reaches(STALL_AT, stall)
+        assert ur.dashboard is not None
+        stops: list[float] = []
+        send_stop = ur.dashboard.stop
+
+        def timed_stop() -> str:
+            reply = send_stop()
+            stops.append(time.monotonic())  # the controller has answered: the stop is out
+            return reply
+
+        ur.dashboard.stop = timed_stop  # type: ignore[method-assign]
+        reconnects: list[float] = []
+        reconnect = ur.rtde.reconnect
+
+        def timed_reconnect(timeout: float) -> None:
+            reconnects.append(time.monotonic())
+            reconnect(timeout)
+
+        ur.rtde.reconnect = timed_reconnect  # type: ignore[method-assign]
+        target = HOME.copy()
+        target[0] += STALL_MOVE_RAD
+        with pytest.raises(ConnectionLost, match="not resent; RTDE reconnect failed"):
+            ur.movej(target)
+        assert ur.last_state is not None
+        lost_at = ur.last_state.received_at + FAST.stale
+        assert len(stops) == 1
+        assert stops[0] - lost_at <= RTDE_WATCH_PERIOD_S, stops[0] - lost_at
+        assert len(reconnects) == 1 and reconnects[0] >= stops[0]
+        assert _dashboard_commands(sim) == ["stop"]
+        moved = float(sim.state().actual_q[0] - HOME[0])
+        assert moved < STALL_MOVE_RAD * 0.6, moved  # stopped part-way
         _assert_no_resend(sim, 1)
 
 

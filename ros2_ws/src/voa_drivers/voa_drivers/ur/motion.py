@@ -11,8 +11,8 @@ written to an output integer register) sent on the script port, then watched ove
   :class:`MotionAborted`;
 * the motion timeout passes -> :class:`MotionTimeout`;
 * the RTDE stream drops or turns to garbage -> :class:`ConnectionLost` / :class:`ProtocolError`.
-  The client reconnects RTDE (so the next call sees fresh state) but never resends the motion:
-  its outcome is unknown, and the caller must decide.
+  The client stops the program first, then reconnects RTDE (so the next call sees fresh state)
+  but never resends the motion: its outcome is unknown, and the caller must decide.
 
 After any fault the controller sends the dashboard ``stop`` (if a dashboard port is configured)
 so a paused program cannot resume by itself after a protective stop is unlocked; no further
@@ -99,6 +99,10 @@ MIN_STATE_AGE_S = 0.05
 TCP_MISMATCH_WARN_M = 0.005
 #: Dashboard ``stop`` attempts after a fault (each on a fresh connection) before the ``stopj``.
 DASHBOARD_STOP_ATTEMPTS = 2
+#: Longest wait of a motion's watch loop for one RTDE package (s): how soon it notices a
+#: cancel, and the most a fault's stop may lag the moment the fault shows (the stale limit's
+#: expiry is waited for exactly).
+RTDE_WATCH_PERIOD_S = 0.05
 #: Nominal rotation speed used only for movel timeout estimates (rad/s, rad/s^2).
 _NOMINAL_ROT_SPEED, _NOMINAL_ROT_ACC = 0.5, 0.5
 
@@ -559,20 +563,23 @@ class URController:
                     f"{label}: target not reached within {timeout:.2f} s ({err}); "
                     f"last state: {last.describe()}"
                 )
+            # Wake exactly when the stream turns stale, not up to a watch period later.
+            wait = min(RTDE_WATCH_PERIOD_S, deadline - now, last_rx + self.timeouts.stale - now)
             try:
-                st = self._rtde.read(min(0.05, max(0.0, deadline - now)))
+                st = self._rtde.read(max(0.0, wait))
             except (ConnectionLost, ProtocolError) as exc:
-                note = self._reconnect_note()
+                # Stop first: the reconnect may take timeouts.reconnect, and the arm moves on.
                 self._stop_after_fault(f"{label}: RTDE failed")
+                note = self._reconnect_note()
                 raise type(exc)(
                     f"{label}: RTDE failed mid-motion ({exc}); motion outcome unknown, not "
                     f"resent; {note}"
                 ) from exc
             if st is None:
-                if time.monotonic() - last_rx > self.timeouts.stale:
+                if time.monotonic() - last_rx >= self.timeouts.stale:
                     self._rtde.close()
-                    note = self._reconnect_note()
                     self._stop_after_fault(f"{label}: RTDE stale")
+                    note = self._reconnect_note()
                     raise ConnectionLost(
                         f"{label}: no RTDE package for {self.timeouts.stale} s; motion outcome "
                         f"unknown, not resent; {note}"
