@@ -116,6 +116,13 @@ def _configure(p: argparse.ArgumentParser) -> None:
         default=32,
         help="Monte Carlo samples per configuration of the helper's own-model VOA",
     )
+    p.add_argument(
+        "--helper-noise",
+        type=float,
+        default=None,
+        help="reading noise std (m) of the helper_model policy's own sensor model (default: "
+        "the extra Gaussian noise)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=run)
 
@@ -148,6 +155,7 @@ def run_trials(
     helper_samples: int = 32,
     profile: str = "ideal",
     progress: bool = False,
+    helper_noise: float | None = None,
 ) -> dict[str, Any]:
     """Run the trials of every artifact and write the report (see the module docstring).
 
@@ -187,6 +195,7 @@ def run_trials(
             helper_samples=int(helper_samples),
             artifact_sha=artifact_hash(model),
             twin_profile=profile,
+            helper_noise_std=None if helper_noise is None else float(helper_noise),
         )
         t0 = time.perf_counter()
         results = run_episodes(
@@ -298,7 +307,9 @@ def _run_md(run: dict[str, Any]) -> list[str]:
         f"{prov}; twin profile {s.get('twin_profile', 'ideal')}; extra reading noise "
         f"{s['noise_std']} m; drop {s['drop_mode']} from "
         f"{s['drop_height']} m; sensing cost {s['sensing_cost']}; budget k = {s['budget']}; "
-        f"helper-model samples {s['helper_samples']}; seed {s['seed']}; "
+        f"helper-model samples {s['helper_samples']} (noise "
+        f"{s['noise_std'] if s.get('helper_noise_std') is None else s['helper_noise_std']} m); "
+        f"seed {s['seed']}; "
         f"{run['elapsed_s']:.0f} s on {run['scheduler'] or str(run['workers']) + ' worker(s)'} "
         f"({run['episodes_per_minute']:.1f} episodes/min). Drops not settled: "
         f"{run['drops']['not_settled']}, off the pose set: {run['drops']['off_pose_set']}.",
@@ -464,6 +475,7 @@ def run(args: argparse.Namespace) -> int:
         helper_samples=args.helper_samples,
         profile=args.profile,
         progress=not args.quiet,
+        helper_noise=args.helper_noise,
     )
     if not args.quiet:
         for r in doc["runs"]:

@@ -43,11 +43,15 @@ Policies (:data:`POLICIES`)
     new reading (new noise).
 ``helper_model``
     The helper decides with its own model: the general VOA (helper's belief = the prior, its
-    stochastic sensor model = the simulator's Gaussian reading noise, the actor's literal
-    update) estimated by :class:`voa_core.helper_voa.OwnModelVoa` with ``helper_samples``
-    Monte Carlo samples per configuration, seeded per episode; then ``choose_assistance`` as the
-    ``voa`` policy. Depth noise in the model is ``noise_std / downsample`` (the noise of the
-    block mean the actor compares).
+    stochastic sensor model = Gaussian reading noise of ``helper_noise_std``, by default the
+    simulator's ``noise_std``; the actor's literal update) estimated by
+    :class:`voa_core.helper_voa.OwnModelVoa` with ``helper_samples`` Monte Carlo samples per
+    configuration, seeded per episode; then ``choose_assistance`` as the ``voa`` policy. Depth
+    noise in the model is ``helper_noise_std / downsample`` (the noise of the block mean the
+    actor compares). With the shared belief and a noise-free model (``noise_std`` 0, the default
+    under a non-ideal twin profile, and no ``helper_noise_std``) its VOA *is* the ``voa``
+    policy's and so is its choice; a ``helper_noise_std`` (e.g. the size of the twin's reading
+    errors) is a helper whose model differs from the shared one.
 ``oracle``
     The best option in hindsight, over the same options as ``voa`` (no observation, or one of
     the ``X`` configurations). Each option's grasp is the actor's choice after that option's
@@ -208,6 +212,9 @@ class TrialSettings:
         object scaled against its mesh and the configurations' calibration offsets (drawn from
         ``seed``), the sensor's placement error and reading errors per reading (drawn from
         ``(seed, i, x, j)``). ``ideal`` = the exact twin (``voa trial`` defaults to ``lab``).
+    helper_noise_std : float or None
+        The ``helper_model`` policy's own sensor model: Gaussian reading noise std [m]
+        (``P_h``); None = ``noise_std``.
     """
 
     artifact: str
@@ -224,6 +231,7 @@ class TrialSettings:
     helper_samples: int = 32
     artifact_sha: str = ""
     twin_profile: str = "ideal"
+    helper_noise_std: float | None = None
 
     def __post_init__(self) -> None:
         bad = [p for p in self.policies if p not in POLICIES]
@@ -239,6 +247,10 @@ class TrialSettings:
             raise ValueError("drop_height and object_mass must be positive")
         if not math.isfinite(self.sensing_cost):
             raise ValueError("sensing_cost must be finite")
+        if self.helper_noise_std is not None and not (
+            math.isfinite(self.helper_noise_std) and self.helper_noise_std >= 0
+        ):
+            raise ValueError("helper_noise_std must be None or a finite value >= 0")
         if self.budget < 1 or self.helper_samples < 1:
             raise ValueError("budget and helper_samples must be >= 1")
         if self.collision not in ("auto", "hull", "coacd"):
@@ -468,7 +480,8 @@ class EpisodeRunner:
         """The helper's own-model VOA (built on first use: it precomputes per configuration)."""
         if self._own_model is None:
             m = self.model
-            sd = self.settings.noise_std
+            hn = self.settings.helper_noise_std
+            sd = self.settings.noise_std if hn is None else hn
             noise = (
                 StochasticSensorModel(range_noise_std=sd)
                 if m.sensor_type == "lidar"
