@@ -92,6 +92,12 @@ def main() -> int:
     ap.add_argument("--artifact", help="artifact directory (default: the mug with the lidar)")
     ap.add_argument("--episodes", type=int, default=24, help="episodes per measurement")
     ap.add_argument("--noise", type=float, default=0.005, help="reading noise std (m)")
+    ap.add_argument(
+        "--profile",
+        default="ideal",
+        choices=["ideal", "lab", "datasheet"],
+        help="the twin's imperfections (ideal: the figures in docs/reproduction.md)",
+    )
     args = ap.parse_args()
 
     from voa_trials.closed_loop import (
@@ -103,7 +109,9 @@ def main() -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         art = _artifact(args.artifact, Path(tmp))
-        settings = TrialSettings(artifact=str(art.resolve()), noise_std=args.noise, seed=0)
+        settings = TrialSettings(
+            artifact=str(art.resolve()), noise_std=args.noise, seed=0, twin_profile=args.profile
+        )
         n = int(args.episodes)
         print(f"artifact {art}; policies {', '.join(POLICIES)}; {os.cpu_count()} cores")
 

@@ -268,7 +268,8 @@ class Soak:
         common = {"artifact_dir": str(self.artifact)}
         if name == "sim_world":
             remap = ["-r", f"{names.SCAN_TOPIC}:={SIM_SCAN_TOPIC}"]
-            argv = python_node("x", *params_file_args(sim_files), *remap, params=common)
+            params = {**common, "twin_profile": a.profile}
+            argv = python_node("x", *params_file_args(sim_files), *remap, params=params)
             return [sys.executable, str(REPO / "bench" / "soak_sim_world.py"), *argv[3:]]
         if name == "lds01_driver":
             # lab.yaml, as lab.launch.py: its lds01_driver section; the port is the pty link
@@ -1045,6 +1046,8 @@ def soak_state(soak: Soak) -> dict[str, Any]:
             "revolutions_dropped": soak.lidar.revolutions_dropped,
             "plugs": soak.lidar.plugs,
             "unplugs": soak.lidar.unplugs,
+            "twin_packets_lost": soak.lidar.packets_lost,
+            "twin_profile": soak.args.profile,
         },
     }
 
@@ -1138,6 +1141,9 @@ def markdown(
         "",
         f"Command: `{command}`",
         "",
+        f"* twin profile of sim_world: {s['lidar'].get('twin_profile', 'ideal (before profiles)')}"
+        f"; LDS-01 packets the twin lost (not sent on the pty): "
+        f"{s['lidar'].get('twin_packets_lost', 0)}",
         f"* episodes: {s['episodes']} (wall {s['wall_s'] / 60:.1f} min, "
         f"{s['wall_s'] / max(1, s['episodes']):.1f} s per episode with start-up)",
         f"* ended with a GraspOutcome: {s['with_outcome']}; with a reason (or a success): "
@@ -1370,6 +1376,12 @@ def main(argv: list[str] | None = None) -> int:
         "--sensor", default="lidar", choices=["lidar"], help="the LDS-01 is in the loop: lidar only"
     )
     ap.add_argument("--artifacts", default=str(REPO / "build" / "artifacts"))
+    ap.add_argument(
+        "--profile",
+        default="lab",
+        choices=["ideal", "lab", "datasheet"],
+        help="the twin's imperfections in sim_world (default lab, as sim.yaml)",
+    )
     ap.add_argument("--disk-mb", type=int, default=256, help="tmpfs holding the bags (MB)")
     ap.add_argument(
         "--min-free-mb",

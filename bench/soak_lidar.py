@@ -66,6 +66,7 @@ class PtyLidar:
         self.revolutions_dropped = 0  # written while unplugged, or the pty buffer was full
         self.plugs = 0
         self.unplugs = 0
+        self.packets_lost = 0  # packets the twin lost (all beams NaN), not sent
 
     @property
     def plugged(self) -> bool:
@@ -105,6 +106,13 @@ class PtyLidar:
             self.revolutions_dropped += 1
             return False
         data = packets_for_revolution(LDS01_RPM, device_ranges_mm(ranges_m, range_min, range_max))
+        # a packet whose beams are all NaN (the twin's lost packet) is not sent at all, as a
+        # packet lost on the serial link: the driver then reports its beams NaN itself
+        lost = np.isnan(np.asarray(ranges_m, dtype=np.float64))[::-1].reshape(60, 6).all(axis=1)
+        if lost.any():
+            size = len(data) // 60
+            data = b"".join(data[i * size : (i + 1) * size] for i in range(60) if not lost[i])
+            self.packets_lost += int(lost.sum())
         try:
             n = os.write(self._master, data)
         except OSError as exc:
