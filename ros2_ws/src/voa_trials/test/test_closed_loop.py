@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from voa_trials.closed_loop import (
@@ -30,22 +30,15 @@ pytestmark = pytest.mark.timeout(900)
 ONE_OBSERVATION = ("no_help", "voa", "random", "helper_model")
 
 
-def _wilson_literal(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson (1927): (p + z^2/2n -+ z sqrt(p q / n + z^2 / 4n^2)) / (1 + z^2 / n)."""
-    p = k / n
-    q = 1.0 - p
-    a = p + z**2 / (2 * n)
-    b = z * math.sqrt(p * q / n + z**2 / (4 * n**2))
-    c = 1 + z**2 / n
-    return (a - b) / c, (a + b) / c
-
-
 @pytest.mark.parametrize("k,n", [(0, 10), (5, 10), (10, 10), (7, 20), (1, 200), (137, 200)])
-def test_wilson_interval_matches_the_formula(k: int, n: int) -> None:
+def test_wilson_interval_matches_scipy(k: int, n: int) -> None:
+    """An independent implementation as the reference: scipy's binomtest Wilson interval."""
+    from scipy.stats import binomtest
+
+    want = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
     lo, hi = wilson_interval(k, n)
-    want_lo, want_hi = _wilson_literal(k, n)
-    assert lo == pytest.approx(max(0.0, want_lo), abs=1e-12)
-    assert hi == pytest.approx(min(1.0, want_hi), abs=1e-12)
+    assert lo == pytest.approx(want.low, abs=1e-12)
+    assert hi == pytest.approx(want.high, abs=1e-12)
     assert 0.0 <= lo <= k / n <= hi <= 1.0
 
 
@@ -76,16 +69,23 @@ def test_paired_difference_and_summary_on_handmade_episodes() -> None:
         for i, (a, b) in enumerate(pairs)
     ]
     d = paired_difference(res, "voa", "no_help")
-    diffs = np.array([float(a) - float(b) for a, b in pairs])
-    assert d.mean == pytest.approx(diffs.mean())
-    half = 1.959963984540054 * diffs.std(ddof=1) / math.sqrt(len(diffs))
-    assert (d.low, d.high) == (pytest.approx(d.mean - half), pytest.approx(d.mean + half))
+    # By hand: differences (1, 0, 0, 1, -1), mean 0.2, sample variance 2.8 / 4 = 0.7, standard
+    # error sqrt(0.7 / 5) = 0.374166, half width 1.959964 * 0.374166 = 0.733351.
+    assert d.mean == pytest.approx(0.2)
+    assert (d.low, d.high) == (
+        pytest.approx(-0.533351, abs=1e-6),
+        pytest.approx(0.933351, abs=1e-6),
+    )
+    from scipy.stats import norm
+
+    want = norm.interval(0.95, loc=0.2, scale=math.sqrt(0.7 / 5))
+    assert (d.low, d.high) == (pytest.approx(want[0], abs=1e-9), pytest.approx(want[1], abs=1e-9))
     assert (d.a_only, d.b_only) == (2, 1)
     assert d.score_mean == pytest.approx(0.5) and d.score_low == pytest.approx(0.5)
     s = {x.policy: x for x in summarise(res)}
     assert s["voa"].successes == 3 and s["voa"].n == 5
     assert s["voa"].mean_realised_gain == pytest.approx(0.5)
-    assert s["voa"].mean_physical_gain == pytest.approx(diffs.mean())
+    assert s["voa"].mean_physical_gain == pytest.approx(0.2)
     assert s["no_help"].mean_physical_gain == 0.0
 
 
@@ -106,6 +106,8 @@ def test_settings_are_checked() -> None:
         TrialSettings(artifact="x", budget=0)
     with pytest.raises(ValueError):
         TrialSettings(artifact="x", drop_mode="thrown")
+    with pytest.raises(ValueError, match="helper_noise_std"):
+        TrialSettings(artifact="x", helper_noise_std=-0.01)
 
 
 # ------------------------------------------------------------------------------ the mug
@@ -175,34 +177,89 @@ def test_oracle_is_the_best_option_in_hindsight(
     runner.close()
 
 
-def test_policies_share_drops_readings_and_grasp_outcomes(
-    mug_results: list[EpisodeResult], mug_settings: TrialSettings
-) -> None:
+@pytest.fixture(scope="module")
+def replayed_grasps(
+    mug_settings: TrialSettings, mug_results: list[EpisodeResult]
+) -> list[dict[str, int]]:
+    """Per episode, every policy's grasp recomputed by a fresh runner: the same drop, the
+    readings of the configurations that policy observed (episode i's j-th reading from x is
+    seeded by (i, x, j) alone), the actor's update from its prior. No physics."""
+    from voa_trials.closed_loop import EpisodeRunner, _Episode
+
+    runner = EpisodeRunner(mug_settings)
+    out = []
     for r in mug_results:
+        tp = runner.drop(r.episode_seed).pose
+        ep = _Episode(runner, r.episode, tp.as_array(), r.nearest_pose)
+        out.append({p: ep.actor_after(o.configs).grasp for p, o in r.outcomes.items()})
+    runner.close()
+    return out
+
+
+def test_policies_share_drops_readings_and_grasp_outcomes(
+    mug_results: list[EpisodeResult],
+    mug_settings: TrialSettings,
+    replayed_grasps: list[dict[str, int]],
+) -> None:
+    for r, replay in zip(mug_results, replayed_grasps, strict=True):
         assert set(r.outcomes) == set(POLICIES)
         assert r.episode_seed == episode_seed(mug_settings.seed, r.episode)
         attempts = {g: (ok, s) for g, ok, s in r.attempts}
-        for o in r.outcomes.values():
+        for p, o in r.outcomes.items():
             # every policy's grasp was attempted once in this episode, with that outcome
             assert attempts[o.grasp][0] == o.success
             assert attempts[o.grasp][1] == pytest.approx(o.model_score, nan_ok=True)
-        # the same configuration observed gives the same reading, hence the same grasp
-        voa, rnd = r.outcomes["voa"], r.outcomes["random"]
-        if voa.configs == rnd.configs:
-            assert voa.grasp == rnd.grasp
+            # and it is the actor's choice after the readings of what it observed, whichever
+            # policy observed them: the same configuration gives the same reading and grasp
+            assert o.grasp == replay[p], (r.episode, p)
         assert r.outcomes["no_help"].grasp == r.no_help_grasp
         assert r.no_help_success == r.outcomes["no_help"].success
+    # Not vacuous: in some episode two policies observed the same configurations.
+    assert any(
+        len({o.configs for o in r.outcomes.values() if o.configs})
+        < sum(bool(o.configs) for o in r.outcomes.values())
+        for r in mug_results
+    )
 
 
 def test_sequential_starts_with_the_voa_choice_and_keeps_the_budget(
-    mug_results: list[EpisodeResult], mug_settings: TrialSettings
+    mug_results: list[EpisodeResult],
+    mug_settings: TrialSettings,
+    replayed_grasps: list[dict[str, int]],
 ) -> None:
-    for r in mug_results:
+    for r, replay in zip(mug_results, replayed_grasps, strict=True):
         seq, voa = r.outcomes["sequential"], r.outcomes["voa"]
-        assert len(seq.configs) <= mug_settings.budget
+        assert 1 <= len(seq.configs) <= mug_settings.budget  # the VOA on the prior is > 0
         assert seq.configs[:1] == voa.configs
-        if len(seq.configs) == 1:  # it stopped after one: the same actor choice as voa
-            assert seq.grasp == voa.grasp
+        # Its grasp is the actor's after all of its readings (after one: voa's grasp, since
+        # the first configuration and its reading are voa's).
+        assert seq.grasp == replay["sequential"]
+
+
+def test_helper_model_differs_when_its_sensor_model_does(mug_artifact: Path) -> None:
+    """tau1 (the artifact's 8 mm margin) and 5 mm reading noise in the simulator. A helper
+    whose own model assumes 10 mm noise expects every reading to miss the margin of every pose
+    (no update, VOA 0) and declines, where the shared-model VOA (noise-free prediction) is
+    positive and the voa policy senses. With a noise-free helper model the two policies are
+    the same decision (same VOA, same tie rule)."""
+    base = TrialSettings(
+        artifact=str(mug_artifact),
+        update_function="lidar_equivalence",
+        noise_std=0.005,
+        seed=5,
+        policies=("voa", "helper_model"),
+        helper_samples=16,
+    )
+    pessimist = run_episodes(replace(base, helper_noise_std=0.01), 2)
+    exact = run_episodes(replace(base, helper_noise_std=0.0), 2)
+    for r, e in zip(pessimist, exact, strict=True):
+        voa, own = r.outcomes["voa"], r.outcomes["helper_model"]
+        assert len(voa.configs) == 1 and voa.predicted_voa > 0.0
+        assert own.configs == () and own.predicted_voa == 0.0
+        assert e.outcomes["helper_model"].configs == e.outcomes["voa"].configs == voa.configs
+        assert e.outcomes["helper_model"].predicted_voa == pytest.approx(
+            e.outcomes["voa"].predicted_voa, abs=1e-12
+        )
 
 
 def test_cli_writes_markdown_json_and_plot(mug_artifact: Path, tmp_path: Path) -> None:
