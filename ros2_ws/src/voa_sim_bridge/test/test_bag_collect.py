@@ -167,7 +167,10 @@ def test_noisy_dataset_evaluates_end_to_end(mug: Path, tmp_path: Path) -> None:
     # no --artifact: the dataset names its artifact
     assert voa_main(["evaluate", str(bag), "--out", str(out), "--quiet"]) == 0
     md = (out / "report.md").read_text()
-    assert "### mug (lidar)" in md and "'predicted' backend, noise std 0.004 m" in md
+    assert (
+        "### mug (lidar)" in md
+        and "'predicted' backend, twin profile 'ideal', noise std 0.004 m" in md
+    )
     for tau in ("tau1", "tau2", "tau3"):
         assert f"| mug | {tau} |" in md
 

@@ -162,6 +162,9 @@ def run(args: argparse.Namespace) -> int:
                 placement_xy=placement[0],
                 placement_yaw=placement[1],
                 seed=args.seed,
+                # the paper's tables are measured on the exact twin plus the documented noise
+                # and placement error; the lab's imperfections are voa collect --profile lab
+                profile="ideal",
                 progress=progress,
             )
             tm["collect"] = time.perf_counter() - t0
@@ -186,6 +189,7 @@ def run(args: argparse.Namespace) -> int:
             else "the specs' grasp-score provider (analytic)"
         ),
         "backend": args.backend,
+        "twin_profile": "ideal",
         "lidar_noise_m": args.lidar_noise,
         "depth_noise_m": args.depth_noise,
         "placement_xy_std_m": args.placement_xy if args.backend == "mujoco" else 0.0,
@@ -200,7 +204,8 @@ def run(args: argparse.Namespace) -> int:
     text = report.read_text()
     head = (
         f"Reproduction settings: grasp scores from {settings['grasp_scores']}; observations "
-        f"from the '{args.backend}' backend with noise std {args.lidar_noise} m (lidar), "
+        f"from the '{args.backend}' backend, twin profile ideal (the exact twin), with noise "
+        f"std {args.lidar_noise} m (lidar), "
         f"{args.depth_noise} m (depth), object placement error std "
         f"{settings['placement_xy_std_m']} m / {settings['placement_yaw_std_rad']} rad, seed "
         f"{args.seed}; total "
