@@ -20,6 +20,8 @@ __all__ = [
     "DH_A",
     "DH_ALPHA",
     "JOINT_LIMITS",
+    "JOINT_SPEED_LIMITS",
+    "joint_limit_violation",
     "forward_kinematics",
     "forward_kinematics_all",
     "inverse_kinematics",
@@ -34,8 +36,39 @@ DH_D = np.array([0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996])
 DH_A = np.array([0.0, -0.425, -0.3922, 0.0, 0.0, 0.0])
 #: DH twists about x_i (rad), UR5e.
 DH_ALPHA = np.array([np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0])
-#: Hardware joint limits (rad): every UR5e joint turns +-360 degrees.
-JOINT_LIMITS = np.array([[-2 * np.pi, 2 * np.pi]] * 6)
+#: Joint position limits (rad), (6, 2) lower/upper: +-2 pi (+-360 degrees) for every joint but
+#: the elbow, +-pi for the elbow. UR states a +-360 degree working range for all six joints, but
+#: its own robot description limits the elbow to +-180 degrees: beyond about +-pi the upper arm
+#: runs into the forearm (the shoulder-lift link is in the way), so no elbow motion can cross it.
+JOINT_LIMITS = np.array(
+    [
+        [-2 * np.pi, 2 * np.pi],  # shoulder_pan
+        [-2 * np.pi, 2 * np.pi],  # shoulder_lift
+        [-np.pi, np.pi],  # elbow
+        [-2 * np.pi, 2 * np.pi],  # wrist_1
+        [-2 * np.pi, 2 * np.pi],  # wrist_2
+        [-2 * np.pi, 2 * np.pi],  # wrist_3
+    ]
+)
+JOINT_LIMITS.setflags(write=False)
+#: Joint speed limits (rad/s), (6,): UR states 180 degrees/s for every UR5e joint (base,
+#: shoulder, elbow and the three wrists).
+JOINT_SPEED_LIMITS = np.full(6, np.pi)
+JOINT_SPEED_LIMITS.setflags(write=False)
+#: Joint names in order, for messages.
+_JOINT_NAMES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+
+
+def joint_limit_violation(q: ArrayLike, limits: ArrayLike | None = None) -> str | None:
+    """Why ``q`` (6,) rad lies outside ``limits`` ((6, 2) rad, default :data:`JOINT_LIMITS`), or
+    None when every joint is within them (limits included)."""
+    qa = np.asarray(q, dtype=np.float64).reshape(6)
+    lim = JOINT_LIMITS if limits is None else np.asarray(limits, dtype=np.float64)
+    bad = (qa < lim[:, 0]) | (qa > lim[:, 1])
+    if not np.any(bad):
+        return None
+    j = int(np.argmax(bad))
+    return f"{_JOINT_NAMES[j]} at {qa[j]:.4f} rad outside [{lim[j, 0]:.4f}, {lim[j, 1]:.4f}]"
 
 
 class IKError(ValueError):
@@ -185,11 +218,14 @@ def inverse_kinematics(
     tol_rot: float = 1e-4,
     max_iter: int = 200,
     damping: float = 1e-3,
+    joint_limits: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
     """Joint angles that put ``tool0`` at ``t_goal``, found by damped least squares from a seed.
 
     The solution stays on the branch of the seed (elbow, wrist, shoulder), which is what a
-    ``movel`` from the current joint state needs. Angles are returned within +-pi of the seed.
+    ``movel`` from the current joint state needs. Angles are returned within +-pi of the seed,
+    and must lie within ``joint_limits`` ((6, 2) rad, default :data:`JOINT_LIMITS`): the same
+    pose 2 pi further on is no solution, since reaching it means turning through the limit.
 
     Parameters
     ----------
@@ -201,7 +237,8 @@ def inverse_kinematics(
     Raises
     ------
     IKError
-        If the pose is not reached within ``tol_pos`` (m) and ``tol_rot`` (rad).
+        If the pose is not reached within ``tol_pos`` (m) and ``tol_rot`` (rad), or only
+        outside the joint limits.
     """
     goal = np.asarray(t_goal, dtype=np.float64)
     q = np.asarray(q_seed, dtype=np.float64).copy()
@@ -213,7 +250,11 @@ def inverse_kinematics(
     for _ in range(max_iter):
         err = _pose_error(forward_kinematics(q), goal)
         if np.linalg.norm(err[:3]) < tol_pos and np.linalg.norm(err[3:]) < tol_rot:
-            return seed + (q - seed + np.pi) % (2 * np.pi) - np.pi
+            sol = seed + (q - seed + np.pi) % (2 * np.pi) - np.pi
+            why = joint_limit_violation(sol, joint_limits)
+            if why is not None:
+                raise IKError(f"IK solution outside the joint limits: {why}")
+            return sol
         jac = _jacobian(q)
         step = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(6), err)
         norm = np.linalg.norm(step)

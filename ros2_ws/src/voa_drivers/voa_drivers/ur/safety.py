@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from voa_core.ur5e_kinematics import (
     JOINT_LIMITS,
+    JOINT_SPEED_LIMITS,
     forward_kinematics,
     forward_kinematics_all,
     pose_vector_to_matrix,
@@ -119,11 +120,13 @@ class SafetyLimits:
     Attributes
     ----------
     joint_lower, joint_upper : (6,) float
-        Joint limits (rad); must lie within the hardware limits ``JOINT_LIMITS``.
+        Joint limits (rad); must lie within the UR5e limits ``JOINT_LIMITS`` (+-2 pi, the
+        elbow +-pi).
     workspace_min, workspace_max : (3,) float
         Axis-aligned box in the base frame (m) for every arm point (:meth:`arm_points`).
     max_joint_speed : float
-        rad/s cap for ``movej`` ``v``.
+        rad/s cap for ``movej`` ``v``; at most the UR5e joint speed limit (``JOINT_SPEED_LIMITS``,
+        pi rad/s).
     max_joint_acc : float
         rad/s^2 cap for ``movej`` ``a``.
     max_tool_speed : float
@@ -165,7 +168,14 @@ class SafetyLimits:
         if np.any(self.joint_lower < JOINT_LIMITS[:, 0]) or np.any(
             self.joint_upper > JOINT_LIMITS[:, 1]
         ):
-            raise ValueError("joint limits exceed the UR5e hardware limits (+-2 pi)")
+            raise ValueError(
+                "joint limits exceed the UR5e hardware limits (+-2 pi, elbow +-pi; JOINT_LIMITS)"
+            )
+        if self.max_joint_speed > float(np.min(JOINT_SPEED_LIMITS)):
+            raise ValueError(
+                f"max_joint_speed {self.max_joint_speed:g} rad/s exceeds the UR5e joint speed "
+                f"limit {float(np.min(JOINT_SPEED_LIMITS)):g} rad/s (JOINT_SPEED_LIMITS)"
+            )
         if np.any(self.workspace_min >= self.workspace_max):
             raise ValueError("workspace_min must be below workspace_max on every axis")
         self.check_tcp_offset(self.tcp_offset)
