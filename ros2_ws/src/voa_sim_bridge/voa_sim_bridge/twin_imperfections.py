@@ -17,8 +17,8 @@ Profiles (:data:`PROFILES`)
     ``voa evaluate``) matches the paper's lab Table I (docs/reproduction.md, "How far the twin
     is from the lab").
 ``datasheet``
-    The LDS-01 datasheet's limits read as two standard deviations (the vendor's worst case),
-    the D4xx's published RMS error; a pessimistic bound, not a calibration.
+    ``lab`` with the LDS-01's errors at the datasheet's limits read as two standard deviations
+    (the vendor's worst case): a pessimistic bound on the lidar, not a calibration.
 
 Which draw is per what
 ----------------------
@@ -368,15 +368,7 @@ _DATASHEET = TwinProfile(
         packet_loss_prob=0.005,
         quantum_m=0.001,
     ),
-    depth=DepthErrorModel(
-        noise_at_1m=0.008,
-        edge_invalid_prob=0.5,
-        edge_jump_m=0.01,
-        shadow_baseline_m=0.05,
-        specular_hole_frac=0.1,
-        specular_hole_radius_px=1.5,
-        quantum_m=0.001,
-    ),
+    depth=_LAB.depth,
     placement=_LAB.placement,
 )
 
