@@ -9,6 +9,9 @@ lidar_object  one real scan against the 256 predicted scans (the actor's Bayes u
               2 % 0.0 and a few -inf beams. Target: <= 2x.
 lidar_dense   as ``lidar_object`` but the real scan also has a return (a wall at 1-3 m) on every
               other beam, so the mixture is evaluated on almost every beam. Target: <= 2x.
+lidar_worst   (informational) every predicted scan returns on every beam (e.g. predictions
+              that include walls) and so does the real scan: the mixture is evaluated on all
+              256 x 360 pairs of beams, against tau2's three matrix-vector products.
 lidar_matrix  (informational) the 256 x 256 matrix ``matrix(pred, pred)`` of the artifact
               precompute: the mixture costs one exp/log per pair of beams where tau2 is three
               matrix products, so this ratio is far above 2 and is only reported.
@@ -96,6 +99,23 @@ def case_lidar(rounds: int, dense: bool) -> float:
     return t["model"] / t["tau2"]
 
 
+def case_worst(rounds: int) -> float:
+    rng = np.random.default_rng(5)
+    pred = rng.uniform(0.3, 3.0, (P, B))
+    real = pred[3:4] + rng.normal(0.0, 0.01, (1, B))
+    tau2 = simlib.get("lidar_exp_norm", max_range=3.5)
+    model = simlib.get("lidar_beam_model")
+    t = interleaved_best(
+        {
+            "tau2": lambda: tau2.log_matrix(real, pred),
+            "model": lambda: model.log_matrix(real, pred),
+        },
+        rounds,
+        inner=10,
+    )
+    return t["model"] / t["tau2"]
+
+
 def case_matrix(rounds: int) -> tuple[float, float]:
     rng = np.random.default_rng(3)
     pred = object_scans(rng, P)
@@ -146,6 +166,10 @@ def main(argv: list[str] | None = None) -> int:
             f"{label:13s} lidar_beam_model / lidar_exp_norm (1 x {P} log_matrix): {ratio:5.2f}x"
             f"  target <= {TARGET:.0f}x  {'OK' if met else 'MISSED'}"
         )
+    print(
+        f"lidar_worst   lidar_beam_model / lidar_exp_norm (1 x {P}, all beams return): "
+        f"{case_worst(rounds):5.2f}x  (informational)"
+    )
     ratio, secs = case_matrix(rounds)
     print(
         f"lidar_matrix  lidar_beam_model / lidar_exp_norm ({P} x {P} matrix): {ratio:5.1f}x"

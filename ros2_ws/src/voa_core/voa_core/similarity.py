@@ -97,6 +97,23 @@ Invalid pixels are set to 0 m for tau4. Matrices are returned as float64.
   ``d = cv2.matchShapes(ca, cb, CONTOURS_MATCH_I1)``, similarity ``exp(-k d)`` (default
   ``k = 1``). A mask whose largest contour encloses less than ``min_contour_area`` px^2 (default
   4) has no usable contour and is treated as empty: two such masks give 1, one gives 0.
+
+Calibrated likelihoods (issue 21)
+---------------------------------
+Two proper measurement models, built by :func:`get` but listed by :func:`likelihood_names`, not
+:func:`names` (which stays tau1-tau6, the defaults of specs and evaluations):
+
+* ``lidar_beam_model`` (:class:`LidarBeamModel`): the per-beam mixture of *Probabilistic
+  Robotics* ch. 6 (hit / short / max / random), with its own return probability on beams
+  predicted to have none, raised to a correlation exponent ``alpha``;
+* ``depth_pixel_model`` (:class:`DepthPixelModel`): a Gaussian + uniform residual on pixels
+  valid in both images and probabilities of the valid / invalid mismatches, same exponent.
+
+Both are **asymmetric**: the first argument is the real observation (its NaN beams are left out
+for every pose), the second the predicted one. ``log_likelihood(real, predicted)`` is the model's
+log density; ``log_matrix`` / ``matrix`` subtract a bound per real observation so that ``matrix``
+is in [0, 1] like the other similarities (Bayes-equivalent). Their parameters are fitted from
+real readings by :mod:`voa_core.likelihood_fit`.
 """
 
 from __future__ import annotations
@@ -1161,7 +1178,7 @@ class LidarBeamModel(Similarity):
         pb = self.readings(obs_b, allow_nan=False)
         if rb.z.shape[1] != pb.z.shape[1]:
             raise ValueError(f"scans have {rb.z.shape[1]} and {pb.z.shape[1]} beams")
-        n_a, (n_b, n_beams) = rb.z.shape[0], pb.z.shape
+        n_a = rb.z.shape[0]
         # Categorical terms from counts: (real no return | real return) x predicted return in
         # one matrix product; "x predicted none" is the row total minus it.
         real_cat = np.concatenate([rb.no_return, rb.ret]).astype(np.float64)
@@ -1174,30 +1191,28 @@ class LidarBeamModel(Similarity):
         )
         # Real return x predicted return: the mixture, evaluated on the (pose, beam) entries
         # where the pose predicts a return (an object covers a sector: few), per real scan.
-        flat = np.flatnonzero(pb.ret)
+        flat, bounds, ii = _entries(pb.ret)
         if flat.size and rb.ret.any():
-            jj = flat // n_beams
-            ii = flat - jj * n_beams
             zh = pb.z.reshape(-1)[flat]
             amp, short = self._predicted_terms(zh)
-            ll += self._mixture(rb, jj, ii, zh, amp, short, n_b)
+            ll += self._mixture(rb, bounds, ii, zh, amp, short)
         ref = self._ref_beams(rb).sum(axis=1)
         return self.alpha * ll, self.alpha * ref
 
     def _mixture(
         self,
         rb: LidarReadings,
-        jj: NDArray[np.intp],
+        bounds: NDArray[np.intp],
         ii: NDArray[np.intp],
         zh: NDArray[np.float64],
         amp: NDArray[np.float64],
         short: NDArray[np.float64],
-        n_b: int,
     ) -> NDArray[np.float64]:
         """``sum_i log p(z_ki | zhat_ji)`` over the beams where real scan ``k`` and pose ``j``
-        both have a return, ``(n_a, n_b)``; the predicted returns are the entries ``(jj, ii)``
-        (pose, beam) with ranges ``zh`` and terms ``amp``, ``short`` (1/m)."""
-        n_a = rb.z.shape[0]
+        both have a return, ``(n_a, n_b)``. The predicted returns are entries in pose-major
+        order (pose ``j``: ``bounds[j]:bounds[j + 1]``) on beams ``ii`` with ranges ``zh`` and
+        terms ``amp``, ``short`` (1/m), see :func:`_entries`."""
+        n_a, n_b = rb.z.shape[0], bounds.shape[0] - 1
         inv2s2 = 1.0 / (2.0 * self.sigma**2)
         u_rand = self.w_rand * self._u_range
         eta_min = float(_ndtr(np.array((self.max_range - self.min_range) / self.sigma))) - 0.5
@@ -1208,12 +1223,13 @@ class LidarBeamModel(Similarity):
         for k in range(n_a):
             sel = rb.ret[k, ii]
             if sel.all():  # e.g. every predicted return is on a real return
-                i_e, j_e, zh_e, amp_e, short_e = ii, jj, zh, amp, short
+                i_e, zh_e, amp_e, short_e, b_e = ii, zh, amp, short, bounds
             else:
                 e = np.flatnonzero(sel)
                 if e.size == 0:
                     continue
-                i_e, j_e, zh_e, amp_e, short_e = ii[e], jj[e], zh[e], amp[e], short[e]
+                i_e, zh_e, amp_e, short_e = ii[e], zh[e], amp[e], short[e]
+                b_e = np.searchsorted(e, bounds)
             z = rb.z[k, i_e]
             if self.w_short > 0.0:
                 p = short_e * ez_all[k, i_e]
@@ -1224,8 +1240,32 @@ class LidarBeamModel(Similarity):
             _add_gauss(p, zh_e - z, amp_e, inv2s2, cut2)
             with np.errstate(divide="ignore"):
                 np.log(p, out=p)
-            mix[k] = np.bincount(j_e, weights=p, minlength=n_b)
+            mix[k] = _segment_sums(p, b_e)
         return mix
+
+
+def _entries(
+    mask: NDArray[np.bool_],
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    """True entries of a 2-D mask ``(n, m)`` in row-major order: flat indices, row bounds
+    ``(n + 1,)`` (row ``j`` is ``bounds[j]:bounds[j + 1]``) and column of each entry."""
+    n, m = mask.shape
+    flat = np.flatnonzero(mask)
+    counts = mask.sum(axis=1)
+    bounds = np.zeros(n + 1, dtype=np.intp)
+    np.cumsum(counts, out=bounds[1:])
+    cols = flat - np.repeat(np.arange(n, dtype=np.intp) * m, counts)
+    return flat, bounds, cols
+
+
+def _segment_sums(values: NDArray[np.float64], bounds: NDArray[np.intp]) -> NDArray[np.float64]:
+    """Sums of ``values[bounds[j]:bounds[j + 1]]`` for every ``j`` (0 for empty segments)."""
+    out = np.zeros(bounds.shape[0] - 1)
+    nonempty = bounds[1:] > bounds[:-1]
+    if nonempty.any():
+        # Empty segments have no length, so consecutive non-empty starts delimit the segments.
+        out[nonempty] = np.add.reduceat(values, bounds[:-1][nonempty])
+    return out
 
 
 def _ndtr(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -1364,7 +1404,7 @@ class DepthPixelModel(DepthSimilarity):
         c_inv = max(self.p_dropout, 1.0 - self.p_spurious)
         lv, li = _safe_log(c_valid), _safe_log(c_inv)
         out = np.where(vr, 0.0 if lv == -math.inf else lv, 0.0 if li == -math.inf else li)
-        return out.reshape(vr.shape[0], -1)
+        return out.reshape(vr.shape[0], vr.shape[1] * vr.shape[2])
 
     def _log_lik_and_ref(
         self, obs_a: ArrayLike, obs_b: ArrayLike
@@ -1373,8 +1413,9 @@ class DepthPixelModel(DepthSimilarity):
         dp, vp = _depth64(obs_b)
         self._pair_shapes(dr, dp)
         n_a, n_b = dr.shape[0], dp.shape[0]
-        fr, vrf = dr.reshape(n_a, -1), vr.reshape(n_a, -1).astype(np.float64)
-        fp, vpf = dp.reshape(n_b, -1), vp.reshape(n_b, -1).astype(np.float64)
+        npx = dr.shape[1] * dr.shape[2]
+        fr, vrf = dr.reshape(n_a, npx), vr.reshape(n_a, npx).astype(np.float64)
+        fp, vpf = dp.reshape(n_b, npx), vp.reshape(n_b, npx).astype(np.float64)
         l_vv, l_pv, l_rv, l_nn = self._log_consts()
         n_vv = vrf @ vpf.T  # counts from one product and the row / column totals
         n_pv = vpf.sum(axis=1)[None, :] - n_vv
@@ -1392,9 +1433,9 @@ class DepthPixelModel(DepthSimilarity):
         u = (1.0 - self.w_hit) / self.max_depth
         inv2s2 = 1.0 / (2.0 * self.sigma**2)
         cut2 = _gauss_cut2(a_hit, u, self.sigma)
-        jj, ii = np.nonzero(vp.reshape(n_b, -1))
-        dh = fp[jj, ii]
-        vr_flat = vr.reshape(n_a, -1)
+        flat, bounds, ii = _entries(vp.reshape(n_b, npx))
+        dh = fp.reshape(-1)[flat]
+        vr_flat = vr.reshape(n_a, npx)
         mix = np.zeros((n_a, n_b))
         for k in range(n_a):
             e = np.flatnonzero(vr_flat[k, ii])
@@ -1404,7 +1445,7 @@ class DepthPixelModel(DepthSimilarity):
             _add_gauss(p, dh[e] - fr[k, ii[e]], a_hit, inv2s2, cut2)
             with np.errstate(divide="ignore"):
                 np.log(p, out=p)
-            mix[k] = np.bincount(jj[e], weights=p, minlength=n_b)
+            mix[k] = _segment_sums(p, np.searchsorted(e, bounds))
         ll += mix
         ref = self._ref_pixels(vr).sum(axis=1)
         return self.alpha * ll, self.alpha * ref
