@@ -424,3 +424,44 @@ def test_collect_records_the_profile_in_the_dataset(artifacts, tmp_path) -> None
     assert TwinProfile.from_dict(ds.info["twin_profile_params"]) == PROFILES["lab"]
     with pytest.raises(ValueError, match="twin profile"):
         collect_dataset(m, tmp_path / "bag2", backend="predicted", profile="lab")
+
+
+#: The paper's lab Table I for HOLDER: lidar mean error per configuration I-IV (mm), depth mean
+#: IoU per configuration I-VI.
+PAPER_LIDAR_MEAN_MM = (1.6, 3.9, 0.8, 3.0)
+PAPER_DEPTH_MEAN_IOU = (0.6, 0.5, 0.6, 0.6, 0.4, 0.3)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_lab_profile_gives_the_papers_table_one_for_holder(tmp_path) -> None:
+    """The acceptance of the lab profile, on the shipped HOLDER specs (``voa collect --profile
+    lab`` then Table I): lidar mean of the per-configuration means within [0.5, 2] x the paper's,
+    their spread at least half the paper's; depth mean IoU within 0.1 of the paper's."""
+    from voa_core.evaluation import load_dataset, table_one
+    from voa_sim_bridge.collect import collect_dataset
+
+    means = {}
+    for sensor in ("lidar", "depth"):
+        art = tmp_path / sensor
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "voa_core.cli",
+                "prepare",
+                f"endstop_holder_{sensor}",
+                "--out",
+                str(art),
+                "--quiet",
+            ],
+            check=True,
+        )
+        m = load_artifact(art)
+        bag = collect_dataset(m, tmp_path / f"bag_{sensor}", profile="lab", seed=0)
+        means[sensor] = np.array([r.mean for r in table_one(m, load_dataset([bag], m))])
+    paper = float(np.mean(PAPER_LIDAR_MEAN_MM))
+    lidar = means["lidar"]
+    assert 0.5 * paper <= lidar.mean() <= 2.0 * paper
+    assert np.ptp(lidar) >= 0.5 * np.ptp(PAPER_LIDAR_MEAN_MM)
+    assert abs(means["depth"].mean() - float(np.mean(PAPER_DEPTH_MEAN_IOU))) <= 0.1
