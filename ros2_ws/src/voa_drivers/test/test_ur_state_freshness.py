@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from voa_drivers.errors import DriverTimeout, ProtocolError
-from voa_drivers.ur import RTDEClient, URController
+from voa_drivers.ur import MotionTimeouts, RTDEClient, URController
 from voa_drivers.ur.motion import MIN_STATE_AGE_S, STATE_AGE_PERIODS
 from voa_drivers.ur.rtde import RuntimeState
 
@@ -208,12 +208,15 @@ def _pkt(t: str, payload: bytes = b"") -> bytes:
     return struct.pack(">HB", 3 + len(payload), ord(t)) + payload
 
 
-def _data(timestamp: float) -> bytes:
-    return _pkt("U", _DATA.pack(1, timestamp, *[0.0] * 6, *[0.0] * 6, 7, 1, 1, 0, 0))
+def _data(timestamp: float, q: tuple[float, ...] = (0.0,) * 6) -> bytes:
+    return _pkt("U", _DATA.pack(1, timestamp, *q, *[0.0] * 6, 7, 1, 1, 0, 0))
 
 
-def _serve(packages: list[bytes]) -> tuple[socket.socket, threading.Thread, threading.Event]:
-    """A one-connection RTDE server on 127.0.0.1: the handshake, then ``packages``."""
+def _serve(
+    packages: list[bytes], connections: int = 1
+) -> tuple[socket.socket, threading.Thread, threading.Event]:
+    """An RTDE server on 127.0.0.1 for ``connections`` sessions one after the other: the
+    handshake, then ``packages``, then it waits for the client to close."""
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
     srv.listen(1)
@@ -229,21 +232,37 @@ def _serve(packages: list[bytes]) -> tuple[socket.socket, threading.Thread, thre
             left -= len(conn.recv(left))
         return chr(t)
 
+    def session(conn: socket.socket) -> None:
+        for reply in (
+            _pkt("V", b"\x01"),
+            _pkt("v", struct.pack(">IIII", 5, 15, 0, 0)),
+            _pkt("O", b"\x01" + _TYPES.encode()),
+            _pkt("S", b"\x01"),
+        ):
+            recv_packet(conn)
+            conn.sendall(reply)
+        for p in packages:
+            conn.sendall(p)
+            time.sleep(0.01)
+        conn.settimeout(0.05)
+        while not done.is_set():
+            try:
+                if not conn.recv(4096):
+                    return  # the client closed
+            except TimeoutError:
+                continue
+
     def run() -> None:
-        conn, _ = srv.accept()
-        with conn:
-            for reply in (
-                _pkt("V", b"\x01"),
-                _pkt("v", struct.pack(">IIII", 5, 15, 0, 0)),
-                _pkt("O", b"\x01" + _TYPES.encode()),
-                _pkt("S", b"\x01"),
-            ):
-                recv_packet(conn)
-                conn.sendall(reply)
-            for p in packages:
-                conn.sendall(p)
-                time.sleep(0.01)
-            done.wait(5.0)
+        for _ in range(connections):
+            try:
+                conn, _ = srv.accept()
+            except OSError:
+                return
+            with conn:
+                try:
+                    session(conn)
+                except OSError:
+                    pass
 
     th = threading.Thread(target=run, daemon=True)
     th.start()
@@ -292,3 +311,30 @@ def test_clock_drift_must_be_a_rate():
         RTDEClient("127.0.0.1", clock_drift=-0.1)
     with pytest.raises(ValueError, match="clock_drift"):
         RTDEClient("127.0.0.1", clock_drift=float("nan"))
+
+
+def test_a_state_with_nan_joints_is_a_protocol_error_and_nothing_is_sent():
+    """Not the plain ValueError of the limit check: a driver error naming the field."""
+    nan_q = (0.0, -1.57, float("nan"), -1.57, -1.57, 0.0)
+    srv, th, done = _serve([_data(1.0 + 0.008 * i, nan_q) for i in range(3)], connections=5)
+    with socket.socket() as unused:
+        unused.bind(("127.0.0.1", 0))
+        script_port = unused.getsockname()[1]  # nothing listens: a sent program would fail
+    try:
+        ur = URController(
+            "127.0.0.1",
+            rtde_port=srv.getsockname()[1],
+            script_port=script_port,
+            dashboard_port=None,
+            timeouts=MotionTimeouts(state=0.5, reconnect=1.0),
+        )
+        with ur:
+            with pytest.raises(ProtocolError, match=r"RTDE actual_q has non-finite values"):
+                ur.movej([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+            with pytest.raises(ProtocolError, match="non-finite"):
+                ur.movel([0.3, -0.1, 0.3, 0.0, 3.14, 0.0])
+        assert ur.programs_sent == 0
+    finally:
+        done.set()
+        srv.close()
+        th.join(5.0)

@@ -12,6 +12,13 @@ Grip success (:attr:`GripResult.success`): the gripper reports a grip **and** th
 is above the fully-closed width (the model's minimum external width) plus a margin; an empty
 close ends near the minimum width.
 
+Replies are typed and bounded: a flag must be an XML-RPC boolean, a width or force a finite
+number within :data:`WIDTH_BOUNDS_MM` / :data:`FORCE_BOUNDS_N`; anything else (a string
+``"False"``, ``inf``, ``nil``) is a :class:`~voa_drivers.errors.ProtocolError`, never a grip
+success or a raw ``TypeError``. Every call has a total deadline of ``timeout`` seconds (connect,
+send and the whole reply), not a timeout per socket operation that a slowly dripping server
+never trips.
+
 The same calls can be embedded in a URScript program through ``rpc_factory``
 (:meth:`TwoFG7Client.urscript_calls`), with every value validated and formatted as a number.
 """
@@ -19,8 +26,10 @@ The same calls can be embedded in a URScript program through ``rpc_factory``
 from __future__ import annotations
 
 import http.client
+import io
 import logging
 import math
+import socket
 import time
 import xmlrpc.client
 from dataclasses import dataclass
@@ -70,16 +79,100 @@ BUSY_SETTLE_S = 0.1
 FALLBACK_WIDTH_RANGE_MM = (1.0, 39.0)
 #: Width above the fully-closed width that counts as holding an object (mm).
 GRIP_MARGIN_MM = 1.0
+#: Plausible reported external widths (mm): the 2FG7's widest finger arrangement opens to about
+#: 73 mm, so a reply outside this range is no measurement.
+WIDTH_BOUNDS_MM = (0.0, 100.0)
+#: Plausible reported grip forces (N): the 2FG7 grips with at most 140 N.
+FORCE_BOUNDS_N = (0.0, 200.0)
+
+
+class _Deadline:
+    """The end of the XML-RPC call in progress (``time.monotonic()`` s), shared by the
+    transport's connection and socket."""
+
+    def __init__(self) -> None:
+        self.at = math.inf
+
+    def remaining(self) -> float:
+        """Seconds left; raises :class:`TimeoutError` once the deadline has passed."""
+        left = self.at - time.monotonic()
+        if left <= 0.0:
+            raise TimeoutError("XML-RPC call deadline passed")
+        return left
+
+
+class _DeadlineSocket:
+    """A socket whose every send and receive waits at most until the call's deadline (a plain
+    socket timeout restarts with every byte)."""
+
+    def __init__(self, sock: socket.socket, deadline: _Deadline) -> None:
+        self._sock = sock
+        self._deadline = deadline
+        # Like socket.socket: close() waits until the reply file made by makefile() is closed
+        # (http.client closes the connection while the response is still being read).
+        self._files = 0
+        self._close_requested = False
+
+    def _arm(self) -> None:
+        self._sock.settimeout(self._deadline.remaining())
+
+    def recv_into(self, buffer: Any, nbytes: int = 0, flags: int = 0) -> int:
+        self._arm()
+        return self._sock.recv_into(buffer, nbytes, flags)
+
+    def recv(self, bufsize: int, flags: int = 0) -> bytes:
+        self._arm()
+        return self._sock.recv(bufsize, flags)
+
+    def sendall(self, data: Any, flags: int = 0) -> None:
+        self._arm()
+        self._sock.sendall(data, flags)
+
+    def makefile(self, mode: str = "rb", *args: Any, **kwargs: Any) -> io.BufferedReader:
+        # http.client reads the reply through this file: it must read through _DeadlineSocket.
+        if mode != "rb":
+            raise ValueError(f"only binary reads are supported, got mode {mode!r}")
+        self._files += 1
+        return io.BufferedReader(socket.SocketIO(self, "rb"))  # type: ignore[arg-type]
+
+    def _decref_socketios(self) -> None:
+        self._files -= 1
+        if self._close_requested and self._files <= 0:
+            self._sock.close()
+
+    def close(self) -> None:
+        self._close_requested = True
+        if self._files <= 0:
+            self._sock.close()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._sock, name)
+
+
+class _DeadlineHTTPConnection(http.client.HTTPConnection):
+    def __init__(self, host: str, deadline: _Deadline) -> None:
+        super().__init__(host)
+        self._deadline = deadline
+
+    def connect(self) -> None:
+        sock = socket.create_connection((self.host, self.port), self._deadline.remaining())
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.sock = _DeadlineSocket(sock, self._deadline)  # type: ignore[assignment]
 
 
 class _TimeoutTransport(xmlrpc.client.Transport):
-    def __init__(self, timeout: float) -> None:
+    """XML-RPC transport whose calls end at :attr:`deadline` (set before each call)."""
+
+    def __init__(self) -> None:
         super().__init__()
-        self._timeout = timeout
+        self.deadline = _Deadline()
 
     def make_connection(self, host: Any) -> http.client.HTTPConnection:
-        conn = super().make_connection(host)
-        conn.timeout = self._timeout
+        if self._connection and host == self._connection[0]:
+            return self._connection[1]
+        chost, self._extra_headers, _ = self.get_host_info(host)
+        conn = _DeadlineHTTPConnection(chost, self.deadline)
+        self._connection = host, conn
         return conn
 
 
@@ -131,7 +224,7 @@ class TwoFG7Client:
         The Compute Box address as seen from the robot controller (literal IPv4), for
         :meth:`urscript_calls`; defaults to ``host``.
     timeout : float
-        Seconds per XML-RPC call.
+        Seconds per XML-RPC call, in total (connect, request and the whole reply).
     fallback_width_range_mm : (float, float)
         Used when the device does not report its width range.
     grip_margin_mm : float
@@ -164,6 +257,7 @@ class TwoFG7Client:
         self.grip_margin_mm = float(grip_margin_mm)
         self._fallback = (lo, hi)
         self._proxy: xmlrpc.client.ServerProxy | None = None
+        self._transport: _TimeoutTransport | None = None
         self.model: WidthRange | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -176,14 +270,13 @@ class TwoFG7Client:
 
     def connect(self) -> WidthRange:
         """Create the proxy, check the device is connected, read its width range."""
+        self._transport = _TimeoutTransport()
         self._proxy = xmlrpc.client.ServerProxy(
-            f"http://{self.host}:{self.port}/",
-            transport=_TimeoutTransport(self.timeout),
-            allow_none=False,
+            f"http://{self.host}:{self.port}/", transport=self._transport, allow_none=False
         )
         try:
-            ok = self._call("cb_is_device_connected", self.tool_index, TWOFG_DEVICE_ID)
-        except ConnectionFailed:
+            ok = self._call_flag("cb_is_device_connected", self.tool_index, TWOFG_DEVICE_ID)
+        except (ConnectionFailed, ProtocolError):
             self.close()
             raise
         if not ok:
@@ -195,6 +288,7 @@ class TwoFG7Client:
     def close(self) -> None:
         """Drop the proxy (idempotent)."""
         proxy, self._proxy = self._proxy, None
+        self._transport = None
         if proxy is not None:
             try:
                 proxy("close")()
@@ -203,20 +297,21 @@ class TwoFG7Client:
 
     def _read_model(self) -> WidthRange:
         try:
-            lo = float(self._call("twofg_get_min_external_width", self.tool_index))
-            hi = float(self._call("twofg_get_max_external_width", self.tool_index))
-            if math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi:
+            lo = self._call_number("twofg_get_min_external_width", WIDTH_BOUNDS_MM, "mm")
+            hi = self._call_number("twofg_get_max_external_width", WIDTH_BOUNDS_MM, "mm")
+            if lo < hi:
                 return WidthRange(lo, hi, "device")
             _LOG.warning("2FG7 reported an invalid width range (%r, %r); using fallback", lo, hi)
-        except (GripperError, ProtocolError, TypeError, ValueError) as exc:
+        except (GripperError, ProtocolError) as exc:
             _LOG.warning(
                 "2FG7 width range not readable (%s); using fallback %s mm", exc, self._fallback
             )
         return WidthRange(self._fallback[0], self._fallback[1], "fallback")
 
     def _call(self, method: str, *args: Any) -> Any:
-        if self._proxy is None:
+        if self._proxy is None or self._transport is None:
             raise ConnectionFailed("2FG7 client is not connected; call connect() first")
+        self._transport.deadline.at = time.monotonic() + self.timeout
         try:
             return getattr(self._proxy, method)(*args)
         except xmlrpc.client.Fault as exc:
@@ -233,6 +328,32 @@ class TwoFG7Client:
             # A reply that is not XML-RPC (an HTML error page, a proxy, garbage) is a protocol
             # error of this driver, never a raw parser exception.
             raise ProtocolError(f"2FG7 {method}: malformed XML-RPC response ({exc})") from exc
+        finally:
+            self._transport.deadline.at = math.inf
+
+    def _call_flag(self, method: str, *args: Any) -> bool:
+        """``method``'s reply, which must be an XML-RPC boolean."""
+        reply = self._call(method, *args)
+        if not isinstance(reply, bool):
+            raise ProtocolError(
+                f"2FG7 {method} replied {reply!r} ({type(reply).__name__}), expected a boolean"
+            )
+        return reply
+
+    def _call_number(self, method: str, bounds: tuple[float, float], unit: str) -> float:
+        """``method(tool_index)``'s reply, which must be a finite number within ``bounds``."""
+        reply = self._call(method, self.tool_index)
+        if isinstance(reply, bool) or not isinstance(reply, (int, float)):
+            raise ProtocolError(
+                f"2FG7 {method} replied {reply!r} ({type(reply).__name__}), expected a number"
+            )
+        value = float(reply)
+        if not (math.isfinite(value) and bounds[0] <= value <= bounds[1]):
+            raise ProtocolError(
+                f"2FG7 {method} replied {value!r} {unit}, outside the plausible "
+                f"[{bounds[0]:g}, {bounds[1]:g}] {unit}"
+            )
+        return value
 
     # -- validation --------------------------------------------------------------------------
     def _require_model(self) -> WidthRange:
@@ -268,20 +389,22 @@ class TwoFG7Client:
 
     # -- queries -----------------------------------------------------------------------------
     def width(self) -> float:
-        """Measured external width (mm)."""
-        return float(self._call("twofg_get_external_width", self.tool_index))
+        """Measured external width (mm); :class:`ProtocolError` unless a number in
+        :data:`WIDTH_BOUNDS_MM`."""
+        return self._call_number("twofg_get_external_width", WIDTH_BOUNDS_MM, "mm")
 
     def busy(self) -> bool:
-        """True while the fingers move."""
-        return bool(self._call("twofg_get_busy", self.tool_index))
+        """True while the fingers move (:class:`ProtocolError` unless a boolean)."""
+        return self._call_flag("twofg_get_busy", self.tool_index)
 
     def grip_detected(self) -> bool:
-        """The gripper's grip report."""
-        return bool(self._call("twofg_get_grip_detected", self.tool_index))
+        """The gripper's grip report (:class:`ProtocolError` unless a boolean)."""
+        return self._call_flag("twofg_get_grip_detected", self.tool_index)
 
     def force(self) -> float:
-        """Current grip force (N)."""
-        return float(self._call("twofg_get_force", self.tool_index))
+        """Current grip force (N); :class:`ProtocolError` unless a number in
+        :data:`FORCE_BOUNDS_N`."""
+        return self._call_number("twofg_get_force", FORCE_BOUNDS_N, "N")
 
     def status(self) -> GripResult:
         """Current grip evaluation (see :class:`GripResult`)."""

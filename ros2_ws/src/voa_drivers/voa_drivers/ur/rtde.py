@@ -19,7 +19,8 @@ VECTOR6INT32, VECTOR6UINT32. The client parses data packages by the types the co
 *answered* in the setup reply, not by an assumed table.
 
 Framing is strict: a packet shorter than its header, an unknown type, a payload whose length does
-not match the recipe, or a wrong recipe id raises :class:`~voa_drivers.errors.ProtocolError` and
+not match the recipe, a wrong recipe id, or a non-finite ``actual_q`` / ``actual_TCP_pose`` /
+``target_q`` raises :class:`~voa_drivers.errors.ProtocolError` and
 closes the socket (the stream cannot be trusted after it). :meth:`RTDEClient.reconnect` opens a
 new session.
 
@@ -119,6 +120,8 @@ RTDE_TYPE_FORMATS: dict[str, str] = {
     "VECTOR6UINT32": "6I",
 }
 _VECTOR_TYPES = frozenset({"VECTOR3D", "VECTOR6D", "VECTOR6INT32", "VECTOR6UINT32"})
+#: Outputs that must be finite in every package (a ProtocolError otherwise).
+_FINITE_VECTORS = ("actual_q", "actual_TCP_pose", "target_q")
 _NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 
 
@@ -651,6 +654,15 @@ class RTDEClient:
             else:
                 values[name] = flat[i]
                 i += 1
+        for name in _FINITE_VECTORS:
+            vec = values.get(name)
+            if vec is not None and not np.all(np.isfinite(vec)):
+                # A controller never reports a non-finite joint or pose: the package is corrupt,
+                # and a decision (IK start point, limit check) must not see it.
+                self.close()
+                raise ProtocolError(
+                    f"RTDE {name} has non-finite values {np.array2string(vec, precision=4)}"
+                )
         received_at = self._reader.last_received_at
         ts = values.get("timestamp")
         if ts is not None:
