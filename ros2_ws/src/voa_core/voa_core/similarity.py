@@ -1074,10 +1074,17 @@ class LidarBeamModel(Similarity):
 
     def _predicted_terms(
         self, zhat: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    ) -> tuple[NDArray[np.float64] | float, NDArray[np.float64]]:
         """Hit amplitude ``w_hit / (sqrt(2 pi) sigma eta)`` and short scale ``w_short lambda /
-        (1 - exp(-lambda zhat))`` (both 1/m) of predicted returns ``zhat`` (m, any shape)."""
-        amp = self.w_hit / (_SQRT_2PI * self.sigma) / self.hit_normaliser(zhat)
+        (1 - exp(-lambda zhat))`` (both 1/m) of predicted returns ``zhat`` (m, any shape); the
+        amplitude is a float when every ``eta`` is 1 (no prediction within 10 sigma of a
+        limit)."""
+        amp0 = self.w_hit / (_SQRT_2PI * self.sigma)
+        lo, hi = self.min_range + 10.0 * self.sigma, self.max_range - 10.0 * self.sigma
+        if zhat.size and zhat.min() >= lo and zhat.max() <= hi:  # eta = 1 (in float64)
+            amp: NDArray[np.float64] | float = amp0
+        else:
+            amp = amp0 / self.hit_normaliser(zhat)
         short = self._short_scale(zhat) if self.w_short > 0.0 else np.zeros(zhat.shape)
         return amp, short
 
@@ -1205,7 +1212,7 @@ class LidarBeamModel(Similarity):
         bounds: NDArray[np.intp],
         ii: NDArray[np.intp],
         zh: NDArray[np.float64],
-        amp: NDArray[np.float64],
+        amp: NDArray[np.float64] | float,
         short: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """``sum_i log p(z_ki | zhat_ji)`` over the beams where real scan ``k`` and pose ``j``
@@ -1221,14 +1228,14 @@ class LidarBeamModel(Similarity):
         ez_all = np.exp(-self.lambda_short * rb.z)
         mix = np.zeros((n_a, n_b))
         for k in range(n_a):
-            sel = rb.ret[k, ii]
-            if sel.all():  # e.g. every predicted return is on a real return
+            if rb.ret[k].all() or (sel := rb.ret[k, ii]).all():  # every entry is a real return
                 i_e, zh_e, amp_e, short_e, b_e = ii, zh, amp, short, bounds
             else:
                 e = np.flatnonzero(sel)
                 if e.size == 0:
                     continue
-                i_e, zh_e, amp_e, short_e = ii[e], zh[e], amp[e], short[e]
+                i_e, zh_e, short_e = ii[e], zh[e], short[e]
+                amp_e = amp if isinstance(amp, float) else amp[e]
                 b_e = np.searchsorted(e, bounds)
             z = rb.z[k, i_e]
             if self.w_short > 0.0:
