@@ -29,6 +29,7 @@ on the controller and no later step is commanded.
 
 from __future__ import annotations
 
+import math
 import queue
 import sys
 import threading
@@ -99,6 +100,12 @@ def scan_to_ranges(msg: Any, model: ObjectModel) -> np.ndarray:
             RejectReason.WRONG_SHAPE, f"{ranges.size} beams, the model has {lidar.n_beams}"
         )
     inc = float(msg.angle_increment)
+    if not (math.isfinite(inc) and math.isfinite(float(msg.angle_min))):
+        # NaN compares False with everything: the tolerance test below would let it through.
+        raise ObservationRejected(
+            RejectReason.WRONG_SHAPE,
+            f"scan angles are not finite (min {msg.angle_min}, increment {msg.angle_increment})",
+        )
     if (
         abs(inc - lidar.angle_increment) > SCAN_ANGLE_TOL * lidar.angle_increment
         or abs(float(msg.angle_min) - lidar.angle_min) > SCAN_ANGLE_TOL

@@ -70,3 +70,14 @@ def test_laser_scan_msg_keeps_sentinels_order_and_fields() -> None:
     assert back.stamp == pytest.approx(1000.25)
     assert back.rpm == pytest.approx(295.0, rel=1e-5)
     assert back.angle_increment == pytest.approx(scan.angle_increment)
+
+
+@pytest.mark.parametrize("field", ["angle_min", "angle_max", "angle_increment"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_scan_with_non_finite_angles_is_refused(field: str, bad: float) -> None:
+    from sensor_msgs.msg import LaserScan
+
+    msg = LaserScan(angle_min=0.0, angle_max=6.27, angle_increment=0.0174, scan_time=0.2)
+    setattr(msg, field, bad)
+    with pytest.raises(ValueError, match=f"LaserScan {field} is .*not a finite angle"):
+        laser_scan_from_msg(msg)

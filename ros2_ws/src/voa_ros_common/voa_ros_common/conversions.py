@@ -154,7 +154,17 @@ def laser_scan_to_msg(scan: LaserScanData, frame_id: str) -> LaserScan:
 
 
 def laser_scan_from_msg(msg: LaserScan) -> LaserScanData:
-    """Inverse of :func:`laser_scan_to_msg` (rpm from scan_time; packets_received unknown = 0)."""
+    """Inverse of :func:`laser_scan_to_msg` (rpm from scan_time; packets_received unknown = 0).
+
+    Raises
+    ------
+    ValueError
+        If ``angle_min``, ``angle_max`` or ``angle_increment`` is not finite (no beam direction
+        can be computed from it).
+    """
+    for name in ("angle_min", "angle_max", "angle_increment"):
+        if not math.isfinite(getattr(msg, name)):
+            raise ValueError(f"LaserScan {name} is {getattr(msg, name)}, not a finite angle")
     ranges = np.frombuffer(memoryview(msg.ranges), dtype=np.float32).copy()
     inten = np.frombuffer(memoryview(msg.intensities), dtype=np.float32).copy()
     return LaserScanData(
