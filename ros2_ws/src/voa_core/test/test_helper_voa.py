@@ -381,12 +381,14 @@ def exact_margin_voa(
     return total
 
 
-@pytest.mark.parametrize("noise_std", [0.004, 0.016])
+@pytest.mark.parametrize("noise_std", [0.0025, 0.004, 0.016])
 def test_fitted_control_variate_never_does_worse_than_either_fixed_coefficient(
     noise_std: float,
 ) -> None:
-    """tau1 (8 mm) on two beams. 4 mm noise: the noise rarely changes the actor's grasp, the
-    gains follow the noise-free ones and coefficient 1 removes most of the variance. 16 mm
+    """tau1 (8 mm) on two beams. 2.5 mm noise: a few samples in a run change the actor's grasp
+    (a fitted coefficient would be noisy; 1 is nearly exact). 4 mm: the noise seldom changes
+    the grasp, the gains follow the noise-free ones and coefficient 1 removes most of the
+    variance. 16 mm
     noise: the reading usually matches no pose (prior kept, gain 0) whatever the noise-free
     gain c(p) is, so cov(gain, c) < var(c) / 2 and coefficient 1 *adds* variance
     (var(gain - c) > var(gain)). The fitted coefficient is as good as the better of the two in
@@ -420,7 +422,13 @@ def test_fitted_control_variate_never_does_worse_than_either_fixed_coefficient(
         assert var["fitted"] < 0.3 * var["none"]
     assert var["fitted"] < 1.2 * min(var["unit"], var["none"])
     se = np.array([e.stderr[0] for e in runs["fitted"]])
-    assert se.mean() == pytest.approx(math.sqrt(var["fitted"]), rel=0.2)
+    # The reported standard error is the spread over seeds, except for rare events: at 2.5 mm
+    # most runs of 32 samples see no changed grasp and report 0, whatever the coefficient.
+    want_se = math.sqrt(var["fitted"])
+    if noise_std >= 0.004:
+        assert se.mean() == pytest.approx(want_se, rel=0.2)
+    else:
+        assert 0.0 < se.mean() < 0.5 * want_se
     coef = np.array([e.cv_coefficient[0] for e in runs["fitted"]])
     assert np.all((coef >= 0.0) & (coef < 1.5))
 

@@ -48,15 +48,19 @@ and ``C_i = c_x(p_i)`` (whose mean ``mu_x = sum_p beta_h(p) c_x(p)`` is known ex
   the same samples with two-fold *cross-fitting*: the samples are split in halves, each half is
   corrected with the coefficient fitted on the other half (0 where ``C`` is constant there).
   A sample's coefficient is then independent of that sample, so each term has expectation
-  ``E[Y]``: no ``O(1/n)`` bias from fitting ``b`` on the data it corrects. When the plain Monte
-  Carlo standard error (``b = 0``) of the same samples is smaller than the cross-fitted one, the
-  plain estimate is used (``cv_coefficient = 0``): ``b = 1`` is not always a good coefficient
-  (e.g. when the noise decides the actor's grasp almost independently of ``c``,
-  ``var(Y - C) = var(Y) + var(C) - 2 cov`` exceeds ``var(Y)``), and an estimated ``b`` can miss
-  too. This choice between two unbiased estimators looks at their sample variances, so it is
-  not exactly unbiased; the bias is below the Monte Carlo error in the tests (measured over
-  hundreds of seeds). With ``n_samples < 4`` there are no halves of two samples to fit on and
-  ``b = 1`` (the classical control variate).
+  ``E[Y]``: no ``O(1/n)`` bias from fitting ``b`` on the data it corrects. Per configuration
+  the estimate of smallest sample standard error among the cross-fitted one, ``b = 1`` and
+  plain Monte Carlo (``b = 0``) of the same samples is reported. Plain Monte Carlo is the
+  fallback where the control variate does not pay: ``b = 1`` is not always a good coefficient
+  (when the noise decides the actor's grasp almost independently of ``c``,
+  ``var(Y - C) = var(Y) + var(C) - 2 cov`` exceeds ``var(Y)``), and an estimated ``b`` can
+  miss too. ``b = 1`` stays a candidate because where the noise changes the grasp in only a few
+  samples, a fitted coefficient is noisy while 1 is nearly optimal (``Y - C`` is 0 for every
+  other sample). This choice between unbiased estimators looks at their sample variances, so
+  it is not exactly unbiased; the bias is below the Monte Carlo error wherever we measured it
+  (the tests, over hundreds of seeds; the mug artifact, 200 seeds against 20,000 samples).
+  With ``n_samples < 4`` there are no halves of two samples to fit on and ``b = 1`` (the
+  classical control variate).
 * ``"unit"``: ``b = 1``, ``VOA_x = mu_x + mean_i (Y_i - C_i)`` (the estimator before issue #21).
 * ``"none"``: ``b = 0``, plain Monte Carlo.
 
@@ -158,8 +162,8 @@ class HelperVoaEstimate:
         Wall time of the estimate [s].
     cv_coefficient : ndarray, shape (X,), float64
         The control variate's coefficient ``b_x`` used (module docstring; ``"fitted"``: the mean
-        of the two halves' coefficients, 0 where plain Monte Carlo was used; 0 for a noise-free
-        model, which draws nothing).
+        of the two halves' coefficients where the cross-fitted estimate was chosen, else 1 or 0
+        (plain Monte Carlo); 0 for a noise-free model, which draws nothing).
     """
 
     voa: NDArray[np.float64]
@@ -244,8 +248,8 @@ def _combine(
     Returns
     -------
     voa, stderr, coefficient : ndarray, shape (X,)
-        ``coefficient``: the ``b`` used (fitted: the mean of the two halves' coefficients, 0
-        where plain Monte Carlo was used).
+        ``coefficient``: the ``b`` used (fitted: the mean of the two halves' coefficients where
+        the cross-fitted estimate was chosen, else 1 or 0).
     """
     n_x, n = y.shape
     dev = c - mu[:, None]
@@ -269,11 +273,18 @@ def _combine(
         [np.repeat(b_second[:, None], h, axis=1), np.repeat(b_first[:, None], n - h, axis=1)],
         axis=1,
     )
-    v_cv, se_cv = with_coefficient(b)
-    v_mc, se_mc = with_coefficient(np.zeros((n_x, 1)))
-    plain = se_mc < se_cv  # plain Monte Carlo is the more precise here
-    coef = np.where(plain, 0.0, 0.5 * (b_first + b_second))
-    return np.where(plain, v_mc, v_cv), np.where(plain, se_mc, se_cv), coef
+    # Candidates: cross-fitted, 1 and 0 (plain Monte Carlo); per configuration the one of
+    # smallest sample standard error. Coefficient 1 stays a candidate because a fitted
+    # coefficient is itself noisy when the noise changes the grasp in only a few samples (then
+    # 1 is nearly optimal and exact: y - c is 0 for every other sample).
+    cands = [with_coefficient(b), with_coefficient(np.ones((n_x, 1)))]
+    cands.append(with_coefficient(np.zeros((n_x, 1))))
+    v_all = np.stack([c[0] for c in cands])
+    se_all = np.stack([c[1] for c in cands])
+    best = np.argmin(se_all, axis=0)  # first minimum: fitted, then 1, then 0 on ties
+    cols = np.arange(n_x)
+    coefs = np.stack([0.5 * (b_first + b_second), np.ones(n_x), np.zeros(n_x)])
+    return v_all[best, cols], se_all[best, cols], coefs[best, cols]
 
 
 class OwnModelVoa:
