@@ -37,6 +37,15 @@ discrete set, as the actor uses it. TODO (integrator): marginalise the likelihoo
 inside the cell (e.g. average the predictions of a few poses sampled in the cell) instead of
 absorbing them into the noise.
 
+Usage::
+
+    from voa_core import likelihood_fit as lf, similarity
+    idx, _ = lf.nearest_pose_index(true_poses, pose_set.as_array())
+    fit = lf.fit_lidar_beam_model(real, idx, predicted_set, min_range=0.12, max_range=3.5)
+    sim = similarity.get(fit.name, **fit.params)          # the fitted model (== fit.similarity())
+    log_lik = sim.log_matrix(observations, predicted_set)  # (K, P), for bayes_update_rows_log
+    metrics = lf.evaluate_similarity(sim, real_test, idx_test, predicted_set)
+
 Conventions: ranges and depths in metres, densities in 1/m, logs natural. ``real`` is ``(N, B)``
 (lidar) or ``(N, H, W)`` (depth); ``true_index`` is ``(N,)`` int into ``predicted_set`` ``(P,
 ...)``.
