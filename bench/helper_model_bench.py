@@ -48,7 +48,7 @@ from voa_core.sensing_cost import TravelCost
 from voa_core.sensor_configs import lidar_ring
 from voa_core.sensor_noise import StochasticSensorModel
 from voa_core.sequential import next_observation
-from voa_core.voa import voa_all
+from voa_core.voa import max_voa_configuration, voa_all
 
 N_BEAMS = 360
 WINDOW = 40
@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     # One re-decision after the helper sensed from the best configuration.
-    x0 = int(np.argmax(est.voa))
+    x0 = max_voa_configuration(est.voa)
     obs = noise.perturb(pred[x0, [int(np.argmax(b_h))]], np.random.default_rng(9))[0]
     cost = TravelCost(base=0.01, per_metre=0.05, per_radian=0.01)
     here = prob["poses"][x0]
