@@ -20,7 +20,11 @@ storage files without metadata (e.g. a recorder killed before writing it), or a 
 ``.mcap`` / ``.db3`` file. MCAP files are read record by record from the start (header,
 schemas, channels, messages and chunks; the summary section is not needed), so a truncated or
 corrupt file still yields every message before the damage, and a chunk whose length is intact
-but whose content is corrupt is skipped and reading resumes at the next record. CRCs are
+but whose content is corrupt is skipped and reading resumes at the next record. A compressed
+chunk is inflated to at most its declared ``uncompressed_size`` (itself at most
+:data:`MAX_CHUNK_BYTES`): records that would inflate further are damage, found after
+``uncompressed_size + 1`` bytes, so a compression bomb costs no more memory than an honest
+chunk. CRCs are
 verified where the file has them (non-zero, as the MCAP specification allows 0 for "not
 computed"): each chunk's ``uncompressed_crc`` (a chunk whose records do not match is skipped:
 a flipped payload byte never reads back as a valid message), the data-end record's
@@ -93,6 +97,8 @@ _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 
 _OP_DATA_END = 0x0F
 #: Footer record: opcode, length, summary_start, summary_offset_start, summary_crc.
 _FOOTER_RECORD_LEN = 1 + 8 + 8 + 8 + 4
+#: Largest uncompressed chunk accepted (bytes); rosbag2 writes chunks of about 1 MiB.
+MAX_CHUNK_BYTES = 256 * 1024 * 1024
 _STORAGE_SUFFIXES = (".mcap", ".db3")
 
 
@@ -355,19 +361,45 @@ class _Cursor:
 
 
 def _decompress(data: bytes, compression: str, size: int) -> bytes:
+    """A chunk's records, inflated to at most ``size`` (its declared uncompressed size) bytes.
+
+    Raises
+    ------
+    ValueError
+        If ``size`` exceeds :data:`MAX_CHUNK_BYTES`, the records inflate past ``size`` (caught
+        after ``size + 1`` bytes, never inflated in full), a frame is truncated, or the
+        compression is unknown. The caller compares a shorter result with ``size``.
+    """
+    if size > MAX_CHUNK_BYTES:
+        raise ValueError(
+            f"declared uncompressed size {size} exceeds the {MAX_CHUNK_BYTES} bytes accepted"
+        )
     if compression == "":
         return data
+    new_decompressor: Any
     if compression == "zstd":
         if sys.version_info >= (3, 14):  # pragma: no cover
             from compression import zstd
         else:
             from backports import zstd
-        return bytes(zstd.decompress(data))
-    if compression == "lz4":
+        new_decompressor = zstd.ZstdDecompressor
+    elif compression == "lz4":
         import lz4.frame
 
-        return bytes(lz4.frame.decompress(data))
-    raise ValueError(f"unsupported chunk compression {compression!r}")
+        new_decompressor = lz4.frame.LZ4FrameDecompressor
+    else:
+        raise ValueError(f"unsupported chunk compression {compression!r}")
+    out = bytearray()
+    rest = bytes(data)
+    while rest:  # one frame after the other (a writer may emit several)
+        dec = new_decompressor()
+        out += dec.decompress(rest, max_length=size + 1 - len(out))
+        if len(out) > size:
+            raise ValueError(f"records inflate past the declared uncompressed size {size}")
+        if not dec.eof:
+            raise ValueError(f"truncated {compression} frame after {len(out)} bytes")
+        rest = dec.unused_data
+    return bytes(out)
 
 
 class BagReader:
