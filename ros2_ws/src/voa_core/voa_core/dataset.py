@@ -30,6 +30,14 @@ a mapping). Then per pose
   sensor pose, and the observation (``scan``: REP 117 ranges, m; or ``depth`` 32FC1 m,
   NaN = invalid as REP 118 asks, with ``camera_info``).
 
+Off-grid readings (``drops > 0``, ``voa collect --drops N``): after the grid, per drop ``i``
+(episode id :func:`dataset_drop_episode_id`, ``<object>-dataset-d<i:05d>``) the object is
+dropped from the artifact's drop prior and read where it comes to rest, the way the nodes meet
+it: a ``TruePose`` with the real pose and its nearest pose of the set
+(``nearest_pose_index``), then one observation per configuration. They are the calibration's
+readings between the set's poses (:mod:`voa_core.likelihood_fit`); Table I and Table II keep
+using the grid only.
+
 Timestamps (bag and headers) are synthetic: the start time plus 1 ms per message, so the order
 is the protocol's.
 """
@@ -51,14 +59,22 @@ from voa_core.depth_image import to_rep118_32fc1
 from voa_core.evaluation import (
     artifact_hash,
 )
-from voa_core.names import DATASET_INFO_TOPIC, DATASET_OBSERVATION_TOPIC, TRUE_POSE_TOPIC
+from voa_core.names import (
+    DATASET_INFO_TOPIC,
+    DATASET_OBSERVATION_TOPIC,
+    TRUE_POSE_TOPIC,
+    dataset_drop_episode_id,
+    is_drop_episode,
+)
 
 __all__ = [
     "DATASET_FORMAT_VERSION",
     "Observer",
     "PredictedObserver",
     "assistance_message",
+    "dataset_drop_episode_id",
     "dataset_episode_id",
+    "is_drop_episode",
     "true_pose_message",
     "write_dataset",
 ]
@@ -68,7 +84,8 @@ _NS_PER_MSG = 1_000_000  # 1 ms between synthetic timestamps
 
 
 class Observer(Protocol):
-    """A source of real observations for the protocol."""
+    """A source of real observations for the protocol (an observer that also takes off-grid
+    readings has ``drop(i)`` and ``observe_drop(i, x)``, see :func:`write_dataset`)."""
 
     def observe(self, k: int, x: int) -> NDArray[np.float32]:
         """Observation of the object at pose ``k`` from configuration ``x`` (artifact shape)."""
@@ -247,6 +264,31 @@ def true_pose_message(
     )
 
 
+def drop_true_pose_message(
+    ts: Any,
+    model: ObjectModel,
+    episode_id: str,
+    pose: tuple[int, float, float, float],
+    transform: NDArray[np.float64],
+    nearest: int,
+    t_ns: int,
+) -> Any:
+    """A rosbags ``TruePose`` of a dropped object: its pose ``(category, yaw, x, y)``, (4, 4)
+    transform in ``world`` and the nearest pose of the set."""
+    c, yaw, x, y = pose
+    return ts.types["voa_interfaces/msg/TruePose"](
+        header=_header(ts, t_ns, "world"),
+        episode_id=episode_id,
+        object_id=model.object_id,
+        category=int(c),
+        yaw=float(yaw),
+        x=float(x),
+        y=float(y),
+        pose=_pose(ts, np.asarray(transform)),
+        nearest_pose_index=int(nearest),
+    )
+
+
 def write_dataset(
     model: ObjectModel,
     out: str | Path,
@@ -257,6 +299,7 @@ def write_dataset(
     seed: int = 0,
     placement: tuple[float, float] = (0.0, 0.0),
     twin_profile: dict[str, Any] | None = None,
+    drops: int = 0,
     poses: Sequence[int] | None = None,
     configs: Sequence[int] | None = None,
     start_ns: int | None = None,
@@ -276,6 +319,10 @@ def write_dataset(
         observer's ``placement(k)`` method, if it has one, gives the true poses.
     twin_profile : mapping, optional
         The simulator's imperfection profile (``name`` and its parameters); None = ``ideal``.
+    drops : int
+        Off-grid readings after the grid: ``observer.drop(i)`` (returning ``(pose (c, yaw, x,
+        y), (4, 4) transform, nearest pose index)``) then ``observer.observe_drop(i, x)`` per
+        configuration, for ``i < drops``.
     poses, configs : sequence of int, optional
         Subsets (default: all).
     start_ns : int, optional
@@ -297,6 +344,10 @@ def write_dataset(
     for x in xs:
         if not 0 <= x < model.n_configs:
             raise ValueError(f"configuration {x} not in [0, {model.n_configs})")
+    if drops < 0:
+        raise ValueError("drops must be >= 0")
+    if drops and not (hasattr(observer, "drop") and hasattr(observer, "observe_drop")):
+        raise ValueError(f"the {backend_name!r} observer cannot take off-grid readings (drops)")
     info = {
         "format": "voa_dataset",
         "version": DATASET_FORMAT_VERSION,
@@ -314,13 +365,14 @@ def write_dataset(
         "seed": int(seed),
         "twin_profile": str((twin_profile or {}).get("name", "ideal")),
         "twin_profile_params": dict(twin_profile or {}),
+        "drops": int(drops),
     }
     text = yaml.safe_dump(info, sort_keys=False)
     placed = getattr(observer, "placement", None)
     ts = make_typestore()
     t = int(time.time() * 1e9) if start_ns is None else int(start_ns)
     bar = tqdm(
-        total=len(ks) * len(xs),
+        total=(len(ks) + int(drops)) * len(xs),
         disable=not progress,
         desc=f"voa collect {model.object_id}/{model.sensor_type}",
         unit="obs",
@@ -346,6 +398,26 @@ def write_dataset(
                 )
                 for x in xs:
                     obs = observer.observe(k, x)
+                    t += _NS_PER_MSG
+                    w.write(
+                        DATASET_OBSERVATION_TOPIC,
+                        "voa_interfaces/msg/Assistance",
+                        t,
+                        assistance_message(ts, model, eid, x, obs, t),
+                    )
+                    bar.update()
+            for i in range(int(drops)):
+                eid = dataset_drop_episode_id(model.object_id, i)
+                pose, transform, nearest = observer.drop(i)  # type: ignore[attr-defined]
+                t += _NS_PER_MSG
+                w.write(
+                    TRUE_POSE_TOPIC,
+                    "voa_interfaces/msg/TruePose",
+                    t,
+                    drop_true_pose_message(ts, model, eid, pose, transform, nearest, t),
+                )
+                for x in xs:
+                    obs = observer.observe_drop(i, x)  # type: ignore[attr-defined]
                     t += _NS_PER_MSG
                     w.write(
                         DATASET_OBSERVATION_TOPIC,

@@ -71,6 +71,7 @@ from voa_core.names import (
     GRASP_OUTCOME_TOPIC,
     SENSOR_CHOICE_TOPIC,
     TRUE_POSE_TOPIC,
+    is_drop_episode,
 )
 from voa_core.voa import best_grasp, chosen_grasps, max_voa_configuration, voa_all
 
@@ -78,6 +79,7 @@ __all__ = [
     "EPISODE_TOPICS",
     "TAU_LABELS",
     "Dataset",
+    "Readings",
     "EpisodeRecord",
     "EpisodeStats",
     "TableIRow",
@@ -172,6 +174,9 @@ class Dataset:
         Observations not used, by reason.
     duplicates : int
         Observations of an already observed (x, k) (the last one is kept).
+    readings : Readings or None
+        Every usable observation as a list, the grid's and the off-grid drops' (``voa collect
+        --drops``, which the grid leaves out): the calibration's input.
     """
 
     object_id: str
@@ -183,12 +188,41 @@ class Dataset:
     damage: list[BagDamage] = field(default_factory=list)
     skipped: dict[str, int] = field(default_factory=dict)
     duplicates: int = 0
+    readings: Readings | None = None
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def n_observed(self) -> int:
         """Number of (configuration, pose) pairs with a real observation."""
         return int(self.observed.sum())
+
+
+@dataclass(frozen=True)
+class Readings:
+    """Observations at known poses, one row each (N readings).
+
+    Attributes
+    ----------
+    config : (N,) int
+        Configuration index.
+    nearest : (N,) int
+        The true pose's nearest pose of the artifact's pose set (its label).
+    off_grid : (N,) bool
+        A dropped object's reading (true pose between the set's poses), not a grid reading.
+    true_pose : (N, 4) float
+        ``(category, yaw [rad], x [m], y [m])`` where the object really was.
+    observations : (N, B) or (N, H, W) float32
+        As on the grid (lidar ranges m, REP 117; depth m, 0 invalid).
+    """
+
+    config: NDArray[np.int64]
+    nearest: NDArray[np.int64]
+    off_grid: NDArray[np.bool_]
+    true_pose: NDArray[np.float64]
+    observations: NDArray[np.float32]
+
+    def __len__(self) -> int:
+        return int(self.config.shape[0])
 
 
 def _skip(d: dict[str, int], reason: str) -> None:
@@ -250,11 +284,13 @@ def load_dataset(
     skipped: dict[str, int] = {}
     dup = 0
     obs_topics = set(topics)
+    rows: list[tuple[int, int, bool, tuple[float, float, float, float], Any]] = []
     for path in paths:
         reader = BagReader(path)
         if "voa_dataset" in reader.custom_data():
             info.update(yaml.safe_load(reader.custom_data()["voa_dataset"]) or {})
         true_pose: dict[str, int] = {}
+        real_pose: dict[str, tuple[float, float, float, float]] = {}
         pending: list[Any] = []
         want = obs_topics | {TRUE_POSE_TOPIC, DATASET_INFO_TOPIC}
         for topic, _, msg in tqdm(
@@ -265,6 +301,12 @@ def load_dataset(
             elif topic == TRUE_POSE_TOPIC:
                 if msg.object_id == model.object_id:
                     true_pose[msg.episode_id] = int(msg.nearest_pose_index)
+                    real_pose[msg.episode_id] = (
+                        float(msg.category),
+                        float(msg.yaw),
+                        float(msg.x),
+                        float(msg.y),
+                    )
             else:
                 pending.append(msg)
         damage.extend(reader.damage)
@@ -285,6 +327,10 @@ def load_dataset(
             except ValueError as exc:
                 _skip(skipped, f"wrong observation ({exc})")
                 continue
+            off = is_drop_episode(msg.episode_id)
+            rows.append((x, k, off, real_pose[msg.episode_id], o))
+            if off:  # a reading between the set's poses: not the grid's (Table I / II)
+                continue
             dup += int(seen[x, k])
             obs[x, k] = o
             seen[x, k] = True
@@ -300,7 +346,29 @@ def load_dataset(
             f"{', '.join(map(str, paths))}: no usable observation of {model.object_id!r} "
             f"({model.sensor_type}) ({why})"
         )
-    return Dataset(model.object_id, model.sensor_type, obs, seen, info, paths, damage, skipped, dup)
+    readings = Readings(
+        config=np.array([r[0] for r in rows], dtype=np.int64),
+        nearest=np.array([r[1] for r in rows], dtype=np.int64),
+        off_grid=np.array([r[2] for r in rows], dtype=bool),
+        true_pose=np.array([r[3] for r in rows], dtype=np.float64).reshape(-1, 4),
+        observations=(
+            np.stack([r[4] for r in rows]).astype(np.float32)
+            if rows
+            else np.zeros((0, *shape[2:]), dtype=np.float32)
+        ),
+    )
+    return Dataset(
+        model.object_id,
+        model.sensor_type,
+        obs,
+        seen,
+        info,
+        paths,
+        damage,
+        skipped,
+        dup,
+        readings,
+    )
 
 
 # --------------------------------------------------------------------------------------------

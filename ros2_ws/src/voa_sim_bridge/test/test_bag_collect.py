@@ -233,3 +233,47 @@ def test_voa_reproduce_one_object(tmp_path: Path) -> None:
     assert md.splitlines()[2].startswith("Reproduction settings: grasp scores from the specs'")
     assert "| **AVG** | tau1 |" in md and "### marker (lidar)" in md
     assert (out / "bags" / "marker_lidar" / "metadata.yaml").is_file()
+
+
+def test_off_grid_drops_are_read_where_they_rest_and_kept_off_the_grid(
+    mug: Path, tmp_path: Path
+) -> None:
+    """``voa collect --drops N``: N drops from the drop prior, labelled with their nearest set
+    pose; the loader lists them with the grid's readings and leaves the grid (Table I) alone."""
+    from voa_core.names import is_drop_episode
+    from voa_sim_bridge.artifact_world import nearest_pose_index
+    from voa_sim_bridge.collect import collect_dataset
+
+    model = load_artifact(mug)
+    bag = tmp_path / "drops"
+    assert (
+        voa_main(["collect", str(mug), "--out", str(bag), "--drops", "3", "--seed", "4", "--quiet"])
+        == 0
+    )
+    ds = load_dataset([bag], model)
+    x_n, p_n = model.n_configs, model.n_poses
+    assert ds.info["drops"] == 3 and ds.n_observed == x_n * p_n and ds.duplicates == 0
+    r = ds.readings
+    assert r is not None and len(r) == (p_n + 3) * x_n and int(r.off_grid.sum()) == 3 * x_n
+    drops = r.true_pose[r.off_grid].reshape(3, x_n, 4)
+    assert (drops == drops[:, :1]).all()  # one resting pose per drop, read from every x
+    ps = model.pose_set.as_array()
+    for d, k in zip(drops[:, 0], r.nearest[r.off_grid].reshape(3, x_n)[:, 0]):
+        c, yaw, x, y = d
+        assert k == nearest_pose_index(model, int(c), yaw, x, y)
+        assert not np.any(np.all(np.isclose(ps, d), axis=1))  # between the set's poses
+    # the grid readings equal a collection without drops (the drops come after the grid)
+    plain = load_dataset([collect_dataset(model, tmp_path / "plain", seed=4)], model)
+    np.testing.assert_array_equal(plain.observations, ds.observations)
+    # the drops are seeded: the same seed gives the same drops, another seed others
+    again = load_dataset([collect_dataset(model, tmp_path / "again", seed=4, drops=3)], model)
+    np.testing.assert_array_equal(again.readings.true_pose, r.true_pose)
+    np.testing.assert_array_equal(again.readings.observations, r.observations)
+    other = load_dataset([collect_dataset(model, tmp_path / "other", seed=5, drops=3)], model)
+    assert not np.array_equal(
+        other.readings.true_pose[other.readings.off_grid], drops.reshape(-1, 4)
+    )
+    names = [m.episode_id for _, _, m in BagReader(bag).messages([TRUE_POSE_TOPIC])]
+    assert sum(is_drop_episode(n) for n in names) == 3
+    with pytest.raises(ValueError, match="off-grid"):
+        collect_dataset(model, tmp_path / "pred", backend="predicted", drops=1)

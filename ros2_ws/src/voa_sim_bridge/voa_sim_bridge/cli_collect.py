@@ -47,6 +47,13 @@ def _configure(p: argparse.ArgumentParser) -> None:
         help="the twin's imperfections (sensor, placement, mesh scale, calibration errors); "
         "'lab' matches the paper's lab Table I for HOLDER (docs/reproduction.md)",
     )
+    p.add_argument(
+        "--drops",
+        type=int,
+        default=0,
+        help="also drop the object N times from the drop prior and read it where it rests "
+        "from every configuration (off-grid readings for voa calibrate; mujoco only)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
     p.set_defaults(func=run)
 
@@ -68,6 +75,8 @@ def run(args: argparse.Namespace) -> int:
     model = load_artifact(args.artifact)
     if not math.isfinite(args.noise) or args.noise < 0:
         raise ValueError("--noise must be a finite value >= 0")
+    if args.drops < 0:
+        raise ValueError("--drops must be >= 0")
     out = collect_dataset(
         model,
         args.out,
@@ -77,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
         placement_yaw=float(args.placement_yaw),
         seed=args.seed,
         profile=args.profile,
+        drops=int(args.drops),
         progress=not args.quiet,
     )
     if not args.quiet:

@@ -19,7 +19,10 @@ Observation backends
     lab's imperfections: the real object scaled against its mesh and each configuration's
     calibration offset (one draw per seed), a hand placement error per pose ``k``, the
     sensor's repeatability per (pose, configuration) and the sensor's reading errors per
-    reading, each from its own stream keyed by ``(seed, k, x)``.
+    reading, each from its own stream keyed by ``(seed, k, x)``. With ``drops`` the object is
+    also dropped from the artifact's drop prior (as the ``sim_world`` node drops it, from
+    :data:`~voa_sim_bridge.DEFAULT_DROP_HEIGHT_M`, drop ``i`` seeded by ``(seed, i)``) and read
+    where it rests: the off-grid readings the calibration needs.
 ``predicted``
     The artifact's own predicted observations plus seeded Gaussian noise
     (:class:`voa_core.dataset.PredictedObserver`): a physics-free stand-in (fast; for tests and
@@ -35,8 +38,9 @@ from numpy.typing import NDArray
 
 from voa_core.artifact import ObjectModel
 from voa_core.dataset import Observer, PredictedObserver, write_dataset
-from voa_sim_bridge import OBSERVATION_BACKENDS
+from voa_sim_bridge import DEFAULT_DROP_HEIGHT_M, OBSERVATION_BACKENDS
 from voa_sim_bridge.twin_imperfections import (
+    STREAM_DROP,
     STREAM_OBJECT_PLACEMENT,
     STREAM_READING,
     STREAM_SENSOR_PLACEMENT,
@@ -49,7 +53,10 @@ from voa_sim_bridge.twin_imperfections import (
     stream,
 )
 
-__all__ = ["MujocoObserver", "collect_dataset", "make_observer"]
+__all__ = ["DropReading", "MujocoObserver", "collect_dataset", "make_observer"]
+
+#: A drop's resting pose ``(category, yaw, x, y)``, its (4, 4) transform and nearest set pose.
+DropReading = tuple[tuple[int, float, float, float], NDArray[np.float64], int]
 
 
 def _placement(
@@ -119,6 +126,7 @@ class MujocoObserver:
             )
         )
         self._lidar, self._camera = object_sensor(self.world, model, noise_std, seed, self.profile)
+        self._drops: dict[int, DropReading] = {}
 
     def placement(self, k: int) -> tuple[NDArray[np.float64], tuple[float, float, float]]:
         """Where pose ``k`` is actually placed: (4, 4) object -> world and (dx, dy, dyaw),
@@ -155,6 +163,45 @@ class MujocoObserver:
         if self._lidar is not None:
             return self._lidar.scan(real_pose, errors_rng=err_rng)
         return self._camera.render(real_pose, errors_rng=err_rng)
+
+    def drop(self, i: int) -> DropReading:
+        """Drop ``i`` from the artifact's drop prior: the resting pose ``(category, yaw, x,
+        y)``, its (4, 4) transform and the nearest pose of the set (cached per ``i``)."""
+        from voa_sim_bridge.artifact_world import drop_from_prior, nearest_pose_index
+        from voa_sim_bridge.mujoco_base import mujoco
+
+        if i not in self._drops:
+            m = self.model
+            seed = int(stream(self.seed, STREAM_DROP, i).integers(0, 2**32))
+            mujoco.mj_resetData(self.world.model, self.world.data)
+            mujoco.mj_forward(self.world.model, self.world.data)
+            point = (float(m.poi[0]), float(m.poi[1]))
+            res = drop_from_prior(self.world, m, point, DEFAULT_DROP_HEIGHT_M, seed)
+            tp = res.pose
+            near = nearest_pose_index(m, tp.category, tp.yaw, tp.x, tp.y)
+            pose = (int(tp.category), float(tp.yaw), float(tp.x), float(tp.y))
+            self._drops[i] = (pose, np.asarray(tp.transform, dtype=np.float64), int(near))
+        return self._drops[i]
+
+    def observe_drop(self, i: int, x: int) -> NDArray[np.float32]:
+        """The reading from configuration ``x`` of the object where drop ``i`` left it."""
+        _, t_obj, _ = self.drop(i)
+        self.world.set_object_pose(t_obj)
+        pose = self.model.sensor_poses[x]
+        err_rng = None
+        if not self.profile.is_ideal:
+            pose = perturb_sensor_pose(
+                pose,
+                self.profile,
+                self.session,
+                x,
+                stream(self.seed, STREAM_SENSOR_PLACEMENT, i, x, 1),
+                planar=self._planar,
+            )
+            err_rng = stream(self.seed, STREAM_READING, i, x, 1)
+        if self._lidar is not None:
+            return self._lidar.scan(pose, errors_rng=err_rng)
+        return self._camera.render(pose, errors_rng=err_rng)
 
     def close(self) -> None:
         if self._camera is not None:
@@ -200,6 +247,7 @@ def collect_dataset(
     placement_yaw: float = 0.0,
     seed: int = 0,
     profile: str | TwinProfile | None = None,
+    drops: int = 0,
     progress: bool = False,
 ) -> Path:
     """Observe every pose from every configuration with ``backend`` into the bag ``out``.
@@ -220,6 +268,9 @@ def collect_dataset(
     profile : str or TwinProfile, optional
         The twin's imperfections (:data:`voa_sim_bridge.twin_imperfections.PROFILES`);
         default ``ideal``.
+    drops : int
+        Off-grid readings after the grid: the object dropped from the drop prior ``drops``
+        times and read from every configuration where it rests (``mujoco`` only).
     progress : bool
         tqdm progress bar.
 
@@ -239,6 +290,7 @@ def collect_dataset(
             seed=seed,
             placement=(placement_xy, placement_yaw),
             twin_profile=prof.as_dict(),
+            drops=int(drops),
             progress=progress,
         )
     finally:

@@ -92,6 +92,7 @@ STREAM_SESSION = 1
 STREAM_OBJECT_PLACEMENT = 2
 STREAM_SENSOR_PLACEMENT = 3
 STREAM_READING = 4
+STREAM_DROP = 5
 
 
 def stream(seed: int, kind: int, *key: int) -> np.random.Generator:
