@@ -18,6 +18,7 @@ from voa_core.artifact import build_model, save_artifact
 from voa_core.spec import parse_spec
 from voa_core.ur5e_constants import UR5E_HOME_Q
 from voa_core.ur5e_kinematics import matrix_to_pose_vector
+from voa_drivers.ur.rtde import MAX_CLOCK_DRIFT
 from voa_helper.helper_node import HelperNode
 from voa_sim_bridge.ur_controller import KinematicArmBackend, SimulatedURController
 
@@ -196,5 +197,25 @@ def test_the_camera_arm_tcp_is_a_parameter(ros_args, tmp_path, depth_artifact):
     try:
         np.testing.assert_allclose(node.camera_arm_limits.tcp_offset, [0.01, -0.1, 0.04, 0, 0, 0])
         assert node.camera_arm_limits.max_joint_speed == 0.3
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize(("setup", "drift"), [("sim.yaml", 1.0), ("lab.yaml", MAX_CLOCK_DRIFT)])
+def test_the_rtde_clock_drift_is_the_setups(ros_args, mug_artifact, setup, drift):
+    """The simulator's clock falls behind under load (the lab's controller clock does not):
+    sim.yaml tells the actor's RTDE client so, lab.yaml keeps the strict default."""
+    ctx = ros_args(
+        "--params-file",
+        str(BRINGUP_CONFIG / setup),
+        "-p",
+        f"artifact_dir:={mug_artifact}",
+        "-p",
+        "execution:=ur",
+    )
+    node = ActorNode(context=ctx)
+    try:
+        assert node._controller is not None
+        assert node._controller.rtde.clock_drift == drift
     finally:
         node.destroy_node()

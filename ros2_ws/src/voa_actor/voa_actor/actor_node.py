@@ -55,6 +55,7 @@ from voa_core.transforms import yaw_matrix
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur.motion import URController
+from voa_drivers.ur.rtde import MAX_CLOCK_DRIFT
 from voa_drivers.ur.safety import PARAMETER_DESCRIPTIONS, SafetyLimits
 from voa_interfaces.msg import Assistance, Episode, GraspOutcome, PoseBelief, SensorChoice
 from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
@@ -167,6 +168,16 @@ class ActorNode(Node):
         lift = p("lift_height", 0.15, _desc("lift after closing (m)")).value
         joint_speed = float(p("joint_speed", 0.5, _desc("movej speed (rad/s)")).value)
         tool_speed = float(p("tool_speed", 0.1, _desc("movel TCP speed (m/s)")).value)
+        clock_drift = float(
+            p(
+                "rtde_clock_drift",
+                MAX_CLOCK_DRIFT,
+                _desc(
+                    "s per s the controller clock may fall behind this computer's (RTDE state "
+                    "age); 1.0 for a simulated controller that can run slower than real time"
+                ),
+            ).value
+        )
         min_measured = float(
             p(
                 "min_measured_fraction",
@@ -226,6 +237,7 @@ class ActorNode(Node):
                 dashboard_port=int(dashboard_port),
                 joint_speed=joint_speed,
                 tool_speed=tool_speed,
+                clock_drift=clock_drift,
             )
             self._executor = GraspExecutor(self._controller, self._gripper)
 

@@ -39,5 +39,8 @@
     dashboard_port: 29999
     gripper_host: 127.0.0.1
     gripper_port: 41414
+    # The simulated controller's clock (its RTDE timestamp) falls behind when the machine is
+    # loaded: state age is then judged by arrival after the drain, not by the controller clock.
+    rtde_clock_drift: 1.0
     decision_timeout: 15.0
     assistance_timeout: 30.0
