@@ -58,14 +58,10 @@ from voa_core.bags import BagWriter, make_typestore
 from voa_core.depth_image import to_rep118_32fc1
 from voa_core.evaluation import (
     artifact_hash,
-)
-from voa_core.names import (
-    DATASET_INFO_TOPIC,
-    DATASET_OBSERVATION_TOPIC,
-    TRUE_POSE_TOPIC,
     dataset_drop_episode_id,
     is_drop_episode,
 )
+from voa_core.names import DATASET_INFO_TOPIC, DATASET_OBSERVATION_TOPIC, TRUE_POSE_TOPIC
 
 __all__ = [
     "DATASET_FORMAT_VERSION",

@@ -71,7 +71,6 @@ from voa_core.names import (
     GRASP_OUTCOME_TOPIC,
     SENSOR_CHOICE_TOPIC,
     TRUE_POSE_TOPIC,
-    is_drop_episode,
 )
 from voa_core.voa import best_grasp, chosen_grasps, max_voa_configuration, voa_all
 
@@ -80,6 +79,8 @@ __all__ = [
     "TAU_LABELS",
     "Dataset",
     "Readings",
+    "dataset_drop_episode_id",
+    "is_drop_episode",
     "EpisodeRecord",
     "EpisodeStats",
     "TableIRow",
@@ -195,6 +196,17 @@ class Dataset:
     def n_observed(self) -> int:
         """Number of (configuration, pose) pairs with a real observation."""
         return int(self.observed.sum())
+
+
+def dataset_drop_episode_id(object_id: str, i: int) -> str:
+    """Episode id of the off-grid drop ``i`` in a dataset bag (``<object>-dataset-d<i:05d>``)."""
+    return f"{object_id}-dataset-d{i:05d}"
+
+
+def is_drop_episode(episode_id: str) -> bool:
+    """Whether a dataset episode id names an off-grid drop (:func:`dataset_drop_episode_id`)."""
+    head, sep, tail = episode_id.rpartition("-dataset-d")
+    return bool(sep) and bool(head) and tail.isdigit()
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,6 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 __all__ = [
-    "dataset_drop_episode_id",
-    "is_drop_episode",
     "ACTOR_BELIEF_TOPIC",
     "ACTOR_NODE",
     "ASSISTANCE_TOPIC",
@@ -250,14 +248,3 @@ def private_name(node_name: str, name: str, namespace: str = "/") -> str:
     if not name.startswith("~/"):
         raise ValueError(f"{name!r} is not a private name (~/...)")
     return resolve_name(f"{node_name}/{name[2:]}", namespace)
-
-
-def dataset_drop_episode_id(object_id: str, i: int) -> str:
-    """Episode id of the off-grid drop ``i`` in a dataset bag (``<object>-dataset-d<i:05d>``)."""
-    return f"{object_id}-dataset-d{i:05d}"
-
-
-def is_drop_episode(episode_id: str) -> bool:
-    """Whether a dataset episode id names an off-grid drop (:func:`dataset_drop_episode_id`)."""
-    head, sep, tail = episode_id.rpartition("-dataset-d")
-    return bool(sep) and bool(head) and tail.isdigit()

@@ -240,7 +240,7 @@ def test_off_grid_drops_are_read_where_they_rest_and_kept_off_the_grid(
 ) -> None:
     """``voa collect --drops N``: N drops from the drop prior, labelled with their nearest set
     pose; the loader lists them with the grid's readings and leaves the grid (Table I) alone."""
-    from voa_core.names import is_drop_episode
+    from voa_core.evaluation import is_drop_episode
     from voa_sim_bridge.artifact_world import nearest_pose_index
     from voa_sim_bridge.collect import collect_dataset
 
