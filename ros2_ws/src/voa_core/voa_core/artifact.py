@@ -734,13 +734,47 @@ def _similarity_file(d: Path, name: str, info: Any, yaml_path: Path) -> Path:
     return target
 
 
+def _verify_hashes(
+    meta: dict[str, Any],
+    yaml_path: Path,
+    npz: Path,
+    arrays: dict[str, NDArray[Any]],
+    sim_paths: dict[str, Path],
+    sims: dict[str, NDArray[np.float32]],
+) -> None:
+    """Check every loaded array against ``model.yaml`` ``hashes.arrays`` (written by
+    :func:`save_artifact`); an artifact without ``hashes`` is not checked."""
+    hashes = meta.get("hashes")
+    if hashes is None:
+        return
+    stored = hashes.get("arrays") if isinstance(hashes, dict) else None
+    if not isinstance(stored, dict):
+        raise ArtifactError(yaml_path, "hashes.arrays", "must be a mapping of array name to sha256")
+    loaded: dict[str, tuple[Path, str, NDArray[Any]]] = {k: (npz, k, v) for k, v in arrays.items()}
+    loaded.update(
+        {f"similarity/{n}": (sim_paths[n], f"similarity/{n}", v) for n, v in sims.items()}
+    )
+    missing = sorted(set(stored) - set(loaded))
+    if missing:
+        raise ArtifactError(yaml_path, f"hashes.arrays.{missing[0]}", "hashed array is missing")
+    for key, (path, name, arr) in loaded.items():
+        if key not in stored:
+            raise ArtifactError(path, name, "no sha256 for it in model.yaml hashes.arrays")
+        if _sha(arr) != stored[key]:
+            raise ArtifactError(
+                path, name, f"content does not match its sha256 in model.yaml ({stored[key]})"
+            )
+
+
 def load_artifact(directory: str | Path, *, mmap: bool = True) -> ObjectModel:
     """Load an artifact folder; similarity matrices are memory-mapped unless ``mmap=False``.
 
     Every file and field is checked before use: ``model.yaml`` parses to a mapping with the
     supported ``schema_version`` and the keys the loader reads, every array of ``arrays.npz``
     is present with the documented dtype and a shape consistent with ``sizes`` and the sensor
-    model, each similarity matrix is a float32 ``(X, P, P)`` file inside the folder.
+    model, each similarity matrix is a float32 ``(X, P, P)`` file inside the folder, and every
+    array and similarity matrix matches its sha256 in ``model.yaml`` ``hashes.arrays`` (when
+    the file has them).
 
     Raises
     ------
@@ -748,7 +782,8 @@ def load_artifact(directory: str | Path, *, mmap: bool = True) -> ObjectModel:
         (a ``ValueError``) naming the file and the field: a missing file, invalid YAML, an
         unsupported ``schema_version``, a missing or wrong-typed field, a missing array, a
         wrong shape or dtype, a truncated or corrupt ``arrays.npz`` or ``.npy``, a similarity
-        entry pointing outside the folder, an unreadable mesh.
+        entry pointing outside the folder, an unreadable mesh, an array whose content does not
+        match its stored sha256 (or that has none).
     """
     d = Path(directory)
     if not d.is_dir():
@@ -806,6 +841,7 @@ def load_artifact(directory: str | Path, *, mmap: bool = True) -> ObjectModel:
 
     n_x, n_p = int(a["sensor_poses"].shape[0]), int(a["pose_category"].shape[0])
     sims: dict[str, NDArray[np.float32]] = {}
+    sim_paths: dict[str, Path] = {}
     for n, info in similarity_meta.items():
         path = _similarity_file(d, str(n), info, yaml_path)
         try:
@@ -820,6 +856,8 @@ def load_artifact(directory: str | Path, *, mmap: bool = True) -> ObjectModel:
                 f"(model.yaml similarity.{n})",
             )
         sims[str(n)] = s_arr
+        sim_paths[str(n)] = path
+    _verify_hashes(meta, yaml_path, npz, a, sim_paths, sims)
 
     try:
         gripper = GripperModel(**g)
