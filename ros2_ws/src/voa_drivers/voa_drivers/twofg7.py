@@ -157,7 +157,7 @@ class _DeadlineHTTPConnection(http.client.HTTPConnection):
     def connect(self) -> None:
         sock = socket.create_connection((self.host, self.port), self._deadline.remaining())
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.sock = _DeadlineSocket(sock, self._deadline)  # type: ignore[assignment]
+        self.sock = _DeadlineSocket(sock, self._deadline)
 
 
 class _TimeoutTransport(xmlrpc.client.Transport):
@@ -168,8 +168,9 @@ class _TimeoutTransport(xmlrpc.client.Transport):
         self.deadline = _Deadline()
 
     def make_connection(self, host: Any) -> http.client.HTTPConnection:
-        if self._connection and host == self._connection[0]:
-            return self._connection[1]
+        cached = self._connection[1]
+        if cached is not None and host == self._connection[0]:
+            return cached
         chost, self._extra_headers, _ = self.get_host_info(host)
         conn = _DeadlineHTTPConnection(chost, self.deadline)
         self._connection = host, conn
