@@ -8,6 +8,7 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from voa_trials.closed_loop import (
@@ -177,6 +178,23 @@ def test_oracle_is_the_best_option_in_hindsight(
     runner.close()
 
 
+def test_full_information_takes_the_true_poses_best_grasp(
+    mug_settings: TrialSettings, mug_results: list[EpisodeResult]
+) -> None:
+    """The bound's grasp is argmax_g Gamma[t, g] (lowest index on ties) at the nearest set pose,
+    so its model score is at least every other policy's in the same episode."""
+    from voa_core.artifact import load_artifact
+
+    gamma = np.asarray(load_artifact(mug_settings.artifact).grasp_scores, dtype=np.float64)
+    for r in mug_results:
+        full = r.outcomes["full_information"]
+        row = gamma[r.nearest_pose]
+        assert full.grasp == int(np.flatnonzero(row == row.max())[0])
+        assert full.configs == () and full.model_score == pytest.approx(row.max())
+        for p, o in r.outcomes.items():
+            assert full.model_score >= o.model_score - 1e-12, (r.episode, p)
+
+
 @pytest.fixture(scope="module")
 def replayed_grasps(
     mug_settings: TrialSettings, mug_results: list[EpisodeResult]
@@ -209,6 +227,8 @@ def test_policies_share_drops_readings_and_grasp_outcomes(
             # every policy's grasp was attempted once in this episode, with that outcome
             assert attempts[o.grasp][0] == o.success
             assert attempts[o.grasp][1] == pytest.approx(o.model_score, nan_ok=True)
+            if p == "full_information":  # no actor choice: the true pose's best grasp
+                continue
             # and it is the actor's choice after the readings of what it observed, whichever
             # policy observed them: the same configuration gives the same reading and grasp
             assert o.grasp == replay[p], (r.episode, p)

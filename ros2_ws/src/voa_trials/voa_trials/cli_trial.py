@@ -55,6 +55,7 @@ PAIRS = (
     ("oracle", "voa"),
     ("sequential", "voa"),
     ("helper_model", "voa"),
+    ("full_information", "voa"),
 )
 
 
@@ -284,6 +285,7 @@ _LABELS = {
     "oracle": "oracle (hindsight)",
     "sequential": "sequential (budget k)",
     "helper_model": "helper's own model",
+    "full_information": "full information (bound)",
 }
 
 
@@ -326,6 +328,14 @@ def _run_md(run: dict[str, Any]) -> list[str]:
             f"{_num(r['mean_model_score'])} | {_num(r['mean_predicted_voa'])} | "
             f"{_num(r['mean_realised_gain'])} | {_num(r['mean_physical_gain'])} |"
         )
+    rate = {r["policy"]: r["success_rate"] for r in run["summary"]}
+    if "full_information" in rate and "voa" in rate and rate["full_information"]:
+        lines += [
+            "",
+            f"One-reading VOA success against the full-information bound: "
+            f"{_num(rate['voa'] / rate['full_information'])} "
+            f"({_num(rate['voa'])} / {_num(rate['full_information'])}).",
+        ]
     if run["paired"]:
         lines += [
             "",

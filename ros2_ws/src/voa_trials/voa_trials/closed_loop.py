@@ -62,6 +62,11 @@ Policies (:data:`POLICIES`)
     Its physical success is therefore that of the best option in hindsight: per episode, at
     least that of ``no_help``, ``voa``, ``random`` and ``helper_model`` (the one-observation
     policies; ``sequential`` may observe more than once and can beat it).
+``full_information``
+    The ceiling any sensing can reach: the grasp of maximal score at the true pose's nearest
+    set pose, ``argmax_g Gamma[t, g]`` (lowest index on ties, :func:`voa_core.voa.best_grasp` on
+    the belief that puts all weight on ``t``), attempted once in MuJoCo. It differs from the
+    oracle, which can only pick among the grasps the actor would choose after one reading.
 
 Every policy reports the configurations it observed from, its grasp, the physical success, the
 model score ``Gamma[t, g]`` at the true pose, the actor's expected score, the helper's
@@ -155,7 +160,15 @@ __all__ = [
 ]
 
 #: The policies this module runs, in report order.
-POLICIES: tuple[str, ...] = ("no_help", "voa", "random", "oracle", "sequential", "helper_model")
+POLICIES: tuple[str, ...] = (
+    "no_help",
+    "voa",
+    "random",
+    "oracle",
+    "sequential",
+    "helper_model",
+    "full_information",
+)
 
 #: The actor's update function per sensor when none is given: the one the launch files' object
 #: YAML (voa_bringup config/objects/<object>_<sensor>.yaml) give the actor and the helper.
@@ -768,6 +781,16 @@ def _helper_model(ep: _Episode) -> PolicyOutcome:
     return ep.outcome("helper_model", (int(x),), float(est.voa[x]), dt)
 
 
+def _full_information(ep: _Episode) -> PolicyOutcome:
+    if ep.nearest < 0:  # no nearest set pose: nothing to know; grasp on the prior
+        return ep.outcome("full_information", (), 0.0, math.nan)
+    onehot = np.zeros(ep.runner.gamma.shape[0])
+    onehot[ep.nearest] = 1.0
+    g = int(best_grasp(onehot, ep.runner.gamma)[0])
+    actor = _ActorResult(g, float(ep.runner.gamma[ep.nearest, g]), 0, 0)
+    return ep.outcome("full_information", (), 0.0, math.nan, actor=actor)
+
+
 _POLICY_FUNCS: dict[str, Callable[[_Episode], PolicyOutcome]] = {
     "no_help": _no_help,
     "voa": _voa,
@@ -775,6 +798,7 @@ _POLICY_FUNCS: dict[str, Callable[[_Episode], PolicyOutcome]] = {
     "oracle": _oracle,
     "sequential": _sequential,
     "helper_model": _helper_model,
+    "full_information": _full_information,
 }
 
 
