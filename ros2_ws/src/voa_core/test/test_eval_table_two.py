@@ -326,6 +326,27 @@ def test_tau3_with_a_small_sigma_does_not_underflow_on_real_observations(tmp_pat
     np.testing.assert_array_equal(lik[1].argmax(axis=1), [0, 1, 2])
 
 
+def test_real_likelihood_scales_over_the_poses_the_prior_supports(tmp_path: Path) -> None:
+    """Prior (1/2, 1/2, 0); from x0 the reading of pose 2 (B + 3 mm) is e^-4700 closer to pose
+    2's prediction (B) than to poses 0 and 1 (A) under tau3 with sigma 2 mm. Scaled by the
+    maximum over all poses, both supported entries round to 0 (a degenerate update); scaled over
+    the supported poses they are 1 and 1 (the reading cannot tell 0 from 1), pose 2 gets 0."""
+    from voa_core.evaluation import real_likelihood
+
+    model = hand_model()
+    model.pose_set = PoseSet(
+        model.pose_set.category,
+        model.pose_set.yaw,
+        model.pose_set.x,
+        model.pose_set.y,
+        np.array([0.5, 0.5, 0.0]),
+    )
+    model.similarity_params = {"lidar_gaussian": {"sigma": 0.002}}
+    ds = load_dataset(write_hand_bag(tmp_path / "zero", "mcap"), model)
+    lik, _ = real_likelihood(model, ds, "lidar_gaussian")
+    np.testing.assert_array_equal(lik[0, 2], [1.0, 1.0, 0.0])
+
+
 def test_missing_observations_use_the_observed_true_poses(tmp_path: Path) -> None:
     model = hand_model()
     bag = write_hand_bag(tmp_path / "partial", "mcap", skip={(0, 1)})

@@ -550,12 +550,15 @@ def real_likelihood(
     model: ObjectModel, dataset: Dataset, name: str
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """The actor's likelihood rows of the real observations, from ``log omega`` scaled per row
-    to a maximum of 1 (:func:`voa_core.belief.scaled_likelihood`): the same posteriors as
+    to a maximum of 1 over the poses the artifact's prior supports
+    (:func:`voa_core.belief.scaled_likelihood` with the prior: a maximum at a pose of zero
+    weight must not round the supported entries to 0): the same posteriors as
     :func:`real_similarity` wherever that does not underflow, and a row is all 0 (a degenerate
-    update) only when ``omega`` is exactly 0 for every pose. Returns (X, P, P) and the (X, P)
-    observed mask (unobserved rows 0)."""
+    update) only when ``omega`` is exactly 0 for every supported pose. Returns (X, P, P) and the
+    (X, P) observed mask (unobserved rows 0)."""
     log_s, observed = _real_log_similarity(model, dataset, name)
-    return scaled_likelihood(log_s), observed.copy()
+    prior = np.asarray(model.pose_set.weights, dtype=np.float64)
+    return scaled_likelihood(log_s, prior), observed.copy()
 
 
 def _per_config(
