@@ -95,7 +95,10 @@ LINEAR_PATH_MAX_SAMPLES = 1000
 #: Default ``max_state_age``: this many RTDE periods, and never below MIN_STATE_AGE_S (s).
 STATE_AGE_PERIODS = 6
 MIN_STATE_AGE_S = 0.05
-#: Warn when the controller TCP differs from the model TCP by more than this (m).
+#: Warn when the controller's TCP position differs from the model's (nominal UR5e kinematics at
+#: actual_q plus tcp_offset) by more than this (m). Every program sets the TCP to tcp_offset,
+#: so both sides use the same TCP: the gap is the arm's kinematic calibration (the controller's
+#: calibrated model against the nominal one), not a wrong tcp_offset (#26).
 TCP_MISMATCH_WARN_M = 0.005
 #: Dashboard ``stop`` attempts after a fault (each on a fresh connection) before the ``stopj``.
 DASHBOARD_STOP_ATTEMPTS = 2
@@ -766,7 +769,9 @@ class URController:
             )
             if mismatch > TCP_MISMATCH_WARN_M:
                 _LOG.warning(
-                    "controller TCP differs from the model TCP by %.1f mm: check tcp_offset",
+                    "controller TCP position differs from the nominal-kinematics model by %.1f "
+                    "mm (same tcp_offset on both sides: the arm's kinematic calibration, "
+                    "not the TCP; docs/lab.md)",
                     mismatch * 1000,
                 )
         return result
