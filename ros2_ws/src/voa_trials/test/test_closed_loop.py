@@ -297,6 +297,10 @@ def test_cli_writes_markdown_json_and_plot(mug_artifact: Path, tmp_path: Path) -
     run = doc["runs"][0]
     assert run["object_id"] == "mug" and len(run["episodes"]) == 2
     assert [s["policy"] for s in run["summary"]] == ["no_help", "voa", "random", "oracle"]
+    att = [(float(a[2]), float(a[1])) for e in run["episodes"] for a in e["attempts"]]
+    brier = float(np.mean([(g - ok) ** 2 for g, ok in att]))
+    assert run["brier"]["n"] == len(att) and run["brier"]["brier"] == pytest.approx(brier)
+    assert "Brier score of the grasp scores against MuJoCo" in md
     png = out / "plots" / "trial_success.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main([str(mug_artifact), "--episodes", "0", "--out", str(out), "--quiet"]) == 1

@@ -239,6 +239,7 @@ def _run_record(
         "summary": [asdict(s) for s in summarise(results)],
         "paired": [asdict(p) for p in pairs],
         "calibration": _calibration(results),
+        "brier": _brier(results),
         "drops": {
             "not_settled": int(sum(not r.settled for r in results)),
             "off_pose_set": int(sum(r.nearest_pose < 0 for r in results)),
@@ -275,6 +276,24 @@ def _calibration(results: Sequence[Any]) -> list[dict[str, Any]]:
             }
         )
     return rows
+
+
+def _brier(results: Sequence[Any]) -> dict[str, float]:
+    """Brier score of the grasp scores against the physics: the mean of ``(Gamma[t, g] -
+    success)^2`` over every grasp attempted (once per episode), and the same of a constant
+    forecast at the mean success (the reference a score must beat to say anything)."""
+    pts = np.array(
+        [(s, float(ok)) for r in results for _, ok, s in r.attempts if math.isfinite(s)],
+        dtype=np.float64,
+    ).reshape(-1, 2)
+    if not len(pts):
+        return {"brier": math.nan, "reference": math.nan, "n": 0}
+    base = float(pts[:, 1].mean())
+    return {
+        "brier": float(np.mean((pts[:, 0] - pts[:, 1]) ** 2)),
+        "reference": float(np.mean((base - pts[:, 1]) ** 2)),
+        "n": int(len(pts)),
+    }
 
 
 # ------------------------------------------------------------------------------- report
@@ -365,6 +384,14 @@ def _run_md(run: dict[str, Any]) -> list[str]:
             f"| [{c['gamma_low']:.2f}, {c['gamma_high']:.2f}) | {c['n']} | "
             f"{_num(c['mean_gamma'])} | {_num(c['success_rate'])} |"
         )
+    b = run.get("brier")
+    if b:
+        lines += [
+            "",
+            f"Brier score of the grasp scores against MuJoCo: {_num(b['brier'])} over "
+            f"{b['n']} attempts (a constant forecast at the mean success: "
+            f"{_num(b['reference'])}).",
+        ]
     return lines + [""]
 
 
