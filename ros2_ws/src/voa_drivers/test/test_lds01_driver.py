@@ -264,6 +264,19 @@ def test_missing_port_raises_init_error_from_cause(tmp_path: Path) -> None:
     assert isinstance(info.value.__cause__, (serial.SerialException, OSError))
 
 
+def test_a_second_driver_on_the_same_port_cannot_open_it(device: FakeLds, link: Path) -> None:
+    """The port is locked exclusively (#26 finding 5: a standalone lds01_driver and the
+    launch's own on one port would share the byte stream and both lose packets)."""
+    first = Lds01Driver(str(link))
+    try:
+        with pytest.raises(DriverInitError, match="cannot open") as info:
+            Lds01Driver(str(link))
+        assert "lock" in str(info.value.__cause__).lower()
+    finally:
+        first.close()
+    Lds01Driver(str(link)).close()  # free again once the first one closed it
+
+
 def test_bad_arguments() -> None:
     with pytest.raises(ValueError, match="port"):
         Lds01Driver("")

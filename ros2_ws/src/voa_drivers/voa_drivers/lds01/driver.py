@@ -305,6 +305,9 @@ class Lds01Driver:
             stopbits=serial.STOPBITS_ONE,
             timeout=POLL_S,
             write_timeout=WRITE_TIMEOUT_S,
+            # flock(LOCK_EX): a second driver on the same port fails to open instead of
+            # sharing the byte stream with this one (both would lose packets, #26).
+            exclusive=True,
         )
         try:
             ser.reset_input_buffer()
