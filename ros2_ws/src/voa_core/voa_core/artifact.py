@@ -8,6 +8,15 @@ Folder layout (``schema_version`` 1)::
     DIR/similarity/<name>.npy float32 (X, P, P) per update function, opened memory-mapped
     DIR/mesh.ply              the object mesh in metres (object frame), for the simulation
 
+``model.yaml`` ``calibration`` (optional, written by ``voa calibrate`` through
+:func:`write_calibration`): ``{version, sha256, likelihoods: {name: {params, provenance,
+metrics}}}`` per calibrated likelihood (:func:`voa_core.similarity.likelihood_names`): its
+fitted keyword parameters (exactly those of ``similarity.get(name, **params)``), where they come
+from (bags and their sha256, readings, split seed, date, twin profile) and the held-out metrics.
+``sha256`` is over the canonical JSON of ``likelihoods``. A calibrated name also has its
+``similarity.<name>`` entry (the same params) and matrix, so ``model.similarity_function(name)``
+and the VOA planner use it like tau1-tau6. :func:`load_calibration` returns ``{name: params}``.
+
 ``arrays.npz`` keys and shapes (C categories, P poses, G grasps, X sensor configurations):
 
 - ``stable_transforms`` (C, 4, 4) f8, ``stable_probabilities`` (C,) f8
@@ -34,6 +43,10 @@ arrays; ``model.yaml`` records a sha256 per array to check it.
 from __future__ import annotations
 
 import hashlib
+import inspect
+import json
+import math
+import os
 import time
 import zipfile
 import zlib
@@ -81,9 +94,16 @@ __all__ = [
     "save_artifact",
     "load_artifact",
     "array_hashes",
+    "CALIBRATION_VERSION",
+    "calibration_hash",
+    "likelihood_parameters",
+    "load_calibration",
+    "write_calibration",
 ]
 
 SCHEMA_VERSION = 1
+#: Version of the ``model.yaml`` ``calibration`` section (see the module docstring).
+CALIBRATION_VERSION = 1
 
 
 @dataclass
@@ -116,6 +136,8 @@ class ObjectModel:
     grasp_provider : dict {provider, params}
     grasp_score_trials : (P, G) i8 or None, attempts behind each score (MuJoCo trials)
     grasp_score_interval : (P, G, 2) f8 or None, 95 % Wilson interval of each score
+    calibration : dict name -> {params, provenance, metrics}, the calibrated likelihoods
+        (``model.yaml`` ``calibration.likelihoods``; empty when not calibrated)
     path : Path of the artifact folder, when loaded or saved
     """
 
@@ -144,6 +166,7 @@ class ObjectModel:
     grasp_provider: dict[str, Any] = field(default_factory=dict)
     grasp_score_trials: NDArray[np.int64] | None = None
     grasp_score_interval: NDArray[np.float64] | None = None
+    calibration: dict[str, dict[str, Any]] = field(default_factory=dict)
     path: Path | None = None
 
     @property
@@ -169,8 +192,22 @@ class ObjectModel:
             else (self.similarity_observations)
         )
 
+    @property
+    def calibration_params(self) -> dict[str, dict[str, float]]:
+        """``{name: params}`` of the calibrated likelihoods: ``similarity.get(name, **params)``."""
+        return {n: dict(c["params"]) for n, c in self.calibration.items()}
+
     def similarity_function(self, name: str) -> _similarity.Similarity:
-        """The similarity object the matrix ``name`` was computed with."""
+        """The similarity object the matrix ``name`` was computed with (a calibrated
+        likelihood: built with its fitted parameters).
+
+        Raises
+        ------
+        KeyError
+            When the artifact has neither a matrix nor a calibration called ``name``.
+        """
+        if name not in self.similarity_params and name in self.calibration:
+            return _similarity.get(name, **self.calibration[name]["params"])
         return _similarity.get(name, **self.similarity_params[name])
 
 
@@ -572,8 +609,240 @@ def save_artifact(directory: str | Path, model: ObjectModel) -> Path:
         "hashes": {"mesh": _mesh_hash(model.mesh), "arrays": array_hashes(model)},
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
+    if model.calibration:
+        meta["calibration"] = _calibration_section(model.calibration)
     (d / "model.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
     model.path = d
+    return d
+
+
+# -- calibration section --------------------------------------------------------------------------
+
+
+def calibration_hash(likelihoods: dict[str, Any]) -> str:
+    """sha256 of the canonical JSON (sorted keys, no spaces) of ``calibration.likelihoods``.
+
+    Floats are written by ``repr`` in both YAML and JSON, so a value read back from
+    ``model.yaml`` hashes the same as the one written; any edited value changes the hash.
+    """
+    text = json.dumps(likelihoods, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _calibration_section(calibration: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    # A YAML round trip first, so the hash is taken over exactly what the file will hold
+    # (numpy floats become plain floats, tuples lists).
+    lik = yaml.safe_load(yaml.safe_dump(_plain(calibration), sort_keys=True))
+    return {"version": CALIBRATION_VERSION, "sha256": calibration_hash(lik), "likelihoods": lik}
+
+
+def _plain(v: Any) -> Any:
+    """numpy scalars / arrays and tuples as plain YAML-safe Python values."""
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _plain(v.tolist())
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.floating):
+        return float(v)
+    return v
+
+
+def likelihood_parameters(name: str) -> tuple[str, ...]:
+    """Keyword parameters of the calibrated likelihood ``name`` (its constructor's)."""
+    cls = type(_similarity.get(name))
+    sig = inspect.signature(cls.__init__)
+    return tuple(p.name for p in sig.parameters.values() if p.kind is p.KEYWORD_ONLY)
+
+
+def _check_calibration(
+    section: Any, yaml_path: Path, sensor_type: str | None
+) -> dict[str, dict[str, Any]]:
+    """Validate a ``calibration`` section (module docstring) and return its ``likelihoods``.
+
+    Raises
+    ------
+    ArtifactError
+        Bad version, a sha256 that does not match, an unknown likelihood name, a likelihood of
+        another sensor, missing / extra / non-numeric / non-finite parameters, parameters the
+        model refuses, or ``provenance`` / ``metrics`` that are not mappings.
+    """
+    f = "calibration"
+    if not isinstance(section, dict):
+        raise ArtifactError(yaml_path, f, "must be a mapping")
+    version = section.get("version")
+    if isinstance(version, bool) or version != CALIBRATION_VERSION:
+        raise ArtifactError(
+            yaml_path,
+            f"{f}.version",
+            f"{version!r} unsupported (this code reads {CALIBRATION_VERSION})",
+        )
+    lik = section.get("likelihoods")
+    if not isinstance(lik, dict) or not lik:
+        raise ArtifactError(yaml_path, f"{f}.likelihoods", "must be a non-empty mapping")
+    want_sha = section.get("sha256")
+    if not isinstance(want_sha, str):
+        raise ArtifactError(yaml_path, f"{f}.sha256", "missing or not a string")
+    got_sha = calibration_hash(lik)
+    if got_sha != want_sha:
+        raise ArtifactError(
+            yaml_path,
+            f"{f}.sha256",
+            f"the likelihoods hash to {got_sha}, not the stored {want_sha} (edited?)",
+        )
+    valid = _similarity.likelihood_names()
+    out: dict[str, dict[str, Any]] = {}
+    for name, entry in lik.items():
+        q = f"{f}.likelihoods.{name}"
+        if name not in valid:
+            raise ArtifactError(
+                yaml_path, q, f"unknown calibrated likelihood (valid: {', '.join(valid)})"
+            )
+        if not isinstance(entry, dict):
+            raise ArtifactError(yaml_path, q, "must be a mapping")
+        for key in ("params", "provenance", "metrics"):
+            if not isinstance(entry.get(key), dict):
+                raise ArtifactError(yaml_path, f"{q}.{key}", "missing or not a mapping")
+        params = entry["params"]
+        want = set(likelihood_parameters(name))
+        missing, extra = sorted(want - set(params)), sorted(set(params) - want)
+        if missing:
+            raise ArtifactError(yaml_path, f"{q}.params.{missing[0]}", "missing")
+        if extra:
+            raise ArtifactError(yaml_path, f"{q}.params.{extra[0]}", "not a parameter of it")
+        for k, v in params.items():
+            # bool is an int in Python but never a parameter value here.
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ArtifactError(yaml_path, f"{q}.params.{k}", f"must be a finite number: {v!r}")
+        try:
+            sim = _similarity.get(str(name), **params)
+        except (TypeError, ValueError) as exc:
+            raise ArtifactError(yaml_path, f"{q}.params", str(exc)) from exc
+        if sensor_type is not None and sim.sensor != sensor_type:
+            raise ArtifactError(
+                yaml_path, q, f"a {sim.sensor} likelihood in a {sensor_type} artifact"
+            )
+        out[str(name)] = {
+            "params": {str(k): float(v) for k, v in params.items()},
+            "provenance": entry["provenance"],
+            "metrics": entry["metrics"],
+        }
+    return out
+
+
+def load_calibration(directory: str | Path) -> dict[str, dict[str, float]]:
+    """The calibrated likelihoods of an artifact: ``{name: params}``, ready for
+    ``voa_core.similarity.get(name, **params)``.
+
+    Reads and validates only ``model.yaml`` (its ``calibration`` section, module docstring);
+    :func:`load_artifact` also verifies the arrays. An artifact never calibrated gives ``{}``.
+
+    Raises
+    ------
+    ArtifactError
+        Not an artifact, or an invalid ``calibration`` section (see :func:`load_artifact`).
+    """
+    d = Path(directory)
+    if not (d / "model.yaml").is_file():
+        raise ArtifactError(d, None, "not an object-model artifact (missing model.yaml)")
+    meta = _read_meta(d)
+    if meta.get("calibration") is None:
+        return {}
+    sensor = meta.get("sensor_type")
+    cal = _check_calibration(
+        meta["calibration"], d / "model.yaml", sensor if isinstance(sensor, str) else None
+    )
+    return {n: dict(c["params"]) for n, c in cal.items()}
+
+
+def _atomic_write(path: Path, write: Any) -> None:
+    """``write(tmp_path)`` then rename over ``path``: a reader sees the old or the new file."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_calibration(
+    directory: str | Path,
+    name: str,
+    params: dict[str, Any],
+    matrices: NDArray[Any],
+    *,
+    provenance: dict[str, Any],
+    metrics: dict[str, Any],
+) -> Path:
+    """Store a calibrated likelihood in an existing artifact folder, in place.
+
+    Writes ``similarity/<name>.npy`` (float32 ``(X, P, P)``, the same convention as tau1-tau6:
+    ``S[x, k, j] = sim.matrix(O_hat(., x), O_hat(., x))[k, j]``, the scaled likelihood of the
+    prediction of pose k under pose j), its ``similarity`` entry and sha256 in ``hashes.arrays``,
+    and the ``calibration`` section (other calibrated names are kept, ``name`` replaced). The
+    other files are not touched. ``model.yaml`` is replaced atomically after the matrix, so a
+    reader never sees the new entry without its file.
+
+    Parameters
+    ----------
+    directory : path
+        The artifact folder (:func:`save_artifact`).
+    name : str
+        One of :func:`voa_core.similarity.likelihood_names` of the artifact's sensor.
+    params : dict
+        Exactly the keyword parameters of ``similarity.get(name, **params)``.
+    matrices : array_like, shape (X, P, P)
+        Values in [0, 1] (stored as float32).
+    provenance, metrics : dict
+        YAML-safe mappings (numpy scalars are converted).
+
+    Returns
+    -------
+    Path
+        The folder. Raises :class:`ArtifactError` when the folder is not a valid artifact or
+        the calibration would not validate on load.
+    """
+    d = Path(directory)
+    yaml_path = d / "model.yaml"
+    if not yaml_path.is_file():
+        raise ArtifactError(d, None, "not an object-model artifact (missing model.yaml)")
+    meta = _read_meta(d)
+    sizes = meta.get("sizes") or {}
+    want = (sizes.get("configs"), sizes.get("poses"), sizes.get("poses"))
+    mat = np.asarray(matrices, dtype=np.float32)
+    if mat.shape != want:
+        raise ArtifactError(yaml_path, f"similarity.{name}", f"matrix {mat.shape}, need {want}")
+    if not np.all(np.isfinite(mat)) or mat.min() < 0 or mat.max() > 1:
+        raise ArtifactError(yaml_path, f"similarity.{name}", "matrix values must be in [0, 1]")
+    lik = dict((meta.get("calibration") or {}).get("likelihoods") or {})
+    lik[name] = {"params": dict(params), "provenance": provenance, "metrics": metrics}
+    section = _calibration_section(lik)
+    # Validate before anything is written: the file must load afterwards.
+    _check_calibration(section, yaml_path, meta.get("sensor_type"))
+    rel = f"similarity/{name}.npy"
+    (d / "similarity").mkdir(exist_ok=True)
+
+    def save_npy(t: Path) -> None:
+        with t.open("wb") as fh:  # a file object: np.save would append .npy to the tmp name
+            np.save(fh, mat)
+
+    _atomic_write(d / rel, save_npy)
+    meta.setdefault("similarity", {})[name] = {
+        "params": section["likelihoods"][name]["params"],
+        "file": rel,
+    }
+    hashes = meta.setdefault("hashes", {})
+    if isinstance(hashes, dict) and isinstance(hashes.get("arrays"), dict):
+        hashes["arrays"][f"similarity/{name}"] = _sha(mat)
+    meta["calibration"] = section
+    text = yaml.safe_dump(meta, sort_keys=False)
+    _atomic_write(yaml_path, lambda t: t.write_text(text))
     return d
 
 
@@ -783,7 +1052,9 @@ def load_artifact(directory: str | Path, *, mmap: bool = True) -> ObjectModel:
         unsupported ``schema_version``, a missing or wrong-typed field, a missing array, a
         wrong shape or dtype, a truncated or corrupt ``arrays.npz`` or ``.npy``, a similarity
         entry pointing outside the folder, an unreadable mesh, an array whose content does not
-        match its stored sha256 (or that has none).
+        match its stored sha256 (or that has none), an invalid ``calibration`` section (bad
+        version or sha256, unknown likelihood, missing / extra / non-finite parameters) or a
+        calibrated likelihood whose ``similarity`` entry is missing or has other parameters.
     """
     d = Path(directory)
     if not d.is_dir():
@@ -858,6 +1129,18 @@ def load_artifact(directory: str | Path, *, mmap: bool = True) -> ObjectModel:
         sims[str(n)] = s_arr
         sim_paths[str(n)] = path
     _verify_hashes(meta, yaml_path, npz, a, sim_paths, sims)
+    calibration: dict[str, dict[str, Any]] = {}
+    if meta.get("calibration") is not None:
+        calibration = _check_calibration(meta["calibration"], yaml_path, sensor_type)
+        for n, c in calibration.items():
+            # The planner's matrix and the actor's likelihood must be the same model.
+            got = similarity_meta.get(n, {}).get("params") if n in similarity_meta else None
+            if got is None:
+                raise ArtifactError(yaml_path, f"similarity.{n}", "calibrated but no matrix")
+            if {k: float(v) for k, v in got.items()} != c["params"]:
+                raise ArtifactError(
+                    yaml_path, f"similarity.{n}.params", "differ from calibration.likelihoods"
+                )
 
     try:
         gripper = GripperModel(**g)
@@ -915,5 +1198,6 @@ def load_artifact(directory: str | Path, *, mmap: bool = True) -> ObjectModel:
         grasp_provider=provider,
         grasp_score_trials=a.get("grasp_score_trials"),
         grasp_score_interval=a.get("grasp_score_interval"),
+        calibration=calibration,
         path=d,
     )

@@ -107,8 +107,14 @@ EPISODE_TOPICS = (
     GRASP_OUTCOME_TOPIC,
     TRUE_POSE_TOPIC,
 )
-#: Paper labels of the update functions, in :func:`voa_core.similarity.names` order.
-TAU_LABELS: dict[str, str] = {n: f"tau{i + 1}" for i, n in enumerate(_similarity.names())}
+#: Report labels of the update functions: the paper's tau1-tau6 in
+#: :func:`voa_core.similarity.names` order, then the calibrated likelihoods
+#: (:func:`voa_core.similarity.likelihood_names`, ``voa calibrate``).
+TAU_LABELS: dict[str, str] = {
+    **{n: f"tau{i + 1}" for i, n in enumerate(_similarity.names())},
+    "lidar_beam_model": "beam",
+    "depth_pixel_model": "pixel",
+}
 
 
 def roman(i: int) -> str:

@@ -75,7 +75,9 @@ Schema (all lengths in metres, angles in radians, frames ``world`` = table surfa
             min_clearance: 0.05}
       backend: raycast           # raycast | pyrender
       downsample: 2              # similarity is computed on images reduced by this factor
-    similarity:                  # update functions to precompute (must fit the sensor)
+    similarity:                  # update functions to precompute (must fit the sensor):
+                                 # tau1-tau6 (similarity.names(), the default) or a
+                                 # calibrated likelihood (likelihood_names()) with its params
       - lidar_equivalence
       - {name: lidar_gaussian, params: {sigma: 1.0}}
 
@@ -609,8 +611,9 @@ def _sensor(v: Any) -> tuple[dict[str, Any], CameraIntrinsics | None]:
 
 
 def _similarities(v: Any, sensor_type: str) -> list[tuple[str, dict[str, Any]]]:
-    valid = _similarity.names()
-    default = [n for n in valid if _similarity.get(n).sensor == sensor_type]
+    # tau1-tau6 are the defaults; a calibrated likelihood (with its fitted params) may be named.
+    default = [n for n in _similarity.names() if _similarity.get(n).sensor == sensor_type]
+    valid = _similarity.names() + _similarity.likelihood_names()
     if v is None:
         return [(n, {}) for n in default]
     if not isinstance(v, list) or not v:
