@@ -159,8 +159,13 @@ def test_object_configs_use_an_update_function_of_their_sensor(obj: str, sensor:
     spec = yaml.safe_load(
         (SRC / "voa_core" / "voa_core" / "specs" / f"{obj}_{sensor}.yaml").read_text()
     )
+    from voa_core.update_function import AUTO, PAPER_UPDATE_FUNCTION
+
     for node in ("voa_helper", "voa_actor"):
         name = cfg[f"/**/{node}"]["ros__parameters"]["update_function"]
+        # auto: the calibrated likelihood once voa calibrate stored one, else the paper's
+        # default, which the spec must precompute
+        name = PAPER_UPDATE_FUNCTION[sensor] if name == AUTO else name
         assert similarity.get(name).sensor == sensor
         assert name in spec["similarity"], f"{obj}_{sensor}: the spec does not precompute {name}"
 
@@ -271,4 +276,4 @@ def test_node_parameters_merge_the_files_in_order(tmp_path: Path) -> None:
     with pytest.raises(ParameterFileError, match="m has no ros__parameters"):
         node_parameters([a], "m")
     sim = node_parameters(parameter_files("sim", "mug", "lidar"), "voa_actor")
-    assert sim["execution"] == "ur" and sim["update_function"] == "lidar_exp_norm"
+    assert sim["execution"] == "ur" and sim["update_function"] == "auto"

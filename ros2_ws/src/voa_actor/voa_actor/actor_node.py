@@ -52,6 +52,7 @@ from voa_core.artifact import ObjectModel, load_artifact, pose_set_id
 from voa_core.depth_image import DepthImageError, depth_to_metres, downsample_depth
 from voa_core.scan_coverage import DEFAULT_MIN_MEASURED_FRACTION
 from voa_core.transforms import yaw_matrix
+from voa_core.update_function import resolve_update_function
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur.motion import URController
@@ -145,7 +146,14 @@ class ActorNode(Node):
         super().__init__(names.ACTOR_NODE, **node_options)
         p = self.declare_parameter
         path = p("artifact_dir", "", _desc("object-model artifact folder (voa prepare)")).value
-        update = p("update_function", "", _desc("similarity of the update; '' = first")).value
+        update = p(
+            "update_function",
+            "auto",
+            _desc(
+                "belief update: auto (the artifact's calibrated likelihood if it holds one, "
+                "else the paper's tau2 / tau5), a stored name, or '' (the first stored)"
+            ),
+        ).value
         self.decision_timeout = float(
             p("decision_timeout", 15.0, _desc("s to wait for the helper's SensorChoice")).value
         )
@@ -191,9 +199,7 @@ class ActorNode(Node):
             raise ValueError("parameter artifact_dir is required")
 
         self.model: ObjectModel = load_artifact(path)
-        self.update_function = update or sorted(self.model.similarity)[0]
-        if self.update_function not in self.model.similarity_params:
-            raise ValueError(f"update_function {self.update_function!r} not in the artifact")
+        self.update_function = resolve_update_function(self.model, str(update))
         self.belief = ActorBelief(
             self.model.pose_set.weights,
             self.model.grasp_scores,

@@ -58,6 +58,7 @@ from voa_core.scan_coverage import DEFAULT_MIN_MEASURED_FRACTION, scan_coverage
 from voa_core.sensing_cost import TravelCost
 from voa_core.sensor_noise import StochasticSensorModel
 from voa_core.sequential import SequentialScheduler
+from voa_core.update_function import resolve_update_function
 from voa_drivers.ur.safety import PARAMETER_DESCRIPTIONS, SafetyLimits
 from voa_helper.markers import build_markers
 from voa_helper.planner import HELPER_MODELS, VoaDecision, VoaPlanner, decision_seed
@@ -119,7 +120,14 @@ class HelperNode(Node):
         super().__init__(names.HELPER_NODE, **node_options)
         p = self.declare_parameter
         artifact_dir = p("artifact_dir", "", _desc("object-model artifact folder (voa prepare)"))
-        update = p("update_function", "", _desc("similarity of the actor's update; '' = first"))
+        update = p(
+            "update_function",
+            "auto",
+            _desc(
+                "the actor's belief update: auto (the artifact's calibrated likelihood if it "
+                "holds one, else the paper's tau2 / tau5), a stored name, or '' (the first)"
+            ),
+        )
         self.sensing_cost = float(
             p("sensing_cost", 0.0, _desc("VOA must exceed this to assist (success prob.)")).value
         )
@@ -226,12 +234,7 @@ class HelperNode(Node):
         if not path:
             raise ValueError("parameter artifact_dir is required")
         self.model: ObjectModel = load_artifact(path)
-        functions = sorted(self.model.similarity)
-        self.update_function = update.value or functions[0]
-        if self.update_function not in self.model.similarity:
-            raise ValueError(
-                f"update_function {self.update_function!r} not in the artifact (has {functions})"
-            )
+        self.update_function = resolve_update_function(self.model, str(update.value))
         # The actor's update function: its range limits decide which beams see the object.
         self._similarity = self.model.similarity_function(self.update_function)
         # The camera arm's own safety limits (never the actor's gripper TCP): parameters
@@ -257,9 +260,7 @@ class HelperNode(Node):
         )
         planners: dict[str, VoaPlanner] = {}
         for fn in actor_functions:
-            name = fn or self.update_function
-            if name not in self.model.similarity:
-                raise ValueError(f"update function {name!r} not in the artifact (has {functions})")
+            name = resolve_update_function(self.model, fn) if fn else self.update_function
             if name not in planners:
                 planners[name] = self._make_planner(name)
         self.planner = (

@@ -71,7 +71,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--update-function",
         default="",
-        help="the actor's similarity (default: lidar_exp_norm / depth_iou, as the launch files)",
+        help="the actor's update function (default auto, as the launch files: the artifact's "
+        "calibrated likelihood if it holds one, else lidar_exp_norm / depth_iou)",
     )
     p.add_argument(
         "--profile",
@@ -167,8 +168,8 @@ def run_trials(
     """
     from voa_core.artifact import load_artifact
     from voa_core.evaluation import artifact_hash
+    from voa_core.update_function import AUTO, resolve_update_function
     from voa_trials.closed_loop import (
-        DEFAULT_UPDATE_FUNCTION,
         POLICIES,
         TrialSettings,
         run_episodes,
@@ -185,7 +186,7 @@ def run_trials(
         model = load_artifact(art)
         settings = TrialSettings(
             artifact=str(Path(art).resolve()),
-            update_function=update_function or DEFAULT_UPDATE_FUNCTION[model.sensor_type],
+            update_function=resolve_update_function(model, update_function or AUTO),
             noise_std=float(noise[model.sensor_type]),
             seed=int(seed),
             policies=tuple(policies or POLICIES),

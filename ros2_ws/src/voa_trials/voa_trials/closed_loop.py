@@ -132,6 +132,7 @@ from voa_core.metrics import wilson_interval as wilson_bounds
 from voa_core.sensor_noise import StochasticSensorModel
 from voa_core.sequential import next_observation
 from voa_core.transforms import yaw_matrix
+from voa_core.update_function import AUTO, PAPER_UPDATE_FUNCTION, resolve_update_function
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_core.ur5e_kinematics import matrix_to_pose_vector
 from voa_core.voa import best_grasp, choose_assistance
@@ -170,9 +171,11 @@ POLICIES: tuple[str, ...] = (
     "full_information",
 )
 
-#: The actor's update function per sensor when none is given: the one the launch files' object
-#: YAML (voa_bringup config/objects/<object>_<sensor>.yaml) give the actor and the helper.
-DEFAULT_UPDATE_FUNCTION = {"lidar": "lidar_exp_norm", "depth": "depth_iou"}
+#: The paper's update function per sensor, what ``update_function: auto`` (the launch files'
+#: object YAML, voa_bringup config/objects/<object>_<sensor>.yaml) gives the actor and the
+#: helper when the artifact holds no calibrated likelihood
+#: (:func:`voa_core.update_function.resolve_update_function`).
+DEFAULT_UPDATE_FUNCTION = PAPER_UPDATE_FUNCTION
 
 #: Spawn-key streams of an episode's randomness (see the module docstring).
 STREAM_DROP = 0
@@ -195,7 +198,8 @@ class TrialSettings:
     artifact : str
         Object-model artifact directory.
     update_function : str
-        The actor's (and the helper's) similarity; "" = :data:`DEFAULT_UPDATE_FUNCTION`.
+        The actor's (and the helper's) similarity; "" = ``auto``, as the launch files: the
+        artifact's calibrated likelihood if it holds one, else :data:`DEFAULT_UPDATE_FUNCTION`.
     noise_std : float
         Gaussian reading noise [m] (lidar ranges, depth pixels).
     seed : int
@@ -410,11 +414,7 @@ class EpisodeRunner:
                 "with (hash differs)"
             )
         self.model: ObjectModel = model
-        fn_name = settings.update_function or DEFAULT_UPDATE_FUNCTION[model.sensor_type]
-        if fn_name not in model.similarity:
-            raise ValueError(
-                f"update function {fn_name!r} not in the artifact (has {sorted(model.similarity)})"
-            )
+        fn_name = resolve_update_function(model, settings.update_function or AUTO)
         self.update_function = fn_name
         self.gamma = np.asarray(model.grasp_scores, dtype=np.float64)
         self.prior = np.asarray(model.pose_set.weights, dtype=np.float64)

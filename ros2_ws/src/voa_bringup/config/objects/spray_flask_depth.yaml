@@ -1,9 +1,9 @@
 # spray_flask observed by the helper's depth. Artifact: voa prepare voa_core/specs/spray_flask_depth.yaml.
-# The update function must be one the artifact precomputed (voa show DIR lists them).
+# update_function: auto, or a name the artifact holds (voa show DIR lists them; tau1-tau6 stay selectable).
 /**/voa_helper:
   ros__parameters:
-    update_function: depth_iou
+    update_function: auto          # the calibrated likelihood if the artifact holds one (voa calibrate), else depth_iou
     sensing_cost: 0.0          # grasp-success probability the best VOA must exceed
 /**/voa_actor:
   ros__parameters:
-    update_function: depth_iou     # the actor's belief update (the helper computes VOA with it)
+    update_function: auto          # the calibrated likelihood if the artifact holds one (voa calibrate), else depth_iou
