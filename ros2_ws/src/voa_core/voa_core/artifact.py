@@ -834,7 +834,8 @@ def write_calibration(
 
     _atomic_write(d / rel, save_npy)
     meta.setdefault("similarity", {})[name] = {
-        "params": section["likelihoods"][name]["params"],
+        # A copy: the same dict twice would be written as a YAML alias (one value for both).
+        "params": dict(section["likelihoods"][name]["params"]),
         "file": rel,
     }
     hashes = meta.setdefault("hashes", {})
