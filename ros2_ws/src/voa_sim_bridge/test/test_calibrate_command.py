@@ -1,0 +1,166 @@
+"""``voa calibrate`` end to end (#21): a small lidar artifact, a lab-profile bag with drops from
+``voa collect``, the parameters stored in the artifact, the report, and bad inputs (exit 1)."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from voa_core import similarity
+from voa_core.artifact import load_artifact, load_calibration
+from voa_core.cli import main as voa_main
+from voa_core.dataset import PredictedObserver, write_dataset
+
+SPEC = Path(__file__).resolve().parents[4] / "tests" / "data" / "mug_lidar_small.yaml"
+
+
+def _voa(*args: str) -> None:
+    subprocess.run([sys.executable, "-m", "voa_core.cli", *args], check=True)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("cal")
+    _voa("prepare", str(SPEC), "--out", str(d / "art"), "--quiet")
+    _voa(
+        "collect",
+        str(d / "art"),
+        "--out",
+        str(d / "bag"),
+        "--profile",
+        "lab",
+        "--drops",
+        "20",
+        "--seed",
+        "1",
+        "--quiet",
+    )
+    # Another object: the same spec with the marker.
+    other = yaml.safe_load(SPEC.read_text())
+    other["object"] = {"builtin": "marker"}
+    (d / "marker.yaml").write_text(yaml.safe_dump(other))
+    _voa("prepare", str(d / "marker.yaml"), "--out", str(d / "marker"), "--quiet")
+    _voa(
+        "collect",
+        str(d / "marker"),
+        "--out",
+        str(d / "marker_bag"),
+        "--backend",
+        "predicted",
+        "--quiet",
+    )
+    # A dataset bag of the mug without any reading.
+    write_dataset(
+        load_artifact(d / "art"),
+        d / "empty_bag",
+        PredictedObserver(load_artifact(d / "art")),
+        backend_name="predicted",
+        poses=[],
+        configs=[],
+    )
+    return {"dir": d, "art": d / "art", "bag": d / "bag"}
+
+
+def test_calibrate_end_to_end(data: dict[str, Path], tmp_path: Path) -> None:
+    art = Path(shutil.copytree(data["art"], tmp_path / "art"))
+    before = {p.name: p.read_bytes() for p in (art / "arrays.npz", art / "mesh.ply")}
+    rc = voa_main(
+        ["calibrate", str(art), str(data["bag"]), "--out", str(tmp_path / "rep"), "--quiet"]
+    )
+    assert rc == 0
+    params = load_calibration(art)
+    assert list(params) == ["lidar_beam_model"]
+    p = params["lidar_beam_model"]
+    assert 0.0 < p["alpha"] <= 1.0 and 0.0 < p["sigma"] < 0.05
+    # The artifact rebuilds the same likelihood, loads with its hashes checked, and the other
+    # files are untouched (calibration in place).
+    model = load_artifact(art)
+    sim = model.similarity_function("lidar_beam_model")
+    ref = similarity.get("lidar_beam_model", **p)
+    pred = model.similarity_input()[0]
+    np.testing.assert_array_equal(sim.log_matrix(pred[:4], pred), ref.log_matrix(pred[:4], pred))
+    np.testing.assert_allclose(
+        model.similarity["lidar_beam_model"][0], ref.matrix(pred, pred), rtol=1e-6, atol=1e-30
+    )
+    assert {p.name: p.read_bytes() for p in (art / "arrays.npz", art / "mesh.ply")} == before
+    cal = model.calibration["lidar_beam_model"]
+    prov = cal["provenance"]
+    assert prov["twin_profile"] == "lab"
+    assert prov["bags"][0]["name"] == "bag" and len(prov["bags"][0]["sha256"]) == 64
+    assert prov["n_readings"] == prov["n_train"] + prov["n_test"] > 0
+    assert prov["n_off_grid"] == 20 * model.n_configs
+    # The report holds the stored numbers for the fitted model and for tau1-tau3.
+    text = (tmp_path / "rep" / "calibration.md").read_text()
+    fitted = cal["metrics"]["fitted"]
+    row = re.search(r"^\| beam \(lidar_beam_model\) \| ([^|]+) \| ([^|]+) \|", text, re.M)
+    assert row is not None
+    assert float(row.group(1)) == pytest.approx(fitted["log_loss"], abs=5e-4)
+    assert float(row.group(2)) == pytest.approx(fitted["top1"], abs=5e-4)
+    for tau in ("tau1 (lidar_equivalence)", "tau2 (lidar_exp_norm)", "tau3 (lidar_gaussian)"):
+        assert f"| {tau} |" in text
+    assert set(cal["metrics"]["tau"]) == {"lidar_equivalence", "lidar_exp_norm", "lidar_gaussian"}
+    assert sum(fitted["reliability"]["count"]) == prov["n_test"] * model.n_poses
+    for png in ("metrics.png", "reliability.png"):
+        assert (tmp_path / "rep" / png).stat().st_size > 1000
+    # The default report folder is inside the artifact.
+    assert voa_main(["calibrate", str(art), str(data["bag"]), "--quiet", "--seed", "3"]) == 0
+    assert (art / "calibration" / "calibration.md").is_file()
+    assert load_calibration(art)["lidar_beam_model"] != p  # another split, refitted
+
+
+@pytest.mark.parametrize(
+    ("bag", "message"),
+    [
+        ("marker_bag", "a different artifact|no usable observation"),
+        ("empty_bag", "no usable observation"),
+        ("no_such_bag", "no such bag"),
+    ],
+)
+def test_bad_bags_exit_1(
+    data: dict[str, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    bag: str,
+    message: str,
+) -> None:
+    art = Path(shutil.copytree(data["art"], tmp_path / "art"))
+    rc = voa_main(["calibrate", str(art), str(data["dir"] / bag), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert err.startswith("voa calibrate: error: ") and re.search(message, err)
+    assert "Traceback" not in err
+    assert load_calibration(art) == {}  # nothing written
+
+
+def test_unknown_artifact_and_bad_holdout_exit_1(
+    data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc = voa_main(["calibrate", str(tmp_path / "nope"), str(data["bag"]), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "not an object-model artifact" in err and "Traceback" not in err
+    rc = voa_main(["calibrate", str(data["art"]), str(data["bag"]), "--holdout", "1.5"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "--holdout must be in (0, 1)" in err
+    assert load_calibration(data["art"]) == {}
+
+
+def test_command_is_registered_without_mujoco() -> None:
+    # voa_core discovers its cli_calibrate module itself: no MuJoCo import on the way.
+    code = (
+        "from voa_core.cli import build_parser; "
+        "p = build_parser(); a = p.parse_args(['calibrate', 'A', 'B']); "
+        "assert a.func.__module__ == 'voa_core.cli_calibrate'"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+    code = (
+        "import sys, voa_core.calibration, voa_core.cli_calibrate; "
+        "assert 'mujoco' not in sys.modules, 'mujoco imported'"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
