@@ -65,6 +65,7 @@ from .urscript_interpreter import (
     URScriptRuntimeError,
     compile_program,
 )
+from .urscript_vm import VMProgram, compile_vm_program
 
 __all__ = [
     "RobotMode",
@@ -92,7 +93,7 @@ class _TimeoutTransport(xmlrpc.client.Transport):
 
 @dataclass
 class _Run:
-    program: Program
+    program: Program | VMProgram
     token: ProgramToken
     thread: threading.Thread = field(init=False)
 
@@ -177,6 +178,8 @@ class SimulatedURController:
         steppers: list[Callable[[float], None]] | None = None,
         serial_number: str = "20205500001",
         program_end_delay: float = 0.0,
+        extra_script_ports: tuple[int, ...] = (),
+        vm_lockstep_timeout: float = 0.02,
     ) -> None:
         if dt <= 0 or realtime_factor <= 0:
             raise ValueError("dt and realtime_factor must be > 0")
@@ -225,6 +228,13 @@ class SimulatedURController:
         self._stop_evt = threading.Event()
         self._started = False
         self._ports = {"script": script_port, "rtde": rtde_port, "dashboard": dashboard_port}
+        self._extra_script_ports = tuple(int(p) for p in extra_script_ports)
+        self.extra_script_servers: list[ScriptServer] = []
+        # Full-URScript programs (urscript_vm) run one frame per tick: the clock waits up to
+        # this long (wall s) for the program's frame before the next tick (0: never waits).
+        self.vm_lockstep_timeout = float(vm_lockstep_timeout)
+        self._vm_frame_done = -1
+        self._vm_running = 0
         self.script_server: ScriptServer | None = None
         self.rtde_server: RTDEServer | None = None
         self.dashboard_server: DashboardServer | None = None
@@ -241,6 +251,10 @@ class SimulatedURController:
             if self._ports["script"] is not None:
                 self.script_server = ScriptServer(self, self.host, self._ports["script"])
                 self.script_server.start()
+            for port in self._extra_script_ports:
+                srv = ScriptServer(self, self.host, port)
+                self.extra_script_servers.append(srv)
+                srv.start()
             if self._ports["rtde"] is not None:
                 self.rtde_server = RTDEServer(self, self.host, self._ports["rtde"])
                 self.rtde_server.start()
@@ -260,7 +274,12 @@ class SimulatedURController:
                 run.token.cancelled.set()
             threads = list(self._program_threads)
             self._cond.notify_all()
-        for srv in (self.script_server, self.rtde_server, self.dashboard_server):
+        for srv in (
+            self.script_server,
+            *self.extra_script_servers,
+            self.rtde_server,
+            self.dashboard_server,
+        ):
             if srv is not None:
                 srv.stop()
         self._stop_evt.set()
@@ -329,6 +348,18 @@ class SimulatedURController:
                 next_wall = now  # far behind (loaded machine): drop wall time, keep stepping
             with self._cond:
                 due = self._tick()
+                if self._vm_running and self.vm_lockstep_timeout > 0 and self._runnable_locked():
+                    # One frame of a full-URScript program per control cycle (sync() = 2 ms).
+                    deadline = time.monotonic() + self.vm_lockstep_timeout
+                    while (
+                        self._vm_running
+                        and self._vm_frame_done < self._ticks
+                        and not self._stop_evt.is_set()
+                    ):
+                        left = deadline - time.monotonic()
+                        if left <= 0:
+                            break
+                        self._cond.wait(left)
             # Outside the lock: a fault may stop the program, which joins its thread.
             for fault in due:
                 try:
@@ -478,20 +509,26 @@ class SimulatedURController:
         """
         with self._cond:
             self.programs_received.append(text)
+        prog: Program | VMProgram
         try:
             prog = compile_program(text)
-        except URScriptCompileError as exc:
-            self.log("ERROR", str(exc), "URControl")
-            if not text.lstrip().startswith("sec"):
-                self.stop_program()
-            raise
+        except URScriptCompileError:
+            # Outside the driver's subset: the full language (functions, threads, loops ...).
+            try:
+                prog = compile_vm_program(text)
+            except URScriptCompileError as exc:
+                self.log("ERROR", str(exc), "URControl")
+                self.broadcast_text(str(exc), "URControl", 1)
+                if not text.lstrip().startswith("sec"):
+                    self.stop_program()
+                raise
         if prog.kind == "sec":
             self._start_secondary(prog)
         else:
             self._start_main(prog)
         return prog
 
-    def _start_main(self, prog: Program) -> None:
+    def _start_main(self, prog: Program | VMProgram) -> None:
         run = _Run(prog, ProgramToken())
         run.thread = threading.Thread(
             target=self._program_thread, args=(run,), name=f"ur-program-{prog.name}", daemon=True
@@ -522,7 +559,7 @@ class SimulatedURController:
         if old is not None and old.thread is not threading.current_thread():
             old.thread.join(1.0)
 
-    def _start_secondary(self, prog: Program) -> None:
+    def _start_secondary(self, prog: Program | VMProgram) -> None:
         run = _Run(prog, ProgramToken())
         run.thread = threading.Thread(
             target=self._program_thread, args=(run,), name=f"ur-sec-{prog.name}", daemon=True
@@ -539,6 +576,10 @@ class SimulatedURController:
 
     def _program_thread(self, run: _Run) -> None:
         kind = "Secondary program" if run.program.kind == "sec" else "Program"
+        vm = isinstance(run.program, VMProgram)
+        if vm:
+            with self._cond:
+                self._vm_running += 1
         try:
             run.program.run(self, run.token)
             if run.program.kind == "def" and self.program_end_delay > 0:
@@ -546,13 +587,13 @@ class SimulatedURController:
         except ProgramCancelled:
             pass
         except URScriptRuntimeError as exc:
-            self.log(
-                "ERROR",
-                f"Runtime exception in {kind.lower()} '{run.program.name}': {exc}",
-                "URControl",
-            )
+            text = f"Runtime exception in {kind.lower()} '{run.program.name}': {exc}"
+            self.log("ERROR", text, "URControl")
+            self.broadcast_text(text, "URControl", 0)
         finally:
             with self._cond:
+                if vm:
+                    self._vm_running -= 1
                 if self._main is run:
                     self._main = None
                     self._runtime_state = RuntimeState.STOPPED
@@ -633,6 +674,72 @@ class SimulatedURController:
                     if not self.arm.is_moving():
                         return
                     self._cond.wait(0.05)
+
+    # --- VMHost (full-URScript programs, urscript_vm) -------------------------------------------
+    def vm_wait_frame(self, after: int, token: ProgramToken) -> int:
+        """The next control cycle (tick) after ``after`` in which the program may run."""
+        with self._cond:
+            self._vm_frame_done = max(self._vm_frame_done, after)
+            self._cond.notify_all()
+            while True:
+                token.check()
+                if self._stop_evt.is_set():
+                    raise ProgramCancelled()
+                if self._ticks > after and self._runnable_locked():
+                    return self._ticks
+                self._cond.wait(0.05)
+
+    def vm_interrupts(self) -> int:
+        """Pause / protective stop / stop counter (a motion re-plans after a change)."""
+        with self._cond:
+            return self._interrupts
+
+    def vm_follow(self, traj: JointTrajectory) -> None:
+        """Start following ``traj`` now."""
+        with self._cond:
+            if not self._runnable_locked():
+                return
+            self.arm.follow_trajectory(traj)
+            self._stalled = False
+            self._motion = (self._sim_time, float(traj.duration))
+
+    def vm_moving(self) -> bool:
+        """True while the arm follows a trajectory."""
+        with self._cond:
+            return bool(self.arm.is_moving())
+
+    def vm_hold(self) -> None:
+        """Stop the arm where it is (a killed motion thread, a program's end)."""
+        with self._cond:
+            self._hold_locked()
+            self._cond.notify_all()
+
+    def vm_state(self) -> dict[str, Any]:
+        """Joint state, reference and TCP for the built-ins."""
+        with self._cond:
+            return {
+                "q": self.arm.joint_positions(),
+                "qd": self.arm.joint_velocities(),
+                "q_ref": self.arm.target_joint_positions(),
+                "qd_ref": self.arm.target_joint_velocities(),
+                "tcp": np.array(self.arm.tcp, dtype=np.float64),
+                "time": self._sim_time,
+            }
+
+    def vm_read_register(self, name: str, default: Any) -> Any:
+        """An RTDE input (or output) register; ``default`` if never written."""
+        with self._cond:
+            return self.registers.get(name, default)
+
+    def vm_protective_stop(self, reason: str) -> None:
+        """``protective_stop()`` called by a program."""
+        self.trigger_protective_stop(reason)
+
+    def broadcast_text(self, message: str, source: str, level: int) -> None:
+        """Send an RTDE text message to the clients connected now (runtime errors)."""
+        srv = self.rtde_server
+        if srv is not None:
+            srv.broadcast_text(message, source, level)
 
     def sim_sleep(self, seconds: float, token: ProgramToken) -> None:
         """Sleep ``seconds`` of running (un-paused) simulated time."""

@@ -335,6 +335,18 @@ class RTDEServer(TcpServer):
         self._lock = threading.Lock()
         self._active: set[_Connection] = set()
 
+    def broadcast_text(self, message: str, source: str = "URControl", level: int = 1) -> None:
+        """Send a text message to every client connected now (program compile and runtime
+        errors, as the controller reports them); send failures are ignored."""
+        with self._lock:
+            conns = list(self._active)
+        for c in conns:
+            try:
+                if c.protocol >= 2:
+                    c.send_text(message, source, level)
+            except OSError:
+                pass
+
     # --- per-connection ------------------------------------------------------------------
     def handle(self, conn: socket.socket, addr: tuple) -> None:
         c = _Connection(self, conn)
