@@ -220,10 +220,12 @@ def test_several_programs_on_one_connection_run_in_order_of_replacement(controll
     np.testing.assert_allclose(controller.state().actual_q, Q_GOAL, atol=1e-9)
 
 
-def test_unsupported_statement_rejected_nothing_moves(controller):
-    _send(controller, f'def bad():\n  movej({_fmt(Q_GOAL)})\n  popup("hi")\nend\n')
+def test_unknown_function_rejected_nothing_moves(controller):
+    # An unknown name is a compile error (nothing runs); a real built-in the twin does not
+    # model (popup) is a runtime error instead: test_sim_urscript_vm.py.
+    _send(controller, f'def bad():\n  movej({_fmt(Q_GOAL)})\n  no_such_function("hi")\nend\n')
     entry = _wait_log(controller, "Compile error")
-    assert entry.level == "ERROR" and "popup" in entry.text and "line 3" in entry.text
+    assert entry.level == "ERROR" and "no_such_function" in entry.text and "line 3" in entry.text
     time.sleep(0.2)
     state = controller.state()
     np.testing.assert_allclose(state.actual_q, Q_HOME, atol=0)
