@@ -1,0 +1,964 @@
+"""Views beyond the fixed candidate set: search the reachable sensor poses for the best VOA
+(issue #23).
+
+What is optimised
+-----------------
+For a sensor pose ``x`` the objective is ``VOA(x) - cost(x) + prior(x)``:
+
+* ``VOA(x)`` is the paper's Eq. voasimple (:func:`voa_core.voa.voa_all`) with the similarity
+  matrix ``S_x[k, j] = omega(O_hat(p_j, x), O_hat(p_k, x))`` of the given likelihood (any
+  :func:`voa_core.similarity.get` object; ``log_space=True`` builds it from ``log_matrix``
+  with :func:`voa_core.belief.scaled_likelihood`). The observations ``O_hat(., x)`` are
+  predicted on demand (:class:`PredictedVoa`) for the poses that carry belief weight (the
+  helper's or the actor's; the others change no term of the VOA), and ``VOA(x)`` and ``S_x``
+  are cached per pose;
+* ``cost(x)``: a constant, a :class:`voa_core.sensing_cost.TravelCost` from the sensor's
+  current pose, or any callable of the poses;
+* ``prior(x)``: a soft term of the view space, 0 for the lidar; for the camera arm
+  ``centring_weight * V(x)``, the visibility score of :mod:`voa_core.sensor_configs` (1 for a
+  centred point of interest, 0 at ``r_ref`` pixels or when it is not in view). It only ranks;
+  it never filters.
+
+Search spaces (:mod:`voa_core.view_limits` for the limits)
+----------------------------------------------------------
+* :class:`LidarViewSpace`: the laser position ``(x, y)`` in the mover's reachable area at the
+  beam height, the laser facing the point of interest (the LDS-01 sees 360 degrees, so the yaw
+  is irrelevant); with a blocked mount sector the yaw is a third parameter.
+* :class:`ArmViewSpace`: the helper arm's six joint angles (within its joint limits and
+  ``[-pi, pi]``), camera pose ``base_pose @ FK(q) @ camera_offset``.
+
+Safety
+------
+Every candidate is checked with the space's ``feasible`` -- the same checks as
+:meth:`LidarArea.check_pose` / :meth:`ArmViewLimits.check_joints`, which a mover calls to
+refuse a commanded pose -- *before* it is scored; an infeasible sample is redrawn, never
+scored, never returned. The fixed configurations are checked too (an infeasible one is
+reported, not used).
+
+Search (:func:`search_view`)
+----------------------------
+Seeded (``numpy.random.default_rng(seed)``) and deterministic for a given evaluation budget:
+
+1. initial spread: the feasible fixed configurations, then ``n_seed`` feasible samples drawn
+   uniformly from the space's box (rejection sampling);
+2. refinement by the cross-entropy method: a diagonal Gaussian fitted to the elite
+   candidates (the best ``elite_fraction`` of everything scored so far), ``population``
+   feasible samples per iteration, each population scored in one batch (one ray-casting
+   call);
+3. a compass (pattern) search around the best candidate with the last quarter of the
+   budget, halving its step after every unsuccessful sweep.
+
+It stops at ``max_evaluations`` distinct scored candidates or after ``time_budget`` seconds
+(checked between batches; a time budget makes the result depend on the machine). The best
+candidate is the first one scored within :data:`~voa_core.voa.TIE_ATOL` of the maximal
+objective; the fixed configurations are scored first, so the result's objective is never below
+the best feasible fixed configuration's, and with no cost and no prior its VOA is at least the
+best fixed VOA.
+
+Entry points
+------------
+``search_lidar_view(model, similarity, belief, area, ...)``,
+``search_depth_view(model, similarity, belief, limits, ...)`` on an artifact
+(:class:`voa_core.artifact.ObjectModel`), both -> :class:`ViewSearchResult`;
+``predicted_observations(model, sensor_pose)``: the observations the actor's likelihood needs
+for a searched pose (similarity-input form, all poses). :func:`search_view` takes any space and
+any objective ``f(poses (n, 4, 4), params (n, d)) -> voa (n,)`` (or ``(voa, stderr)``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from abc import ABC, abstractmethod
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import trimesh
+from numpy.typing import ArrayLike, NDArray
+
+from . import similarity as _similarity
+from .belief import as_belief, scaled_likelihood
+from .depth_image import CameraIntrinsics, downsample_depth
+from .depth_prediction import predict_depth
+from .lidar_prediction import LDS01, LidarModel, beam_angles, cast_rays, make_intersector
+from .sensing_cost import TravelCost
+from .sensor_configs import look_at_yaw_pose, project_points
+from .stable_poses import rotation_z
+from .view_limits import ArmViewLimits, LidarArea
+from .voa import TIE_ATOL, voa_all
+
+__all__ = [
+    "ArmViewSpace",
+    "LidarViewSpace",
+    "PredictedVoa",
+    "ViewSearchResult",
+    "ViewSpace",
+    "arm_limits_from_model",
+    "blocked_beams",
+    "predict_lidar_culled",
+    "predicted_observations",
+    "search_depth_view",
+    "search_lidar_view",
+    "search_view",
+]
+
+Objective = Callable[[NDArray[np.float64], NDArray[np.float64]], Any]
+
+
+# -- search spaces ---------------------------------------------------------------------------
+class ViewSpace(ABC):
+    """A box-bounded parameter space of sensor poses with a feasibility test.
+
+    ``lower`` / ``upper`` (d,) bound the sampling box; ``periodic`` (d,) marks angles that wrap
+    to ``(-pi, pi]`` instead of being clipped.
+    """
+
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    periodic: NDArray[np.bool_]
+
+    @property
+    def dim(self) -> int:
+        """Number of parameters d."""
+        return int(self.lower.shape[0])
+
+    @abstractmethod
+    def feasible(self, params: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Which parameter vectors (n, d) pass every limit check."""
+
+    @abstractmethod
+    def check(self, params: ArrayLike) -> None:
+        """Raise :class:`~voa_core.view_limits.ViewLimitError` for an infeasible (d,) vector."""
+
+    @abstractmethod
+    def poses(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Sensor poses (n, 4, 4) (sensor -> world) of parameter vectors (n, d)."""
+
+    def prior(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Soft prior term (n,) added to the objective (default 0)."""
+        return np.zeros(params.shape[0])
+
+    def normalise(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Wrap periodic parameters to (-pi, pi], clip the others to the box."""
+        p = np.array(params, dtype=np.float64)
+        wrapped = np.pi - np.mod(np.pi - p, 2.0 * np.pi)
+        return np.where(self.periodic, wrapped, np.clip(p, self.lower, self.upper))
+
+
+class LidarViewSpace(ViewSpace):
+    """Laser positions in a :class:`~voa_core.view_limits.LidarArea` (module docstring).
+
+    Parameters
+    ----------
+    area : LidarArea
+    poi_xy : (2,) float
+        Point of interest (world x-y, m): the laser's +x faces it unless the yaw is searched.
+    search_yaw : bool, optional
+        Search the yaw as a third parameter (default: when the area has a ``blocked_sector``).
+    """
+
+    def __init__(self, area: LidarArea, poi_xy: ArrayLike, *, search_yaw: bool | None = None):
+        self.area = area
+        self.poi_xy = np.asarray(poi_xy, dtype=np.float64).reshape(-1)[:2].copy()
+        self.search_yaw = area.blocked_sector is not None if search_yaw is None else search_yaw
+        b = area.bounds
+        lo, hi = list(b[0]), list(b[1])
+        if self.search_yaw:
+            lo.append(-np.pi)
+            hi.append(np.pi)
+        self.lower = np.array(lo)
+        self.upper = np.array(hi)
+        self.periodic = np.array([False, False] + ([True] if self.search_yaw else []))
+
+    def feasible(self, params: NDArray[np.float64]) -> NDArray[np.bool_]:
+        p = np.asarray(params, dtype=np.float64).reshape(-1, self.dim)
+        return self.area.feasible(p[:, :2]) & np.all(np.isfinite(p), axis=1)
+
+    def check(self, params: ArrayLike) -> None:
+        self.area.check_pose(self.poses(np.asarray(params, dtype=np.float64).reshape(1, -1))[0])
+
+    def poses(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
+        p = np.asarray(params, dtype=np.float64).reshape(-1, self.dim)
+        pos = np.column_stack([p[:, :2], np.full(p.shape[0], self.area.height)])
+        if not self.search_yaw:
+            tgt = np.column_stack([np.broadcast_to(self.poi_xy, (p.shape[0], 2)), pos[:, 2]])
+            return look_at_yaw_pose(pos, tgt)
+        t = rotation_z(p[:, 2])
+        t[:, :3, 3] = pos
+        return np.asarray(t)
+
+    def params_of(self, poses: ArrayLike) -> NDArray[np.float64]:
+        """Parameters (n, d) of laser poses (n, 4, 4) (x, y and, when searched, the yaw)."""
+        t = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+        cols = [t[:, 0, 3], t[:, 1, 3]]
+        if self.search_yaw:
+            cols.append(np.arctan2(t[:, 1, 0], t[:, 0, 0]))
+        return np.column_stack(cols)
+
+
+class ArmViewSpace(ViewSpace):
+    """Helper-arm joint vectors within :class:`~voa_core.view_limits.ArmViewLimits`.
+
+    Parameters
+    ----------
+    limits : ArmViewLimits
+    poi : (3,) float
+        Point of interest (world, m) of the centring prior.
+    intrinsics : CameraIntrinsics
+        Image size and principal point of the centring prior.
+    centring_weight : float
+        Weight of the visibility score ``V(x)`` in [0, 1] added to the objective (0: off).
+    r_ref : float, optional
+        Reference radius of ``V`` in pixels (default half the smaller image side).
+    lower, upper : (6,) float, optional
+        Sampling box (rad); default the joint limits intersected with ``[-pi, pi]``.
+    """
+
+    def __init__(
+        self,
+        limits: ArmViewLimits,
+        *,
+        poi: ArrayLike,
+        intrinsics: CameraIntrinsics,
+        centring_weight: float = 0.0,
+        r_ref: float | None = None,
+        lower: ArrayLike | None = None,
+        upper: ArrayLike | None = None,
+    ) -> None:
+        self.limits = limits
+        self.poi = np.asarray(poi, dtype=np.float64).reshape(3).copy()
+        self.intrinsics = intrinsics
+        self.centring_weight = float(centring_weight)
+        if not (math.isfinite(self.centring_weight) and self.centring_weight >= 0):
+            raise ValueError(f"centring_weight must be >= 0, got {centring_weight!r}")
+        self.r_ref = 0.5 * min(intrinsics.width, intrinsics.height) if r_ref is None else r_ref
+        lo = np.maximum(limits.joint_lower, -np.pi) if lower is None else np.asarray(lower, float)
+        hi = np.minimum(limits.joint_upper, np.pi) if upper is None else np.asarray(upper, float)
+        if lo.shape != (6,) or hi.shape != (6,) or np.any(lo >= hi):
+            raise ValueError("lower / upper must be (6,) with lower < upper")
+        self.lower, self.upper = lo, hi
+        self.periodic = np.zeros(6, dtype=bool)
+
+    def feasible(self, params: NDArray[np.float64]) -> NDArray[np.bool_]:
+        return self.limits.feasible(params)
+
+    def check(self, params: ArrayLike) -> None:
+        self.limits.check_joints(params)
+
+    def poses(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
+        return self.limits.camera_poses(np.asarray(params, dtype=np.float64).reshape(-1, 6))
+
+    def visibility(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``V(x)`` (n,) in [0, 1]: 1 - (pixel distance of the POI from the principal point) /
+        ``r_ref``, clipped; 0 when the POI is behind the camera or outside the image."""
+        intr = self.intrinsics
+        uv, z = project_points(intr, self.poses(params), self.poi)
+        with np.errstate(invalid="ignore"):
+            inside = (
+                (z > 0)
+                & (uv[:, 0] >= -0.5)
+                & (uv[:, 0] <= intr.width - 0.5)
+                & (uv[:, 1] >= -0.5)
+                & (uv[:, 1] <= intr.height - 0.5)
+            )
+        r = np.hypot(uv[:, 0] - intr.cx, uv[:, 1] - intr.cy)
+        return np.where(inside, np.clip(1.0 - r / self.r_ref, 0.0, 1.0), 0.0)
+
+    def prior(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self.centring_weight == 0.0:
+            return np.zeros(np.asarray(params).reshape(-1, 6).shape[0])
+        return self.centring_weight * self.visibility(params)
+
+
+# -- prediction ------------------------------------------------------------------------------
+def blocked_beams(model: LidarModel, sector: tuple[float, float] | None) -> NDArray[np.bool_]:
+    """Beams (n_beams,) inside the blocked laser-frame sector ``[start, end]`` (rad, ccw)."""
+    if sector is None:
+        return np.zeros(model.n_beams, dtype=bool)
+    a0, a1 = sector
+    span = (a1 - a0) % (2.0 * np.pi)
+    rel = (beam_angles(model) - a0) % (2.0 * np.pi)
+    return np.asarray(rel <= span + 1e-12)
+
+
+def predict_lidar_culled(
+    mesh: trimesh.Trimesh,
+    object_transforms: ArrayLike,
+    laser_poses: ArrayLike,
+    *,
+    model: LidarModel = LDS01,
+    table_z: float | None = None,
+    blocked_sector: tuple[float, float] | None = None,
+    intersector: Any = None,
+) -> NDArray[np.float32]:
+    """:func:`voa_core.lidar_prediction.predict_lidar` (embree) casting only the beams that
+    pass through the mesh's bounding sphere (the others cannot hit): same ranges, far fewer
+    rays for a small object. Beams in ``blocked_sector`` (laser frame) are ``+inf``.
+
+    Returns
+    -------
+    (X, P, n_beams) float32, REP 117 as ``predict_lidar``.
+    """
+    tp = np.asarray(object_transforms, dtype=np.float64)
+    tx = np.asarray(laser_poses, dtype=np.float64)
+    if tp.ndim != 3 or tp.shape[1:] != (4, 4) or tx.ndim != 3 or tx.shape[1:] != (4, 4):
+        raise ValueError("object_transforms must be (P, 4, 4) and laser_poses (X, 4, 4)")
+    inter = make_intersector(mesh, "embree") if intersector is None else intersector
+    ang = beam_angles(model)
+    d_laser = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=-1)
+    d_world = np.einsum("xij,bj->xbi", tx[:, :3, :3], d_laser)  # (X, B, 3) unit
+    o_world = tx[:, :3, 3]
+    n_x, n_p, n_b = tx.shape[0], tp.shape[0], model.n_beams
+    centre = 0.5 * (mesh.bounds[0] + mesh.bounds[1])
+    radius = float(np.linalg.norm(mesh.vertices - centre, axis=1).max()) * (1 + 1e-9) + 1e-9
+    c_world = tp[:, :3, :3] @ centre + tp[:, :3, 3]  # (P, 3)
+    w = c_world[None, :, :] - o_world[:, None, :]  # (X, P, 3)
+    wd = np.einsum("xpi,xbi->xpb", w, d_world)
+    ww = np.einsum("xpi,xpi->xp", w, w)[..., None]
+    dist2 = np.where(wd > 0, ww - wd**2, ww)
+    cast = dist2 <= radius**2
+    cast &= ~blocked_beams(model, blocked_sector)[None, None, :]
+    xx, pp, bb = np.nonzero(cast)
+    t = np.full((n_x, n_p, n_b), np.inf)
+    if xx.size:
+        rot_t = np.swapaxes(tp[:, :3, :3], 1, 2)
+        o_obj = np.einsum("pij,xpj->xpi", rot_t, o_world[:, None, :] - tp[None, :, :3, 3])
+        d_obj = np.einsum("nij,nj->ni", rot_t[pp], d_world[xx, bb])
+        t[xx, pp, bb] = cast_rays(
+            mesh, np.ascontiguousarray(o_obj[xx, pp]), np.ascontiguousarray(d_obj),
+            intersector=inter,
+        )  # fmt: skip
+    if table_z is not None:
+        dz = d_world[:, :, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tt = (table_z - o_world[:, 2:3]) / dz
+        tt = np.where((dz < 0) & (tt >= 0), tt, np.inf)
+        tt[:, blocked_beams(model, blocked_sector)] = np.inf
+        t = np.minimum(t, tt[:, None, :])
+    r = t.astype(np.float32)
+    r[r > model.range_max] = np.inf
+    r[r < model.range_min] = -np.inf
+    return r
+
+
+def _predict(
+    mesh: trimesh.Trimesh,
+    tp: NDArray[np.float64],
+    tx: NDArray[np.float64],
+    *,
+    sensor: str,
+    lidar_model: LidarModel,
+    table_z: float | None,
+    blocked_sector: tuple[float, float] | None,
+    intrinsics: CameraIntrinsics | None,
+    downsample: int,
+    intersector: Any = None,
+) -> NDArray[np.float32]:
+    if sensor == "lidar":
+        return predict_lidar_culled(
+            mesh,
+            tp,
+            tx,
+            model=lidar_model,
+            table_z=table_z,
+            blocked_sector=blocked_sector,
+            intersector=intersector,
+        )
+    assert intrinsics is not None
+    obs = predict_depth(mesh, tp, tx, intrinsics)
+    return downsample_depth(obs, downsample) if downsample > 1 else obs
+
+
+def _model_prediction(model: Any) -> dict[str, Any]:
+    sens = model.spec.get("sensor", {}) if isinstance(model.spec, dict) else {}
+    return {
+        "sensor": model.sensor_type,
+        "lidar_model": model.lidar or LDS01,
+        "table_z": model.table_z if sens.get("table") else None,
+        "intrinsics": model.intrinsics,
+        "downsample": int(model.downsample),
+    }
+
+
+def _as_similarity(model: Any, similarity: Any) -> _similarity.Similarity:
+    if isinstance(similarity, str):
+        out: _similarity.Similarity = model.similarity_function(similarity)
+        return out
+    out2: _similarity.Similarity = similarity
+    return out2
+
+
+class PredictedVoa:
+    """VOA of sensor poses from observations predicted on demand (module docstring).
+
+    Call it as the objective of :func:`search_view`: ``f(poses (n, 4, 4), params=None) ->
+    voa (n,)``; poses already scored come from the cache (``n_computed`` counts the poses
+    actually predicted). ``similarity_matrix(pose)`` returns a cached pose's ``S_x`` over
+    :attr:`support` (None when not cached).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    pose_transforms : (P, 4, 4) float
+        Object -> world of the pose set.
+    grasp_scores : (P, G) float
+    belief : (P,) float
+        The helper's belief (and the actor's unless ``actor_belief`` is given).
+    similarity : Similarity
+        The actor's likelihood (any :func:`voa_core.similarity.get` object).
+    sensor : ``'lidar'`` or ``'depth'``
+    lidar_model, table_z, blocked_sector
+        Lidar prediction (:func:`predict_lidar_culled`).
+    intrinsics, downsample
+        Depth prediction (:func:`voa_core.depth_prediction.predict_depth`, then
+        :func:`voa_core.depth_image.downsample_depth` when ``downsample > 1``).
+    actor_belief : (P,) float, optional
+    log_space : bool
+        Build ``S`` from ``similarity.log_matrix`` (rows scaled over the actor's support).
+    cache_size : int
+        Poses whose VOA and ``S`` are kept (least recently used dropped first).
+    """
+
+    def __init__(
+        self,
+        mesh: trimesh.Trimesh,
+        pose_transforms: ArrayLike,
+        grasp_scores: ArrayLike,
+        belief: ArrayLike,
+        similarity: _similarity.Similarity,
+        *,
+        sensor: str,
+        lidar_model: LidarModel = LDS01,
+        table_z: float | None = None,
+        blocked_sector: tuple[float, float] | None = None,
+        intrinsics: CameraIntrinsics | None = None,
+        downsample: int = 1,
+        actor_belief: ArrayLike | None = None,
+        log_space: bool = False,
+        cache_size: int = 256,
+    ) -> None:
+        if sensor not in ("lidar", "depth"):
+            raise ValueError(f"sensor must be 'lidar' or 'depth', got {sensor!r}")
+        if sensor == "depth" and intrinsics is None:
+            raise ValueError("a depth objective needs the camera intrinsics")
+        self.mesh = mesh
+        self.sensor = sensor
+        self.tp = np.asarray(pose_transforms, dtype=np.float64)
+        gamma = np.asarray(grasp_scores, dtype=np.float64)
+        n = self.tp.shape[0]
+        if gamma.ndim != 2 or gamma.shape[0] != n:
+            raise ValueError(f"grasp_scores must be ({n}, G), got {gamma.shape}")
+        beta_h = as_belief(belief, n, name="belief")
+        beta_a = beta_h if actor_belief is None else as_belief(actor_belief, n, name="actor_belief")
+        #: Poses with helper or actor weight, the only ones predicted.
+        self.support = np.flatnonzero((beta_h > 0) | (beta_a > 0))
+        u = self.support
+        self._gamma, self._beta_h, self._beta_a = gamma[u], beta_h[u], beta_a[u]
+        self.similarity = similarity
+        self.lidar_model = lidar_model
+        self.table_z = table_z
+        self.blocked_sector = blocked_sector
+        self.intrinsics = intrinsics
+        self.downsample = int(downsample)
+        self.log_space = bool(log_space)
+        self.cache_size = int(cache_size)
+        self._cache: OrderedDict[bytes, tuple[float, NDArray[np.float64]]] = OrderedDict()
+        self._intersector = make_intersector(mesh, "embree") if sensor == "lidar" else None
+        self.n_computed = 0
+
+    @classmethod
+    def from_model(
+        cls,
+        model: Any,
+        similarity: Any,
+        belief: ArrayLike,
+        *,
+        actor_belief: ArrayLike | None = None,
+        log_space: bool = False,
+        blocked_sector: tuple[float, float] | None = None,
+        cache_size: int = 256,
+    ) -> PredictedVoa:
+        """The objective of an artifact (:class:`voa_core.artifact.ObjectModel`);
+        ``similarity`` is an object or the name of one of the artifact's likelihoods."""
+        return cls(
+            model.mesh,
+            model.pose_transforms,
+            model.grasp_scores,
+            belief,
+            _as_similarity(model, similarity),
+            blocked_sector=blocked_sector,
+            actor_belief=actor_belief,
+            log_space=log_space,
+            cache_size=cache_size,
+            **_model_prediction(model),
+        )
+
+    @staticmethod
+    def _key(pose: NDArray[np.float64]) -> bytes:
+        return bytes(np.round(pose, 12).tobytes())
+
+    def predict(
+        self, poses: ArrayLike, pose_index: NDArray[np.intp] | None = None
+    ) -> NDArray[np.float32]:
+        """Observations (n, |poses|, ...) in similarity-input form for sensor poses (n, 4, 4),
+        for the object poses ``pose_index`` (default :attr:`support`)."""
+        idx = self.support if pose_index is None else np.asarray(pose_index)
+        return _predict(
+            self.mesh,
+            self.tp[idx],
+            np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4),
+            sensor=self.sensor,
+            lidar_model=self.lidar_model,
+            table_z=self.table_z,
+            blocked_sector=self.blocked_sector,
+            intrinsics=self.intrinsics,
+            downsample=self.downsample,
+            intersector=self._intersector,
+        )
+
+    def matrix(self, observations: NDArray[np.float32]) -> NDArray[np.float64]:
+        """``S`` (|U|, |U|) of one pose's predicted observations over the support."""
+        if self.log_space:
+            ll = self.similarity.log_matrix(observations, observations)
+            return scaled_likelihood(ll, self._beta_a)
+        return np.asarray(self.similarity.matrix(observations, observations), dtype=np.float64)
+
+    def similarity_matrix(self, pose: ArrayLike) -> NDArray[np.float64] | None:
+        """The cached ``S_x`` (|U|, |U|) of a scored pose (rows / columns :attr:`support`)."""
+        hit = self._cache.get(self._key(np.asarray(pose, dtype=np.float64)))
+        return None if hit is None else hit[1]
+
+    def __call__(self, poses: ArrayLike, params: ArrayLike | None = None) -> NDArray[np.float64]:
+        tx = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+        out = np.empty(tx.shape[0])
+        keys = [self._key(t) for t in tx]
+        todo: dict[bytes, list[int]] = {}
+        for i, k in enumerate(keys):
+            if k in self._cache:
+                self._cache.move_to_end(k)
+                out[i] = self._cache[k][0]
+            else:
+                todo.setdefault(k, []).append(i)
+        if todo:
+            first = [v[0] for v in todo.values()]
+            obs = self.predict(tx[first])
+            mats = np.stack([self.matrix(o) for o in obs])
+            voa = voa_all(self._beta_h, self._gamma, mats, actor_belief=self._beta_a)
+            self.n_computed += len(first)
+            for (k, rows), v, s in zip(todo.items(), voa, mats, strict=True):
+                out[rows] = v
+                self._cache[k] = (float(v), s)
+                while len(self._cache) > self.cache_size:
+                    self._cache.popitem(last=False)
+        return out
+
+
+# -- the search ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ViewSearchResult:
+    """Outcome of :func:`search_view`.
+
+    Attributes
+    ----------
+    params : (d,) float
+        The chosen parameters (laser x, y [, yaw]; or the arm's joints, rad).
+    sensor_pose : (4, 4) float
+        Its sensor pose (laser / camera optical frame -> world).
+    voa : float
+        Its VOA.
+    objective : float
+        ``voa - cost + prior`` of the chosen pose (what was maximised).
+    stderr : float
+        Standard error of ``voa`` when the objective is a Monte Carlo estimate, else NaN.
+    n_evaluations : int
+        Distinct candidates scored (fixed configurations included).
+    best_fixed_index : int or None
+        The best feasible fixed configuration (by objective), None if none is feasible.
+    best_fixed_voa, best_fixed_objective : float
+        Its VOA and objective (NaN if none).
+    fixed_voa : (X,) float
+        VOA of every fixed configuration (NaN where infeasible, never scored).
+    fixed_feasible : (X,) bool
+    from_fixed : bool
+        True when the chosen pose is a fixed configuration (nothing beat it).
+    evaluated_params : (n, d) float
+        Every scored candidate, in scoring order.
+    evaluated_objective : (n,) float
+    elapsed_s : float
+    stopped_by : str
+        ``'evaluations'``, ``'time'`` or ``'converged'`` (the compass step fell below
+        ``min_step``).
+    """
+
+    params: NDArray[np.float64]
+    sensor_pose: NDArray[np.float64]
+    voa: float
+    objective: float
+    stderr: float
+    n_evaluations: int
+    best_fixed_index: int | None
+    best_fixed_voa: float
+    best_fixed_objective: float
+    fixed_voa: NDArray[np.float64]
+    fixed_feasible: NDArray[np.bool_]
+    from_fixed: bool
+    evaluated_params: NDArray[np.float64]
+    evaluated_objective: NDArray[np.float64]
+    elapsed_s: float
+    stopped_by: str
+
+
+def _cost_fn(
+    cost: float | TravelCost | Callable[[NDArray[np.float64]], ArrayLike] | None,
+    current_pose: ArrayLike | None,
+) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
+    if cost is None:
+        return lambda poses: np.zeros(poses.shape[0])
+    if isinstance(cost, TravelCost):
+        return lambda poses: np.asarray(cost.costs(poses, current_pose), dtype=np.float64)
+    if callable(cost):
+        fn = cost
+        return lambda poses: np.asarray(fn(poses), dtype=np.float64).reshape(poses.shape[0])
+    c = float(cost)
+    if not math.isfinite(c):
+        raise ValueError(f"cost must be finite, got {cost!r}")
+    return lambda poses: np.full(poses.shape[0], c)
+
+
+class _Scorer:
+    """Scores batches, keeps every scored candidate and the best one (first within TIE_ATOL)."""
+
+    def __init__(
+        self,
+        space: ViewSpace,
+        objective: Objective,
+        cost: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+        max_evaluations: int,
+        deadline: float | None,
+    ) -> None:
+        self.space, self.objective, self.cost = space, objective, cost
+        self.max_evaluations, self.deadline = max_evaluations, deadline
+        self.params: list[NDArray[np.float64]] = []
+        self.values: list[float] = []
+        self.voa: list[float] = []
+        self.stderr: list[float] = []
+        self.seen: set[bytes] = set()
+        self.best = -1
+        self.stopped_by = ""
+
+    @property
+    def left(self) -> int:
+        return self.max_evaluations - len(self.values)
+
+    def out_of_budget(self) -> bool:
+        if self.left <= 0:
+            self.stopped_by = self.stopped_by or "evaluations"
+            return True
+        if self.deadline is not None and time.monotonic() >= self.deadline:
+            self.stopped_by = self.stopped_by or "time"
+            return True
+        return False
+
+    def score(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Score feasible, not yet scored rows of ``params`` (n, d) within the budget; returns
+        their objective values (NaN for rows not scored)."""
+        p = np.asarray(params, dtype=np.float64).reshape(-1, self.space.dim)
+        out = np.full(p.shape[0], np.nan)
+        if self.out_of_budget():
+            return out
+        # Safety first: nothing infeasible is ever passed to the objective.
+        ok = self.space.feasible(p)
+        rows: list[int] = []
+        for i in (int(v) for v in np.flatnonzero(ok)):
+            k = bytes(np.round(p[i], 12).tobytes())
+            if k in self.seen or len(rows) >= self.left:
+                continue
+            self.seen.add(k)
+            rows.append(i)
+        if not rows:
+            return out
+        sel = p[rows]
+        poses = self.space.poses(sel)
+        res = self.objective(poses, sel)
+        if isinstance(res, tuple):
+            voa, se = (np.asarray(r, dtype=np.float64).reshape(len(rows)) for r in res)
+        else:
+            voa = np.asarray(res, dtype=np.float64).reshape(len(rows))
+            se = np.full(len(rows), np.nan)
+        if not np.all(np.isfinite(voa)):
+            raise ValueError("the objective returned a non-finite VOA")
+        val = voa - self.cost(poses) + self.space.prior(sel)
+        for j, i in enumerate(rows):
+            self.params.append(sel[j])
+            self.values.append(float(val[j]))
+            self.voa.append(float(voa[j]))
+            self.stderr.append(float(se[j]))
+            if self.best < 0 or val[j] > self.values[self.best] + TIE_ATOL:
+                self.best = len(self.values) - 1
+            out[i] = val[j]
+        return out
+
+
+def _sample_feasible(
+    space: ViewSpace,
+    rng: np.random.Generator,
+    n: int,
+    draw: Callable[[int], NDArray[np.float64]],
+    max_rounds: int,
+) -> NDArray[np.float64]:
+    """Up to ``n`` feasible samples of ``draw`` (rejection sampling, ``max_rounds`` batches)."""
+    got: list[NDArray[np.float64]] = []
+    count = 0
+    for _ in range(max_rounds):
+        if count >= n:
+            break
+        cand = space.normalise(draw(max(2 * n, 8)))
+        ok = cand[space.feasible(cand)]
+        got.append(ok)
+        count += ok.shape[0]
+    if not got:
+        return np.zeros((0, space.dim))
+    return np.concatenate(got)[:n]
+
+
+def search_view(
+    space: ViewSpace,
+    objective: Objective,
+    *,
+    fixed_params: ArrayLike | None = None,
+    cost: float | TravelCost | Callable[[NDArray[np.float64]], ArrayLike] | None = None,
+    current_pose: ArrayLike | None = None,
+    n_seed: int = 16,
+    population: int = 12,
+    elite_fraction: float = 0.25,
+    max_evaluations: int = 96,
+    time_budget: float | None = None,
+    seed: int = 0,
+    min_step: float = 1e-3,
+    max_rejection_rounds: int = 50,
+) -> ViewSearchResult:
+    """Maximise ``VOA - cost + prior`` over the feasible poses of ``space`` (module docstring).
+
+    Parameters
+    ----------
+    space : ViewSpace
+    objective : callable ``(poses (n, 4, 4), params (n, d)) -> voa (n,)`` or ``(voa, stderr)``
+        E.g. a :class:`PredictedVoa`; called only with feasible candidates.
+    fixed_params : (X, d) float, optional
+        The fixed configurations, scored first (infeasible ones are skipped and reported).
+    cost : float, TravelCost, callable ``poses (n, 4, 4) -> (n,)``, or None
+        Sensing cost subtracted from the VOA (a TravelCost from ``current_pose``).
+    n_seed : int
+        Uniform feasible samples of the initial spread.
+    population : int
+        Candidates per cross-entropy iteration.
+    elite_fraction : float
+        Share of ``population`` (at least 2 candidates) that the Gaussian is fitted to.
+    max_evaluations : int
+        Budget of distinct scored candidates (fixed ones included).
+    time_budget : float, optional
+        Seconds; checked between batches.
+    seed : int
+        Seeds every random draw.
+    min_step : float
+        The compass search stops when its step (in units of the box side) falls below it.
+    max_rejection_rounds : int
+        Batches of rejection sampling per draw before giving up on a tiny feasible set.
+
+    Raises
+    ------
+    ValueError
+        When no feasible candidate is found (no feasible fixed configuration and no feasible
+        sample): the reachable set is empty or too small to sample.
+    """
+    t0 = time.monotonic()
+    if max_evaluations < 1 or population < 1 or n_seed < 0:
+        raise ValueError("need max_evaluations >= 1, population >= 1 and n_seed >= 0")
+    if not 0 < elite_fraction <= 1:
+        raise ValueError(f"elite_fraction must be in (0, 1], got {elite_fraction!r}")
+    rng = np.random.default_rng(seed)
+    deadline = None if time_budget is None else t0 + float(time_budget)
+    sc = _Scorer(space, objective, _cost_fn(cost, current_pose), int(max_evaluations), deadline)
+    width = space.upper - space.lower
+
+    # 1. initial spread: the fixed set, then seeded uniform samples.
+    fixed = np.zeros((0, space.dim))
+    if fixed_params is not None:
+        fixed = np.asarray(fixed_params, dtype=np.float64).reshape(-1, space.dim)
+    fixed_ok = space.feasible(fixed) if fixed.shape[0] else np.zeros(0, dtype=bool)
+    fixed_val = sc.score(fixed) if fixed.shape[0] else np.zeros(0)
+    fixed_voa = np.full(fixed.shape[0], np.nan)
+    n_fixed_scored = len(sc.values)
+    # Map the scored fixed rows to their VOA (duplicates of a scored row share its value).
+    keys = [bytes(np.round(p, 12).tobytes()) for p in sc.params]
+    for i in np.flatnonzero(fixed_ok):
+        k = bytes(np.round(fixed[i], 12).tobytes())
+        if k in keys:
+            j = keys.index(k)
+            fixed_voa[i], fixed_val[i] = sc.voa[j], sc.values[j]
+    scored = fixed_ok & np.isfinite(fixed_voa)
+    best_fixed = int(np.nanargmax(np.where(scored, fixed_val, np.nan))) if any(scored) else None
+    if n_seed:
+        sc.score(
+            _sample_feasible(
+                space,
+                rng,
+                n_seed,
+                lambda m: space.lower + rng.random((m, space.dim)) * width,
+                max_rejection_rounds,
+            )
+        )
+    if not sc.values:
+        raise ValueError("no feasible candidate: the reachable set is empty or too small")
+
+    # 2. cross-entropy refinement on three quarters of the remaining budget.
+    n_elite = max(2, int(math.ceil(elite_fraction * population)))
+    cem_end = len(sc.values) + (3 * sc.left) // 4
+    mean = sc.params[sc.best].copy()
+    std = width / 4.0
+    while not sc.out_of_budget() and len(sc.values) < cem_end:
+        order = np.argsort(-np.asarray(sc.values), kind="stable")[:n_elite]
+        elite = np.asarray(sc.params)[order]
+        mean = 0.7 * elite.mean(axis=0) + 0.3 * mean
+        std = np.maximum(0.7 * elite.std(axis=0) + 0.3 * std, min_step * width)
+        m, s = mean.copy(), std.copy()
+
+        def gaussian(k: int, m: NDArray[np.float64] = m, s: NDArray[np.float64] = s) -> Any:
+            return m + s * rng.standard_normal((k, space.dim))
+
+        batch = _sample_feasible(
+            space, rng, min(population, cem_end - len(sc.values)), gaussian, max_rejection_rounds
+        )
+        if batch.shape[0] == 0 or np.all(np.isnan(sc.score(batch))):
+            break  # nothing new to score: the Gaussian collapsed onto scored points
+
+    # 3. compass search around the best with the rest of the budget.
+    step = np.maximum(std, min_step * width)
+    while not sc.out_of_budget():
+        if np.all(step < min_step * width):
+            sc.stopped_by = "converged"
+            break
+        centre = sc.params[sc.best]
+        best_before = sc.best
+        dirs = np.concatenate([np.diag(step), -np.diag(step)])
+        sc.score(space.normalise(centre + dirs))
+        if sc.best == best_before:
+            step = step / 2.0
+    if not sc.stopped_by:
+        sc.stopped_by = "evaluations"
+
+    b = sc.best
+    best_params = sc.params[b]
+    bf_voa = float(fixed_voa[best_fixed]) if best_fixed is not None else math.nan
+    bf_obj = float(fixed_val[best_fixed]) if best_fixed is not None else math.nan
+    return ViewSearchResult(
+        params=best_params.copy(),
+        sensor_pose=space.poses(best_params[None])[0],
+        voa=sc.voa[b],
+        objective=sc.values[b],
+        stderr=sc.stderr[b],
+        n_evaluations=len(sc.values),
+        best_fixed_index=best_fixed,
+        best_fixed_voa=bf_voa,
+        best_fixed_objective=bf_obj,
+        fixed_voa=fixed_voa,
+        fixed_feasible=np.asarray(fixed_ok, dtype=bool),
+        from_fixed=b < n_fixed_scored,
+        evaluated_params=np.asarray(sc.params),
+        evaluated_objective=np.asarray(sc.values),
+        elapsed_s=time.monotonic() - t0,
+        stopped_by=sc.stopped_by,
+    )
+
+
+# -- artifact entry points -------------------------------------------------------------------
+def arm_limits_from_model(model: Any, **overrides: Any) -> ArmViewLimits:
+    """:class:`ArmViewLimits` of a depth artifact: the helper arm's base pose and camera mount
+    from its spec (``sensor.arm``), its table; any field can be overridden (e.g. the
+    ``camera_arm_safety`` box, keep-out volumes, ``q_start``)."""
+    arm = model.spec["sensor"]["arm"]
+    base = rotation_z(float(arm["base_yaw"]))
+    base[:3, 3] = arm["base_xyz"]
+    kw: dict[str, Any] = {
+        "base_pose": base,
+        "camera_offset": np.asarray(arm["camera_offset"], dtype=np.float64),
+        "table_z": float(model.table_z),
+    }
+    kw.update(overrides)
+    return ArmViewLimits(**kw)
+
+
+def search_lidar_view(
+    model: Any,
+    similarity: Any,
+    belief: ArrayLike,
+    area: LidarArea,
+    *,
+    actor_belief: ArrayLike | None = None,
+    log_space: bool = False,
+    search_yaw: bool | None = None,
+    objective: PredictedVoa | None = None,
+    **search: Any,
+) -> ViewSearchResult:
+    """Best laser pose in ``area`` for a lidar artifact (``model``), starting from its fixed
+    configurations (``model.sensor_poses``). ``similarity``: a Similarity or the name of an
+    artifact likelihood. ``objective``: reuse a :class:`PredictedVoa` (its cache) built for the
+    same belief. Other keywords go to :func:`search_view`."""
+    if model.sensor_type != "lidar":
+        raise ValueError(f"search_lidar_view needs a lidar artifact, got {model.sensor_type!r}")
+    space = LidarViewSpace(area, model.poi[:2], search_yaw=search_yaw)
+    fn = objective or PredictedVoa.from_model(
+        model,
+        similarity,
+        belief,
+        actor_belief=actor_belief,
+        log_space=log_space,
+        blocked_sector=area.blocked_sector,
+    )
+    fixed = space.params_of(model.sensor_poses)
+    return search_view(space, fn, fixed_params=fixed, **search)
+
+
+def search_depth_view(
+    model: Any,
+    similarity: Any,
+    belief: ArrayLike,
+    limits: ArmViewLimits | None = None,
+    *,
+    actor_belief: ArrayLike | None = None,
+    log_space: bool = False,
+    centring_weight: float = 0.0,
+    objective: PredictedVoa | None = None,
+    **search: Any,
+) -> ViewSearchResult:
+    """Best helper-arm joint vector for a depth artifact, starting from its fixed
+    configurations (``model.sensor_joints``); ``limits`` default
+    :func:`arm_limits_from_model`. The result's ``params`` are the joints a ``movej`` takes.
+    Other keywords go to :func:`search_view`."""
+    if model.sensor_type != "depth" or model.intrinsics is None:
+        raise ValueError(f"search_depth_view needs a depth artifact, got {model.sensor_type!r}")
+    lim = arm_limits_from_model(model) if limits is None else limits
+    space = ArmViewSpace(
+        lim, poi=model.poi, intrinsics=model.intrinsics, centring_weight=centring_weight
+    )
+    fn = objective or PredictedVoa.from_model(
+        model, similarity, belief, actor_belief=actor_belief, log_space=log_space
+    )
+    fixed = None if model.sensor_joints is None else np.asarray(model.sensor_joints)
+    return search_view(space, fn, fixed_params=fixed, **search)
+
+
+def predicted_observations(
+    model: Any, sensor_pose: ArrayLike, *, blocked_sector: tuple[float, float] | None = None
+) -> NDArray[np.float32]:
+    """``O_hat(p, x)`` for every pose of the artifact at one searched sensor pose (4, 4), in the
+    form the similarity compares (depth: downsampled as the artifact's): (P, B) or (P, h, w).
+    The actor's likelihood of a real observation from ``x`` is ``sim.matrix(o[None], this)``."""
+    tx = np.asarray(sensor_pose, dtype=np.float64).reshape(1, 4, 4)
+    tp = np.asarray(model.pose_transforms, dtype=np.float64)
+    return _predict(model.mesh, tp, tx, blocked_sector=blocked_sector, **_model_prediction(model))[
+        0
+    ]
