@@ -40,13 +40,16 @@ Search (:func:`search_view`)
 Seeded (``numpy.random.default_rng(seed)``) and deterministic for a given evaluation budget:
 
 1. initial spread: the feasible fixed configurations, then ``n_seed`` feasible samples drawn
-   uniformly from the space's box (rejection sampling);
-2. refinement by the cross-entropy method: a diagonal Gaussian fitted to the elite
-   candidates (the best ``elite_fraction`` of everything scored so far), ``population``
-   feasible samples per iteration, each population scored in one batch (one ray-casting
-   call);
-3. a compass (pattern) search around the best candidate with the last quarter of the
-   budget, halving its step after every unsuccessful sweep.
+   uniformly from the space's box (rejection sampling; the camera arm draws 8 per seed and
+   keeps those that see the point of interest best, a sampling heuristic only);
+2. refinement, a multi-start local search: from the ``n_starts`` best candidates of the
+   spread that lie ``min_separation`` apart, a (1 + lambda) evolution strategy each (Gaussian
+   steps around its centre; a better sample moves the centre and widens the step by 1.25, an
+   equal one -- VOA is piecewise constant, the grasp choices are discrete -- moves it and
+   narrows by 0.85, a worse batch narrows by 0.6); the starts share ``population`` feasible
+   samples per iteration, scored in one batch (one ray-casting call);
+3. a compass (pattern) search around the best candidate with the last 15 % of the budget,
+   halving its step after every unsuccessful sweep.
 
 It stops at ``max_evaluations`` distinct scored candidates or after ``time_budget`` seconds
 (checked between batches; a time budget makes the result depend on the machine). The best
@@ -140,6 +143,13 @@ class ViewSpace(ABC):
     def prior(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
         """Soft prior term (n,) added to the objective (default 0)."""
         return np.zeros(params.shape[0])
+
+    #: Feasible draws per initial seed; the best by :meth:`seed_score` are kept (1: uniform).
+    seed_oversample: int = 1
+
+    def seed_score(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Ranks oversampled initial seeds (n,) (higher first); only a sampling heuristic."""
+        return np.zeros(np.asarray(params).shape[0])
 
     def normalise(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
         """Wrap periodic parameters to (-pi, pi], clip the others to the box."""
@@ -241,6 +251,13 @@ class ArmViewSpace(ViewSpace):
             raise ValueError("lower / upper must be (6,) with lower < upper")
         self.lower, self.upper = lo, hi
         self.periodic = np.zeros(6, dtype=bool)
+        # Most joint vectors do not look at the table: draw 8 feasible ones per initial seed
+        # and keep those that see the point of interest best (the objective is not changed).
+        self.seed_oversample = 8
+
+    def seed_score(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``V(x)`` of the initial draws: seeds that see the point of interest come first."""
+        return self.visibility(np.asarray(params, dtype=np.float64).reshape(-1, 6))
 
     def feasible(self, params: NDArray[np.float64]) -> NDArray[np.bool_]:
         return self.limits.feasible(params)
@@ -733,7 +750,9 @@ def search_view(
     current_pose: ArrayLike | None = None,
     n_seed: int = 16,
     population: int = 12,
-    elite_fraction: float = 0.25,
+    n_starts: int = 4,
+    min_separation: float = 0.15,
+    initial_sigma: float = 0.1,
     max_evaluations: int = 96,
     time_budget: float | None = None,
     seed: int = 0,
@@ -754,9 +773,13 @@ def search_view(
     n_seed : int
         Uniform feasible samples of the initial spread.
     population : int
-        Candidates per cross-entropy iteration.
-    elite_fraction : float
-        Share of ``population`` (at least 2 candidates) that the Gaussian is fitted to.
+        Candidates per local-search iteration, shared by the active starts.
+    n_starts : int
+        Local searches, started from the best candidates of the spread that lie at least
+        ``min_separation`` apart (in units of the box side, max norm).
+    min_separation : float
+    initial_sigma : float
+        Initial step of every local search (a standard deviation, box-side units).
     max_evaluations : int
         Budget of distinct scored candidates (fixed ones included).
     time_budget : float, optional
@@ -777,8 +800,8 @@ def search_view(
     t0 = time.monotonic()
     if max_evaluations < 1 or population < 1 or n_seed < 0:
         raise ValueError("need max_evaluations >= 1, population >= 1 and n_seed >= 0")
-    if not 0 < elite_fraction <= 1:
-        raise ValueError(f"elite_fraction must be in (0, 1], got {elite_fraction!r}")
+    if n_starts < 1 or not initial_sigma > 0 or min_separation < 0:
+        raise ValueError("need n_starts >= 1, initial_sigma > 0 and min_separation >= 0")
     rng = np.random.default_rng(seed)
     deadline = None if time_budget is None else t0 + float(time_budget)
     sc = _Scorer(space, objective, _cost_fn(cost, current_pose), int(max_evaluations), deadline)
@@ -802,38 +825,71 @@ def search_view(
     scored = fixed_ok & np.isfinite(fixed_voa)
     best_fixed = int(np.nanargmax(np.where(scored, fixed_val, np.nan))) if any(scored) else None
     if n_seed:
-        sc.score(
-            _sample_feasible(
-                space,
-                rng,
-                n_seed,
-                lambda m: space.lower + rng.random((m, space.dim)) * width,
-                max_rejection_rounds,
-            )
+        draws = _sample_feasible(
+            space,
+            rng,
+            n_seed * max(1, int(space.seed_oversample)),
+            lambda m: space.lower + rng.random((m, space.dim)) * width,
+            max_rejection_rounds,
         )
+        if draws.shape[0] > n_seed:
+            draws = draws[np.argsort(-space.seed_score(draws), kind="stable")[:n_seed]]
+        sc.score(draws)
     if not sc.values:
         raise ValueError("no feasible candidate: the reachable set is empty or too small")
 
-    # 2. cross-entropy refinement on three quarters of the remaining budget.
-    n_elite = max(2, int(math.ceil(elite_fraction * population)))
-    cem_end = len(sc.values) + (3 * sc.left) // 4
-    mean = sc.params[sc.best].copy()
-    std = width / 4.0
-    while not sc.out_of_budget() and len(sc.values) < cem_end:
-        order = np.argsort(-np.asarray(sc.values), kind="stable")[:n_elite]
-        elite = np.asarray(sc.params)[order]
-        mean = 0.7 * elite.mean(axis=0) + 0.3 * mean
-        std = np.maximum(0.7 * elite.std(axis=0) + 0.3 * std, min_step * width)
-        m, s = mean.copy(), std.copy()
+    # 2. multi-start local search (a (1 + lambda) evolution strategy per start) on 85 % of
+    # the remaining budget: one population per iteration shared by the active starts and
+    # scored in one batch.
+    values = np.asarray(sc.values)
+    order = np.argsort(-values, kind="stable")
+    scale = np.where(width > 0, width, 1.0)
+    starts: list[int] = []
+    for oi in order:  # the best candidates at least min_separation apart (box units)
+        p_i = sc.params[int(oi)] / scale
+        if all(np.max(np.abs(p_i - sc.params[j] / scale)) >= min_separation for j in starts):
+            starts.append(int(oi))
+        if len(starts) >= n_starts:
+            break
+    centres = [sc.params[si].copy() for si in starts]
+    cvals = [sc.values[si] for si in starts]
+    sigmas = [width * initial_sigma for _ in starts]
+    local_end = len(sc.values) + (17 * sc.left) // 20
+    while not sc.out_of_budget() and len(sc.values) < local_end:
+        active = [si for si, sg in enumerate(sigmas) if np.any(sg >= min_step * width)]
+        if not active:
+            break
+        n_each = max(1, min(population, local_end - len(sc.values)) // len(active))
+        batches, owners = [], []
+        for si in active:
+            c, sg = centres[si], sigmas[si]
 
-        def gaussian(k: int, m: NDArray[np.float64] = m, s: NDArray[np.float64] = s) -> Any:
-            return m + s * rng.standard_normal((k, space.dim))
+            def gaussian(m: int, c: NDArray[np.float64] = c, sg: NDArray[np.float64] = sg) -> Any:
+                return c + sg * rng.standard_normal((m, space.dim))
 
-        batch = _sample_feasible(
-            space, rng, min(population, cem_end - len(sc.values)), gaussian, max_rejection_rounds
-        )
-        if batch.shape[0] == 0 or np.all(np.isnan(sc.score(batch))):
-            break  # nothing new to score: the Gaussian collapsed onto scored points
+            bt = _sample_feasible(space, rng, n_each, gaussian, max_rejection_rounds)
+            batches.append(bt)
+            owners.extend([si] * bt.shape[0])
+        if not owners:
+            break
+        vals = sc.score(np.concatenate(batches))
+        pts = np.concatenate(batches)
+        for si in active:
+            mine = [r for r, o in enumerate(owners) if o == si and np.isfinite(vals[r])]
+            if not mine:
+                sigmas[si] = sigmas[si] * 0.6
+                continue
+            r = max(mine, key=lambda j: vals[j])
+            if vals[r] > cvals[si] + TIE_ATOL:  # success: move and widen
+                centres[si], cvals[si] = pts[r].copy(), float(vals[r])
+                sigmas[si] = sigmas[si] * 1.25
+            elif vals[r] >= cvals[si] - TIE_ATOL:  # a plateau: drift, narrow a little
+                centres[si], sigmas[si] = pts[r].copy(), sigmas[si] * 0.85
+            else:
+                sigmas[si] = sigmas[si] * 0.6
+        for si in active:
+            sigmas[si] = np.minimum(sigmas[si], width / 2.0)
+    std = sigmas[int(np.argmax(cvals))] if sigmas else width * initial_sigma
 
     # 3. compass search around the best with the rest of the budget.
     step = np.maximum(std, min_step * width)

@@ -1,0 +1,518 @@
+"""View search beyond the fixed candidate set (issue #23): voa_core.view_limits and
+voa_core.view_search."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import Point, Polygon
+
+from voa_core import similarity as simlib
+from voa_core.artifact import load_artifact
+from voa_core.depth_image import CameraIntrinsics
+from voa_core.lidar_prediction import LidarModel, predict_lidar
+from voa_core.objects import builtin_mesh
+from voa_core.sensor_configs import (
+    DEFAULT_CAMERA_OFFSET,
+    depth_camera_configs,
+    look_at_yaw_pose,
+)
+from voa_core.stable_poses import rotation_z
+from voa_core.view_limits import (
+    LINK_NAMES,
+    ArmViewLimits,
+    Box,
+    Capsule,
+    Disc,
+    LidarArea,
+    ViewLimitError,
+)
+from voa_core.view_search import (
+    ArmViewSpace,
+    LidarViewSpace,
+    PredictedVoa,
+    arm_limits_from_model,
+    blocked_beams,
+    predict_lidar_culled,
+    predicted_observations,
+    search_lidar_view,
+    search_view,
+)
+from voa_core.voa import voa_all
+
+SQUARE = np.array([[-0.1, -0.6], [1.1, -0.6], [1.1, 0.6], [-0.1, 0.6]])
+DROP = np.array([0.5, 0.0])
+
+
+def _area(**kw: object) -> LidarArea:
+    args: dict[str, object] = {
+        "polygon": SQUARE,
+        "height": 0.03,
+        "keep_out_discs": [Disc(DROP, 0.15), Disc(np.array([0.0, -0.45]), 0.25)],
+    }
+    args.update(kw)
+    return LidarArea(**args)  # type: ignore[arg-type]
+
+
+def _arm_base() -> np.ndarray:
+    t = rotation_z(np.pi / 2)
+    t[:3, 3] = [0.5, -0.45, 0.0]
+    return t
+
+
+class Recorder:
+    """A cheap synthetic objective on the laser / joint parameters that records every call."""
+
+    def __init__(self, fn):  # type: ignore[no-untyped-def]
+        self.fn = fn
+        self.poses: list[np.ndarray] = []
+        self.params: list[np.ndarray] = []
+
+    def __call__(self, poses: np.ndarray, params: np.ndarray) -> np.ndarray:
+        self.poses.extend(poses)
+        self.params.extend(params)
+        return np.asarray(self.fn(params), dtype=np.float64)
+
+
+def _bump(peak: np.ndarray, width: float, height: float = 1.0):  # type: ignore[no-untyped-def]
+    return lambda p: height * np.exp(-np.sum((p[:, :2] - peak) ** 2, axis=1) / (2 * width**2))
+
+
+# -- the refusal of a pose outside the limits ------------------------------------------------
+def test_lidar_refusal_names_the_violated_limit() -> None:
+    area = _area(footprint_radius=0.05)
+    ok = look_at_yaw_pose([0.9, 0.3, 0.03], [0.5, 0.0, 0.03])
+    area.check_pose(ok)  # inside, clear of every zone
+    cases = {
+        "reachable_area": look_at_yaw_pose([1.5, 0.0, 0.03], [0.5, 0.0, 0.03]),
+        "keep_out": look_at_yaw_pose([0.6, 0.05, 0.03], [0.5, 0.0, 0.03]),
+        "beam_height": look_at_yaw_pose([0.9, 0.3, 0.10], [0.5, 0.0, 0.10]),
+    }
+    for limit, pose in cases.items():
+        with pytest.raises(ViewLimitError) as err:
+            area.check_pose(pose)
+        assert err.value.limit == limit
+        assert str(err.value).startswith(limit)
+    # Within the footprint of the boundary: refused, named as the area.
+    with pytest.raises(ViewLimitError, match="reachable_area"):
+        area.check_pose(look_at_yaw_pose([1.08, 0.0, 0.03], [0.5, 0.0, 0.03]))
+    # The actor's base disc.
+    with pytest.raises(ViewLimitError, match="keep-out disc 1"):
+        area.check_pose(look_at_yaw_pose([0.1, -0.3, 0.03], [0.5, 0.0, 0.03]))
+    tilted = ok.copy()
+    tilted[:3, :3] = tilted[:3, :3] @ np.array(
+        [[1, 0, 0], [0, np.cos(0.1), -np.sin(0.1)], [0, np.sin(0.1), np.cos(0.1)]]
+    )
+    with pytest.raises(ViewLimitError) as err:
+        area.check_pose(tilted)
+    assert err.value.limit == "level"
+    # A keep-out polygon.
+    area2 = _area(keep_out_polygons=[np.array([[0.8, 0.2], [1.0, 0.2], [1.0, 0.4], [0.8, 0.4]])])
+    with pytest.raises(ViewLimitError, match="keep-out polygon 0"):
+        area2.check_pose(ok)
+
+
+def test_arm_refusal_names_the_violated_limit() -> None:
+    base = _arm_base()
+    keep = Capsule(np.array([0.0, -0.45, 0.0]), np.array([0.0, -0.45, 1.0]), 0.25)
+    lim = ArmViewLimits(base_pose=base, camera_offset=DEFAULT_CAMERA_OFFSET, keep_out=[keep])
+    good = np.array([0.0, -1.2, 1.2, -1.6, -1.57, 0.0])
+    lim.check_joints(good)
+    bad_joint = good.copy()
+    bad_joint[2] = 3.5  # the elbow's limit is +-pi
+    with pytest.raises(ViewLimitError) as err:
+        lim.check_joints(bad_joint)
+    assert err.value.limit == "joint_limits" and "elbow" in str(err.value)
+    down = np.array([0.0, 0.3, 0.0, 0.0, 0.0, 0.0])  # upper arm pointing below the table
+    lim_nobox = ArmViewLimits(
+        base_pose=base,
+        camera_offset=DEFAULT_CAMERA_OFFSET,
+        workspace_min=np.array([-2.0, -2.0, -2.0]),
+        workspace_max=np.array([2.0, 2.0, 2.0]),
+    )
+    with pytest.raises(ViewLimitError) as err:
+        lim_nobox.check_joints(down)
+    assert err.value.limit == "table_clearance"
+    with pytest.raises(ViewLimitError) as err:
+        lim.check_joints(down)
+    assert err.value.limit == "workspace_box"  # the box (z >= 0 in base) comes first
+    # Turn the arm to the actor's side: the keep-out capsule around the actor's base.
+    towards_actor = good.copy()
+    towards_actor[0] = -np.pi / 2
+    why = lim.violation(towards_actor)
+    assert why is not None and why[0] == "keep_out_volume", why
+    with pytest.raises(ViewLimitError, match="keep-out volume 0"):
+        lim.check_joints(towards_actor)
+    # A camera pose that the joints do not produce.
+    pose = lim.camera_poses(good)
+    lim.check_joints(good, pose)
+    moved = pose.copy()
+    moved[0, 3] += 0.01
+    with pytest.raises(ViewLimitError) as err:
+        lim.check_joints(good, moved)
+    assert err.value.limit == "ik_consistency"
+    # IK from a nearby seed reproduces the joints; an unreachable pose is refused by IK.
+    q = lim.check_camera_pose(pose, good + 0.05)
+    np.testing.assert_allclose(lim.camera_poses(q), pose, atol=1e-5)
+    far = pose.copy()
+    far[:3, 3] += [3.0, 0.0, 0.0]
+    with pytest.raises(ViewLimitError) as err:
+        lim.check_camera_pose(far, good)
+    assert err.value.limit == "ik"
+    # The movej path from q_start through the table is refused though the target is fine.
+    start = np.array([0.0, -1.2, 1.2, -1.6, -1.57, 0.0])
+    target = np.array([2.69, 2.94, -3.05, 2.28, 3.02, 2.87])  # the elbow dips below z = 0
+    free = ArmViewLimits(base_pose=base, camera_offset=DEFAULT_CAMERA_OFFSET)
+    assert free.violation(start) is None and free.violation(target) is None
+    via = ArmViewLimits(base_pose=base, camera_offset=DEFAULT_CAMERA_OFFSET, q_start=start)
+    why = via.violation(target)
+    assert why is not None and why[0] == "path", why
+    assert not via.feasible(target[None])[0]
+
+
+def test_feasible_agrees_with_violation() -> None:
+    rng = np.random.default_rng(3)
+    area = _area(footprint_radius=0.04)
+    xy = rng.uniform([-0.3, -0.8], [1.3, 0.8], (400, 2))
+    assert np.array_equal(area.feasible(xy), [area.violation(p) is None for p in xy])
+    keep = Box(np.array([-0.4, -0.8, 0.0]), np.array([0.3, -0.2, 0.6]))
+    lim = ArmViewLimits(base_pose=_arm_base(), camera_offset=DEFAULT_CAMERA_OFFSET, keep_out=[keep])
+    q = rng.uniform(-np.pi, np.pi, (300, 6))
+    ok = lim.feasible(q)
+    assert 0 < ok.sum() < len(q)
+    assert np.array_equal(ok, [lim.violation(v) is None for v in q])
+
+
+# -- the search finds a known optimum ---------------------------------------------------------
+def test_search_finds_the_optimum_of_a_synthetic_landscape() -> None:
+    from scipy.optimize import minimize
+
+    area = _area()
+    space = LidarViewSpace(area, DROP)
+    # A broad lower hill next to the fixed ring and a narrow high peak far from it.
+    peak = np.array([0.95, 0.42])
+    land = lambda p: _bump(np.array([0.5, 0.45]), 0.25, 0.5)(p) + _bump(peak, 0.12)(p)  # noqa: E731
+    optimum = minimize(
+        lambda v: -land(v[None])[0], peak, method="Nelder-Mead", options={"xatol": 1e-10}
+    ).x
+    assert area.violation(optimum) is None
+    ring = np.array([[0.9, 0.0, 0.03], [0.5, 0.4, 0.03]])
+    fixed = space.params_of(look_at_yaw_pose(ring, [0.5, 0.0, 0.03]))
+    fn = Recorder(land)
+    res = search_view(space, fn, fixed_params=fixed, max_evaluations=120, seed=1)
+    assert np.linalg.norm(res.params - optimum) < 0.01, res.params
+    assert res.voa >= res.best_fixed_voa and not res.from_fixed
+    assert res.n_evaluations <= 120
+    # Fixed configurations were scored first.
+    np.testing.assert_array_equal(res.evaluated_params[:2], fixed)
+    np.testing.assert_allclose(res.fixed_voa, land(fixed))
+    # Not one lucky seed: most seeds climb the narrow peak rather than the hill.
+    errs = [
+        np.linalg.norm(
+            search_view(
+                space, lambda x, p: land(p), fixed_params=fixed, max_evaluations=120, seed=s
+            ).params
+            - optimum
+        )  # fmt: skip
+        for s in range(20)
+    ]
+    assert sum(e < 0.02 for e in errs) >= 17, np.round(errs, 3)
+
+
+def test_arm_search_finds_the_optimum_of_a_synthetic_landscape() -> None:
+    lim = ArmViewLimits(base_pose=_arm_base(), camera_offset=DEFAULT_CAMERA_OFFSET)
+    intr = CameraIntrinsics(width=32, height=18, fx=22.5, fy=22.5, cx=16.0, cy=9.0)
+    space = ArmViewSpace(lim, poi=[0.5, 0.0, 0.0], intrinsics=intr)
+    q_star = np.array([0.3, -1.3, 1.4, -1.7, -1.5, 0.2])
+    assert lim.violation(q_star) is None
+    fn = Recorder(lambda q: np.exp(-np.sum((q - q_star) ** 2, axis=1) / (2 * 0.3**2)))
+    fixed = np.array([[0.0, -1.2, 1.2, -1.6, -1.57, 0.0]])
+    res = search_view(space, fn, fixed_params=fixed, max_evaluations=400, seed=0)
+    assert np.abs(res.params - q_star).max() < 0.05, res.params - q_star
+    assert res.voa >= res.best_fixed_voa
+
+
+def test_same_seed_same_result_other_seed_other_samples() -> None:
+    space = LidarViewSpace(_area(), DROP)
+    fn = _bump(np.array([0.9, -0.3]), 0.1)
+
+    def run(seed: int):  # type: ignore[no-untyped-def]
+        return search_view(space, lambda x, p: fn(p), max_evaluations=60, seed=seed)
+
+    a, b, c = run(7), run(7), run(8)
+    np.testing.assert_array_equal(a.evaluated_params, b.evaluated_params)
+    np.testing.assert_array_equal(a.params, b.params)
+    assert a.voa == b.voa and a.n_evaluations == b.n_evaluations
+    assert not np.array_equal(a.evaluated_params[:10], c.evaluated_params[:10])
+
+
+def test_budgets_and_cost() -> None:
+    space = LidarViewSpace(_area(), DROP)
+    fn = Recorder(_bump(np.array([0.9, -0.3]), 0.1))
+    res = search_view(space, fn, max_evaluations=25, seed=0)
+    assert res.n_evaluations == len(fn.params) <= 25
+    res_t = search_view(space, lambda x, p: fn.fn(p), max_evaluations=10**6, time_budget=0.2)
+    assert res_t.stopped_by in ("time", "converged") and res_t.elapsed_s < 5.0
+    # A cost that grows with the distance from (0.1, 0.5) moves the optimum towards it.
+    home = np.array([0.1, 0.5])
+    flat = lambda x, p: np.full(len(p), 0.5)  # noqa: E731
+    res_c = search_view(
+        space,
+        flat,
+        cost=lambda poses: np.linalg.norm(poses[:, :2, 3] - home, axis=1),
+        max_evaluations=150,
+        seed=0,
+    )
+    assert np.linalg.norm(res_c.params - home) < 0.02
+    assert res_c.objective == pytest.approx(res_c.voa - np.linalg.norm(res_c.params - home))
+
+
+def test_infeasible_fixed_configurations_are_reported_not_used() -> None:
+    space = LidarViewSpace(_area(), DROP)
+    fn = Recorder(lambda p: p[:, 0])
+    fixed = np.array([[0.5, 0.05], [0.9, 0.0]])  # the first lies in the drop keep-out
+    res = search_view(space, fn, fixed_params=fixed, max_evaluations=20)
+    assert res.fixed_feasible.tolist() == [False, True]
+    assert np.isnan(res.fixed_voa[0]) and res.best_fixed_index == 1
+    assert not any(np.allclose(p, fixed[0]) for p in fn.params)
+    with pytest.raises(ValueError, match="no feasible candidate"):
+        tiny = LidarArea(polygon=[[0.45, -0.01], [0.55, -0.01], [0.5, 0.01]], height=0.03,
+                         keep_out_discs=[Disc(DROP, 0.15)])  # fmt: skip
+        search_view(LidarViewSpace(tiny, DROP), fn, max_evaluations=20)
+
+
+# -- safety as a property ---------------------------------------------------------------------
+@st.composite
+def star_polygon(draw, centre_box: float = 1.0, r_lo: float = 0.2, r_hi: float = 1.0):  # type: ignore[no-untyped-def]
+    n = draw(st.integers(3, 9))
+    cx = draw(st.floats(-centre_box, centre_box))
+    cy = draw(st.floats(-centre_box, centre_box))
+    radii = draw(st.lists(st.floats(r_lo, r_hi), min_size=n, max_size=n))
+    offset = draw(st.floats(0, 2 * np.pi))
+    ang = offset + 2 * np.pi * np.arange(n) / n
+    return np.column_stack([cx + np.array(radii) * np.cos(ang), cy + np.array(radii) * np.sin(ang)])
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    poly=star_polygon(),
+    holes=st.lists(star_polygon(r_lo=0.05, r_hi=0.3), max_size=2),
+    discs=st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(0.02, 0.5)), max_size=3),
+    footprint=st.floats(0.0, 0.08),
+    seed=st.integers(0, 2**16),
+)
+def test_lidar_search_never_scores_or_returns_an_infeasible_pose(
+    poly, holes, discs, footprint, seed
+) -> None:  # type: ignore[no-untyped-def]
+    area = LidarArea(
+        polygon=poly,
+        height=0.05,
+        keep_out_polygons=holes,
+        keep_out_discs=[Disc(np.array([x, y]), r) for x, y, r in discs],
+        footprint_radius=footprint,
+    )
+    space = LidarViewSpace(area, [0.0, 0.0])
+    peak = np.asarray(poly).mean(axis=0)
+    fn = Recorder(_bump(peak, 0.3))
+    fixed = np.random.default_rng(seed).uniform(-1.5, 1.5, (4, 2))  # some are outside
+    try:
+        res = search_view(space, fn, fixed_params=fixed, max_evaluations=40, seed=seed,
+                          max_rejection_rounds=10)  # fmt: skip
+    except ValueError as exc:
+        assert "no feasible candidate" in str(exc)
+        assert not fn.params
+        return
+    shape = Polygon(poly).buffer(0)  # star polygons are simple: even-odd == inside
+    zones = [Polygon(h).buffer(0) for h in holes]
+    tol = 1e-9
+    for pose in [*fn.poses, res.sensor_pose]:
+        area.check_pose(pose)  # never raises
+        pt = Point(pose[0, 3], pose[1, 3])
+        assert shape.contains(pt) and shape.exterior.distance(pt) >= footprint - tol
+        for z in zones:
+            assert not z.contains(pt) and z.exterior.distance(pt) >= footprint - tol
+        for x, y, r in discs:
+            assert np.hypot(pose[0, 3] - x, pose[1, 3] - y) >= r + footprint - tol
+        assert abs(pose[2, 3] - 0.05) < 1e-12 and pose[2, 2] == 1.0
+    assert res.voa == max(fn.fn(np.asarray(fn.params)))
+
+
+def _dense_link_clearance(lim: ArmViewLimits, q: np.ndarray) -> tuple[float, list[float]]:
+    """Independent check: each link sampled every 1 mm; min (table margin, keep-out margins)."""
+    chain, _ = lim.chain(q)
+    table, keep = np.inf, [np.inf] * len(lim.keep_out)
+    for i in range(7):
+        a, b = chain[i], chain[i + 1]
+        n = max(2, int(np.linalg.norm(b - a) / 0.001) + 1)
+        pts = a + np.linspace(0, 1, n)[:, None] * (b - a)
+        r = lim.link_radii[i] + lim.clearance
+        if i > 0:
+            table = min(table, float(pts[:, 2].min() - r - lim.table_z))
+        for k, vol in enumerate(lim.keep_out):
+            if isinstance(vol, Box):
+                d = np.linalg.norm(np.maximum(np.maximum(vol.lo - pts, pts - vol.hi), 0), axis=1)
+            else:
+                ab = vol.b - vol.a
+                t = np.clip((pts - vol.a) @ ab / max(ab @ ab, 1e-300), 0, 1)
+                d = np.linalg.norm(pts - (vol.a + t[:, None] * ab), axis=1) - vol.radius
+            keep[k] = min(keep[k], float(d.min() - r))
+    return table, keep
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    boxes=st.lists(
+        st.tuples(st.floats(-0.6, 0.6), st.floats(-1.0, 0.0), st.floats(0.05, 0.4)), max_size=2
+    ),
+    capsule_r=st.floats(0.05, 0.3),
+    z_hi=st.floats(0.6, 1.2),
+    seed=st.integers(0, 2**16),
+)
+def test_arm_search_never_scores_or_returns_an_infeasible_pose(
+    boxes, capsule_r, z_hi, seed
+) -> None:  # type: ignore[no-untyped-def]
+    vols: list[Box | Capsule] = [
+        Box(np.array([x - s, y - s, 0.0]), np.array([x + s, y + s, 2 * s])) for x, y, s in boxes
+    ]
+    vols.append(Capsule(np.array([0.0, -0.45, 0.0]), np.array([0.0, -0.45, 0.8]), capsule_r))
+    lim = ArmViewLimits(
+        base_pose=_arm_base(),
+        camera_offset=DEFAULT_CAMERA_OFFSET,
+        workspace_max=np.array([0.9, 0.9, z_hi]),
+        keep_out=vols,
+    )
+    intr = CameraIntrinsics(width=32, height=18, fx=22.5, fy=22.5, cx=16.0, cy=9.0)
+    space = ArmViewSpace(lim, poi=[0.5, 0.0, 0.0], intrinsics=intr, centring_weight=0.1)
+    fn = Recorder(lambda q: -np.sum((q - 0.3) ** 2, axis=1))
+    try:
+        res = search_view(space, fn, n_seed=8, population=8, max_evaluations=30, seed=seed)
+    except ValueError as exc:
+        assert "no feasible candidate" in str(exc)
+        return
+    base_inv = np.linalg.inv(lim.base_pose)
+    for q in [*fn.params, res.params]:
+        lim.check_joints(q)  # never raises
+        assert np.all(q >= lim.joint_lower) and np.all(q <= lim.joint_upper)
+        chain, cam = lim.chain(q)
+        local = chain @ base_inv[:3, :3].T + base_inv[:3, 3]
+        assert np.all(local[1:] >= lim.workspace_min - 1e-12)
+        assert np.all(local[1:] <= lim.workspace_max + 1e-12)
+        table, keep = _dense_link_clearance(lim, q)
+        assert table >= -1e-9 and min(keep, default=0.0) >= -1e-9
+
+
+# -- prediction on demand ---------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def mug() -> object:
+    return builtin_mesh("mug")
+
+
+def _object_poses(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    t = rotation_z(rng.uniform(-np.pi, np.pi, n))
+    t[:, :3, 3] = np.column_stack(
+        [0.5 + rng.normal(0, 0.01, n), rng.normal(0, 0.01, n), np.zeros(n)]
+    )
+    return np.asarray(t)
+
+
+def test_culled_lidar_prediction_equals_predict_lidar(mug) -> None:  # type: ignore[no-untyped-def]
+    tp = _object_poses(12, 0)
+    pos = np.array([[0.9, 0.0, 0.03], [0.3, 0.25, 0.05], [0.52, 0.0, 0.04], [2.0, 2.0, 0.03]])
+    tx = look_at_yaw_pose(pos, [0.5, 0.0, 0.03])
+    model = LidarModel(360, 0.0, 0.12, 3.5)
+    full = predict_lidar(mug, tp, tx, model=model, table_z=0.0)
+    np.testing.assert_array_equal(predict_lidar_culled(mug, tp, tx, model=model, table_z=0.0), full)
+    sector = (np.pi * 0.9, np.pi * 1.1)
+    blocked = blocked_beams(model, sector)
+    assert blocked.sum() == 37  # 36 degrees at 1 degree a beam, both ends included
+    part = predict_lidar_culled(mug, tp, tx, model=model, blocked_sector=sector)
+    assert np.all(np.isposinf(part[..., blocked]))
+    np.testing.assert_array_equal(part[..., ~blocked], full[..., ~blocked])
+    # Rotating the laser by the blocked sector's centre hides the object from the first laser.
+    turned = tx[:1].copy()
+    turned[0, :3, :3] = turned[0, :3, :3] @ rotation_z(np.pi)[:3, :3]
+    assert np.all(~np.isfinite(predict_lidar_culled(mug, tp, turned, model=model,
+                                                    blocked_sector=sector)))  # fmt: skip
+
+
+def test_predicted_voa_support_and_cache(mug) -> None:  # type: ignore[no-untyped-def]
+    n, g = 24, 10
+    rng = np.random.default_rng(1)
+    tp = _object_poses(n, 2)
+    gamma = rng.uniform(0, 1, (n, g))
+    belief = rng.dirichlet(np.ones(n))
+    belief[[3, 7, 11]] = 0.0
+    sim = simlib.get("lidar_exp_norm")
+    tx = look_at_yaw_pose(np.array([[0.8, 0.1, 0.03], [0.3, -0.2, 0.03]]), [0.5, 0.0, 0.03])
+    fn = PredictedVoa(mug, tp, gamma, belief, sim, sensor="lidar")
+    assert fn.support.tolist() == [i for i in range(n) if i not in (3, 7, 11)]
+    got = fn(tx)
+    obs = predict_lidar(mug, tp, tx)
+    want = voa_all(belief, gamma, np.stack([sim.matrix(o, o) for o in obs]))
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    assert fn.n_computed == 2
+    np.testing.assert_array_equal(fn(tx[::-1]), got[::-1])
+    assert fn.n_computed == 2  # both from the cache
+    s = fn.similarity_matrix(tx[0])
+    assert s is not None and s.shape == (n - 3, n - 3)
+    # The log-space likelihood (tau3 with a sharp sigma) scores without underflow.
+    sharp = simlib.get("lidar_gaussian", sigma=0.002)
+    lg = PredictedVoa(mug, tp, gamma, belief, sharp, sensor="lidar", log_space=True)(tx)
+    assert np.all(np.isfinite(lg))
+
+
+# -- real artifacts ---------------------------------------------------------------------------
+def test_searched_voa_at_least_best_fixed_on_the_small_mug(mug_artifact: Path) -> None:
+    model = load_artifact(mug_artifact)
+    area = _area()
+    belief = model.pose_set.weights
+    assert np.all(area.feasible(model.sensor_poses[:, :2, 3]))
+    gains = {}
+    for name in model.similarity:
+        res = search_lidar_view(model, name, belief, area, max_evaluations=64, seed=0)
+        assert res.voa >= res.best_fixed_voa
+        assert res.best_fixed_voa == pytest.approx(np.nanmax(res.fixed_voa))
+        area.check_pose(res.sensor_pose)
+        # The fixed set's VOA is the artifact's, recomputed from its own observations.
+        sim = model.similarity_function(name)
+        obs = np.asarray(model.observations)
+        fixed = voa_all(belief, model.grasp_scores, np.stack([sim.matrix(o, o) for o in obs]))
+        np.testing.assert_allclose(res.fixed_voa, fixed, atol=1e-12)
+        gains[name] = res.voa - res.best_fixed_voa
+        # What the actor needs for the chosen pose: its predicted scans of every pose.
+        pred = predicted_observations(model, res.sensor_pose)
+        assert pred.shape == (model.n_poses, 360)
+    assert max(gains.values()) > 0.005, gains  # the search finds better views than the ring
+
+
+def test_depth_search_from_the_fixed_configurations(mug) -> None:  # type: ignore[no-untyped-def]
+    intr = CameraIntrinsics(width=40, height=24, fx=28.0, fy=28.0, cx=20.0, cy=12.0)
+    base = _arm_base()
+    cfg = depth_camera_configs([0.5, 0.0, 0.0], intr, k=3, n_samples=4000, seed=0,
+                               base_pose=base, d_max=0.8, d_min=0.2)  # fmt: skip
+    lim = ArmViewLimits(base_pose=base, camera_offset=DEFAULT_CAMERA_OFFSET)
+    assert lim.feasible(cfg.joints).all()
+    n = 8
+    tp = _object_poses(n, 4)
+    gamma = np.random.default_rng(5).uniform(0, 1, (n, 6))
+    fn = PredictedVoa(mug, tp, gamma, np.ones(n), simlib.get("depth_iou"), sensor="depth",
+                      intrinsics=intr)  # fmt: skip
+    space = ArmViewSpace(lim, poi=[0.5, 0.0, 0.0], intrinsics=intr)
+    res = search_view(space, fn, fixed_params=cfg.joints, max_evaluations=30, seed=0)
+    assert res.voa >= res.best_fixed_voa >= np.nanmax(res.fixed_voa) - 1e-15
+    lim.check_joints(res.params, res.sensor_pose)
+
+    # A model-built limit set carries the spec's base and mount.
+    class _M:  # the fields arm_limits_from_model reads
+        spec = {"sensor": {"arm": {"base_xyz": [0.5, -0.45, 0.0], "base_yaw": np.pi / 2,
+                                   "camera_offset": DEFAULT_CAMERA_OFFSET.tolist()}}}  # fmt: skip
+        table_z = 0.0
+
+    lm = arm_limits_from_model(_M(), clearance=0.03)
+    np.testing.assert_allclose(lm.base_pose, base, atol=1e-12)
+    assert lm.clearance == 0.03 and len(LINK_NAMES) == lm.link_radii.shape[0]
