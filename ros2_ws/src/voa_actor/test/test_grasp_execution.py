@@ -252,3 +252,24 @@ def test_a_dry_run_sends_nothing():
     report = grasp_report(result=GraspExecutor(arm, None).execute(_plan()))
     assert not report.executed and report.commands_sent == 0
     assert report.steps_completed == ("pre_grasp", "approach", "lift", "retreat")
+
+
+def test_a_grasp_wider_than_the_gripper_is_refused_not_capped(cell):
+    """#26 finding 9: 27 % of the shipped mug's grasps (made for the 2F-85) are wider than the
+    2FG7's 39 mm; the executor used to cap the opening at 39 mm and land the fingers on the
+    object. Now the grasp is refused at the ``open`` step and nothing is sent."""
+    hi = (
+        cell.gripper.model.max_width_mm
+        if cell.gripper.model
+        else cell.gripper.connect().max_width_mm
+    )
+    with pytest.raises(LimitViolation, match="exceeds the gripper's maximum") as info:
+        GraspExecutor(cell.arm, cell.gripper).execute(
+            _plan(width_mm=hi - 1.0, object_width_mm=hi + 5.0)
+        )
+    report = grasp_report(error=info.value)
+    assert not report.executed and report.commands_sent == 0 and report.failed_step == "open"
+    assert cell.sim.programs_received == [] and cell.grip_commands() == []
+    # Within the range the grasp runs as before.
+    result = GraspExecutor(cell.arm, cell.gripper).execute(_plan(object_width_mm=hi - 10.0))
+    assert result.steps_completed == GRASP_STEPS

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from voa_drivers.errors import RobotNotReady
+from voa_drivers.errors import LimitViolation, RobotNotReady
 from voa_drivers.twofg7 import GripResult, TwoFG7Client
 from voa_drivers.ur.motion import MotionResult, URController
 
@@ -57,6 +57,10 @@ class GraspPlan:
         2FG7 close command; the width is the target the fingers close towards (mm).
     open_width_mm : float or None
         Opening before the approach (mm); None = the gripper's maximum width.
+    object_width_mm : float or None
+        The object's width between the contacts (mm). A grasp wider than the gripper's maximum
+        width is refused before anything moves (never capped: fingers opened to their maximum
+        would land on the object, #26); None = not checked.
     """
 
     pre_grasp_q: NDArray[np.float64]
@@ -67,6 +71,7 @@ class GraspPlan:
     grip_force_n: float = 40.0
     grip_speed_pct: float = 50.0
     open_width_mm: float | None = None
+    object_width_mm: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("pre_grasp_q", "approach_pose", "lift_pose", "retreat_q"):
@@ -195,9 +200,11 @@ class GraspExecutor:
 
         Before anything moves, every target is checked against the arm's limits (joint limits,
         the workspace box, speed caps) and the gripper command against the gripper's model (a
-        refusal names the step whose target broke the limit, with ``commands_sent == 0``); the
-        close and open widths are first clamped into the model's width range (closing "to
-        0 mm" means closing until contact). Any driver error stops the sequence: no later step
+        refusal names the step whose target broke the limit, with ``commands_sent == 0``); a
+        grasp wider than the gripper's maximum width (``plan.object_width_mm``) is refused at
+        the ``open`` step; otherwise the close and open widths are clamped into the model's
+        width range (closing "to 0 mm" means closing until contact, the opening at most the
+        maximum). Any driver error stops the sequence: no later step
         is commanded, and the exception propagates with the failing step in ``exc.step``, the
         steps done in ``exc.steps_completed``, the number of arm programs sent and gripper
         commands issued in ``exc.commands_sent`` (a LimitViolation from the driver's path check
@@ -237,6 +244,12 @@ class GraspExecutor:
                 step = "open"
                 model = gripper.model if gripper.model is not None else gripper.connect()
                 lo, hi = model.min_width_mm, model.max_width_mm
+                if plan.object_width_mm is not None and plan.object_width_mm > hi:
+                    raise LimitViolation(
+                        f"grasp width {plan.object_width_mm:.1f} mm exceeds the gripper's "
+                        f"maximum {hi:.1f} mm ({model.source} range): refused, not capped "
+                        "(an artifact built for another gripper or finger mounting?)"
+                    )
                 close_w = float(np.clip(plan.grip_width_mm, lo, hi))
                 open_w = (
                     hi if plan.open_width_mm is None else float(np.clip(plan.open_width_mm, lo, hi))

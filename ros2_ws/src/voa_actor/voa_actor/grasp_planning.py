@@ -129,4 +129,5 @@ def plan_grasp(grasp_pose_world: ArrayLike, width_m: float, geometry: GraspGeome
         grip_force_n=geometry.grip_force_n,
         grip_speed_pct=geometry.grip_speed_pct,
         open_width_mm=width_mm + geometry.open_margin_mm,
+        object_width_mm=width_mm,
     )
