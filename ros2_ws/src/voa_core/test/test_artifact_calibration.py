@@ -28,6 +28,7 @@ from voa_core.artifact import (
 from voa_core.calibration import (
     calibrate,
     max_reliability_deviation,
+    offset_predictions,
     pose_split,
     predicted_matrices,
     store,
@@ -330,3 +331,24 @@ def test_calibrate_refuses_another_object_and_no_readings(art: Path) -> None:
     none = Dataset(model.object_id, "lidar", ds.observations, ds.observed, readings=empty)
     with pytest.raises(ValueError, match="no readings"):
         calibrate(model, none)
+
+
+def test_offset_predictions_and_marginalised_comparison(art: Path) -> None:
+    model = load_artifact(art)
+    off = offset_predictions(model, 3, 0.002, 0.02, seed=0)
+    pred = model.similarity_input()
+    assert off.shape == (model.n_configs, 3, model.n_poses, pred.shape[2])
+    # Offset 0 is the set pose itself (the same ray casting as the artifact's predictions).
+    np.testing.assert_allclose(off[:, 0], pred, atol=1e-5)
+    moved = np.isfinite(off[:, 1]) & np.isfinite(pred)
+    assert np.max(np.abs(off[:, 1][moved] - pred[moved])) > 1e-4  # the others are moved
+    ds = _drawn_dataset(model, 2, seed=3)
+    res = calibrate(model, ds, holdout=0.3, seed=1, marginalise=3, offset_xy=0.002)
+    mg = res.marginalised
+    assert mg is not None and mg["m"] == 3 and 0.0 < mg["alpha"] <= 1.0
+    assert mg["metrics"].n == res.metrics.n  # the same test readings
+    assert math.isfinite(mg["metrics"].log_loss)
+    stored = res.stored_metrics()["marginalised"]
+    assert stored["offset_xy"] == 0.002 and stored["log_loss"] == mg["metrics"].log_loss
+    # Without the option nothing is rendered or stored.
+    assert "marginalised" not in calibrate(model, ds, holdout=0.3, seed=1).stored_metrics()

@@ -23,6 +23,16 @@ Fit on the training readings:
    its pose), and ``alpha`` minimises the loss over all of them;
 3. the stored mixture parameters are EM's on all training readings, with that ``alpha``.
 
+Option (``marginalise=M``): the true pose is continuous and the pose set is not; besides the
+default (the offset inside a pose's cell absorbed by the noise: EM on the nearest pose's
+prediction), the likelihood of pose ``j`` can be marginalised over ``M`` poses around it,
+``p(o | j) = (1/M) sum_m p(o | O_hat(p_j + d_m, x))`` (``d_0 = 0``, the others Gaussian with
+``offset_xy`` m per axis and ``offset_yaw`` rad), rendered here from the artifact's mesh
+(:func:`voa_core.lidar_prediction.predict_lidar` / :func:`voa_core.depth_prediction.
+predict_depth`), the exponent applied to the marginal log-likelihood and cross-fitted the same
+way. It is scored on the same test readings as a comparison (``marginalised`` in the metrics);
+the stored parameters stay the plain model's, which is what the actor evaluates.
+
 The stored parameters are fitted on the training readings only, so the metrics stored with
 them are held-out metrics of exactly those parameters. Every tau of the sensor stored in the
 artifact (tau1-tau3 lidar, tau4-tau6 depth) is scored on the same test readings, as the actor
@@ -62,6 +72,7 @@ __all__ = [
     "calibrate",
     "likelihood_name_for",
     "max_reliability_deviation",
+    "offset_predictions",
     "pose_split",
     "predicted_matrices",
     "reading_log_likelihood",
@@ -108,6 +119,9 @@ class CalibrationResult:
         out).
     provenance : dict
         Bags (name, sha256), counts, split, seed, date, twin profile: YAML-safe.
+    marginalised : dict or None
+        With ``marginalise=M``: ``{"m", "offset_xy", "offset_yaw", "alpha", "metrics"}``, the
+        likelihood marginalised over M poses around each set pose, on the same test readings.
     """
 
     name: str
@@ -121,6 +135,7 @@ class CalibrationResult:
     em: _lf.EmTrace = field(repr=False)
     exponent: _lf.ExponentFit = field(repr=False)
     provenance: dict[str, Any] = field(default_factory=dict)
+    marginalised: dict[str, Any] | None = None
 
     def similarity(self) -> _similarity.Similarity:
         """The fitted model."""
@@ -128,7 +143,7 @@ class CalibrationResult:
 
     def stored_metrics(self) -> dict[str, Any]:
         """The held-out metrics as stored in the artifact (plain floats / lists)."""
-        return {
+        out: dict[str, Any] = {
             "split": "by nearest set pose",
             "fitted": _metrics_dict(self.metrics),
             "tau": {n: _metrics_dict(m) for n, m in self.tau_metrics.items()},
@@ -137,6 +152,13 @@ class CalibrationResult:
                 for n, (a, m) in self.tempered_tau.items()
             },
         }
+        if self.marginalised is not None:
+            mg = self.marginalised
+            out["marginalised"] = {
+                **{k: mg[k] for k in ("m", "offset_xy", "offset_yaw", "alpha")},
+                **_metrics_dict(mg["metrics"]),
+            }
+        return out
 
 
 def likelihood_name_for(sensor_type: str) -> str:
@@ -279,12 +301,84 @@ def _tempered(
     return a, _lf.posterior_metrics(ll_test, t_test, prior, exponent=a)
 
 
+def offset_predictions(
+    model: ObjectModel, m: int, offset_xy: float, offset_yaw: float, seed: int
+) -> NDArray[np.float32]:
+    """(X, M, P, ...) predictions at ``M`` poses around every set pose, in the form the
+    likelihoods compare (depth downsampled): ``[:, 0]`` the set poses themselves, the others
+    offset by Gaussian ``(dx, dy)`` (``offset_xy`` m per axis) and ``dyaw`` (``offset_yaw``
+    rad), same stable category. Rendered from the artifact's mesh with its sensor settings."""
+    from voa_core.poses import PoseSet
+    from voa_core.stable_poses import pose_transforms
+
+    if m < 1 or not (offset_xy >= 0 and offset_yaw >= 0):
+        raise ValueError("marginalise needs M >= 1 and offsets >= 0")
+    ps, n_p = model.pose_set, model.n_poses
+    rng = np.random.default_rng(seed)
+    d = (
+        rng.normal(0.0, 1.0, (3, m, n_p))
+        * np.array([offset_xy, offset_xy, offset_yaw])[:, None, None]
+    )
+    d[:, 0] = 0.0  # the set pose itself
+    q = PoseSet(
+        np.tile(ps.category, m),
+        (ps.yaw[None] + d[2]).ravel(),
+        (ps.x[None] + d[0]).ravel(),
+        (ps.y[None] + d[1]).ravel(),
+        np.full(m * n_p, 1.0 / (m * n_p)),
+    )
+    tp = pose_transforms(model.stable.transforms, q)
+    sens = model.spec["sensor"]
+    if model.sensor_type == "lidar":
+        from voa_core.lidar_prediction import predict_lidar
+
+        assert model.lidar is not None
+        obs = predict_lidar(
+            model.mesh,
+            tp,
+            model.sensor_poses,
+            model=model.lidar,
+            engine=sens.get("engine", "embree"),
+            table_z=model.table_z if sens.get("table") else None,
+        )
+    else:
+        from voa_core.depth_prediction import predict_depth
+
+        assert model.intrinsics is not None
+        obs = predict_depth(
+            model.mesh,
+            tp,
+            model.sensor_poses,
+            model.intrinsics,
+            backend=sens.get("backend", "raycast"),
+        )
+        obs = _real_input(model, obs)
+    return np.asarray(obs, dtype=np.float32).reshape(model.n_configs, m, n_p, *obs.shape[2:])
+
+
+def _marginal_log_likelihood(
+    sim: _similarity.Similarity,
+    offsets: NDArray[Any],
+    observations: NDArray[Any],
+    config: NDArray[np.int64],
+) -> NDArray[np.float64]:
+    """(N, P) ``log (1/M) sum_m omega(O_hat(p_j + d_m, x_r), o_r)`` (``offsets`` (X, M, P, ...))."""
+    from scipy.special import logsumexp
+
+    m = offsets.shape[1]
+    lls = [reading_log_likelihood(sim, offsets[:, i], observations, config) for i in range(m)]
+    return np.asarray(logsumexp(np.stack(lls), axis=0) - math.log(m), dtype=np.float64)
+
+
 def calibrate(
     model: ObjectModel,
     dataset: Dataset,
     *,
     holdout: float = DEFAULT_HOLDOUT,
     seed: int = 0,
+    marginalise: int = 0,
+    offset_xy: float = 0.0015,
+    offset_yaw: float = 0.01,
 ) -> CalibrationResult:
     """Fit the artifact's calibrated likelihood on a dataset (module docstring).
 
@@ -298,6 +392,12 @@ def calibrate(
         Fraction of the set poses whose readings are held out for the metrics, in (0, 1).
     seed : int
         Seed of the pose split and of the cross-fitting halves.
+    marginalise : int
+        0: no comparison; M >= 1: also score the likelihood marginalised over M poses around
+        each set pose (module docstring).
+    offset_xy, offset_yaw : float
+        Standard deviations of those offsets (m per axis, rad); the defaults are the scale of
+        the lab profile's placement and configuration errors.
 
     Raises
     ------
@@ -339,6 +439,10 @@ def calibrate(
     fold = half[label]
     ll_train = np.empty((int(train.sum()), model.n_poses), dtype=np.float64)
     train_idx = np.flatnonzero(train)
+    offsets = (
+        offset_predictions(model, marginalise, offset_xy, offset_yaw, seed) if marginalise else None
+    )
+    ll_train_marg = np.empty_like(ll_train) if offsets is not None else None
     for side in (True, False):
         fit_rows, score_rows = train & (fold == side), train & (fold != side)
         if not fit_rows.any() or not score_rows.any():
@@ -349,7 +453,12 @@ def calibrate(
         prm_half, _ = _em(name, model, real[fit_rows], pred_true[fit_rows], max_depth)
         sim1 = _similarity.get(name, **prm_half)
         ll_rows = reading_log_likelihood(sim1, pred, real[score_rows], config[score_rows])
-        ll_train[np.searchsorted(train_idx, np.flatnonzero(score_rows))] = ll_rows
+        at = np.searchsorted(train_idx, np.flatnonzero(score_rows))
+        ll_train[at] = ll_rows
+        if offsets is not None and ll_train_marg is not None:
+            ll_train_marg[at] = _marginal_log_likelihood(
+                sim1, offsets, real[score_rows], config[score_rows]
+            )
     exponent = _lf.fit_exponent(ll_train, label[train], prior)
 
     params, trace = _em(name, model, real[train], pred_true[train], max_depth)
@@ -358,6 +467,19 @@ def calibrate(
     metrics = _lf.posterior_metrics(
         reading_log_likelihood(fitted, pred, real[test], config[test]), label[test], prior
     )
+
+    marginalised: dict[str, Any] | None = None
+    if offsets is not None and ll_train_marg is not None:
+        a_marg = _lf.fit_exponent(ll_train_marg, label[train], prior).alpha
+        sim_marg = _similarity.get(name, **{**params, "alpha": 1.0})
+        ll_te = _marginal_log_likelihood(sim_marg, offsets, real[test], config[test])
+        marginalised = {
+            "m": int(marginalise),
+            "offset_xy": float(offset_xy),
+            "offset_yaw": float(offset_yaw),
+            "alpha": float(a_marg),
+            "metrics": _lf.posterior_metrics(ll_te, label[test], prior, exponent=a_marg),
+        }
 
     tau_metrics: dict[str, _lf.PosteriorMetrics] = {}
     tempered: dict[str, tuple[float, _lf.PosteriorMetrics]] = {}
@@ -403,6 +525,7 @@ def calibrate(
         em=trace,
         exponent=exponent,
         provenance=provenance,
+        marginalised=marginalised,
     )
 
 
@@ -576,6 +699,16 @@ def write_report(out: str | Path, model: ObjectModel, result: CalibrationResult)
     for name, pm in [(result.name, m), *taus.items()]:
         lines.append(
             f"| {_label(name)} | {_fmt(pm.log_loss)} | {_fmt(pm.top1)} | "
+            f"{_fmt(pm.true_weight_median)} | {_fmt(pm.mean_confidence)} | "
+            f"{_fmt(pm.reliability.ece, 4)} | {_fmt(max_reliability_deviation(pm.reliability))} |"
+        )
+    if result.marginalised is not None:
+        mg = result.marginalised
+        pm = mg["metrics"]
+        lines.append(
+            f"| {_label(result.name)} marginalised over {mg['m']} poses (std "
+            f"{1000 * mg['offset_xy']:.3g} mm, {mg['offset_yaw']:.3g} rad; alpha "
+            f"{mg['alpha']:.4g}) | {_fmt(pm.log_loss)} | {_fmt(pm.top1)} | "
             f"{_fmt(pm.true_weight_median)} | {_fmt(pm.mean_confidence)} | "
             f"{_fmt(pm.reliability.ece, 4)} | {_fmt(max_reliability_deviation(pm.reliability))} |"
         )

@@ -50,6 +50,16 @@ def add_parser(subparsers: Any) -> None:
         help="fraction of the set poses whose readings are held out for the metrics",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the split by pose")
+    p.add_argument(
+        "--marginalise",
+        type=int,
+        default=0,
+        metavar="M",
+        help="also score the likelihood marginalised over M poses around each set pose "
+        "(a comparison in the report; the stored model is the plain one)",
+    )
+    p.add_argument("--offset-xy", type=float, default=0.0015, help="offset std (m, --marginalise)")
+    p.add_argument("--offset-yaw", type=float, default=0.01, help="offset std (rad, --marginalise)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=run)
 
@@ -83,7 +93,17 @@ def _run(args: argparse.Namespace) -> int:
     ds = load_dataset(bags, model, progress=not args.quiet)
     for d in ds.damage:
         print(f"voa calibrate: warning: {d} (the readable part was used)", file=sys.stderr)
-    result = calibrate(model, ds, holdout=args.holdout, seed=args.seed)
+    if args.marginalise < 0:
+        raise ValueError(f"--marginalise must be >= 0, got {args.marginalise}")
+    result = calibrate(
+        model,
+        ds,
+        holdout=args.holdout,
+        seed=args.seed,
+        marginalise=args.marginalise,
+        offset_xy=args.offset_xy,
+        offset_yaw=args.offset_yaw,
+    )
     store(model, result)
     out = Path(args.out) if args.out else Path(args.artifact) / "calibration"
     report = write_report(out, model, result)
