@@ -147,6 +147,28 @@ def test_the_lab_yaml_box_reaches_the_actor_controller(ros_args, mug_artifact):
         node.destroy_node()
 
 
+def test_the_lab_arm_body_keeps_a_clearance_and_the_fingers_are_the_artifacts(
+    ros_args, mug_artifact
+):
+    """#22 part 2 item 1: lab.yaml's clearance (every link's surface >= 0.03 m from the box and
+    the table) reaches the controller; the fingers' box defaults to the artifact's gripper."""
+    lab = yaml.safe_load((BRINGUP_CONFIG / "lab.yaml").read_text())
+    assert lab["/**/voa_actor"]["ros__parameters"]["safety"]["clearance"] >= 0.03
+    ctx = ros_args("--params-file", str(BRINGUP_CONFIG / "lab.yaml"), "-p",
+                   f"artifact_dir:={mug_artifact}")  # fmt: skip
+    node = ActorNode(context=ctx)
+    try:
+        limits = node._controller.limits
+        assert limits.clearance >= 0.03 and limits.table_z == 0.0
+        g = node.model.gripper
+        half_y = g.max_width / 2 + g.finger_thickness
+        np.testing.assert_allclose(limits.finger_box_max, [g.finger_width / 2, half_y,
+                                                           g.pad_length / 2])  # fmt: skip
+        np.testing.assert_allclose(limits.finger_box_min[2], -g.finger_length)
+    finally:
+        node.destroy_node()
+
+
 @pytest.fixture(scope="module")
 def depth_artifact(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("depth") / "art"

@@ -57,7 +57,7 @@ from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur.motion import URController
 from voa_drivers.ur.rtde import MAX_CLOCK_DRIFT
-from voa_drivers.ur.safety import PARAMETER_DESCRIPTIONS, SafetyLimits
+from voa_drivers.ur.safety import PARAMETER_DESCRIPTIONS, SafetyLimits, finger_box
 from voa_interfaces.msg import Assistance, Episode, GraspOutcome, PoseBelief, SensorChoice
 from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
 from voa_ros_common.node_runner import run_node
@@ -310,7 +310,10 @@ class ActorNode(Node):
     def _declare_limits(self, tcp_offset: np.ndarray) -> SafetyLimits:
         """Declare ``safety.<name>`` for every field of :class:`SafetyLimits` but the TCP
         (defaults: the driver's), and build the limits; invalid values fail at start."""
-        defaults = SafetyLimits(tcp_offset=tcp_offset).as_parameters()
+        g = self.model.gripper  # the fingers' box defaults to the artifact's gripper
+        fingers = finger_box(g.max_width, g.finger_width, g.finger_thickness, g.finger_length,
+                             g.pad_length)  # fmt: skip
+        defaults = SafetyLimits(tcp_offset=tcp_offset, **fingers).as_parameters()
         values: dict[str, Any] = {"tcp_offset": defaults.pop("tcp_offset")}
         for name, default in defaults.items():
             desc = _desc(f"actor arm safety: {PARAMETER_DESCRIPTIONS[name]}")

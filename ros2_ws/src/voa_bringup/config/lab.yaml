@@ -49,6 +49,7 @@
     safety:
       workspace_min: [-0.9, -0.9, 0.0]
       workspace_max: [0.9, 0.9, 1.2]
+      clearance: 0.03            # m: every link's surface this far from the box faces and the table
       max_joint_speed: 1.0       # rad/s, cap of joint_speed
       max_joint_acc: 1.4         # rad/s^2
       max_tool_speed: 0.25       # m/s, cap of tool_speed

@@ -50,14 +50,14 @@ def test_joint_limits_and_speed_caps():
 
 
 def test_workspace_box_checks_the_whole_joint_path():
-    lim = SafetyLimits(workspace_min=[-0.9, -0.9, 0.05], workspace_max=[0.9, 0.9, 1.2])
-    # Both ends are inside the box, but the joint-space path between them dips below z = 0.05.
-    start = np.array([0.0, -1.59, 2.17, -1.5708, -1.5708, 0.0])
-    end = np.array([0.0, -0.34, -0.71, -1.5708, -1.5708, 0.0])
-    _, tcps = lim.tcp_points(np.stack([start, end]))
-    assert np.all(tcps[:, 2] > 0.05), "test setup: both end points must be inside"
+    lim = SafetyLimits(workspace_min=[-1.0, -1.0, 0.0], workspace_max=[1.0, 1.0, 0.8])
+    # The arm stretched forward, then backward: both ends are inside the box, but the
+    # joint-space path between them swings the arm up through z = 0.8.
+    start = np.array([0.0, -0.2, 0.0, -1.3708, -1.5708, 0.0])
+    end = np.array([0.0, -2.9416, 0.0, 1.3708, -1.5708, 0.0])
+    lim.check_movej(start, 0.5, 1.0)
     lim.check_movej(end, 0.5, 1.0)  # target alone passes
-    with pytest.raises(LimitViolation, match="leaves the workspace box"):
+    with pytest.raises(LimitViolation, match="at sample .* leaves the workspace box"):
         lim.check_movej(end, 0.5, 1.0, q_start=start)
 
 

@@ -44,11 +44,17 @@ def test_only_the_elbow_leaves_the_box():
     others = np.delete(z, elbow)
     assert z[elbow] > 0.5 and others.max() < 0.3  # the fixture really isolates the elbow
     limits = SafetyLimits(workspace_max=np.array([0.9, 0.9, 0.4]))
-    with pytest.raises(LimitViolation, match="elbow .* leaves the workspace box"):
+    with pytest.raises(LimitViolation, match="(upper arm|elbow): .* leaves the workspace box"):
         limits.check_movej(ELBOW_UP, 0.5, 1.0)
     # The flange and TCP alone (the old check) would have passed.
     flange, tcp = limits.tcp_points(ELBOW_UP)
     assert flange[2] < 0.4 and tcp[2] < 0.4
+
+
+def _top(limits: SafetyLimits, q: np.ndarray) -> float:
+    """The highest surface point (z, m) of the arm's link capsules at ``q``."""
+    ends, radii = limits.body_capsules(q)
+    return float(np.max(ends[..., 2].max(axis=-1) + radii))
 
 
 def _line_targets(x: float, z: float, ys: np.ndarray) -> list[np.ndarray]:
@@ -72,22 +78,23 @@ def sim():
 
 
 def test_only_the_middle_of_a_movel_leaves_the_box(sim):
-    """The TCP moves on a straight line in y; the elbow rises in the middle of the path (it is
-    at 0.580 m and 0.548 m at the ends, 0.587 m near y = -0.35 m)."""
+    """The TCP moves on a straight line in y; the elbow rises in the middle of the path (the top
+    of its housing is lower at the ends than near y = -0.35 m)."""
     ys = np.linspace(-0.45, -0.25, 21)
     qs = _line_targets(-0.25, 0.25, ys)
-    zmax = 0.584
-    elbow = ARM_POINT_NAMES.index("elbow")
-    elbow_z = np.array([SafetyLimits().arm_points(q)[elbow, 2] for q in qs])
-    assert elbow_z[0] < zmax and elbow_z[-1] < zmax and elbow_z.max() > zmax + 0.002
+    top = np.array([_top(SafetyLimits(), q) for q in qs])
+    zmax = round(float(max(top[0], top[-1])) + 0.002, 3)
+    assert top.max() > zmax + 0.002
     tight = SafetyLimits(workspace_max=np.array([0.9, 0.9, zmax]))
     tcp = pose_vector_to_matrix(tight.tcp_offset)
     goal = matrix_to_pose_vector(forward_kinematics(qs[-1]) @ tcp)
     tight.check_movel(goal, 0.1, 0.5)  # the end points pass
     ports = dict(rtde_port=sim.rtde_port, script_port=sim.script_port, dashboard_port=None)
     with URController("127.0.0.1", timeouts=MotionTimeouts(start=3.0), **ports) as loose:
-        loose.movej(qs[0])  # HOME's elbow (0.5875 m) is above zmax: get there with the loose box
+        loose.movej(qs[0])  # HOME's elbow is above zmax: get there with the loose box
     with URController("127.0.0.1", limits=tight, **ports) as ur:
-        with pytest.raises(LimitViolation, match=r"movel: elbow at sample \d+ of \d+"):
+        with pytest.raises(
+            LimitViolation, match=r"movel: (upper arm|elbow) at sample \d+ of \d+"
+        ):
             ur.movel(goal)
         assert ur.programs_sent == 0
