@@ -46,6 +46,7 @@ from .arm_backend import ArmBackend, KinematicArmBackend
 from .dashboard_server import DashboardServer
 from .faults import RTDE_GARBAGE, RTDEFaults
 from .rtde_server import RTDEServer
+from .safety_stops import EMERGENCY_STOP_MODES, SafetyStopsMixin
 from .script_server import ScriptServer
 from .state import (
     MOTION_SAFETY_MODES,
@@ -104,7 +105,7 @@ def _rotvec(r: NDArray[np.float64]) -> NDArray[np.float64]:
     return matrix_to_pose_vector(m)[3:]
 
 
-class SimulatedURController:
+class SimulatedURController(SafetyStopsMixin):
     """A UR5e e-Series controller stand-in on loopback.
 
     Parameters
@@ -151,6 +152,8 @@ class SimulatedURController:
     Fault injection (for tests of clients; one line each, details in each method):
     :meth:`when_motion_reaches` runs a fault when the next motion is part-way;
     :meth:`trigger_protective_stop`; :meth:`set_safety_mode` (REDUCED without a stop);
+    :meth:`emergency_stop` / :meth:`release_emergency_stop`, :meth:`safeguard_stop` /
+    :meth:`reset_safeguard`, :meth:`power_off` (``safety_stops``);
     :meth:`stall_motion` (the arm never reaches its target, the program keeps playing);
     :meth:`abort_program` (the program ends early, as after a runtime error);
     :meth:`drop_connections` (the servers close their client connections);
@@ -899,16 +902,22 @@ class SimulatedURController:
             self._cond.notify_all()
 
     def power_on(self) -> None:
-        """Power on (to IDLE, brakes engaged)."""
+        """Power on (to IDLE, brakes engaged); nothing while an e-stop is pressed."""
         with self._cond:
-            if self._robot_mode in (RobotMode.POWER_OFF, RobotMode.POWER_ON):
+            if self._safety_mode in EMERGENCY_STOP_MODES:
+                self.log("ERROR", "Cannot power on: emergency stop pressed", "Safety")
+            elif self._robot_mode in (RobotMode.POWER_OFF, RobotMode.POWER_ON):
                 self._robot_mode = RobotMode.IDLE
             self._cond.notify_all()
 
     def brake_release(self) -> None:
-        """Release the brakes (to RUNNING); powers on first if needed."""
+        """Release the brakes (to RUNNING); powers on first if needed; nothing while an e-stop
+        is pressed."""
         with self._cond:
-            self._robot_mode = RobotMode.RUNNING
+            if self._safety_mode in EMERGENCY_STOP_MODES:
+                self.log("ERROR", "Cannot release the brakes: emergency stop pressed", "Safety")
+            else:
+                self._robot_mode = RobotMode.RUNNING
             self._cond.notify_all()
 
     def program_state(self) -> tuple[RuntimeState, str]:
