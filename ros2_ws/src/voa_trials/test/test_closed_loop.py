@@ -178,6 +178,32 @@ def test_oracle_is_the_best_option_in_hindsight(
     runner.close()
 
 
+def test_true_pose_weight_is_the_actors_final_belief_there(
+    mug_settings: TrialSettings, mug_results: list[EpisodeResult]
+) -> None:
+    """Replayed: the actor's belief at the nearest set pose after the policy's readings; the
+    prior's weight there without a reading; the summary's median over the episodes."""
+    from voa_trials.closed_loop import EpisodeRunner, _Episode
+
+    runner = EpisodeRunner(mug_settings)
+    try:
+        for r in mug_results[:2]:
+            tp = runner.drop(r.episode_seed).pose
+            ep = _Episode(runner, r.episode, tp.as_array(), r.nearest_pose)
+            for p in ("no_help", "voa", "random"):
+                o = r.outcomes[p]
+                ep.actor_after(o.configs)
+                assert o.true_pose_weight == pytest.approx(runner.actor.belief[r.nearest_pose])
+            assert r.outcomes["no_help"].true_pose_weight == pytest.approx(
+                runner.prior[r.nearest_pose]
+            )
+    finally:
+        runner.close()
+    s = {x.policy: x for x in summarise(mug_results)}
+    want = float(np.median([r.outcomes["voa"].true_pose_weight for r in mug_results]))
+    assert s["voa"].median_true_pose_weight == pytest.approx(want)
+
+
 def test_full_information_takes_the_true_poses_best_grasp(
     mug_settings: TrialSettings, mug_results: list[EpisodeResult]
 ) -> None:

@@ -337,8 +337,9 @@ def _run_md(run: dict[str, Any]) -> list[str]:
         f"{run['drops']['not_settled']}, off the pose set: {run['drops']['off_pose_set']}.",
         "",
         "| policy | success | rate | 95 % Wilson | mean obs. | decision [ms] | "
-        "Gamma at true pose | predicted VOA | realised Gamma gain | physical gain |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "Gamma at true pose | predicted VOA | realised Gamma gain | physical gain | "
+        "median true-pose weight |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in run["summary"]:
         lines.append(
@@ -346,7 +347,8 @@ def _run_md(run: dict[str, Any]) -> list[str]:
             f"{_num(r['success_rate'])} | [{_num(r['wilson_low'])}, {_num(r['wilson_high'])}] | "
             f"{_num(r['mean_observations'], 2)} | {_num(r['mean_decision_time_ms'], 2)} | "
             f"{_num(r['mean_model_score'])} | {_num(r['mean_predicted_voa'])} | "
-            f"{_num(r['mean_realised_gain'])} | {_num(r['mean_physical_gain'])} |"
+            f"{_num(r['mean_realised_gain'])} | {_num(r['mean_physical_gain'])} | "
+            f"{_num(r.get('median_true_pose_weight'))} |"
         )
     rate = {r["policy"]: r["success_rate"] for r in run["summary"]}
     if "full_information" in rate and "voa" in rate and rate["full_information"]:

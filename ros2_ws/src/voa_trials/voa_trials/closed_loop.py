@@ -306,6 +306,10 @@ class PolicyOutcome:
         Observations the actor rejected (its validation; the belief stayed unchanged).
     degenerate : int
         Accepted observations no pose explained (degenerate update: prior kept).
+    true_pose_weight : float
+        The actor's final belief at the true pose's nearest set pose ``t`` (the prior's weight
+        without an observation; NaN without a nearest pose, and for ``full_information``,
+        which is no belief).
     """
 
     policy: str
@@ -319,6 +323,7 @@ class PolicyOutcome:
     decision_time_s: float
     rejected: int = 0
     degenerate: int = 0
+    true_pose_weight: float = math.nan
 
     @property
     def n_observations(self) -> int:
@@ -374,6 +379,10 @@ class EpisodeResult:
         d.pop("wall_time_s")
         for o in d["outcomes"].values():
             o.pop("decision_time_s")
+            # NaN != NaN: an undefined value compares as None (equal in both runs)
+            for k, v in o.items():
+                if isinstance(v, float) and math.isnan(v):
+                    o[k] = None
         return d
 
 
@@ -606,6 +615,7 @@ class _ActorResult:
     expected: float
     rejected: int
     degenerate: int
+    true_weight: float = math.nan
 
 
 @dataclass
@@ -657,7 +667,8 @@ class _Episode:
                 continue
             degenerate += int(out.degenerate)
         g, expected = actor.choose_grasp()
-        return _ActorResult(int(g), float(expected), rejected, degenerate)
+        weight = float(actor.belief[self.nearest]) if self.nearest >= 0 else math.nan
+        return _ActorResult(int(g), float(expected), rejected, degenerate, weight)
 
     def score(self, g: int) -> float:
         """``Gamma[t, g]`` at the true pose's nearest pose (NaN without one)."""
@@ -706,6 +717,7 @@ class _Episode:
             decision_time_s=float(decision_time),
             rejected=a.rejected,
             degenerate=a.degenerate,
+            true_pose_weight=a.true_weight,
         )
 
 
@@ -980,6 +992,9 @@ class PolicySummary:
         Mean ``success - success(g0)``: the physical gain over the no-help grasp.
     rejected, degenerate : int
         Observations rejected by the actor / degenerate updates, in total.
+    median_true_pose_weight : float
+        Median over the episodes of the actor's final belief at the true pose's nearest set pose
+        (NaN-ignoring): how much a reading moved the belief to where the object is.
     """
 
     policy: str
@@ -998,6 +1013,7 @@ class PolicySummary:
     mean_physical_gain: float
     rejected: int
     degenerate: int
+    median_true_pose_weight: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -1062,6 +1078,12 @@ def _nanmean(v: Sequence[float]) -> float:
     return float(a.mean()) if a.size else math.nan
 
 
+def _nanmedian(v: Sequence[float]) -> float:
+    a = np.asarray(v, dtype=np.float64)
+    a = a[np.isfinite(a)]
+    return float(np.median(a)) if a.size else math.nan
+
+
 def summarise(results: Sequence[EpisodeResult]) -> list[PolicySummary]:
     """One :class:`PolicySummary` per policy present in ``results``, in :data:`POLICIES` order."""
     if not results:
@@ -1100,6 +1122,7 @@ def summarise(results: Sequence[EpisodeResult]) -> list[PolicySummary]:
                 ),
                 rejected=int(sum(x.rejected for x in o)),
                 degenerate=int(sum(x.degenerate for x in o)),
+                median_true_pose_weight=_nanmedian([x.true_pose_weight for x in o]),
             )
         )
     return out
