@@ -24,6 +24,7 @@ from voa_core.ur5e_kinematics import (
 from voa_drivers.errors import LimitViolation, MotionCancelled, ProtectiveStop, RobotNotReady
 from voa_drivers.twofg7 import TwoFG7Client
 from voa_drivers.ur import MotionTimeouts, SafetyLimits, URController
+from voa_drivers.ur.rtde import MAX_CLOCK_DRIFT
 from voa_sim_bridge.twofg7_server import SimulatedTwoFG7
 from voa_sim_bridge.ur_controller import (
     KinematicArmBackend,
@@ -74,6 +75,9 @@ class Cell:
             script_port=self.sim.script_port,
             dashboard_port=self.sim.dashboard_port,
             timeouts=MotionTimeouts(stale=1.0, start=1.5, reconnect=1.5),
+            # A simulation slower than real time is a controller clock falling behind: the
+            # ready check before the open and the pre-grasp are a gripper motion apart.
+            clock_drift=max(MAX_CLOCK_DRIFT, 1.0 - self.sim.realtime_factor),
         )
         self.arm.connect()
         self.gripper = TwoFG7Client("127.0.0.1", self.grip.port)

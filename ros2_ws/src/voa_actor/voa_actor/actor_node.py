@@ -511,6 +511,8 @@ class ActorNode(Node):
             f"success={out.success} executed={out.executed} ({out.commands_sent} commands) "
             f"{out.failed_step + ': ' if out.failed_step else ''}{out.reason}"
         )
+        if report.operator_step:  # a stop ended it: the operator's step, on its own line
+            self.get_logger().error(f"episode {ep.episode_id}: operator: {report.operator_step}")
 
     def _attempt(self, ep: Episode, g: int) -> GraspReport:
         """Plan and execute grasp ``g``; what happened, truthfully: ``executed`` once anything

@@ -116,6 +116,9 @@ class GraspReport:
         "" on success; else why (e.g. ``"no_grip_detected"``, ``"LimitViolation: ..."``).
     steps_completed : tuple of str
     commands_sent : int
+    operator_step : str
+        What the operator must do before the arm moves again, when a stop ended the grasp
+        (e-stop, safeguard stop, protective stop, power off: ``voa_drivers.ur.stops``); "".
     """
 
     executed: bool
@@ -124,6 +127,7 @@ class GraspReport:
     reason: str
     steps_completed: tuple[str, ...] = ()
     commands_sent: int = 0
+    operator_step: str = ""
 
 
 def grasp_report(
@@ -137,13 +141,18 @@ def grasp_report(
         step = str(getattr(error, "step", ""))
         # Without the executor's record nobody knows whether something moved: say it may have.
         sent = getattr(error, "commands_sent", None)
+        stop = str(getattr(error, "stop", "") or "")  # e.g. robot_emergency_stop
         return GraspReport(
             executed=sent is None or int(sent) > 0,
             success=False,
             failed_step=step,
-            reason=f"{step + ': ' if step else ''}{type(error).__name__}: {error}",
+            reason=(
+                f"{step + ': ' if step else ''}{stop + ': ' if stop else ''}"
+                f"{type(error).__name__}: {error}"
+            ),
             steps_completed=tuple(getattr(error, "steps_completed", ())),
             commands_sent=-1 if sent is None else int(sent),
+            operator_step=str(getattr(error, "operator_step", "") or ""),
         )
     if result is None:
         raise ValueError("grasp_report needs a result or an error")
@@ -275,6 +284,9 @@ class GraspExecutor:
 
         step = "open"
         try:
+            # The arm first: a stopped arm (e-stop, safeguard stop, power off ...) refuses here,
+            # before the gripper moves, with nothing sent.
+            arm.check_ready()
             if gripper is not None and use_gripper:
                 arm.raise_if_cancelled()
                 gripper_commands += 1

@@ -102,11 +102,19 @@ class SafetyStop(MotionAborted):
     ----------
     safety_mode : int
         The RTDE ``safety_mode`` value that triggered the error.
+    operator_step : str
+        What the operator does before the arm can move again ("" when unknown).
+    stop : str
+        The stop's kind (``voa_drivers.ur.stops.StopCondition.kind``; "" when unknown).
     """
 
-    def __init__(self, message: str, safety_mode: int = -1) -> None:
+    def __init__(
+        self, message: str, safety_mode: int = -1, *, stop: str = "", operator_step: str = ""
+    ) -> None:
         super().__init__(message)
         self.safety_mode = safety_mode
+        self.stop = stop
+        self.operator_step = operator_step
 
 
 class ProtectiveStop(SafetyStop):
@@ -114,7 +122,20 @@ class ProtectiveStop(SafetyStop):
 
 
 class RobotNotReady(VoaDriverError):
-    """Motion preconditions do not hold (robot mode not RUNNING, stopped by safety, ...)."""
+    """Motion preconditions do not hold (robot mode not RUNNING, stopped by safety, ...).
+
+    Attributes
+    ----------
+    stop : str
+        The stop's kind when a stop is the reason (``voa_drivers.ur.stops``), else "".
+    operator_step : str
+        What the operator does before the arm can move again ("" when none is needed).
+    """
+
+    def __init__(self, message: str, *, stop: str = "", operator_step: str = "") -> None:
+        super().__init__(message)
+        self.stop = stop
+        self.operator_step = operator_step
 
 
 class LimitViolation(VoaDriverError, ValueError):

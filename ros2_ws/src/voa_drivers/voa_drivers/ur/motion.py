@@ -72,6 +72,7 @@ from .rtde import (
 )
 from .safety import LINEAR_PATH_STEP_M, SafetyLimits
 from .script_sender import SECONDARY_PORT, ScriptSender
+from .stops import ROBOT_MODE_STOPS, stop_condition
 
 __all__ = [
     "URController",
@@ -463,6 +464,19 @@ class URController:
             st = nxt
         return st
 
+    @_locked
+    def check_ready(self) -> RobotState | None:
+        """Read a fresh state and refuse, as a motion would, when the arm cannot move now:
+        :class:`RobotNotReady` naming the stop (e-stop, safeguard stop, protective stop, power
+        off, ...) and the operator's step (``exc.stop``, ``exc.operator_step``). Nothing is
+        sent. Callers that command other devices first (the gripper) check here. None in
+        dry-run (no state)."""
+        if self.dry_run:
+            return None
+        st = self._state(None)
+        self._check_ready(st)
+        return st
+
     def raise_if_cancelled(self) -> None:
         """Raise :class:`MotionCancelled` between :meth:`cancel_motion` and :meth:`resume_motion`
         (callers that command other devices between motions check it too)."""
@@ -471,12 +485,12 @@ class URController:
 
     def _check_ready(self, st: RobotState) -> None:
         self.raise_if_cancelled()
-        if st.robot_mode != RobotMode.RUNNING:
-            raise RobotNotReady(f"robot not RUNNING: {st.describe()}")
-        if st.protective_stopped:
+        stop = stop_condition(st)  # e-stop, safeguard stop, protective stop, power off, ...
+        if stop is not None:
             raise RobotNotReady(
-                f"robot is in a protective stop; inspect the cause and unlock it first "
-                f"({st.describe()})"
+                f"{stop.state}: {stop.operator_step}; nothing was sent ({st.describe()})",
+                stop=stop.kind,
+                operator_step=stop.operator_step,
             )
         if st.safety_mode not in _MOVABLE_SAFETY:
             raise RobotNotReady(f"safety mode does not allow motion: {st.describe()}")
@@ -591,21 +605,32 @@ class URController:
             last_rx = time.monotonic()
             last = st
             self.last_state = st
+            stop = stop_condition(st)
             if st.protective_stopped:
                 self._stop_after_fault(f"{label}: protective stop")
                 raise ProtectiveStop(
-                    f"{label}: protective stop during motion: {st.describe()}", st.safety_mode
-                )
-            if st.safety_mode != start.safety_mode:
-                self._stop_after_fault(f"{label}: safety mode changed")
-                raise SafetyStop(
-                    f"{label}: safety mode changed from {start.safety_mode} during motion: "
-                    f"{st.describe()}",
+                    f"{label}: protective stop during motion: {st.describe()}",
                     st.safety_mode,
+                    stop="protective_stop",
+                    operator_step=stop.operator_step if stop else "",
+                )
+            if st.safety_mode != start.safety_mode or (stop and stop.kind not in ROBOT_MODE_STOPS):
+                self._stop_after_fault(f"{label}: safety mode changed")
+                step = f"{stop.state}: {stop.operator_step}; " if stop else ""
+                raise SafetyStop(
+                    f"{label}: {step}safety mode changed from {start.safety_mode} during motion "
+                    f"(not resent): {st.describe()}",
+                    st.safety_mode,
+                    stop=stop.kind if stop else "",
+                    operator_step=stop.operator_step if stop else "",
                 )
             if st.robot_mode != RobotMode.RUNNING:
                 self._stop_after_fault(f"{label}: robot mode changed")
-                raise MotionAborted(f"{label}: robot left RUNNING: {st.describe()}")
+                step = f"{stop.state}: {stop.operator_step}; " if stop else ""
+                err = MotionAborted(f"{label}: {step}robot left RUNNING: {st.describe()}")
+                err.stop = stop.kind if stop else ""  # type: ignore[attr-defined]
+                err.operator_step = stop.operator_step if stop else ""  # type: ignore[attr-defined]
+                raise err
             ok, err = reached(st)
             playing = st.runtime_state == RuntimeState.PLAYING
             seen_playing = seen_playing or playing
