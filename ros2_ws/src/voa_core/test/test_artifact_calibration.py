@@ -352,3 +352,33 @@ def test_offset_predictions_and_marginalised_comparison(art: Path) -> None:
     assert stored["offset_xy"] == 0.002 and stored["log_loss"] == mg["metrics"].log_loss
     # Without the option nothing is rendered or stored.
     assert "marginalised" not in calibrate(model, ds, holdout=0.3, seed=1).stored_metrics()
+
+
+def test_table_two_average_rows_order_the_calibrated_names_after_the_taus() -> None:
+    from voa_core.evaluation import TableIIRow, average_rows
+
+    def row(name: str, delta: float) -> TableIIRow:
+        z = np.zeros(1)
+        return TableIIRow(
+            "mug",
+            "lidar",
+            name,
+            TAU_LABELS[name],
+            "real",
+            delta,
+            0.5,
+            1.0,
+            0,
+            True,
+            0,
+            z,
+            z,
+            z,
+            np.zeros(1, np.int64),
+            np.zeros((1, 1), np.int64),
+        )
+
+    rows = [row("lidar_beam_model", 0.3), row("lidar_exp_norm", 0.1), row("lidar_beam_model", 0.5)]
+    avg = average_rows(rows)
+    assert [a["tau"] for a in avg] == ["tau2", "beam"]
+    assert avg[1]["delta"] == pytest.approx(0.4)

@@ -667,7 +667,8 @@ def average_rows(rows: Sequence[TableIIRow]) -> list[dict[str, Any]]:
     groups: dict[tuple[str, str], list[TableIIRow]] = {}
     for r in rows:
         groups.setdefault((r.update_function, r.variant), []).append(r)
-    order = {n: i for i, n in enumerate(_similarity.names())}
+    # tau1-tau6, then the calibrated likelihoods (TAU_LABELS' order).
+    order = {n: i for i, n in enumerate(TAU_LABELS)}
     out = []
     for (name, variant), rs in sorted(groups.items(), key=lambda kv: (order[kv[0][0]], kv[0][1])):
 
