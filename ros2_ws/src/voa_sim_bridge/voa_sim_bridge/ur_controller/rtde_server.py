@@ -22,7 +22,8 @@ Names and types are comma-separated (empty names, e.g. from a trailing comma, ar
 ``ur_rtde`` sends one). An unknown name is answered ``NOT_FOUND``, an input another
 client already set up ``IN_USE``; either makes the recipe invalid (id 0), as does an output
 frequency outside (0, 500] Hz. Output recipe ids count from 1 per connection (the latest valid
-recipe is the one streamed); input recipe ids count from 1 per controller. After ``S`` the
+recipe is the one streamed); input recipe ids count from 1 per connection too (ur_rtde's
+control interface relies on it). After ``S`` the
 server sends one data package per ``1/frequency`` s of simulated time (the controller's 500 Hz
 cycle is the finest grain; a slow client gets the most recent state, never a backlog); with a
 ``realtime_factor`` above 1 also no more than ``frequency`` packages per wall-clock second, each
@@ -283,6 +284,7 @@ class _Connection:
         self.protocol = 1
         self.output: _Recipe | None = None
         self.n_output = 0
+        self.n_input = 0
         self.inputs: dict[int, tuple[list[str], list[str], struct.Struct]] = {}
         self.started = threading.Event()
         self.closed = threading.Event()
@@ -331,7 +333,6 @@ class RTDEServer(TcpServer):
         self.controller = controller
         self.output_setups: list[tuple[float, list[str]]] = []
         self._input_owner: dict[str, _Connection] = {}
-        self._next_input_id = 1
         self._lock = threading.Lock()
         self._active: set[_Connection] = set()
 
@@ -461,8 +462,10 @@ class RTDEServer(TcpServer):
                     types.append(INPUT_TYPES[n])
             rid = 0
             if names and all(t in TYPE_FORMATS for t in types) and not c.started.is_set():
-                rid = self._next_input_id
-                self._next_input_id = self._next_input_id % 255 + 1
+                # Per connection, from 1, as on the controller: ur_rtde's control interface
+                # sends its commands with the ids 1..n it expects for its n input recipes.
+                rid = c.n_input % 255 + 1
+                c.n_input = rid
                 for n in names:
                     self._input_owner[n] = c
                 c.inputs[rid] = (names, types, struct.Struct(_fmt(types)))

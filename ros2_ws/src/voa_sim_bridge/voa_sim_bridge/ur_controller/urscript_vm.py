@@ -1204,8 +1204,10 @@ class VMProgram:
         self.velocity = (owner, target, acc, current)
         st = self.host.vm_state()
         q0 = st["q_ref"]
-        q1 = q0 + current * dt
-        self.host.vm_follow(JointTrajectory(np.array([0.0, dt]), np.stack([q0, q1])))
+        # Two control steps at the commanded speed: the next frame replaces it, and a frame
+        # the program misses (a loaded machine) does not stop the arm at once.
+        times = np.array([0.0, dt, 2 * dt])
+        self.host.vm_follow(JointTrajectory(times, q0[None, :] + times[:, None] * current))
 
 
 _CURRENT: dict[str, Any] = {}
