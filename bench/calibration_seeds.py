@@ -12,9 +12,13 @@ reliability deviation (bins >= 30 entries), for:
 - ``grid`` / ``drops``: the grid's or the drops' readings only;
 - ``no-cat-C-drops`` (with ``--drop-category C``): every reading but the drops that came to
   rest in category C (to test whether those readings are the outliers);
-- ``brier``: the same fit with the exponent chosen by the Brier score of the cross-fitted
-  training posteriors instead of their log-loss (a proper score that weighs a confidently wrong
-  reading less).
+- ``brier``: the same fit with the exponent chosen by the Brier score of the training
+  posteriors instead of their log-loss (a proper score that weighs a confidently wrong reading
+  less);
+- ``edge`` (lidar): ``p_return_when_none`` replaced by the frequency of a real return on the
+  beams predicted empty that are next to a predicted return (+-1 beam), exponent by log-loss:
+  what an edge-aware spurious-return category would give (the global frequency is dominated by
+  the background beams, which cancel in the posterior).
 """
 
 from __future__ import annotations
@@ -101,6 +105,27 @@ def main() -> None:
             f"seed {seed} {'brier':16s} n_test {int(test.sum()):4d} alpha {a:.3f} log-loss "
             f"{m.log_loss:.3f} top1 {m.top1:.3f} "
             f"maxdev {max_reliability_deviation(m.reliability):.3f}",
+            flush=True,
+        )
+        if model.sensor_type != "lidar":
+            continue
+        assert model.lidar is not None
+        hi = float(model.lidar.range_max)
+        pt = pred[r.config[train], r.nearest[train]]
+        pr = np.isfinite(pt) & (pt > 0) & (pt <= hi)
+        o = real[train]
+        rr = np.isfinite(o) & (o > 0) & (o <= hi)
+        edge = (np.roll(pr, 1, axis=1) | np.roll(pr, -1, axis=1)) & ~pr & ~np.isnan(o)
+        p_edge = float(rr[edge].mean())
+        sim_e = similarity.get(res.name, **{**params, "alpha": 1.0, "p_return_when_none": p_edge})
+        ll = reading_log_likelihood(sim_e, pred, real, r.config)
+        a = lf.fit_exponent(ll[train], r.nearest[train], prior).alpha
+        m = lf.posterior_metrics(ll[test], r.nearest[test], prior, exponent=a)
+        print(
+            f"seed {seed} {'edge':16s} n_test {int(test.sum()):4d} alpha {a:.3f} log-loss "
+            f"{m.log_loss:.3f} top1 {m.top1:.3f} "
+            f"maxdev {max_reliability_deviation(m.reliability):.3f} (p_return_when_none "
+            f"{params['p_return_when_none']:.4f} -> {p_edge:.4f} next to a return)",
             flush=True,
         )
 
