@@ -793,11 +793,7 @@ class _Parser:
                 return self._assignment(kw, line)
             raise self.error(f"unexpected '{kw}'")
         if t.kind == "name" and (self.at("op", "=", 1) or self.at("op", "[", 1)):
-            save = self.i
-            try:
-                return self._assignment(None, line)
-            except URScriptCompileError:
-                self.i = save
+            return self._assignment(None, line)
         expr = self.expr()
         if not isinstance(expr, _Call):
             raise self.error("a statement must be an assignment or a call", t)
