@@ -23,6 +23,7 @@ from voa_core.artifact import (
     likelihood_parameters,
     load_artifact,
     load_calibration,
+    save_artifact,
     write_calibration,
 )
 from voa_core.calibration import (
@@ -119,6 +120,10 @@ def test_round_trip_params_rebuild_the_same_likelihood(art: Path) -> None:
         "lidar_gaussian",
         "lidar_beam_model",
     }
+    # save_artifact of a loaded calibrated model keeps the section (and it validates).
+    copy = save_artifact(art.parent / "copy", model)
+    assert load_calibration(copy) == got
+    assert load_artifact(copy).calibration == model.calibration
     # A second calibration replaces the first.
     _write(art, {**PARAMS, "alpha": 0.25})
     assert load_calibration(art)["lidar_beam_model"]["alpha"] == 0.25
