@@ -84,13 +84,20 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import similarity as _similarity
 from .belief import as_belief, scaled_likelihood
-from .depth_image import CameraIntrinsics, downsample_depth
-from .depth_prediction import predict_depth
-from .lidar_prediction import LDS01, LidarModel, beam_angles, cast_rays, make_intersector
+from .depth_image import CameraIntrinsics, scale_intrinsics
+from .lidar_prediction import LDS01, LidarModel
 from .sensing_cost import TravelCost
 from .sensor_configs import look_at_yaw_pose, project_points
 from .stable_poses import rotation_z
 from .view_limits import ArmViewLimits, LidarArea
+from .view_prediction import (
+    RayCaster,
+    _depth_hits,
+    blocked_beams,
+    downsample_hits,
+    predict_depth_culled,
+    predict_lidar_culled,
+)
 from .voa import TIE_ATOL, voa_all
 
 __all__ = [
@@ -291,76 +298,6 @@ class ArmViewSpace(ViewSpace):
 
 
 # -- prediction ------------------------------------------------------------------------------
-def blocked_beams(model: LidarModel, sector: tuple[float, float] | None) -> NDArray[np.bool_]:
-    """Beams (n_beams,) inside the blocked laser-frame sector ``[start, end]`` (rad, ccw)."""
-    if sector is None:
-        return np.zeros(model.n_beams, dtype=bool)
-    a0, a1 = sector
-    span = (a1 - a0) % (2.0 * np.pi)
-    rel = (beam_angles(model) - a0) % (2.0 * np.pi)
-    return np.asarray(rel <= span + 1e-12)
-
-
-def predict_lidar_culled(
-    mesh: trimesh.Trimesh,
-    object_transforms: ArrayLike,
-    laser_poses: ArrayLike,
-    *,
-    model: LidarModel = LDS01,
-    table_z: float | None = None,
-    blocked_sector: tuple[float, float] | None = None,
-    intersector: Any = None,
-) -> NDArray[np.float32]:
-    """:func:`voa_core.lidar_prediction.predict_lidar` (embree) casting only the beams that
-    pass through the mesh's bounding sphere (the others cannot hit): same ranges, far fewer
-    rays for a small object. Beams in ``blocked_sector`` (laser frame) are ``+inf``.
-
-    Returns
-    -------
-    (X, P, n_beams) float32, REP 117 as ``predict_lidar``.
-    """
-    tp = np.asarray(object_transforms, dtype=np.float64)
-    tx = np.asarray(laser_poses, dtype=np.float64)
-    if tp.ndim != 3 or tp.shape[1:] != (4, 4) or tx.ndim != 3 or tx.shape[1:] != (4, 4):
-        raise ValueError("object_transforms must be (P, 4, 4) and laser_poses (X, 4, 4)")
-    inter = make_intersector(mesh, "embree") if intersector is None else intersector
-    ang = beam_angles(model)
-    d_laser = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=-1)
-    d_world = np.einsum("xij,bj->xbi", tx[:, :3, :3], d_laser)  # (X, B, 3) unit
-    o_world = tx[:, :3, 3]
-    n_x, n_p, n_b = tx.shape[0], tp.shape[0], model.n_beams
-    centre = 0.5 * (mesh.bounds[0] + mesh.bounds[1])
-    radius = float(np.linalg.norm(mesh.vertices - centre, axis=1).max()) * (1 + 1e-9) + 1e-9
-    c_world = tp[:, :3, :3] @ centre + tp[:, :3, 3]  # (P, 3)
-    w = c_world[None, :, :] - o_world[:, None, :]  # (X, P, 3)
-    wd = np.einsum("xpi,xbi->xpb", w, d_world)
-    ww = np.einsum("xpi,xpi->xp", w, w)[..., None]
-    dist2 = np.where(wd > 0, ww - wd**2, ww)
-    cast = dist2 <= radius**2
-    cast &= ~blocked_beams(model, blocked_sector)[None, None, :]
-    xx, pp, bb = np.nonzero(cast)
-    t = np.full((n_x, n_p, n_b), np.inf)
-    if xx.size:
-        rot_t = np.swapaxes(tp[:, :3, :3], 1, 2)
-        o_obj = np.einsum("pij,xpj->xpi", rot_t, o_world[:, None, :] - tp[None, :, :3, 3])
-        d_obj = np.einsum("nij,nj->ni", rot_t[pp], d_world[xx, bb])
-        t[xx, pp, bb] = cast_rays(
-            mesh, np.ascontiguousarray(o_obj[xx, pp]), np.ascontiguousarray(d_obj),
-            intersector=inter,
-        )  # fmt: skip
-    if table_z is not None:
-        dz = d_world[:, :, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tt = (table_z - o_world[:, 2:3]) / dz
-        tt = np.where((dz < 0) & (tt >= 0), tt, np.inf)
-        tt[:, blocked_beams(model, blocked_sector)] = np.inf
-        t = np.minimum(t, tt[:, None, :])
-    r = t.astype(np.float32)
-    r[r > model.range_max] = np.inf
-    r[r < model.range_min] = -np.inf
-    return r
-
-
 def _predict(
     mesh: trimesh.Trimesh,
     tp: NDArray[np.float64],
@@ -372,8 +309,10 @@ def _predict(
     blocked_sector: tuple[float, float] | None,
     intrinsics: CameraIntrinsics | None,
     downsample: int,
-    intersector: Any = None,
+    caster: RayCaster | None = None,
+    coarse: bool = False,
 ) -> NDArray[np.float32]:
+    rc = RayCaster(mesh) if caster is None else caster
     if sensor == "lidar":
         return predict_lidar_culled(
             mesh,
@@ -382,11 +321,19 @@ def _predict(
             model=lidar_model,
             table_z=table_z,
             blocked_sector=blocked_sector,
-            intersector=intersector,
+            caster=rc,
         )
     assert intrinsics is not None
-    obs = predict_depth(mesh, tp, tx, intrinsics)
-    return downsample_depth(obs, downsample) if downsample > 1 else obs
+    if coarse and downsample > 1:  # one ray per block: the search's cheap surrogate
+        return predict_depth_culled(
+            mesh, tp, tx, scale_intrinsics(intrinsics, downsample), caster=rc
+        )
+    if downsample <= 1:
+        return predict_depth_culled(mesh, tp, tx, intrinsics, caster=rc)
+    kk, rr, t = _depth_hits(rc, tp, tx, intrinsics)
+    n_pairs = tx.shape[0] * tp.shape[0]
+    small = downsample_hits(kk, rr, t, n_pairs, intrinsics, downsample)
+    return small.reshape((tx.shape[0], tp.shape[0]) + small.shape[1:])
 
 
 def _model_prediction(model: Any) -> dict[str, Any]:
@@ -456,6 +403,8 @@ class PredictedVoa:
         actor_belief: ArrayLike | None = None,
         log_space: bool = False,
         cache_size: int = 256,
+        coarse: bool = False,
+        caster: RayCaster | None = None,
     ) -> None:
         if sensor not in ("lidar", "depth"):
             raise ValueError(f"sensor must be 'lidar' or 'depth', got {sensor!r}")
@@ -474,6 +423,8 @@ class PredictedVoa:
         self.support = np.flatnonzero((beta_h > 0) | (beta_a > 0))
         u = self.support
         self._gamma, self._beta_h, self._beta_a = gamma[u], beta_h[u], beta_a[u]
+        self._gamma_full, self._beta_h_full, self._beta_a_full = gamma, beta_h, beta_a
+        self._exact: PredictedVoa | None = None
         self.similarity = similarity
         self.lidar_model = lidar_model
         self.table_z = table_z
@@ -483,7 +434,10 @@ class PredictedVoa:
         self.log_space = bool(log_space)
         self.cache_size = int(cache_size)
         self._cache: OrderedDict[bytes, tuple[float, NDArray[np.float64]]] = OrderedDict()
-        self._intersector = make_intersector(mesh, "embree") if sensor == "lidar" else None
+        self._caster = RayCaster(mesh) if caster is None else caster
+        #: Depth with ``downsample > 1``: one ray per block at the block centre instead of
+        #: the block's half-valid mean (a cheaper approximation; see :meth:`exact`).
+        self.coarse = bool(coarse) and sensor == "depth" and self.downsample > 1
         self.n_computed = 0
 
     @classmethod
@@ -497,6 +451,7 @@ class PredictedVoa:
         log_space: bool = False,
         blocked_sector: tuple[float, float] | None = None,
         cache_size: int = 256,
+        coarse: bool = False,
     ) -> PredictedVoa:
         """The objective of an artifact (:class:`voa_core.artifact.ObjectModel`);
         ``similarity`` is an object or the name of one of the artifact's likelihoods."""
@@ -510,6 +465,7 @@ class PredictedVoa:
             actor_belief=actor_belief,
             log_space=log_space,
             cache_size=cache_size,
+            coarse=coarse,
             **_model_prediction(model),
         )
 
@@ -533,15 +489,54 @@ class PredictedVoa:
             blocked_sector=self.blocked_sector,
             intrinsics=self.intrinsics,
             downsample=self.downsample,
-            intersector=self._intersector,
+            caster=self._caster,
+            coarse=self.coarse,
         )
 
     def matrix(self, observations: NDArray[np.float32]) -> NDArray[np.float64]:
-        """``S`` (|U|, |U|) of one pose's predicted observations over the support."""
+        """``S`` (|U|, |U|) of one pose's predicted observations over the support.
+
+        For tau1-tau3 (:class:`~voa_core.similarity.LidarSimilarity`) only the beams with a
+        return in some scan are compared: a beam without a return in both scans of a pair is
+        skipped by those rules anyway, so ``S`` is the same. For tau5 (IoU) the images are
+        cropped to the pixels valid in some image, which changes no count.
+        """
+        obs = observations
+        if isinstance(self.similarity, _similarity.LidarSimilarity) and not isinstance(
+            self.similarity.beam_mask, np.ndarray
+        ):
+            lo, hi = self.similarity.min_range, self.similarity.max_range
+            ret = np.isfinite(obs) & (obs != 0) & (obs >= lo) & (obs <= hi)
+            obs = np.ascontiguousarray(obs[:, np.any(ret, axis=0)])
+            if obs.shape[1] == 0:
+                obs = observations[:, :1]  # nothing seen from here: one empty beam
+        if isinstance(self.similarity, _similarity.DepthIoU):
+            # IoU counts valid pixels only: crop to the pixels valid in some image (exact).
+            valid = np.isfinite(obs) & (obs > 0)
+            rows, cols = np.any(valid, axis=(0, 2)), np.any(valid, axis=(0, 1))
+            if rows.any():
+                r0, r1 = np.flatnonzero(rows)[[0, -1]]
+                c0, c1 = np.flatnonzero(cols)[[0, -1]]
+                obs = np.ascontiguousarray(obs[:, r0 : r1 + 1, c0 : c1 + 1])
         if self.log_space:
-            ll = self.similarity.log_matrix(observations, observations)
+            ll = self.similarity.log_matrix(obs, obs)
             return scaled_likelihood(ll, self._beta_a)
-        return np.asarray(self.similarity.matrix(observations, observations), dtype=np.float64)
+        return np.asarray(self.similarity.matrix(obs, obs), dtype=np.float64)
+
+    def exact(self) -> PredictedVoa:
+        """The same objective with the exact observation model (itself when not coarse);
+        shares the ray caster."""
+        if not self.coarse:
+            return self
+        if self._exact is None:
+            self._exact = PredictedVoa(
+                self.mesh, self.tp, self._gamma_full, self._beta_h_full, self.similarity,
+                sensor=self.sensor, lidar_model=self.lidar_model, table_z=self.table_z,
+                blocked_sector=self.blocked_sector, intrinsics=self.intrinsics,
+                downsample=self.downsample, actor_belief=self._beta_a_full,
+                log_space=self.log_space, cache_size=self.cache_size, caster=self._caster,
+            )  # fmt: skip
+        return self._exact
 
     def similarity_matrix(self, pose: ArrayLike) -> NDArray[np.float64] | None:
         """The cached ``S_x`` (|U|, |U|) of a scored pose (rows / columns :attr:`support`)."""
@@ -665,10 +660,11 @@ class _Scorer:
         self.seen: set[bytes] = set()
         self.best = -1
         self.stopped_by = ""
+        self.n_given = 0
 
     @property
     def left(self) -> int:
-        return self.max_evaluations - len(self.values)
+        return self.max_evaluations - (len(self.values) - self.n_given)
 
     def out_of_budget(self) -> bool:
         if self.left <= 0:
@@ -679,19 +675,23 @@ class _Scorer:
             return True
         return False
 
-    def score(self, params: NDArray[np.float64]) -> NDArray[np.float64]:
+    def score(
+        self, params: NDArray[np.float64], given: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
         """Score feasible, not yet scored rows of ``params`` (n, d) within the budget; returns
-        their objective values (NaN for rows not scored)."""
+        their objective values (NaN for rows not scored). ``given`` (n,): their VOA is known
+        (the fixed set's, from a stored stack): not passed to the objective, not counted in
+        the budget."""
         p = np.asarray(params, dtype=np.float64).reshape(-1, self.space.dim)
         out = np.full(p.shape[0], np.nan)
-        if self.out_of_budget():
+        if given is None and self.out_of_budget():
             return out
         # Safety first: nothing infeasible is ever passed to the objective.
         ok = self.space.feasible(p)
         rows: list[int] = []
         for i in (int(v) for v in np.flatnonzero(ok)):
             k = bytes(np.round(p[i], 12).tobytes())
-            if k in self.seen or len(rows) >= self.left:
+            if k in self.seen or (given is None and len(rows) >= self.left):
                 continue
             self.seen.add(k)
             rows.append(i)
@@ -699,12 +699,17 @@ class _Scorer:
             return out
         sel = p[rows]
         poses = self.space.poses(sel)
-        res = self.objective(poses, sel)
-        if isinstance(res, tuple):
-            voa, se = (np.asarray(r, dtype=np.float64).reshape(len(rows)) for r in res)
-        else:
-            voa = np.asarray(res, dtype=np.float64).reshape(len(rows))
+        if given is not None:
+            voa = np.asarray(given, dtype=np.float64).reshape(-1)[rows]
             se = np.full(len(rows), np.nan)
+            self.n_given += len(rows)
+        else:
+            res = self.objective(poses, sel)
+            if isinstance(res, tuple):
+                voa, se = (np.asarray(r, dtype=np.float64).reshape(len(rows)) for r in res)
+            else:
+                voa = np.asarray(res, dtype=np.float64).reshape(len(rows))
+                se = np.full(len(rows), np.nan)
         if not np.all(np.isfinite(voa)):
             raise ValueError("the objective returned a non-finite VOA")
         val = voa - self.cost(poses) + self.space.prior(sel)
@@ -746,6 +751,9 @@ def search_view(
     objective: Objective,
     *,
     fixed_params: ArrayLike | None = None,
+    fixed_values: ArrayLike | None = None,
+    exact_objective: Objective | None = None,
+    n_exact: int = 1,
     cost: float | TravelCost | Callable[[NDArray[np.float64]], ArrayLike] | None = None,
     current_pose: ArrayLike | None = None,
     n_seed: int = 16,
@@ -768,6 +776,16 @@ def search_view(
         E.g. a :class:`PredictedVoa`; called only with feasible candidates.
     fixed_params : (X, d) float, optional
         The fixed configurations, scored first (infeasible ones are skipped and reported).
+    fixed_values : (X,) float, optional
+        Their VOA when already known (the helper's ``voa_all`` on the artifact's stored
+        similarity stack): then they are not predicted again and not counted in the budget.
+    exact_objective : callable, optional
+        The exact model when ``objective`` is a cheaper surrogate (e.g. a coarse
+        :class:`PredictedVoa` and its :meth:`PredictedVoa.exact`): at the end the
+        surrogate-scored fixed configurations and the ``n_exact`` best searched candidates are
+        re-scored with it, and the result is the best of those and the fixed set by the exact
+        objective (``evaluated_objective`` keeps the surrogate values).
+    n_exact : int
     cost : float, TravelCost, callable ``poses (n, 4, 4) -> (n,)``, or None
         Sensing cost subtracted from the VOA (a TravelCost from ``current_pose``).
     n_seed : int
@@ -812,7 +830,12 @@ def search_view(
     if fixed_params is not None:
         fixed = np.asarray(fixed_params, dtype=np.float64).reshape(-1, space.dim)
     fixed_ok = space.feasible(fixed) if fixed.shape[0] else np.zeros(0, dtype=bool)
-    fixed_val = sc.score(fixed) if fixed.shape[0] else np.zeros(0)
+    given = None
+    if fixed_values is not None:
+        given = np.asarray(fixed_values, dtype=np.float64).reshape(-1)
+        if given.shape != (fixed.shape[0],):
+            raise ValueError(f"fixed_values must have shape ({fixed.shape[0]},)")
+    fixed_val = sc.score(fixed, given) if fixed.shape[0] else np.zeros(0)
     fixed_voa = np.full(fixed.shape[0], np.nan)
     n_fixed_scored = len(sc.values)
     # Map the scored fixed rows to their VOA (duplicates of a scored row share its value).
@@ -907,16 +930,51 @@ def search_view(
         sc.stopped_by = "evaluations"
 
     b = sc.best
+    n_exact_scored = 0
+    exact_voa: dict[int, tuple[float, float, float]] = {}
+    if exact_objective is not None:
+        # Re-score with the exact model: the surrogate-scored fixed configurations and the
+        # n_exact best searched candidates; the fixed ones given by value are exact already.
+        pool = [] if given is not None else list(range(n_fixed_scored))
+        ranked = np.argsort(-np.asarray(sc.values[n_fixed_scored:]), kind="stable")
+        pool += [n_fixed_scored + int(j) for j in ranked[: max(0, int(n_exact))]]
+        if pool:
+            pp = np.asarray([sc.params[j] for j in pool])
+            poses = space.poses(pp)
+            res = exact_objective(poses, pp)
+            ev, es = res if isinstance(res, tuple) else (res, np.full(len(pool), np.nan))
+            ev = np.asarray(ev, dtype=np.float64).reshape(len(pool))
+            es = np.asarray(es, dtype=np.float64).reshape(len(pool))
+            ov = ev - sc.cost(poses) + space.prior(pp)
+            n_exact_scored = len(pool)
+            for j, v, e, o in zip(pool, ev, es, ov, strict=True):
+                exact_voa[j] = (float(v), float(e), float(o))
+        for j in range(n_fixed_scored):  # given fixed values are exact
+            exact_voa.setdefault(j, (sc.voa[j], sc.stderr[j], sc.values[j]))
+        order_x = sorted(exact_voa)  # fixed first: ties keep the fixed configuration
+        b = order_x[0]
+        for j in order_x[1:]:
+            if exact_voa[j][2] > exact_voa[b][2] + TIE_ATOL:
+                b = j
+        for i in np.flatnonzero(np.isfinite(fixed_voa)):
+            k = bytes(np.round(fixed[i], 12).tobytes())
+            j = keys.index(k)
+            fixed_voa[i], fixed_val[i] = exact_voa[j][0], exact_voa[j][2]
+        scored = fixed_ok & np.isfinite(fixed_voa)
+        best_fixed = int(np.nanargmax(np.where(scored, fixed_val, np.nan))) if any(scored) else None
+        b_voa, b_se, b_obj = exact_voa[b]
+    else:
+        b_voa, b_se, b_obj = sc.voa[b], sc.stderr[b], sc.values[b]
     best_params = sc.params[b]
     bf_voa = float(fixed_voa[best_fixed]) if best_fixed is not None else math.nan
     bf_obj = float(fixed_val[best_fixed]) if best_fixed is not None else math.nan
     return ViewSearchResult(
         params=best_params.copy(),
         sensor_pose=space.poses(best_params[None])[0],
-        voa=sc.voa[b],
-        objective=sc.values[b],
-        stderr=sc.stderr[b],
-        n_evaluations=len(sc.values),
+        voa=b_voa,
+        objective=b_obj,
+        stderr=b_se,
+        n_evaluations=len(sc.values) - sc.n_given + n_exact_scored,
         best_fixed_index=best_fixed,
         best_fixed_voa=bf_voa,
         best_fixed_objective=bf_obj,
@@ -947,6 +1005,17 @@ def arm_limits_from_model(model: Any, **overrides: Any) -> ArmViewLimits:
     return ArmViewLimits(**kw)
 
 
+def _stored_fixed_voa(
+    model: Any, similarity: Any, belief: ArrayLike, actor_belief: ArrayLike | None, log: bool
+) -> NDArray[np.float64] | None:
+    """VOA of the fixed set from the artifact's stored stack (the helper's decision), when the
+    likelihood is one of the artifact's matrices (by name) in linear space; else None."""
+    if log or not isinstance(similarity, str) or similarity not in model.similarity:
+        return None
+    return voa_all(belief, model.grasp_scores, model.similarity[similarity],
+                   actor_belief=actor_belief)  # fmt: skip
+
+
 def search_lidar_view(
     model: Any,
     similarity: Any,
@@ -957,12 +1026,18 @@ def search_lidar_view(
     log_space: bool = False,
     search_yaw: bool | None = None,
     objective: PredictedVoa | None = None,
+    use_stored_fixed: bool = True,
     **search: Any,
 ) -> ViewSearchResult:
     """Best laser pose in ``area`` for a lidar artifact (``model``), starting from its fixed
-    configurations (``model.sensor_poses``). ``similarity``: a Similarity or the name of an
-    artifact likelihood. ``objective``: reuse a :class:`PredictedVoa` (its cache) built for the
-    same belief. Other keywords go to :func:`search_view`."""
+    configurations (``model.sensor_poses``).
+
+    ``similarity``: a Similarity or the name of an artifact likelihood; given by name (linear
+    space) and with ``use_stored_fixed``, the fixed set's VOA is taken from the artifact's
+    stored similarity stack (the helper's fixed-set decision, not predicted again). A blocked
+    mount sector without an artifact stack for it: pass ``use_stored_fixed=False``.
+    ``objective``: reuse a :class:`PredictedVoa` (its cache) built for the same belief.
+    Other keywords go to :func:`search_view`."""
     if model.sensor_type != "lidar":
         raise ValueError(f"search_lidar_view needs a lidar artifact, got {model.sensor_type!r}")
     space = LidarViewSpace(area, model.poi[:2], search_yaw=search_yaw)
@@ -975,7 +1050,12 @@ def search_lidar_view(
         blocked_sector=area.blocked_sector,
     )
     fixed = space.params_of(model.sensor_poses)
-    return search_view(space, fn, fixed_params=fixed, **search)
+    stored = (
+        _stored_fixed_voa(model, similarity, belief, actor_belief, log_space)
+        if use_stored_fixed and area.blocked_sector is None
+        else None
+    )
+    return search_view(space, fn, fixed_params=fixed, fixed_values=stored, **search)
 
 
 def search_depth_view(
@@ -987,13 +1067,19 @@ def search_depth_view(
     actor_belief: ArrayLike | None = None,
     log_space: bool = False,
     centring_weight: float = 0.0,
+    coarse: bool = True,
     objective: PredictedVoa | None = None,
+    use_stored_fixed: bool = True,
     **search: Any,
 ) -> ViewSearchResult:
     """Best helper-arm joint vector for a depth artifact, starting from its fixed
     configurations (``model.sensor_joints``); ``limits`` default
     :func:`arm_limits_from_model`. The result's ``params`` are the joints a ``movej`` takes.
-    Other keywords go to :func:`search_view`."""
+
+    ``coarse`` (default): the search scores candidates on one ray per downsampled pixel and
+    re-scores the best ``n_exact`` (default 1) with the exact model (full-resolution images,
+    half-valid-mean blocks), so the reported VOA is exact. ``use_stored_fixed``: as
+    :func:`search_lidar_view`. Other keywords go to :func:`search_view`."""
     if model.sensor_type != "depth" or model.intrinsics is None:
         raise ValueError(f"search_depth_view needs a depth artifact, got {model.sensor_type!r}")
     lim = arm_limits_from_model(model) if limits is None else limits
@@ -1001,10 +1087,16 @@ def search_depth_view(
         lim, poi=model.poi, intrinsics=model.intrinsics, centring_weight=centring_weight
     )
     fn = objective or PredictedVoa.from_model(
-        model, similarity, belief, actor_belief=actor_belief, log_space=log_space
+        model, similarity, belief, actor_belief=actor_belief, log_space=log_space, coarse=coarse
     )
     fixed = None if model.sensor_joints is None else np.asarray(model.sensor_joints)
-    return search_view(space, fn, fixed_params=fixed, **search)
+    stored = None
+    if use_stored_fixed and fixed is not None:
+        stored = _stored_fixed_voa(model, similarity, belief, actor_belief, log_space)
+    exact = fn.exact() if fn.coarse else None
+    return search_view(
+        space, fn, fixed_params=fixed, fixed_values=stored, exact_objective=exact, **search
+    )
 
 
 def predicted_observations(
