@@ -35,7 +35,7 @@ import sys
 import threading
 import time
 from collections import OrderedDict, deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -45,7 +45,7 @@ from rclpy.node import Node
 
 from voa_actor.belief_tracker import ActorBelief, ObservationRejected, RejectReason
 from voa_actor.grasp_execution import GraspExecutor, GraspReport, grasp_report
-from voa_actor.grasp_planning import GraspGeometry, plan_grasp
+from voa_actor.grasp_planning import GraspGeometry, plan_drop, plan_grasp
 from voa_actor.ur_diagnostics import ur_driver_status
 from voa_core import names
 from voa_core.artifact import ObjectModel, load_artifact, pose_set_id
@@ -174,6 +174,14 @@ class ActorNode(Node):
         home = p("home_q", list(UR5E_HOME_Q), _desc("start/retreat joints (rad)")).value
         approach = p("approach_distance", 0.10, _desc("pre-grasp stand-off (m)")).value
         lift = p("lift_height", 0.15, _desc("lift after closing (m)")).value
+        self.drop_area_radius = float(
+            p("drop_area_radius", 0.10, _desc("a held object is let go within this of the "
+              "episode's drop point (m)")).value
+        )  # fmt: skip
+        self.drop_release_height = float(
+            p("drop_release_height", 0.30, _desc("TCP height above the table when letting a "
+              "held object go over the drop area (m)")).value
+        )  # fmt: skip
         joint_speed = float(p("joint_speed", 0.5, _desc("movej speed (rad/s)")).value)
         tool_speed = float(p("tool_speed", 0.1, _desc("movel TCP speed (m/s)")).value)
         clock_drift = float(
@@ -222,6 +230,7 @@ class ActorNode(Node):
         self._gripper: TwoFG7Client | None = None
         self._executor: GraspExecutor | None = None
         self._connected = False
+        self._may_hold = False  # the last grasp closed and nothing opened since
         # This arm's safety limits: ROS parameters ``safety.<name>`` (the lab sets its box in
         # lab.yaml); the TCP is ``tcp_offset``, one value for the grasp planning and the limits.
         self.limits = self._declare_limits(self.geometry.tcp_offset)
@@ -524,6 +533,14 @@ class ActorNode(Node):
             )
         except ValueError as exc:  # no IK solution, target out of reach: nothing sent
             return GraspReport(False, False, "plan", f"plan_failed: {exc}")
+        try:  # where a still-held object may be let go: over the episode's drop point
+            area, drop_q = plan_drop(
+                (ep.drop_point.x, ep.drop_point.y), self.drop_release_height,
+                self.drop_area_radius, self.geometry,
+            )  # fmt: skip
+            plan = replace(plan, drop_area=area, drop_q=drop_q)
+        except ValueError as exc:  # no drop pose: a held object is then not let go at all
+            self.get_logger().warning(f"episode {ep.episode_id}: no drop pose ({exc})")
         if self._executor is None:
             return GraspReport(False, False, "", "dry_run")
         try:
@@ -535,9 +552,15 @@ class ActorNode(Node):
             "lift, retreat)"
         )
         try:
-            return grasp_report(result=self._executor.execute(plan))
+            report = grasp_report(result=self._executor.execute(plan, may_hold=self._may_hold))
         except Exception as exc:  # the driver's error tree, with what the executor had sent
-            return grasp_report(error=exc)
+            report = grasp_report(error=exc)
+        # The gripper may hold the object from the close until it opens again.
+        if "open" in report.steps_completed:
+            self._may_hold = False
+        if "close" in report.steps_completed or report.failed_step == "close":
+            self._may_hold = True
+        return report
 
     def _ensure_connected(self) -> None:
         """Connect the arm and gripper on first use, so the node starts before the robot."""

@@ -18,13 +18,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from voa_drivers.errors import LimitViolation, RobotNotReady
 from voa_drivers.twofg7 import GripResult, TwoFG7Client
 from voa_drivers.ur.motion import MotionResult, URController
 
 __all__ = [
+    "DROP_STEP",
     "GRASP_STEPS",
     "GraspExecutor",
     "GraspPlan",
@@ -35,6 +36,9 @@ __all__ = [
 
 #: The steps of one grasp, in order (``exc.step`` of a failure names one of them).
 GRASP_STEPS = ("open", "pre_grasp", "approach", "close", "lift", "retreat")
+#: The step before ``open`` when the gripper may still hold an object and the arm is not over
+#: the drop area: a movej to ``GraspPlan.drop_q`` (not one of :data:`GRASP_STEPS`).
+DROP_STEP = "drop"
 #: The gripper steps (one command each); the other steps are arm motions (one program each).
 GRIPPER_STEPS = ("open", "close")
 
@@ -61,6 +65,13 @@ class GraspPlan:
         The object's width between the contacts (mm). A grasp wider than the gripper's maximum
         width is refused before anything moves (never capped: fingers opened to their maximum
         would land on the object, #26); None = not checked.
+    drop_area : (3,) float or None
+        Where a still-held object may be let go: ``(x, y, radius)`` in the base frame (m), a
+        disc around the episode's drop point; the TCP must be within it before the gripper
+        opens while it may hold an object. None = no drop area (such an open is refused).
+    drop_q : (6,) float or None
+        Joints with the TCP over the drop area (movej), where the arm goes first when the
+        gripper may hold an object and the TCP is outside the area.
     """
 
     pre_grasp_q: NDArray[np.float64]
@@ -72,13 +83,29 @@ class GraspPlan:
     grip_speed_pct: float = 50.0
     open_width_mm: float | None = None
     object_width_mm: float | None = None
+    drop_area: NDArray[np.float64] | None = None
+    drop_q: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
-        for name in ("pre_grasp_q", "approach_pose", "lift_pose", "retreat_q"):
+        for name in ("pre_grasp_q", "approach_pose", "lift_pose", "retreat_q", "drop_q"):
+            if name == "drop_q" and self.drop_q is None:
+                continue
             arr = np.asarray(getattr(self, name), dtype=np.float64)
             if arr.shape != (6,) or not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name} must be 6 finite numbers")
             object.__setattr__(self, name, arr)
+        if self.drop_area is not None:
+            area = np.asarray(self.drop_area, dtype=np.float64)
+            if area.shape != (3,) or not np.all(np.isfinite(area)) or area[2] <= 0:
+                raise ValueError("drop_area must be (x, y, radius > 0), finite")
+            object.__setattr__(self, "drop_area", area)
+
+    def over_drop_area(self, tcp_pose: ArrayLike) -> bool:
+        """True when the TCP position (base frame, m) lies over the drop area (in x, y)."""
+        if self.drop_area is None:
+            return False
+        p = np.asarray(tcp_pose, dtype=np.float64)[:2]
+        return bool(np.hypot(*(p - self.drop_area[:2])) <= self.drop_area[2])
 
 
 @dataclass(frozen=True)
@@ -204,8 +231,15 @@ class GraspExecutor:
         *,
         joint_speed: float | None = None,
         tool_speed: float | None = None,
+        may_hold: bool = False,
     ) -> GraspResult:
         """Open, pre-grasp (movej), approach (movel), close, lift (movel), retreat (movej).
+
+        The gripper may still hold an object (``may_hold``: the caller's record, e.g. its last
+        grasp closed on the object and nothing opened since; or the gripper reports a grip
+        now): then it opens only with the TCP over ``plan.drop_area``, after a movej to
+        ``plan.drop_q`` (step :data:`DROP_STEP`) when the arm is elsewhere, and is refused
+        (nothing sent) without a drop area.
 
         Before anything moves, every target is checked against the arm's limits (joint limits,
         the workspace box, speed caps) and the gripper command against the gripper's model (a
@@ -242,7 +276,10 @@ class GraspExecutor:
         gripper = self.gripper
         step = "pre_grasp"
         try:  # nothing is sent here: a failure names the step whose target is refused
-            for name, q in (("pre_grasp", plan.pre_grasp_q), ("retreat", plan.retreat_q)):
+            joints = [("pre_grasp", plan.pre_grasp_q), ("retreat", plan.retreat_q)]
+            if plan.drop_q is not None:
+                joints.append((DROP_STEP, plan.drop_q))
+            for name, q in joints:
                 step = name
                 arm.limits.check_movej(q, jv, arm.defaults["joint_acc"])
             for name, pose in (("approach", plan.approach_pose), ("lift", plan.lift_pose)):
@@ -286,8 +323,28 @@ class GraspExecutor:
         try:
             # The arm first: a stopped arm (e-stop, safeguard stop, power off ...) refuses here,
             # before the gripper moves, with nothing sent.
-            arm.check_ready()
+            ready = arm.check_ready()
             if gripper is not None and use_gripper:
+                # A gripper that may still hold an object opens only over the drop area.
+                if may_hold or gripper.status().grip_detected:
+                    tcp = None if ready is None else ready.actual_tcp_pose
+                    if tcp is None or not plan.over_drop_area(tcp):
+                        if plan.drop_q is None or plan.drop_area is None:
+                            raise RobotNotReady(
+                                "the gripper may still hold the object and the arm is not "
+                                "over the drop area (none planned): not opened; take the "
+                                "object out of the gripper, or give the plan a drop area"
+                            )
+                        step = DROP_STEP
+                        motions[step] = arm.movej(plan.drop_q, speed=joint_speed)
+                        tcp = motions[step].final_state
+                        if tcp is None or not plan.over_drop_area(tcp.actual_tcp_pose):
+                            raise RobotNotReady(
+                                "drop: the arm reached drop_q but its TCP is not over the drop "
+                                f"area {plan.drop_area}: not opened"
+                            )
+                        done.append(step)
+                        step = "open"
                 arm.raise_if_cancelled()
                 gripper_commands += 1
                 gripper.release(open_w, plan.grip_speed_pct)

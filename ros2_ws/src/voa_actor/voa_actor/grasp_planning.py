@@ -23,7 +23,7 @@ from voa_core.ur5e_kinematics import (
     pose_vector_to_matrix,
 )
 
-__all__ = ["GraspGeometry", "plan_grasp"]
+__all__ = ["GraspGeometry", "plan_drop", "plan_grasp"]
 
 
 @dataclass(frozen=True)
@@ -131,3 +131,62 @@ def plan_grasp(grasp_pose_world: ArrayLike, width_m: float, geometry: GraspGeome
         open_width_mm=width_mm + geometry.open_margin_mm,
         object_width_mm=width_mm,
     )
+
+
+def plan_drop(
+    drop_point_world: ArrayLike, tcp_height: float, radius: float, geometry: GraspGeometry
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Where a still-held object is let go: the drop area and a configuration over it.
+
+    Parameters
+    ----------
+    drop_point_world : (2,) float
+        The episode's drop point, world x, y (m).
+    tcp_height : float
+        TCP height above the table (world z, m) when releasing: high enough for the held
+        object to hang below the fingers.
+    radius : float
+        Radius of the drop area around the drop point (m).
+    geometry : GraspGeometry
+
+    Returns
+    -------
+    drop_area : (3,) float
+        ``(x, y, radius)`` in the arm's base frame (m): the world disc seen from the base
+        (``base_in_world`` turns about z only, so a disc stays a disc).
+    drop_q : (6,) float
+        Joints with the TCP over the drop point at ``tcp_height``, tool pointing down, the
+        closest of four yaws to ``home_q`` (IK seeded there).
+
+    Raises
+    ------
+    ValueError
+        If no yaw reaches the point (out of reach) or the input is malformed.
+    """
+    xy = np.asarray(drop_point_world, dtype=np.float64).reshape(-1)
+    if xy.shape != (2,) or not np.all(np.isfinite(xy)):
+        raise ValueError("drop_point_world must be two finite numbers (m)")
+    if not (np.isfinite(radius) and radius > 0 and np.isfinite(tcp_height) and tcp_height > 0):
+        raise ValueError("radius and tcp_height must be positive (m)")
+    t_base_w = np.linalg.inv(geometry.base_in_world)
+    centre = (t_base_w @ np.r_[xy, 0.0, 1.0])[:2]
+    t_tcp_tool0 = np.linalg.inv(pose_vector_to_matrix(geometry.tcp_offset))
+    best: NDArray[np.float64] | None = None
+    errors = []
+    for yaw in (0.0, np.pi / 2, np.pi, -np.pi / 2):
+        c, s_ = np.cos(yaw), np.sin(yaw)
+        t_w = np.eye(4)
+        t_w[:3, :3] = np.array([[c, s_, 0.0], [s_, -c, 0.0], [0.0, 0.0, -1.0]])  # tool z down
+        t_w[:3, 3] = (xy[0], xy[1], tcp_height)
+        try:
+            q = inverse_kinematics(t_base_w @ t_w @ t_tcp_tool0, geometry.home_q)
+        except IKError as exc:
+            errors.append(str(exc))
+            continue
+        if best is None or np.max(np.abs(q - geometry.home_q)) < np.max(
+            np.abs(best - geometry.home_q)
+        ):
+            best = q
+    if best is None:
+        raise ValueError(f"drop point out of reach of the arm: {errors[0] if errors else ''}")
+    return np.r_[centre, float(radius)], best
