@@ -13,13 +13,15 @@ from shapely.geometry import Point, Polygon
 
 from voa_core import similarity as simlib
 from voa_core.artifact import load_artifact
-from voa_core.depth_image import CameraIntrinsics
+from voa_core.depth_image import CameraIntrinsics, downsample_depth
+from voa_core.depth_prediction import predict_depth
 from voa_core.lidar_prediction import LidarModel, predict_lidar
 from voa_core.objects import builtin_mesh
 from voa_core.sensor_configs import (
     DEFAULT_CAMERA_OFFSET,
     depth_camera_configs,
     look_at_yaw_pose,
+    optical_look_at,
 )
 from voa_core.stable_poses import rotation_z
 from voa_core.view_limits import (
@@ -31,6 +33,12 @@ from voa_core.view_limits import (
     LidarArea,
     ViewLimitError,
 )
+from voa_core.view_prediction import (
+    RayCaster,
+    _depth_hits,
+    downsample_hits,
+    predict_depth_culled,
+)
 from voa_core.view_search import (
     ArmViewSpace,
     LidarViewSpace,
@@ -39,6 +47,7 @@ from voa_core.view_search import (
     blocked_beams,
     predict_lidar_culled,
     predicted_observations,
+    search_depth_view,
     search_lidar_view,
     search_view,
 )
@@ -476,17 +485,28 @@ def test_searched_voa_at_least_best_fixed_on_the_small_mug(mug_artifact: Path) -
     for name in model.similarity:
         res = search_lidar_view(model, name, belief, area, max_evaluations=64, seed=0)
         assert res.voa >= res.best_fixed_voa
-        assert res.best_fixed_voa == pytest.approx(np.nanmax(res.fixed_voa))
+        assert res.n_evaluations <= 64
+        # The fixed set's VOA is the helper's decision on the stored stack (not predicted).
+        stored = voa_all(belief, model.grasp_scores, model.similarity[name])
+        np.testing.assert_array_equal(res.fixed_voa, stored)
+        assert res.best_fixed_voa == stored.max()
         area.check_pose(res.sensor_pose)
-        # The fixed set's VOA is the artifact's, recomputed from its own observations.
+        gains[name] = res.voa - res.best_fixed_voa
+        # Predicted again on demand: the artifact's own observations give the same VOA.
+        again = search_lidar_view(
+            model, name, belief, area, max_evaluations=12, seed=0, use_stored_fixed=False
+        )
         sim = model.similarity_function(name)
         obs = np.asarray(model.observations)
         fixed = voa_all(belief, model.grasp_scores, np.stack([sim.matrix(o, o) for o in obs]))
-        np.testing.assert_allclose(res.fixed_voa, fixed, atol=1e-12)
-        gains[name] = res.voa - res.best_fixed_voa
+        np.testing.assert_allclose(again.fixed_voa, fixed, atol=1e-12)
+        assert again.voa >= again.best_fixed_voa
         # What the actor needs for the chosen pose: its predicted scans of every pose.
         pred = predicted_observations(model, res.sensor_pose)
         assert pred.shape == (model.n_poses, 360)
+        np.testing.assert_array_equal(
+            predicted_observations(model, model.sensor_poses[3]), model.observations[3]
+        )
     assert max(gains.values()) > 0.005, gains  # the search finds better views than the ring
 
 
@@ -516,3 +536,104 @@ def test_depth_search_from_the_fixed_configurations(mug) -> None:  # type: ignor
     lm = arm_limits_from_model(_M(), clearance=0.03)
     np.testing.assert_allclose(lm.base_pose, base, atol=1e-12)
     assert lm.clearance == 0.03 and len(LINK_NAMES) == lm.link_radii.shape[0]
+
+
+def test_depth_culled_prediction_and_sparse_downsampling(mug) -> None:  # type: ignore[no-untyped-def]
+    intr = CameraIntrinsics(width=64, height=36, fx=45.0, fy=45.0, cx=32.1, cy=17.9)
+    lim = ArmViewLimits(base_pose=_arm_base(), camera_offset=DEFAULT_CAMERA_OFFSET)
+    q = np.random.default_rng(2).uniform(-np.pi, np.pi, (10, 6))
+    cfg = depth_camera_configs([0.5, 0.0, 0.0], intr, k=6, n_samples=4000, seed=0,
+                               base_pose=lim.base_pose, d_max=0.8, d_min=0.2)  # fmt: skip
+    near = [
+        optical_look_at([0.5, 0.3, 0.2], [0.5, 0.0, 0.0]),
+        optical_look_at([0.52, 0.01, 0.04], [0.5, 0.3, 0.0]),  # inside the mug's box
+        optical_look_at([0.5, 0.12, 0.05], [0.5, 0.0, 0.05]),  # very close: box past the image
+    ]
+    cams = np.concatenate([lim.camera_poses(q), cfg.camera_poses, np.stack(near)])
+    tp = _object_poses(10, 3)
+    full = predict_depth(mug, tp, cams, intr)
+    assert (full > 0).sum() > 1000  # the fixed and the near cameras see the mug
+    np.testing.assert_array_equal(predict_depth_culled(mug, tp, cams, intr), full)
+    kk, rr, t = _depth_hits(RayCaster(mug), tp, cams, intr)
+    for f in (2, 3):
+        want = downsample_depth(full, f)
+        got = downsample_hits(kk, rr, t, cams.shape[0] * tp.shape[0], intr, f).reshape(want.shape)
+        np.testing.assert_array_equal(got > 0, want > 0)
+        np.testing.assert_allclose(got, want, rtol=3e-7)
+
+
+def test_restricted_similarity_inputs_give_the_same_matrix(mug) -> None:  # type: ignore[no-untyped-def]
+    n = 16
+    tp = _object_poses(n, 6)
+    gamma = np.random.default_rng(0).uniform(0, 1, (n, 4))
+    tx = look_at_yaw_pose(np.array([[0.8, 0.1, 0.03]]), [0.5, 0.0, 0.03])
+    for name, kw in (("lidar_equivalence", {}), ("lidar_exp_norm", {"max_range": 1.0}),
+                     ("lidar_gaussian", {"beam_mask": "both_finite"})):  # fmt: skip
+        sim = simlib.get(name, **kw)
+        fn = PredictedVoa(mug, tp, gamma, np.ones(n), sim, sensor="lidar")
+        obs = fn.predict(tx)[0]
+        np.testing.assert_array_equal(fn.matrix(obs), sim.matrix(obs, obs))
+    intr = CameraIntrinsics(width=64, height=36, fx=45.0, fy=45.0, cx=32.0, cy=18.0)
+    cam = ArmViewLimits(base_pose=_arm_base(), camera_offset=DEFAULT_CAMERA_OFFSET)
+    iou = simlib.get("depth_iou")
+    fd = PredictedVoa(mug, tp, gamma, np.ones(n), iou, sensor="depth", intrinsics=intr)
+    cfg = depth_camera_configs([0.5, 0.0, 0.0], intr, k=1, n_samples=3000, seed=1,
+                               base_pose=cam.base_pose, d_max=0.8, d_min=0.2)  # fmt: skip
+    img = fd.predict(cfg.camera_poses)[0]
+    assert (img > 0).any()
+    np.testing.assert_array_equal(fd.matrix(img), iou.matrix(img, img))
+
+
+def test_fixed_values_and_exact_rescoring(mug) -> None:  # type: ignore[no-untyped-def]
+    space = LidarViewSpace(_area(), DROP)
+    fn = Recorder(_bump(np.array([0.9, -0.3]), 0.1))
+    fixed = np.array([[0.9, 0.0], [0.5, 0.4]])
+    res = search_view(space, fn, fixed_params=fixed, fixed_values=[0.5, 2.0], max_evaluations=20)
+    assert not any(np.allclose(p, f) for p in fn.params for f in fixed)  # not predicted
+    assert res.n_evaluations == len(fn.params) <= 20
+    np.testing.assert_array_equal(res.fixed_voa, [0.5, 2.0])
+    assert res.from_fixed and res.best_fixed_index == 1 and res.voa == 2.0  # nothing beats it
+    # A surrogate that is off by a bump: the exact re-scoring decides.
+    exact = Recorder(_bump(np.array([0.9, -0.3]), 0.1))
+    sur = Recorder(lambda p: _bump(np.array([0.9, -0.3]), 0.1)(p) + 0.3 * p[:, 0])
+    res = search_view(space, sur, fixed_params=fixed, exact_objective=exact, n_exact=2,
+                      max_evaluations=40, seed=0)  # fmt: skip
+    assert len(exact.params) == 2 + 2  # the surrogate-scored fixed set and the two best
+    assert res.voa == pytest.approx(float(exact.fn(res.params[None])[0]))
+    assert res.voa >= res.best_fixed_voa
+    np.testing.assert_allclose(res.fixed_voa, exact.fn(fixed))
+    assert res.n_evaluations == len(sur.params) + len(exact.params)
+
+
+def test_search_depth_view_on_a_depth_model(mug) -> None:  # type: ignore[no-untyped-def]
+    from types import SimpleNamespace
+
+    intr = CameraIntrinsics(width=64, height=36, fx=45.0, fy=45.0, cx=32.1, cy=17.9)
+    base = _arm_base()
+    cfg = depth_camera_configs([0.5, 0.0, 0.0], intr, k=3, n_samples=4000, seed=0,
+                               base_pose=base, d_max=0.8, d_min=0.2)  # fmt: skip
+    n = 8
+    tp = _object_poses(n, 7)
+    gamma = np.random.default_rng(8).uniform(0, 1, (n, 5))
+    iou = simlib.get("depth_iou")
+    obs = downsample_depth(predict_depth(mug, tp, cfg.camera_poses, intr), 2)
+    stack = np.stack([iou.matrix(o, o) for o in obs]).astype(np.float32)
+    model = SimpleNamespace(
+        sensor_type="depth", mesh=mug, pose_transforms=tp, grasp_scores=gamma, n_poses=n,
+        intrinsics=intr, downsample=2, lidar=None, table_z=0.0, poi=np.array([0.5, 0.0, 0.0]),
+        sensor_joints=cfg.joints, sensor_poses=cfg.camera_poses,
+        similarity={"depth_iou": stack}, similarity_params={"depth_iou": {}},
+        similarity_function=lambda name: simlib.get(name),
+        spec={"sensor": {"arm": {"base_xyz": [0.5, -0.45, 0.0], "base_yaw": np.pi / 2,
+                                 "camera_offset": DEFAULT_CAMERA_OFFSET.tolist()}}},
+    )  # fmt: skip
+    belief = np.full(n, 1.0 / n)
+    res = search_depth_view(model, "depth_iou", belief, max_evaluations=20, seed=0)
+    np.testing.assert_array_equal(res.fixed_voa, voa_all(belief, gamma, stack))
+    assert res.voa >= res.best_fixed_voa
+    arm_limits_from_model(model).check_joints(res.params, res.sensor_pose)
+    # The reported VOA is the exact model's: the observations the actor would predict.
+    exact = PredictedVoa.from_model(model, "depth_iou", belief)
+    assert res.voa == pytest.approx(float(exact(res.sensor_pose[None])[0]), abs=1e-12)
+    pred = predicted_observations(model, res.sensor_pose)
+    assert pred.shape == (n, 18, 32)
