@@ -185,6 +185,16 @@ def _connect(cl: Client) -> None:
     cl.new("r")
 
 
+def _wait_rtde_q(cl: Client, q, atol: float = 1e-9) -> None:
+    """RTDEReceiveInterface's cache trails the controller by a package or two."""
+    deadline = time.monotonic() + 5.0
+    got = cl.call("r", "getActualQ")
+    while not np.allclose(got, q, atol=atol) and time.monotonic() < deadline:
+        time.sleep(0.02)
+        got = cl.call("r", "getActualQ")
+    np.testing.assert_allclose(got, q, atol=atol)
+
+
 def test_connect_movej_blocking_and_stop_script(ctl, client):
     _connect(client)
     assert client.call("c", "isConnected") is True
@@ -194,9 +204,13 @@ def test_connect_movej_blocking_and_stop_script(ctl, client):
     assert any(p.startswith("def rtde_control():") for p in ctl.programs_received)
     assert client.call("c", "moveJ", Q_A, 1.05, 1.4) is True
     np.testing.assert_allclose(ctl.state().actual_q, Q_A, atol=1e-9)
-    np.testing.assert_allclose(client.call("r", "getActualQ"), Q_A, atol=1e-9)
-    # reconnect: new connections, the program uploaded again, and it moves again
+    _wait_rtde_q(client, Q_A)
+    # reconnect: new connections, the program uploaded again, and it moves again. (disconnect
+    # first: a bare reconnect() races ur_rtde's own receive thread, which then reads a closed
+    # socket, "available: Bad file descriptor", and the client process dies now and then.)
     n_programs = len(ctl.programs_received)
+    client.call("c", "disconnect")
+    assert client.call("c", "isConnected") is False
     assert client.call("c", "reconnect") is True
     assert len(ctl.programs_received) == n_programs + 1
     assert client.call("c", "isProgramRunning") is True
@@ -250,16 +264,21 @@ def test_speedj_then_speed_stop(ctl, client):
     _connect(client)
     assert client.call("c", "moveJ", Q_HOME, 1.05, 1.4) is True
     qd = [0.2, 0.0, 0.0, 0.0, 0.0, -0.1]
+    t0 = ctl.state().timestamp
     assert client.call("c", "speedJ", qd, 0.5, 0.0) is True
-    time.sleep(1.5)
-    st = ctl.state()
-    np.testing.assert_allclose(st.target_qd, qd, atol=1e-9)  # reached in 0.4 s at 0.5 rad/s^2
+    # the ramp takes 0.4 s (simulated) at 0.5 rad/s^2; wait for 1 s of simulated time
+    st = ctl.wait_until(lambda s: s.timestamp > t0 + 1.0, TIMEOUT, "1 s of speedJ")
+    np.testing.assert_allclose(st.target_qd, qd, atol=1e-9)
     client.call("c", "speedStop", 2.0)
-    time.sleep(0.5)
-    st2 = ctl.state()
-    np.testing.assert_allclose(st2.actual_qd, 0.0, atol=1e-9)
+    t1 = ctl.state().timestamp
+    st2 = ctl.wait_until(
+        lambda s: s.timestamp > t1 + 0.3 and not np.any(s.actual_qd), TIMEOUT, "the stop"
+    )
     moved = st2.actual_q - Q_HOME
-    assert moved[0] > 0.15 and moved[5] < -0.07
+    # base at 0.2 rad/s for (t1 - t0) minus the ramps; wrist 3 at half that speed, backwards
+    expect = 0.2 * (t1 - t0 - 0.4) + 0.2 * 0.4 / 2 + 0.2**2 / (2 * 2.0)
+    assert moved[0] == pytest.approx(expect, abs=0.02)
+    assert moved[5] == pytest.approx(-moved[0] / 2, abs=1e-6)
     np.testing.assert_allclose(moved[1:5], 0.0, atol=1e-9)
     assert client.call("c", "isProgramRunning") is True
 
@@ -274,7 +293,8 @@ def test_servoj_500hz_for_2s(ctl, client):
     assert out["wall"] >= 1.99  # 1000 servoJ calls paced by initPeriod/waitPeriod
     assert st.timestamp - n_frames > 1.0  # the simulated clock ran (slower under load)
     # the arm followed the servo target: it ends at (near) the last commanded point
-    np.testing.assert_allclose(st.actual_q, out["last"], atol=2e-3)
+    # servoStop decelerates from the last servo speed (<= 0.32 rad/s): a few mrad further on
+    np.testing.assert_allclose(st.actual_q, out["last"], atol=1e-2)
     assert abs(st.actual_q[0] - Q_HOME[0]) < 0.11
     assert client.call("c", "isProgramRunning") is True
     assert client.call("c", "moveJ", Q_HOME, 1.05, 1.4) is True

@@ -467,10 +467,13 @@ class _Call(_Node):
             k: _copy(v.ev(fr)) for k, v in self.kwargs.items()
         }
 
-    def ev(self, fr: _Frame) -> Any:  # only for untimed built-ins and RPC calls
+    def ev(self, fr: _Frame) -> Any:  # untimed: built-ins, RPC calls and pure user functions
         args, kwargs = self._args(fr)
         if self.obj is not None:
             return _rpc_call(fr, self.obj, self.name, args, self.line)
+        func = fr.vm.functions.get(self.name)
+        if func is not None:
+            return fr.vm.call_user_plain(fr.thread, func, args, kwargs, self.line)
         return fr.vm.call_builtin(fr, self.name, args, kwargs, self.line)
 
     def gev(self, fr: _Frame) -> Gen:
@@ -557,6 +560,9 @@ class _ExprStmt(_Stmt):
         else:
             self.expr.ev(fr)
 
+    def exec(self, fr: _Frame) -> None:
+        self.expr.ev(fr)
+
 
 class _Assign(_Stmt):
     __slots__ = ("name", "index", "value", "scope")
@@ -568,6 +574,12 @@ class _Assign(_Stmt):
 
     def run(self, fr: _Frame) -> Gen:
         v = (yield from self.value.gev(fr)) if self.value.timed else self.value.ev(fr)
+        self._store(fr, v)
+
+    def exec(self, fr: _Frame) -> None:
+        self._store(fr, self.value.ev(fr))
+
+    def _store(self, fr: _Frame, v: Any) -> None:
         v = _copy(v)
         if self.index is not None:
             target = _Name(self.name, self.line).ev(fr)
@@ -606,6 +618,14 @@ class _If(_Stmt):
         if self.orelse is not None:
             yield from _run_block(self.orelse, fr)
 
+    def exec(self, fr: _Frame) -> None:
+        for cond, body in self.branches:
+            if _truth(cond.ev(fr), f"line {cond.line}: if"):
+                _exec_block(body, fr)
+                return
+        if self.orelse is not None:
+            _exec_block(self.orelse, fr)
+
 
 class _While(_Stmt):
     __slots__ = ("cond", "body")
@@ -628,6 +648,22 @@ class _While(_Stmt):
                 )
             try:
                 yield from _run_block(self.body, fr)
+            except _Break:
+                return
+            except _Continue:
+                continue
+
+    def exec(self, fr: _Frame) -> None:
+        th = fr.thread
+        while _truth(self.cond.ev(fr), f"line {self.cond.line}: while"):
+            th.iterations += 1
+            if th.iterations > INFINITE_LOOP_ITERATIONS:
+                raise URScriptRuntimeError(
+                    f"line {self.line}: Infinite loop detected (thread '{th.name}' used no "
+                    "time in its frame)"
+                )
+            try:
+                _exec_block(self.body, fr)
             except _Break:
                 return
             except _Continue:
@@ -665,10 +701,42 @@ class _Simple(_Stmt):
             else:
                 yield from fr.vm.join(h, fr.thread, self.line)
 
+    def exec(self, fr: _Frame) -> None:
+        for _ in self.run(fr):  # never a join here (a join makes the function timed)
+            raise AssertionError("a pure function used time")
+
 
 def _run_block(body: list[_Stmt], fr: _Frame) -> Gen:
     for st in body:
         yield from st.run(fr)
+
+
+def _exec_block(body: list[_Stmt], fr: _Frame) -> None:
+    for st in body:
+        st.exec(fr)  # type: ignore[attr-defined]
+
+
+def _stmts_timed(stmts: list[_Stmt]) -> bool:
+    """True if running ``stmts`` may use time (after :func:`_resolve_timed`)."""
+    for st in stmts:
+        if isinstance(st, _ExprStmt) and st.expr.timed:
+            return True
+        if isinstance(st, _Assign) and (
+            st.value.timed or (st.index is not None and st.index.timed)
+        ):
+            return True
+        if isinstance(st, _If) and (
+            any(c.timed or _stmts_timed(b) for c, b in st.branches)
+            or (st.orelse is not None and _stmts_timed(st.orelse))
+        ):
+            return True
+        if isinstance(st, _While) and (st.cond.timed or _stmts_timed(st.body)):
+            return True
+        if isinstance(st, _Simple) and (
+            st.kind == "join" or (st.expr is not None and st.expr.timed)
+        ):
+            return True
+    return False
 
 
 @dataclass
@@ -678,6 +746,8 @@ class _Func:
     body: list[_Stmt]
     is_thread: bool
     line: int
+    #: No statement uses time: called without the generator machinery (much faster).
+    pure: bool = False
 
 
 # --- parser --------------------------------------------------------------------------------
@@ -882,9 +952,8 @@ class _Parser:
         node = self._atom()
         while self.at("op", "["):
             t = self.next()
-            idx = self.expr()
-            self.expect("op", "]")
-            node = _Index(node, idx, t.line)
+            for idx in self._items("]"):  # m[i, j] is row i, column j of a matrix
+                node = _Index(node, idx, t.line)
         return node
 
     def _items(self, close: str) -> list[_Node]:
@@ -966,7 +1035,10 @@ def _resolve_timed(node: Any, functions: dict[str, _Func]) -> bool:
         if node.obj is not None:
             node.timed = any(args_timed)
         else:
-            node.timed = node.name in functions or node.name in TIMED_BUILTINS or any(args_timed)
+            f = functions.get(node.name)
+            node.timed = (
+                (f is not None and not f.pure) or node.name in TIMED_BUILTINS or any(args_timed)
+            )
         return node.timed
     if isinstance(node, _ListLit):
         node.timed = any([_resolve_timed(i, functions) for i in node.items])
@@ -1170,6 +1242,34 @@ class VMProgram:
             raise URScriptRuntimeError(f"line {line}: {func.name} has no parameter {kwargs}")
         try:
             yield from _run_block(func.body, fr)
+        except _Return as r:
+            return r.value
+        return None
+
+    def call_user_plain(
+        self, caller: _UThread, func: _Func, args: list[Any], kwargs: dict[str, Any], line: int
+    ) -> Any:
+        """Call a pure function (no statement uses time) without generators."""
+        if func.is_thread:
+            raise URScriptRuntimeError(f"line {line}: '{func.name}' is a thread: use run")
+        params = func.params
+        if len(args) > len(params):
+            raise URScriptRuntimeError(f"line {line}: too many arguments to {func.name}")
+        fr = _Frame(self, caller, False)
+        loc = fr.locals
+        for (pname, _default), value in zip(params, args):
+            loc[pname] = value
+        for pname, default in params[len(args) :]:
+            if pname in kwargs:
+                loc[pname] = kwargs.pop(pname)
+            elif default is not None:
+                loc[pname] = default.ev(fr)
+            else:
+                raise URScriptRuntimeError(f"line {line}: {func.name} needs '{pname}'")
+        if kwargs:
+            raise URScriptRuntimeError(f"line {line}: {func.name} has no parameter {kwargs}")
+        try:
+            _exec_block(func.body, fr)
         except _Return as r:
             return r.value
         return None
@@ -1987,10 +2087,21 @@ def compile_vm_program(text: str) -> VMProgram:
         f = p.functions.get(run.name)
         if f is None or not f.is_thread:
             raise URScriptCompileError(f"'{run.name}' is not a thread", run.line, run.name, name)
-    _walk_stmts(body, p.functions)
+    # Purity by fixed point: start optimistic, drop every function that may use time.
     for f in p.functions.values():
-        _walk_stmts(f.body, p.functions)
-        for _, d in f.params:
-            if d is not None:
-                _resolve_timed(d, p.functions)
+        f.pure = not f.is_thread
+    changed = True
+    while changed:
+        changed = False
+        for f in p.functions.values():
+            _walk_stmts(f.body, p.functions)
+            for _, d in f.params:
+                if d is not None:
+                    _resolve_timed(d, p.functions)
+            if f.pure and (
+                _stmts_timed(f.body) or any(d is not None and d.timed for _, d in f.params)
+            ):
+                f.pure = False
+                changed = True
+    _walk_stmts(body, p.functions)
     return VMProgram(name, kind, text, body, p.functions)
