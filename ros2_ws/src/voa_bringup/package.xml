@@ -8,6 +8,7 @@
   <license>BSD-3-Clause</license>
   <exec_depend>voa_actor</exec_depend>
   <exec_depend>voa_core</exec_depend>
+  <exec_depend>voa_drivers</exec_depend>
   <exec_depend>voa_helper</exec_depend>
   <exec_depend>voa_interfaces</exec_depend>
   <exec_depend>voa_recording</exec_depend>
@@ -17,6 +18,10 @@
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>rviz2</exec_depend>
   <!-- the arm models in RViz (lab.launch.py starts them when installed) -->
   <exec_depend>robot_state_publisher</exec_depend>

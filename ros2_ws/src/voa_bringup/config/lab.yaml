@@ -34,7 +34,12 @@
       max_joint_acc: 1.4         # rad/s^2
 /**/voa_actor:
   ros__parameters:
-    execution: ur
+    execution: ur                # lab.launch.py execution:=dry_run plans and checks, sends nothing
+    # The actor arm's base frame in world (x, y, z in m, yaw in rad about world z; world = the
+    # table surface, docs/lab.md "The cell"): MEASURE it. The default puts the base 0.45 m on
+    # the -y side of the world origin, x axis along world +y; the specs drop at (0.5, 0).
+    # The TCP is not here: config/grippers/<gripper>.yaml, one file per finger mounting.
+    base_in_world: [0.0, -0.45, 0.0, 1.5707963267948966]
     script_port: 30002
     rtde_port: 30004
     dashboard_port: 29999

@@ -1,17 +1,27 @@
 """The lab: the LDS-01 (or the depth camera), the helper, the actor on the real UR5e + 2FG7.
 
     ros2 launch voa_bringup lab.launch.py object:=mug sensor:=lidar \
-        robot_ip:=<actor controller> gripper_ip:=<compute box> [rviz:=true] [namespace:=cell1]
+        robot_ip:=<actor controller> gripper_ip:=<compute box> [execution:=dry_run] \
+        [data_dir:=~/voa_data] [bag:=<folder>] [rviz:=true] [namespace:=cell1]
 
 The robot must be in remote-control mode (docs/lab.md). robot_ip and gripper_ip have no
-default on purpose. The node parameters are the files of
-``voa_bringup.params.parameter_files("lab", ...)``; a missing parameter file or artifact stops
-the launch with an error.
+default on purpose. ``execution:=dry_run`` plans and checks every grasp and sends nothing to the
+arm or the gripper (``ur``, the default, executes). The bag is a new folder
+``<data_dir>/<UTC time>_<object>_<sensor>`` for every launch (``bag:=`` names one; an existing
+one stops the launch before any node starts), and ``<data_dir>/session.yaml`` tells the
+operator's ``voa lab`` commands what runs. The node parameters are the files of
+``voa_bringup.params.parameter_files("lab", ..., gripper=<the artifact's gripper>)``: the
+actor's TCP is the one of the 2FG7 finger mounting the artifact was built for
+(``config/grippers/``). A missing parameter file or artifact, or an artifact built for a
+gripper the lab does not have, stops the launch with an error.
 """
 
 import math
 import os
+import time
+from pathlib import Path
 
+import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, GroupAction, OpaqueFunction
@@ -20,7 +30,14 @@ from launch.substitutions import Command, LaunchConfiguration
 from launch_ros.actions import Node, PushRosNamespace
 from launch_ros.parameter_descriptions import ParameterValue
 
-from voa_bringup.params import check_artifact, node_parameters, parameter_files
+from voa_bringup.lab_session import default_data_dir, new_bag_path, write_session
+from voa_bringup.params import (
+    ParameterFileError,
+    artifact_gripper,
+    check_artifact,
+    node_parameters,
+    parameter_files,
+)
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD
 
 #: Seconds before a sensor driver that exited is started again (the device may be replugging).
@@ -78,18 +95,67 @@ def _nodes(context, *_args, **_kwargs):
     )
     # Raised here, the error ends the launch before any node starts (no half-configured graph).
     # Each node gets its sections as a dict (node_parameters): that holds in a namespace too.
-    files = [str(f) for f in parameter_files("lab", obj, sensor, os.path.join(share, "config"))]
     artifact = str(check_artifact(artifact, obj, sensor))
+    gripper = artifact_gripper(artifact)
+    config = Path(share) / "config"
+    files = [str(f) for f in parameter_files("lab", obj, sensor, config, gripper=gripper)]
+    extra = LaunchConfiguration("params_file").perform(context)
+    if extra:
+        # The operator's overrides (a copy of lab.yaml's sections), applied after the shipped
+        # files: a missing file is an error, as for the shipped ones.
+        if not Path(extra).expanduser().is_file():
+            raise ParameterFileError(f"params_file:={extra}: no such file")
+        files.append(str(Path(extra).expanduser().absolute()))
+    execution = LaunchConfiguration("execution").perform(context)
+    if execution not in ("ur", "dry_run"):
+        raise ParameterFileError(f"execution:={execution!r}: use ur or dry_run")
     robot = {
         "robot_host": LaunchConfiguration("robot_ip").perform(context),
         "gripper_host": LaunchConfiguration("gripper_ip").perform(context),
+        "execution": execution,
     }
+    record = LaunchConfiguration("record").perform(context).lower() in ("true", "1", "yes")
+    data_dir = default_data_dir(LaunchConfiguration("data_dir").perform(context))
+    bag_arg = LaunchConfiguration("bag").perform(context)
+    bag = Path(bag_arg).expanduser().absolute() if bag_arg else new_bag_path(data_dir, obj, sensor)
+    if record and bag.exists() and (not bag.is_dir() or any(bag.iterdir())):
+        raise ParameterFileError(
+            f"bag:={bag} exists: name a new folder or leave bag:= out (a new folder under "
+            f"data_dir {data_dir} for every launch)"
+        )
+    namespace = LaunchConfiguration("namespace").perform(context)
+    lab_info = {
+        "setup": "lab",
+        "object_id": obj,
+        "sensor_type": sensor,
+        "artifact_dir": str(Path(artifact).expanduser().absolute()),
+        "gripper": gripper,
+        "execution": execution,
+    }
+    write_session(
+        data_dir,
+        {
+            **lab_info,
+            "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "bag": str(bag) if record else "",
+            "namespace": namespace,
+            "robot_ip": robot["robot_host"],
+            "gripper_ip": robot["gripper_host"],
+            "parameter_files": files,
+        },
+    )
+    lidar = node_parameters(files, "lds01_driver")
+    port = LaunchConfiguration("lidar_port").perform(context)
+    if port:
+        lidar["port"] = port
     sensor_node = (
         Node(
             package="voa_helper",
             executable="lds01_driver",
             name="lds01_driver",
-            parameters=[node_parameters(files, "lds01_driver")],
+            # The one LDS-01 driver of the cell: do not start another on the same port (it is
+            # opened exclusively; a second driver would fail and retry).
+            parameters=[lidar],
             # A dead reader thread ends the driver with exit code 2: start it again.
             respawn=True,
             respawn_delay=SENSOR_RESPAWN_DELAY_S,
@@ -127,7 +193,7 @@ def _nodes(context, *_args, **_kwargs):
             package="voa_recording",
             executable="recorder",
             name="voa_recorder",
-            parameters=[{"output": LaunchConfiguration("bag").perform(context)}],
+            parameters=[{"output": str(bag), "lab_info": yaml.safe_dump(lab_info)}],
             condition=IfCondition(LaunchConfiguration("record")),
             output="screen",
         ),
@@ -142,7 +208,6 @@ def _nodes(context, *_args, **_kwargs):
         ),
         *_arm_state_publishers(share, files),
     ]
-    namespace = LaunchConfiguration("namespace").perform(context)
     return [GroupAction([PushRosNamespace(namespace), *nodes])] if namespace else nodes
 
 
@@ -154,8 +219,33 @@ def generate_launch_description():
             DeclareLaunchArgument("artifact_dir", default_value=""),
             DeclareLaunchArgument("robot_ip", description="actor UR5e controller address"),
             DeclareLaunchArgument("gripper_ip", description="OnRobot Compute Box address"),
+            DeclareLaunchArgument(
+                "execution",
+                default_value="ur",
+                description="ur (execute on the arm) or dry_run (plan and check, send nothing)",
+            ),
+            DeclareLaunchArgument(
+                "lidar_port",
+                default_value="",
+                description="LDS-01 serial port (default lab.yaml's /dev/lds01, the udev link)",
+            ),
+            DeclareLaunchArgument(
+                "params_file",
+                default_value="",
+                description="YAML of /**/<node> sections applied after the shipped files",
+            ),
             DeclareLaunchArgument("record", default_value="true"),
-            DeclareLaunchArgument("bag", default_value="voa_lab_bag"),
+            DeclareLaunchArgument(
+                "data_dir",
+                default_value="",
+                description="folder of the day's bags and session.yaml (default $VOA_DATA_DIR "
+                "or ~/voa_data)",
+            ),
+            DeclareLaunchArgument(
+                "bag",
+                default_value="",
+                description="bag folder to create (default <data_dir>/<UTC time>_<obj>_<sensor>)",
+            ),
             DeclareLaunchArgument("rviz", default_value="false", description="start rviz2"),
             DeclareLaunchArgument(
                 "namespace",

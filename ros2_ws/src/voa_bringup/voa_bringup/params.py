@@ -7,7 +7,10 @@ with the files named here, in this order (a later file overrides an earlier one)
 2. ``config/objects/<object>_<sensor>.yaml``: the update function and the sensing cost;
 3. simulation only: ``config/objects/sim/<object>_<sensor>.yaml``: the simulated gripper's TCP
    (the actor's ``tcp_offset``; the simulator picks the gripper from the artifact, and a test
-   checks each literal against the simulator's own ``tcp_offset``).
+   checks each literal against the simulator's own ``tcp_offset``);
+   lab only: ``config/grippers/<gripper>.yaml``: the lab gripper's TCP for the finger mounting
+   the artifact was built for (``gripper.name`` of its ``model.yaml``: the 2FG7 with fingers
+   inward or outward). One file per mounting, the one source of the lab TCP.
 
 Callers add only what must differ per run (``artifact_dir``, output paths, test ports and
 timeouts) as overrides. A missing file or artifact is an error, never a warning.
@@ -21,10 +24,12 @@ from typing import Any
 import yaml
 
 __all__ = [
+    "LAB_GRIPPERS",
     "OBJECTS",
     "SENSORS",
     "SETUPS",
     "ParameterFileError",
+    "artifact_gripper",
     "check_artifact",
     "config_dir",
     "node_parameters",
@@ -36,6 +41,9 @@ __all__ = [
 OBJECTS = ("mug", "marker", "spray_flask", "mouse", "endstop_holder")
 SENSORS = ("lidar", "depth")
 SETUPS = ("sim", "lab")
+#: The lab's gripper mountings (spec ``gripper.name``): the OnRobot 2FG7 with its fingers
+#: mounted inward (1-39 mm) or outward (35-73 mm); each has ``config/grippers/<name>.yaml``.
+LAB_GRIPPERS = ("onrobot_2fg7_inward", "onrobot_2fg7")
 
 
 class ParameterFileError(FileNotFoundError):
@@ -55,7 +63,11 @@ def config_dir() -> Path:
 
 
 def parameter_files(
-    setup: str, object_name: str, sensor: str, config: Path | None = None
+    setup: str,
+    object_name: str,
+    sensor: str,
+    config: Path | None = None,
+    gripper: str | None = None,
 ) -> list[Path]:
     """The YAML files of ``setup`` ("sim" or "lab") for ``object_name`` seen by ``sensor``.
 
@@ -65,6 +77,9 @@ def parameter_files(
     object_name : object id, e.g. "mug" (one of the files in ``config/objects``).
     sensor : "lidar" or "depth".
     config : the config folder; default :func:`config_dir`.
+    gripper : lab only: the artifact's gripper (:func:`artifact_gripper`); adds
+        ``config/grippers/<gripper>.yaml`` (the lab TCP of that finger mounting). A gripper
+        the lab does not have is an error naming the ones it has.
 
     Returns
     -------
@@ -83,6 +98,14 @@ def parameter_files(
     files = [root / f"{setup}.yaml", root / "objects" / f"{stem}.yaml"]
     if setup == "sim":
         files.append(root / "objects" / "sim" / f"{stem}.yaml")
+    elif gripper is not None:
+        if gripper not in LAB_GRIPPERS:
+            raise ParameterFileError(
+                f"the artifact of {stem} was built for the gripper {gripper!r}, which the lab "
+                f"does not have (lab grippers: {', '.join(LAB_GRIPPERS)}): build the lab "
+                f"artifact, `voa prepare {stem}_2fg7 --out <folder>` (docs/lab.md)"
+            )
+        files.append(root / "grippers" / f"{gripper}.yaml")
     missing = [f for f in files if not f.is_file()]
     if missing:
         have = sorted(p.stem for p in (root / "objects").glob("*.yaml"))
@@ -121,6 +144,19 @@ def check_artifact(
                 f"artifact_dir of {object_name}_{sensor}"
             )
     return p
+
+
+def artifact_gripper(path: str | Path) -> str:
+    """The gripper name an artifact was built for (``gripper.name`` of its ``model.yaml``)."""
+    meta_path = Path(path).expanduser() / "model.yaml"
+    try:
+        meta = yaml.safe_load(meta_path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ParameterFileError(f"{meta_path}: unreadable ({exc})") from exc
+    g = meta.get("gripper") if isinstance(meta, dict) else None
+    if not isinstance(g, dict) or not isinstance(g.get("name"), str):
+        raise ParameterFileError(f"{meta_path}: no gripper.name")
+    return str(g["name"])
 
 
 def node_parameters(files: list[Path] | list[str], node: str) -> dict[str, Any]:

@@ -3,7 +3,9 @@
 Each bag is a dataset bag (``/voa/dataset/observation``, or ``/voa/assistance`` paired with
 ``/voa/sim/true_pose``; see :mod:`voa_core.evaluation`), an episode bag (``/voa/grasp_outcome``)
 or both. The artifact of a dataset is the ``--artifact`` whose object id and sensor type match
-the bag's observations, else the ``artifact_dir`` named in the dataset's description. Several
+the bag's observations, else the ``artifact_dir`` named in the dataset's description or, for a
+lab bag, in its ``voa_lab`` metadata (``lab.launch.py`` writes it; the true poses of a lab bag
+are the operator's ``voa lab label`` messages on ``/voa/sim/true_pose``). Several
 bags of the same artifact are pooled. Writes ``DIR/report.md``, ``DIR/tables.json`` and
 ``DIR/plots/`` (:mod:`voa_core.report`).
 
@@ -73,6 +75,11 @@ def _bag_kind(path: Path) -> tuple[set[str], dict[str, Any], tuple[str, str] | N
     info: dict[str, Any] = {}
     if "voa_dataset" in r.custom_data():
         info = yaml.safe_load(r.custom_data()["voa_dataset"]) or {}
+    if "voa_lab" in r.custom_data():
+        # A lab bag (lab.launch.py's recorder) names its object, sensor and artifact_dir.
+        lab = yaml.safe_load(r.custom_data()["voa_lab"]) or {}
+        if isinstance(lab, dict):
+            info = {**lab, **info}
     first: tuple[str, str] | None = None
     want = [
         t for t in (DATASET_INFO_TOPIC, DATASET_OBSERVATION_TOPIC, ASSISTANCE_TOPIC) if t in topics
@@ -163,6 +170,10 @@ def evaluate(
         topics, info, first = _bag_kind(b)
         if GRASP_OUTCOME_TOPIC in topics:
             episode_bags.append(b)
+            lab_key = (str(info.get("object_id", "")), str(info.get("sensor_type", "")))
+            if info.get("artifact_dir") and lab_key not in models:
+                # An episode bag that names its artifact: the episode statistics use it too.
+                models[lab_key] = load_artifact(info["artifact_dir"])
         is_dataset = DATASET_OBSERVATION_TOPIC in topics or (
             ASSISTANCE_TOPIC in topics and TRUE_POSE_TOPIC in topics
         )

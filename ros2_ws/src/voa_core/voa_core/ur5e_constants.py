@@ -45,5 +45,7 @@ MENAGERIE_UR5E_HOME_Q: tuple[float, float, float, float, float, float] = (
 )
 
 #: The actor arm's ``base`` in ``world``: (x, y, z) m and yaw rad: 0.45 m on the -y side of the
-#: drop point (the world origin), turned so that its x axis points along world +y.
+#: world origin, turned so that its x axis points along world +y. The drop point is not the
+#: origin: every shipped spec drops at ``drop_point`` (0.5, 0), 0.67 m from this base (the lab
+#: sets its measured base in ``lab.yaml``; ``scripts/lab_cell_figure.py`` draws both, #26).
 DEFAULT_ACTOR_BASE_IN_WORLD: tuple[float, float, float, float] = (0.0, -0.45, 0.0, math.pi / 2)

@@ -34,7 +34,8 @@ fails. Never a silent loss.
 
 Parameters: ``output`` (str, bag directory; default ``voa_<UTC time>``), ``topics`` (string
 array), ``segment_seconds`` (s), ``discovery_period`` (s), ``storage`` (``mcap`` only),
-``min_free_mb`` (MB = 10^6 bytes; default 100).
+``min_free_mb`` (MB = 10^6 bytes; default 100), ``lab_info`` (YAML text stored as the bag's
+``custom_data`` ``voa_lab``: what ``voa evaluate`` needs to find the artifact of a lab bag).
 """
 
 from __future__ import annotations
@@ -225,8 +226,18 @@ class RecorderNode(Node):
                 errno.ENOSPC,
                 f"only {free:.1f} MB free for {output}, min_free_mb is {self.min_free_mb:g}",
             )
+        # A YAML mapping stored as custom_data["voa_lab"] of metadata.yaml (lab.launch.py: the
+        # object, sensor and artifact_dir, so `voa evaluate` finds the artifact from the bag).
+        lab_info = str(
+            p("lab_info", "", _desc("YAML stored as metadata custom_data voa_lab")).value
+        )
         self.typestore = make_typestore()
-        self.writer = SegmentedBagWriter(output, segment_seconds=seg, typestore=self.typestore)
+        self.writer = SegmentedBagWriter(
+            output,
+            segment_seconds=seg,
+            typestore=self.typestore,
+            custom_data={"voa_lab": lab_info} if lab_info else None,
+        )
         self._subs: dict[str, Any] = {}
         self._matched: dict[str, int] = {}
         self.dropped_unknown: set[str] = set()
