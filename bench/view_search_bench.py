@@ -11,18 +11,23 @@ Cases
 lidar   ``search_view`` over the laser positions of a 1.2 m x 1.2 m reachable area around the
         drop point minus the drop area (disc 0.15 m) and the actor's base (disc 0.25 m), beam
         height 0.03 m, LDS-01 scans predicted on demand (embree, culled to the object's bounding
-        sphere), tau2 (``lidar_exp_norm``). Starts from the fixed ring of 8 (0.4 m).
+        sphere), tau2 (``lidar_exp_norm``). Starts from the fixed ring of 8 (0.4 m), whose VOA
+        comes from the stored stack; 24 evaluations (``--lidar-evals``).
         Target: decision < 300 ms.
 depth   ``search_view`` over the helper UR5e's joints (joint limits, arm-safety box, link
         capsules clear of the table and of a keep-out capsule around the actor's base),
         160 x 90 depth images downsampled to 80 x 45, ``depth_iou`` (tau5). Starts from the
-        6 fixed configurations of ``depth_camera_configs``. Target: decision < 1.5 s.
+        6 fixed configurations of ``depth_camera_configs`` (VOA from the stored stack); 16
+        evaluations on the coarse surrogate (one ray per 4 x 4 pixels, ``--depth-coarse 2``)
+        and the best 2 re-scored exactly (``--depth-exact``). Target: decision < 1.5 s.
 
 Both are compared with the fixed-set decision of the same problem in the same run: VOA of every
 fixed configuration from the precomputed similarity stack (``voa_all``) and its argmax, what
 the helper does today. The decision time of the search is everything a node would do per
 belief: building the objective (support of the belief, the ray intersector) and the search.
-Each is the best of ``--repeats`` runs (the machine is shared). Both report the VOA reached.
+Each is the best of ``--repeats`` runs (the machine is shared; the CPU time of that run is
+printed too, the figure an idle machine would show as wall time). Both report the VOA reached.
+The pass/fail is on the wall time.
 
 OpenBLAS threads: the similarity matrices are small (256 x 256), where OpenBLAS's threads only
 synchronise; on a loaded 2-core machine a 64 x 360 Gram product took 8-20 ms with 2 threads
@@ -31,7 +36,7 @@ environment sets it (``--blas-threads`` to choose).
 
 Usage::
 
-    .venv/bin/python bench/view_search_bench.py              # both cases (~1 min)
+    .venv/bin/python bench/view_search_bench.py              # both cases (~30 s)
     .venv/bin/python bench/view_search_bench.py --quick      # one repeat
     .venv/bin/python bench/view_search_bench.py --lidar-evals 48 --depth-evals 24
 
@@ -175,7 +180,7 @@ def lidar_case(pb: dict, evals: int, repeats: int) -> bool:  # type: ignore[type
     return t_search < LIDAR_TARGET_S
 
 
-def depth_case(pb: dict, evals: int, n_exact: int, repeats: int) -> bool:  # type: ignore[type-arg]
+def depth_case(pb: dict, evals: int, n_exact: int, repeats: int, coarse: int = 2) -> bool:  # type: ignore[type-arg]
     mesh, tp, gamma, belief = pb["mesh"], pb["tp"], pb["gamma"], pb["belief"]
     sim = simlib.get("depth_iou")
     intr = CameraIntrinsics(
@@ -202,7 +207,7 @@ def depth_case(pb: dict, evals: int, n_exact: int, repeats: int) -> bool:  # typ
 
     def search():  # type: ignore[no-untyped-def]
         fn = PredictedVoa(mesh, tp, gamma, belief, sim, sensor="depth", intrinsics=intr,
-                          downsample=2, coarse=True)  # fmt: skip
+                          downsample=2, coarse=coarse)  # fmt: skip
         v = voa_all(belief, gamma, stack)
         return search_view(space, fn, fixed_params=cfg.joints, fixed_values=v,
                            exact_objective=fn.exact(), n_exact=n_exact, max_evaluations=evals,
@@ -219,7 +224,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--lidar-evals", type=int, default=24)
     ap.add_argument("--depth-evals", type=int, default=16, help="coarse evaluations")
-    ap.add_argument("--depth-exact", type=int, default=1, help="exact re-scorings")
+    ap.add_argument("--depth-exact", type=int, default=2, help="exact re-scorings")
+    ap.add_argument("--depth-coarse", type=int, default=2, help="surrogate: 1 ray per (2k)^2 px")
     ap.add_argument("--blas-threads", default=None, help="OPENBLAS_NUM_THREADS (default 1)")
     ap.add_argument("--case", choices=("lidar", "depth", "all"), default="all")
     args = ap.parse_args(argv)
@@ -231,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.case in ("lidar", "all"):
         ok &= lidar_case(pb, args.lidar_evals, repeats)
     if args.case in ("depth", "all"):
-        ok &= depth_case(pb, args.depth_evals, args.depth_exact, repeats)
+        ok &= depth_case(pb, args.depth_evals, args.depth_exact, repeats, args.depth_coarse)
     return 0 if ok else 1
 
 

@@ -310,7 +310,7 @@ def _predict(
     intrinsics: CameraIntrinsics | None,
     downsample: int,
     caster: RayCaster | None = None,
-    coarse: bool = False,
+    coarse: int = 0,
 ) -> NDArray[np.float32]:
     rc = RayCaster(mesh) if caster is None else caster
     if sensor == "lidar":
@@ -324,10 +324,9 @@ def _predict(
             caster=rc,
         )
     assert intrinsics is not None
-    if coarse and downsample > 1:  # one ray per block: the search's cheap surrogate
-        return predict_depth_culled(
-            mesh, tp, tx, scale_intrinsics(intrinsics, downsample), caster=rc
-        )
+    if coarse > 0:  # one ray per block of (downsample * coarse)^2 pixels: a cheap surrogate
+        factor = min(int(downsample) * int(coarse), intrinsics.width, intrinsics.height)
+        return predict_depth_culled(mesh, tp, tx, scale_intrinsics(intrinsics, factor), caster=rc)
     if downsample <= 1:
         return predict_depth_culled(mesh, tp, tx, intrinsics, caster=rc)
     kk, rr, t = _depth_hits(rc, tp, tx, intrinsics)
@@ -403,7 +402,7 @@ class PredictedVoa:
         actor_belief: ArrayLike | None = None,
         log_space: bool = False,
         cache_size: int = 256,
-        coarse: bool = False,
+        coarse: int = 0,
         caster: RayCaster | None = None,
     ) -> None:
         if sensor not in ("lidar", "depth"):
@@ -435,9 +434,12 @@ class PredictedVoa:
         self.cache_size = int(cache_size)
         self._cache: OrderedDict[bytes, tuple[float, NDArray[np.float64]]] = OrderedDict()
         self._caster = RayCaster(mesh) if caster is None else caster
-        #: Depth with ``downsample > 1``: one ray per block at the block centre instead of
-        #: the block's half-valid mean (a cheaper approximation; see :meth:`exact`).
-        self.coarse = bool(coarse) and sensor == "depth" and self.downsample > 1
+        #: Depth only, ``coarse = k >= 1``: one ray per block of ``(downsample * k)^2``
+        #: pixels at its centre instead of the similarity input's half-valid means of
+        #: ``downsample^2`` pixels (a cheaper approximation for ranking; see :meth:`exact`).
+        self.coarse = int(coarse) if sensor == "depth" else 0
+        if self.coarse < 0:
+            raise ValueError(f"coarse must be >= 0, got {coarse!r}")
         self.n_computed = 0
 
     @classmethod
@@ -451,7 +453,7 @@ class PredictedVoa:
         log_space: bool = False,
         blocked_sector: tuple[float, float] | None = None,
         cache_size: int = 256,
-        coarse: bool = False,
+        coarse: int = 0,
     ) -> PredictedVoa:
         """The objective of an artifact (:class:`voa_core.artifact.ObjectModel`);
         ``similarity`` is an object or the name of one of the artifact's likelihoods."""
@@ -753,7 +755,7 @@ def search_view(
     fixed_params: ArrayLike | None = None,
     fixed_values: ArrayLike | None = None,
     exact_objective: Objective | None = None,
-    n_exact: int = 1,
+    n_exact: int = 2,
     cost: float | TravelCost | Callable[[NDArray[np.float64]], ArrayLike] | None = None,
     current_pose: ArrayLike | None = None,
     n_seed: int = 16,
@@ -789,7 +791,8 @@ def search_view(
     cost : float, TravelCost, callable ``poses (n, 4, 4) -> (n,)``, or None
         Sensing cost subtracted from the VOA (a TravelCost from ``current_pose``).
     n_seed : int
-        Uniform feasible samples of the initial spread.
+        Uniform feasible samples of the initial spread (at most half the budget left after
+        the fixed set).
     population : int
         Candidates per local-search iteration, shared by the active starts.
     n_starts : int
@@ -847,6 +850,7 @@ def search_view(
             fixed_voa[i], fixed_val[i] = sc.voa[j], sc.values[j]
     scored = fixed_ok & np.isfinite(fixed_voa)
     best_fixed = int(np.nanargmax(np.where(scored, fixed_val, np.nan))) if any(scored) else None
+    n_seed = min(int(n_seed), max(1, sc.left // 2))  # keep half the budget for refinement
     if n_seed:
         draws = _sample_feasible(
             space,
@@ -1067,7 +1071,7 @@ def search_depth_view(
     actor_belief: ArrayLike | None = None,
     log_space: bool = False,
     centring_weight: float = 0.0,
-    coarse: bool = True,
+    coarse: int = 1,
     objective: PredictedVoa | None = None,
     use_stored_fixed: bool = True,
     **search: Any,
@@ -1076,9 +1080,10 @@ def search_depth_view(
     configurations (``model.sensor_joints``); ``limits`` default
     :func:`arm_limits_from_model`. The result's ``params`` are the joints a ``movej`` takes.
 
-    ``coarse`` (default): the search scores candidates on one ray per downsampled pixel and
-    re-scores the best ``n_exact`` (default 1) with the exact model (full-resolution images,
-    half-valid-mean blocks), so the reported VOA is exact. ``use_stored_fixed``: as
+    ``coarse = k`` (default 1; 0 = exact throughout): the search scores candidates on one ray
+    per ``(downsample * k)^2`` pixels and re-scores the best ``n_exact`` (default 2) with the
+    exact model (full-resolution images, half-valid-mean blocks), so the reported VOA is
+    exact. ``use_stored_fixed``: as
     :func:`search_lidar_view`. Other keywords go to :func:`search_view`."""
     if model.sensor_type != "depth" or model.intrinsics is None:
         raise ValueError(f"search_depth_view needs a depth artifact, got {model.sensor_type!r}")
