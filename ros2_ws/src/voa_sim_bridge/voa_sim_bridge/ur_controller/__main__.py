@@ -3,9 +3,13 @@
 Example::
 
     python -m voa_sim_bridge.ur_controller --script-port 30002 --rtde-port 30004 \\
-        --dashboard-port 29999 --gripper-port 41414
+        --dashboard-port 29999 --gripper-port 41414 --arm mujoco
 
-Everything binds 127.0.0.1. The gripper is stepped by the controller's clock.
+Everything binds 127.0.0.1. The gripper is stepped by the controller's clock. URScript is also
+served on ``--extra-script-ports`` (default 30001 and 30003, as on the controller, where ur_rtde's
+control interface uploads its program), so ``ur_rtde`` clients work with their fixed ports.
+``--arm mujoco`` drives the MuJoCo UR5e (and the 2FG7 fingers) of a table world instead of the
+kinematic arm.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ import threading
 import numpy as np
 
 from ..twofg7_server import SimulatedTwoFG7
-from .arm_backend import KinematicArmBackend, KinematicGripperBackend
+from .arm_backend import ArmBackend, GripperBackend, KinematicArmBackend, KinematicGripperBackend
 from .controller import SimulatedURController
 
 
@@ -26,6 +30,14 @@ def main(argv: list[str] | None = None) -> int:
     """Console entry point; returns the exit code."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--script-port", type=int, default=30002)
+    ap.add_argument(
+        "--extra-script-ports",
+        type=int,
+        nargs="*",
+        default=[30001, 30003],
+        help="more URScript ports (none: pass the flag without values)",
+    )
+    ap.add_argument("--arm", choices=("kinematic", "mujoco"), default="kinematic")
     ap.add_argument("--rtde-port", type=int, default=30004)
     ap.add_argument("--dashboard-port", type=int, default=29999)
     ap.add_argument("--gripper-port", type=int, default=41414, help="-1: no 2FG7 server")
@@ -35,10 +47,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--object-width", type=float, default=None, help="object between fingers (m)")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    arm = KinematicArmBackend(None if args.q0 is None else np.array(args.q0))
+    q0 = None if args.q0 is None else np.array(args.q0)
+    gripper: GripperBackend
+    if args.arm == "mujoco":
+        from ..mujoco_backend import MuJoCoArmBackend, MuJoCoGripperBackend
+        from ..scene import build_world
+        from ..world_config import WorldConfig
+
+        world = build_world(WorldConfig(gripper="2fg7", camera=None, lidar=False))
+        arm: ArmBackend = MuJoCoArmBackend(world, q0=q0)
+        gripper = MuJoCoGripperBackend(world)
+    else:
+        arm = KinematicArmBackend(q0)
+        gripper = KinematicGripperBackend(object_width=args.object_width)
     ctl = SimulatedURController(
         arm,
         script_port=args.script_port,
+        extra_script_ports=tuple(args.extra_script_ports),
         rtde_port=args.rtde_port,
         dashboard_port=args.dashboard_port,
         realtime_factor=args.realtime_factor,
@@ -47,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     fg = None
     if args.gripper_port >= 0:
         fg = SimulatedTwoFG7(
-            KinematicGripperBackend(object_width=args.object_width),
+            gripper,
             port=args.gripper_port,
             drive_backend=False,
         )
@@ -59,7 +84,9 @@ def main(argv: list[str] | None = None) -> int:
         if fg is not None:
             fg.start()
         print(
-            f"simulated UR5e: script {ctl.script_port}, RTDE {ctl.rtde_port}, dashboard "
+            f"simulated UR5e ({args.arm}): script {ctl.script_port} "
+            f"(+{', '.join(str(s.port) for s in ctl.extra_script_servers) or 'none'}), "
+            f"RTDE {ctl.rtde_port}, dashboard "
             f"{ctl.dashboard_port}" + (f"; 2FG7 XML-RPC {fg.port}" if fg else ""),
             flush=True,
         )
