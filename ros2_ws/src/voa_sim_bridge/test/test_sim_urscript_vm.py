@@ -468,3 +468,19 @@ def test_unsupported_builtin_through_the_controller_is_logged_and_sent_on_rtde()
         assert "popup() is not supported" in err and "'prog'" in err
         assert ctl.state().runtime_state == RuntimeState.STOPPED
         assert any(b"popup() is not supported" in m for m in got)
+
+
+def test_secondary_program_runs_without_a_main_program():
+    ctl = SimulatedURController(
+        KinematicArmBackend(Q0), script_port=None, rtde_port=None, dashboard_port=None
+    )
+    with ctl:
+        ctl.submit_script(
+            "sec s():\n  i = 0\n  while i < 3:\n    i = i + 1\n  end\n"
+            "  write_output_integer_register(5, i)\nend\n"
+        )
+        deadline = time.monotonic() + 5.0
+        while ctl.read_registers().get("output_int_register_5") != 3:
+            assert time.monotonic() < deadline, ctl.log_messages()
+            time.sleep(0.01)
+        assert ctl.state().runtime_state == RuntimeState.STOPPED

@@ -679,8 +679,9 @@ class SimulatedURController(SafetyStopsMixin):
                     self._cond.wait(0.05)
 
     # --- VMHost (full-URScript programs, urscript_vm) -------------------------------------------
-    def vm_wait_frame(self, after: int, token: ProgramToken) -> int:
-        """The next control cycle (tick) after ``after`` in which the program may run."""
+    def vm_wait_frame(self, after: int, token: ProgramToken, secondary: bool = False) -> int:
+        """The next control cycle (tick) after ``after`` in which the program may run (a
+        secondary program runs whatever the main program does)."""
         with self._cond:
             self._vm_frame_done = max(self._vm_frame_done, after)
             self._cond.notify_all()
@@ -688,7 +689,7 @@ class SimulatedURController(SafetyStopsMixin):
                 token.check()
                 if self._stop_evt.is_set():
                     raise ProgramCancelled()
-                if self._ticks > after and self._runnable_locked():
+                if self._ticks > after and (secondary or self._runnable_locked()):
                     return self._ticks
                 self._cond.wait(0.05)
 

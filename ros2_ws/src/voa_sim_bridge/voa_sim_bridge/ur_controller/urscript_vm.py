@@ -78,10 +78,11 @@ class VMHost(Protocol):
 
     dt: float
 
-    def vm_wait_frame(self, after: int, token: ProgramToken) -> int:
+    def vm_wait_frame(self, after: int, token: ProgramToken, secondary: bool = False) -> int:
         """Block until a frame (tick) newer than ``after`` exists while the program may run
-        (PLAYING, safety NORMAL/REDUCED, robot RUNNING); return its number. Raise
-        ProgramCancelled when the program is stopped or replaced."""
+        (PLAYING, safety NORMAL/REDUCED, robot RUNNING; a ``secondary`` program only needs the
+        tick); return its number. Raise ProgramCancelled when the program is stopped or
+        replaced."""
 
     def vm_interrupts(self) -> int:
         """Counter bumped by pause, protective stop and stop (a motion re-plans after one)."""
@@ -1130,7 +1131,7 @@ class VMProgram:
         try:
             frame = -1
             while main.alive:
-                frame = host.vm_wait_frame(frame, token)
+                frame = host.vm_wait_frame(frame, token, self.kind == "sec")
                 self.frame_no = frame
                 self._apply_velocity()
                 self._run_frame()
