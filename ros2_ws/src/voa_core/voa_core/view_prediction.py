@@ -162,12 +162,27 @@ def predict_lidar_culled(
         cast = np.where(wd > 0, ww - wd**2, ww) <= rc.radius**2
         cast &= ~blocked[None, None, :]
         xx, pp, bb = np.nonzero(cast)
-    t = np.full((n_x, n_p, n_b), np.inf)
+    t_hit = np.zeros(0)
     if xx.size:
         rot_t = np.swapaxes(tp[:, :3, :3], 1, 2)
         o_obj = np.einsum("pij,xpj->xpi", rot_t, o_world[:, None, :] - tp[None, :, :3, 3])
-        d_obj = np.einsum("nij,nj->ni", rot_t[pp], d_world[xx, bb])
-        t[xx, pp, bb] = rc.cast(np.ascontiguousarray(o_obj[xx, pp]), np.ascontiguousarray(d_obj))
+        dw = d_world[xx, bb]
+        d_obj = (
+            rot_t[pp, :, 0] * dw[:, 0:1]
+            + rot_t[pp, :, 1] * dw[:, 1:2]
+            + rot_t[pp, :, 2] * dw[:, 2:3]
+        )
+        t_hit = rc.cast(np.ascontiguousarray(o_obj[xx, pp]), np.ascontiguousarray(d_obj))
+    horizontal = np.all(np.abs(d_world[:, :, 2]) < 1e-12)
+    if table_z is None or horizontal:  # no table hit: fill in the cast beams only
+        r = np.full((n_x, n_p, n_b), np.inf, dtype=np.float32)
+        rh = t_hit.astype(np.float32)
+        rh[rh > model.range_max] = np.inf
+        rh[rh < model.range_min] = -np.inf
+        r[xx, pp, bb] = rh
+        return r
+    t = np.full((n_x, n_p, n_b), np.inf)
+    t[xx, pp, bb] = t_hit
     if table_z is not None:
         dz = d_world[:, :, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
