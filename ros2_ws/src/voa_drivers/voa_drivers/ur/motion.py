@@ -148,7 +148,11 @@ class MotionTimeouts:
         RTDE reconnect attempts after a drop.
     settle : float
         After the target is within tolerance, how long to wait for the program to stop
-        PLAYING before returning anyway.
+        PLAYING before returning anyway ("target reached but program still running").
+    own_program : float
+        When the driver's own last motion returned that way, how long the next motion (or
+        :meth:`URController.check_ready`) waits for that program to end before refusing
+        (a simulator under load ends its programs late; a real controller at the target).
     """
 
     state: float = 1.0
@@ -158,6 +162,7 @@ class MotionTimeouts:
     margin: float = 2.0
     reconnect: float = 3.0
     settle: float = 1.0
+    own_program: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -336,6 +341,9 @@ class URController:
         self._cancel_reason = ""
         self.programs_sent = 0
         self.last_state: RobotState | None = None
+        # The driver's own last program when it outlived its target (name, monotonic time of
+        # the return), until a state shows it ended or a new program is sent.
+        self._own_running: tuple[str, float] | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
     def __enter__(self) -> URController:
@@ -473,7 +481,7 @@ class URController:
         dry-run (no state)."""
         if self.dry_run:
             return None
-        st = self._state(None)
+        st = self._start_state()
         self._check_ready(st)
         return st
 
@@ -640,10 +648,11 @@ class URController:
                 # end is certain once it was seen PLAYING (or wrote its token) and is not now.
                 now = time.monotonic()
                 reached_at = now if reached_at is None else reached_at
-                ended = not playing and (seen_playing or self.done_register is not None)
+                ended = self._motion_ended(st, playing, seen_playing)
                 if ended or now - reached_at >= self.timeouts.settle:
-                    if playing:
+                    if playing and not ended:
                         _LOG.warning("%s: target reached but program still running", label)
+                        self._own_running = (prog.name, now)
                     return MotionResult(kind, prog.name, text, True, now - t0, st)
                 continue
             reached_at = None
@@ -660,7 +669,38 @@ class URController:
                     f"PLAYING; remote control on? script error?): {st.describe()}"
                 )
 
+    def _motion_ended(self, st: RobotState, playing: bool, seen_playing: bool) -> bool:
+        """Whether the motion's program has ended (its target already reached): certain once it
+        was seen PLAYING (or wrote its token) and is not now. Transports whose program keeps
+        running (``RTDEControlArm``) say when their motion is done instead."""
+        return not playing and (seen_playing or self.done_register is not None)
+
+    def _start_state(self) -> RobotState:
+        """The fresh state a motion starts from. When the driver's own last program outlived
+        its target, wait up to ``timeouts.own_program`` for it to end first (states are read
+        all the while, nothing is sent); still running then: :class:`RobotNotReady`."""
+        st = self._state(None)
+        own, self._own_running = self._own_running, None
+        if own is None or st.runtime_state != RuntimeState.PLAYING:
+            return st
+        name, since = own
+        t0 = time.monotonic()
+        deadline = t0 + self.timeouts.own_program
+        while st.runtime_state == RuntimeState.PLAYING and time.monotonic() < deadline:
+            st = self._state(None)
+        waited = time.monotonic() - t0
+        if st.runtime_state == RuntimeState.PLAYING:
+            raise RobotNotReady(
+                f"the driver's own last program {name} is still running "
+                f"{time.monotonic() - since:.2f} s after reaching its target (waited "
+                f"{waited:.2f} s, timeouts.own_program {self.timeouts.own_program} s; it would "
+                f"be replaced); nothing was sent: {st.describe()}"
+            )
+        _LOG.info("waited %.3f s for own program %s to end before the next motion", waited, name)
+        return st
+
     def _send(self, prog: urscript.URScriptProgram) -> str:
+        self._own_running = None
         text = self._sender.send(prog)
         self.programs_sent += 1
         return text
@@ -686,7 +726,7 @@ class URController:
         """
         v = self.defaults["joint_speed"] if speed is None else speed
         a = self.defaults["joint_acc"] if acc is None else acc
-        start = None if self.dry_run else self.state()
+        start = None if self.dry_run else self._start_state()
         q_start = None if start is None else start.actual_q
         self.limits.check_movej(q, v, a, q_start=q_start)
         target = np.asarray(q, dtype=np.float64)
@@ -763,7 +803,7 @@ class URController:
         a = self.defaults["tool_acc"] if acc is None else acc
         t_flange = self.limits.check_movel(pose, v, a)
         target = np.asarray(pose, dtype=np.float64)
-        start = None if self.dry_run else self.state()
+        start = None if self.dry_run else self._start_state()
         if start is not None:
             self._check_linear_path(start.actual_q, t_flange)
         prog, token = self._new_program("movel")
