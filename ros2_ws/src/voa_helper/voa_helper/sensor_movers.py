@@ -269,12 +269,7 @@ class ManualMover(SensorMover):
             return MoveResult(False, "mover cancelled")
         self._event.clear()
         self._waiting = True  # before the request is shown: a prompt confirmation counts
-        p = pose[:3, 3]
-        self._node.get_logger().info(
-            f"place the sensor at configuration {config_index}: position "
-            f"({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m in world, then call "
-            f"{self._node.get_fully_qualified_name()}/sensor_placed"
-        )
+        self._node.get_logger().info(placement_request(config_index, pose, timeout, self._node))
         try:
             if self._event.wait(timeout):
                 if self._cancelled.is_set():
@@ -289,6 +284,24 @@ class ManualMover(SensorMover):
         """Stop waiting for the operator."""
         self._cancelled.set()
         self._event.set()
+
+
+def placement_request(
+    config_index: int, pose: NDArray[np.float64], timeout: float, node: Any
+) -> str:
+    """What the operator reads when the helper waits for a hand placement (#26): the position,
+    the height above the table, the yaw of the sensor's +x about world z, the service that
+    confirms it (or ``voa lab placed``) and what happens after ``timeout``."""
+    p = np.asarray(pose, dtype=np.float64)
+    yaw = float(np.degrees(np.arctan2(p[1, 0], p[0, 0])))
+    service = f"{node.get_fully_qualified_name()}/sensor_placed"
+    return (
+        f"place the sensor at configuration {config_index}: x {p[0, 3]:.3f} m, y {p[1, 3]:.3f} m "
+        f"(world), height {p[2, 3]:.3f} m above the table, yaw {yaw:+.1f} deg (its +x about "
+        f"world z); then `voa lab placed` (or `ros2 service call {service} "
+        f"std_srvs/srv/Trigger`) within {timeout:g} s, else the helper declines and the actor "
+        "grasps on its prior"
+    )
 
 
 def camera_arm_tcp_offset(camera_offset: ArrayLike | None) -> NDArray[np.float64]:
