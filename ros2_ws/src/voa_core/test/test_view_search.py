@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from shapely.geometry import Point, Polygon
+from matplotlib.path import Path as MplPath
 
 from voa_core import similarity as simlib
 from voa_core.artifact import load_artifact
@@ -306,6 +306,15 @@ def star_polygon(draw, centre_box: float = 1.0, r_lo: float = 0.2, r_hi: float =
     return np.column_stack([cx + np.array(radii) * np.cos(ang), cy + np.array(radii) * np.sin(ang)])
 
 
+def _dense_boundary(poly: np.ndarray, step: float = 5e-4) -> np.ndarray:
+    a, b = poly, np.roll(poly, -1, axis=0)
+    pts = []
+    for p, q in zip(a, b, strict=True):
+        n = max(2, int(np.ceil(np.linalg.norm(q - p) / step)) + 1)
+        pts.append(p + np.linspace(0, 1, n)[:, None] * (q - p))
+    return np.concatenate(pts)
+
+
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     poly=star_polygon(),
@@ -335,17 +344,21 @@ def test_lidar_search_never_scores_or_returns_an_infeasible_pose(
         assert "no feasible candidate" in str(exc)
         assert not fn.params
         return
-    shape = Polygon(poly).buffer(0)  # star polygons are simple: even-odd == inside
-    zones = [Polygon(h).buffer(0) for h in holes]
+    # Independent check: matplotlib's point-in-polygon, distances to densely sampled edges
+    # (at most 0.5 mm apart; a sampled distance is never below the true one).
+    outer = MplPath(poly)
+    zones = [MplPath(h) for h in holes]
+    edges = [_dense_boundary(np.asarray(p)) for p in [poly, *holes]]
     tol = 1e-9
     for pose in [*fn.poses, res.sensor_pose]:
         area.check_pose(pose)  # never raises
-        pt = Point(pose[0, 3], pose[1, 3])
-        assert shape.contains(pt) and shape.exterior.distance(pt) >= footprint - tol
-        for z in zones:
-            assert not z.contains(pt) and z.exterior.distance(pt) >= footprint - tol
+        xy = pose[:2, 3]
+        assert outer.contains_point(xy, radius=0.0)
+        assert not any(z.contains_point(xy, radius=0.0) for z in zones)
+        for e in edges:
+            assert np.min(np.linalg.norm(e - xy, axis=1)) >= footprint - tol
         for x, y, r in discs:
-            assert np.hypot(pose[0, 3] - x, pose[1, 3] - y) >= r + footprint - tol
+            assert np.hypot(xy[0] - x, xy[1] - y) >= r + footprint - tol
         assert abs(pose[2, 3] - 0.05) < 1e-12 and pose[2, 2] == 1.0
     assert res.voa == max(fn.fn(np.asarray(fn.params)))
 
