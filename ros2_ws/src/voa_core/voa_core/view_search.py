@@ -39,9 +39,11 @@ Search (:func:`search_view`)
 ----------------------------
 Seeded (``numpy.random.default_rng(seed)``) and deterministic for a given evaluation budget:
 
-1. initial spread: the feasible fixed configurations, then ``n_seed`` feasible samples drawn
-   uniformly from the space's box (rejection sampling; the camera arm draws 8 per seed and
-   keeps those that see the point of interest best, a sampling heuristic only);
+1. initial spread: the feasible fixed configurations (their VOA given as ``fixed_values``,
+   e.g. the helper's ``voa_all`` on the artifact's stored stack, or predicted), then
+   ``n_seed`` (at most half the budget) feasible samples drawn uniformly from the space's box
+   (rejection sampling; the camera arm draws 8 per seed and keeps those that see the point of
+   interest best, a sampling heuristic only);
 2. refinement, a multi-start local search: from the ``n_starts`` best candidates of the
    spread that lie ``min_separation`` apart, a (1 + lambda) evolution strategy each (Gaussian
    steps around its centre; a better sample moves the centre and widens the step by 1.25, an
@@ -49,9 +51,12 @@ Seeded (``numpy.random.default_rng(seed)``) and deterministic for a given evalua
    narrows by 0.85, a worse batch narrows by 0.6); the starts share ``population`` feasible
    samples per iteration, scored in one batch (one ray-casting call);
 3. a compass (pattern) search around the best candidate with the last 15 % of the budget,
-   halving its step after every unsuccessful sweep.
+   halving its step after every unsuccessful sweep;
+4. with ``exact_objective`` (the search ranked on a cheaper surrogate, e.g. the coarse depth
+   model): the best ``n_exact`` candidates and the surrogate-scored fixed ones are re-scored
+   exactly, and the result is chosen on the exact values.
 
-It stops at ``max_evaluations`` distinct scored candidates or after ``time_budget`` seconds
+It stops at ``max_evaluations`` distinct predicted candidates or after ``time_budget`` seconds
 (checked between batches; a time budget makes the result depend on the machine). The best
 candidate is the first one scored within :data:`~voa_core.voa.TIE_ATOL` of the maximal
 objective; the fixed configurations are scored first, so the result's objective is never below
@@ -588,7 +593,8 @@ class ViewSearchResult:
     stderr : float
         Standard error of ``voa`` when the objective is a Monte Carlo estimate, else NaN.
     n_evaluations : int
-        Distinct candidates scored (fixed configurations included).
+        Objective evaluations: candidates predicted and scored (surrogate and exact), the
+        fixed configurations included unless their VOA was given (``fixed_values``).
     best_fixed_index : int or None
         The best feasible fixed configuration (by objective), None if none is feasible.
     best_fixed_voa, best_fixed_objective : float
@@ -605,6 +611,9 @@ class ViewSearchResult:
     stopped_by : str
         ``'evaluations'``, ``'time'`` or ``'converged'`` (the compass step fell below
         ``min_step``).
+
+    With ``exact_objective``, ``voa``, ``objective``, ``fixed_voa`` and the best fixed values
+    are exact; ``evaluated_objective`` holds the surrogate values the search ranked on.
     """
 
     params: NDArray[np.float64]
