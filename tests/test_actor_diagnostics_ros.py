@@ -62,3 +62,27 @@ def test_helper_publishes_its_decision_status(probe, launch_node, mug_artifact: 
         "decisions": "0",
         "rejected_too_few_measured": "0",
     }
+
+
+def test_actor_with_ur_rtde_execution_reports_its_arm(
+    probe, launch_node, mug_artifact: Path
+) -> None:
+    """``execution: ur_rtde`` builds the ur_rtde arm (RTDEControlArm) and reports it like the
+    URScript driver: not connected until the first grasp."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    arrays = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC)
+    actor = launch_node(
+        "actor",
+        bringup_node(
+            "voa_actor.actor_node",
+            params={"artifact_dir": str(mug_artifact), "execution": "ur_rtde"},
+        ),
+    )
+
+    def arm() -> list[DiagnosticStatus]:
+        return [s for a in arrays for s in a.status if s.name == f"{names.ACTOR_NODE}: UR arm"]
+
+    probe.spin_until(lambda: bool(arm()), TIMEOUT_DIAGNOSTICS, "the actor's UR arm status", [actor])
+    st = arm()[-1]
+    assert st.level == DiagnosticStatus.WARN and "not connected" in st.message

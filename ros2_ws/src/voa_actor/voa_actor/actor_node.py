@@ -8,11 +8,14 @@ observation: the actor then waits for its next ``SensorChoice`` (``decision_time
 grasps after the final one (``assist = false``); an observation it rejects is answered with
 its unchanged belief (``source: rejected_observation``) so the helper can go on. Then it
 chooses the grasp of maximal expected score and executes it through the UR5e
-URScript driver and the 2FG7 client (``execution: ur``) or only plan and check it
-(``execution: dry_run``), and publish ``GraspOutcome``. Without a decision or an observation in
-time, the actor grasps on its current belief. A rejected observation (wrong object,
-configuration, size, encoding, all beams invalid) is logged with its reason and counted, and
-leaves the belief unchanged; a degenerate update keeps the prior and says so.
+URScript driver and the 2FG7 client (``execution: ur``), through ``ur_rtde``'s control
+interface and the 2FG7 client (``execution: ur_rtde``:
+:class:`~voa_drivers.ur.rtde_control_arm.RTDEControlArm`, the same limit and ready checks
+before every command; ur_rtde uses the controller's fixed ports 30004, 29999 and 30003) or only
+plan and check it (``execution: dry_run``), and publish ``GraspOutcome``. Without a decision
+or an observation in time, the actor grasps on its current belief. A rejected observation
+(wrong object, configuration, size, encoding, all beams invalid) is logged with its reason and
+counted, and leaves the belief unchanged; a degenerate update keeps the prior and says so.
 
 A SensorChoice or Assistance that arrives before its Episode (DDS orders messages per topic
 only; a replay has no causality) is held until that episode starts (``EARLY_EPISODES_KEPT``);
@@ -55,8 +58,10 @@ from voa_core.transforms import yaw_matrix
 from voa_core.update_function import resolve_update_function
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_drivers.twofg7 import TwoFG7Client
+from voa_drivers.ur.dashboard import DASHBOARD_PORT
 from voa_drivers.ur.motion import URController
-from voa_drivers.ur.rtde import MAX_CLOCK_DRIFT
+from voa_drivers.ur.rtde import MAX_CLOCK_DRIFT, RTDE_PORT
+from voa_drivers.ur.rtde_control_arm import RTDEControlArm
 from voa_drivers.ur.safety import PARAMETER_DESCRIPTIONS, SafetyLimits, finger_box
 from voa_interfaces.msg import Assistance, Episode, GraspOutcome, PoseBelief, SensorChoice
 from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
@@ -64,7 +69,7 @@ from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 from voa_ros_common.tf import JointStatePublisher, TfPublisher, arm_base_transforms, ur_joint_reader
 
-EXECUTION_MODES = ("dry_run", "ur")
+EXECUTION_MODES = ("dry_run", "ur", "ur_rtde")
 #: Relative tolerance on a LaserScan's angle_min / angle_increment against the artifact's.
 SCAN_ANGLE_TOL = 1e-4
 #: Episodes not started yet whose early SensorChoice / Assistance are held (oldest dropped).
@@ -160,7 +165,7 @@ class ActorNode(Node):
         self.assistance_timeout = float(
             p("assistance_timeout", 30.0, _desc("s to wait for the observation")).value
         )
-        self.execution = p("execution", "dry_run", _desc("dry_run or ur")).value
+        self.execution = p("execution", "dry_run", _desc("dry_run, ur or ur_rtde")).value
         robot_host = p("robot_host", "127.0.0.1", _desc("UR controller address")).value
         script_port = p("script_port", 30002, _desc("URScript port")).value
         rtde_port = p("rtde_port", 30004, _desc("RTDE port")).value
@@ -234,7 +239,7 @@ class ActorNode(Node):
         # This arm's safety limits: ROS parameters ``safety.<name>`` (the lab sets its box in
         # lab.yaml); the TCP is ``tcp_offset``, one value for the grasp planning and the limits.
         self.limits = self._declare_limits(self.geometry.tcp_offset)
-        if self.execution == "ur":
+        if self.execution in ("ur", "ur_rtde"):
             limits = self.limits
             # A speed the driver would refuse at the first motion is refused at start instead.
             for name, value, cap in (
@@ -243,8 +248,18 @@ class ActorNode(Node):
             ):
                 if not 0.0 < value <= cap:
                     raise ValueError(f"parameter {name} must be in (0, {cap}], got {value}")
+            arm_class = URController
+            if self.execution == "ur_rtde":
+                # ur_rtde has no port arguments: its interfaces use the controller's defaults
+                if (int(rtde_port), int(dashboard_port)) != (RTDE_PORT, DASHBOARD_PORT):
+                    raise ValueError(
+                        f"execution ur_rtde needs rtde_port {RTDE_PORT} and dashboard_port "
+                        f"{DASHBOARD_PORT} (ur_rtde's fixed ports), got {rtde_port}, "
+                        f"{dashboard_port}"
+                    )
+                arm_class = RTDEControlArm
             self._gripper = TwoFG7Client(gripper_host, int(gripper_port))
-            self._controller = URController(
+            self._controller = arm_class(
                 robot_host,
                 limits=limits,
                 script_port=int(script_port),
