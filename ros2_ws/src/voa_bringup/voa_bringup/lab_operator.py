@@ -687,6 +687,11 @@ def _confirm(args: argparse.Namespace, text: str) -> bool:
 
 def _recover(args: argparse.Namespace, data_dir: Path, session: dict[str, Any]) -> int:
     from voa_core.ur5e_constants import UR5E_HOME_Q
+    from voa_core.ur5e_kinematics import (
+        forward_kinematics,
+        matrix_to_pose_vector,
+        pose_vector_to_matrix,
+    )
     from voa_drivers.twofg7 import TwoFG7Client
     from voa_drivers.ur import DashboardClient, SafetyLimits, URController
 
@@ -735,6 +740,11 @@ def _recover(args: argparse.Namespace, data_dir: Path, session: dict[str, Any]) 
         dashboard_port=int(params.get("dashboard_port", 29999)),
         joint_speed=0.3,
         tool_speed=0.05,
+        **(
+            {"clock_drift": float(params["rtde_clock_drift"])}
+            if "rtde_clock_drift" in params
+            else {}
+        ),
     )
     try:
         fg.connect()
@@ -742,8 +752,13 @@ def _recover(args: argparse.Namespace, data_dir: Path, session: dict[str, Any]) 
         if _confirm(args, "open the gripper to release the object (hold it)"):
             print(f"  opened to {fg.release():.1f} mm")
         if _confirm(args, f"lift the tool {args.lift * 100:.0f} cm straight up (5 cm/s)"):
-            pose = np.array(ur.state().actual_tcp_pose, dtype=np.float64)
-            pose[2] += float(args.lift)
+            # From the joints and tcp_offset (the TCP every program sets), not the controller's
+            # actual_TCP_pose, which uses whatever TCP the installation had before.
+            t = forward_kinematics(np.asarray(ur.state().actual_q)) @ pose_vector_to_matrix(
+                limits.tcp_offset
+            )
+            t[2, 3] += float(args.lift)
+            pose = matrix_to_pose_vector(t)
             ur.movel(pose, speed=0.05)
             print("  lifted")
         home = params.get("home_q", list(UR5E_HOME_Q))
