@@ -114,3 +114,33 @@ def test_recover_asks_before_each_step(tmp_path: Path, monkeypatch, capsys) -> N
         assert rc == 1 and sim.programs_received == []
     finally:
         sim.stop()
+
+
+def test_recover_after_an_emergency_stop(tmp_path: Path, capsys) -> None:
+    """Pressed: it says to release the button and sends nothing. Released (safety NORMAL, the
+    arm powered off): it powers on, releases the brakes, and goes on to release, lift, home."""
+    sim = SimulatedURController(
+        KinematicArmBackend(HOME), script_port=0, rtde_port=0, dashboard_port=0,
+        realtime_factor=4.0,
+    )  # fmt: skip
+    grip = SimulatedTwoFG7(KinematicGripperBackend(), port=0, drive_backend=False)
+    sim.add_stepper(grip.step)
+    sim.start()
+    grip.start()
+    try:
+        ports = {"dashboard_port": sim.dashboard_port, "rtde_port": sim.rtde_port,
+                 "script_port": sim.script_port, "gripper_port": grip.port}  # fmt: skip
+        session = _session(tmp_path, ports)
+        sim.emergency_stop("robot")
+        args = argparse.Namespace(yes=True, lift=0.05)
+        assert lab_operator._recover(args, tmp_path, session) == 1
+        assert "release the emergency stop button" in capsys.readouterr().out
+        assert sim.programs_received == []
+        sim.release_emergency_stop()
+        rc = lab_operator._recover(args, tmp_path, session)
+        out = capsys.readouterr().out
+        assert rc == 0, out
+        assert "power on and release the brakes" in out and "recovered" in out
+    finally:
+        grip.stop()
+        sim.stop()
