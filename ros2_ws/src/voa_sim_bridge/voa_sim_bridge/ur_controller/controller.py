@@ -210,7 +210,7 @@ class SimulatedURController(SafetyStopsMixin):
         self._pstop_reason: str | None = None
         self._interrupts = 0
         self._main: _Run | None = None
-        self._last_program: Program | None = None
+        self._last_program: Program | VMProgram | None = None
         self._secondary: list[_Run] = []
         # Every program thread not yet seen finished: a run leaves _main / _secondary before its
         # thread has ended, and stop() must join it all the same.
@@ -499,7 +499,7 @@ class SimulatedURController(SafetyStopsMixin):
             return list(self._log)
 
     # --- programs --------------------------------------------------------------------------
-    def submit_script(self, text: str) -> Program:
+    def submit_script(self, text: str) -> Program | VMProgram:
         """Compile and start a program, as the script port does.
 
         A ``def`` program stops the running main program and replaces it (also when it fails to

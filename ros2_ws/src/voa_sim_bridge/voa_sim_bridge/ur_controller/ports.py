@@ -13,6 +13,7 @@ from typing import Any, Protocol
 from .faults import RTDEFaults
 from .state import ControllerState, RuntimeState
 from .urscript_interpreter import Program
+from .urscript_vm import VMProgram
 
 __all__ = ["ControllerPort"]
 
@@ -68,7 +69,7 @@ class ControllerPort(Protocol):
         ...
 
     # --- programs ------------------------------------------------------------------------
-    def submit_script(self, text: str) -> Program:
+    def submit_script(self, text: str) -> Program | VMProgram:
         """Compile and start a program (raises ``URScriptCompileError``)."""
         ...
 

@@ -315,6 +315,8 @@ class _Frame:
 
 class _Node:
     __slots__ = ("line", "timed")
+    line: int
+    timed: bool
 
     def ev(self, fr: _Frame) -> Any:  # plain evaluation (no time used)
         raise NotImplementedError
@@ -1450,7 +1452,7 @@ def _pose_m(v: Any, what: str) -> NDArray[np.float64]:
     return kin.pose_vector_to_matrix(_vec6(v, what))
 
 
-def _m_pose(m: NDArray[np.float64]) -> VMPose:
+def _m_pose(m: NDArray[Any]) -> VMPose:
     return VMPose(kin.matrix_to_pose_vector(m))
 
 
@@ -1587,7 +1589,7 @@ def _b_speedl(vm: VMProgram, th: _UThread, b: dict[str, Any]) -> Gen:
     a = _f(b.get("a"), "speedl a")
     st = vm.host.vm_state()
     jac = _jacobian_tcp(st["q_ref"], st["tcp"])
-    qd = np.linalg.lstsq(jac, xd, rcond=None)[0]
+    qd = np.asarray(np.linalg.lstsq(jac, xd, rcond=None)[0], dtype=np.float64)
     t = b.get("t")
     vm.tcp_target_speed = xd
     yield from _speed(vm, th, qd, a, None if t is None else _f(t, "speedl t"))
