@@ -650,3 +650,18 @@ def test_search_depth_view_on_a_depth_model(mug) -> None:  # type: ignore[no-unt
     assert res.voa == pytest.approx(float(exact(res.sensor_pose[None])[0]), abs=1e-12)
     pred = predicted_observations(model, res.sensor_pose)
     assert pred.shape == (n, 18, 32)
+
+
+def test_capsule_segment_distance_matches_dense_sampling() -> None:
+    rng = np.random.default_rng(0)
+    s = np.linspace(0.0, 1.0, 4001)
+    for k in range(200):
+        a = rng.normal(size=3)
+        b = a.copy() if k % 5 == 0 else rng.normal(size=3)  # some balls
+        cap = Capsule(a, b, 0.1)
+        p = rng.normal(size=(16, 3))
+        q = p if k % 7 == 0 else p + rng.normal(size=(16, 3))  # some point links
+        exact = cap.segment_distance(p, q)
+        dense = cap.distance(p[:, None, :] + s[None, :, None] * (q - p)[:, None, :]).min(axis=1)
+        assert np.all(exact <= dense + 1e-12)
+        np.testing.assert_allclose(exact, dense, atol=2e-5)

@@ -26,7 +26,8 @@ Depth camera on the helper UR5e (:class:`ArmViewLimits`)
        ``base origin, the six joint-frame origins (DH), the camera``, is clear of the table
        plane (``table_z``, world; the first link, bolted to the table, is exempt) and of every
        keep-out volume (:class:`Capsule`, :class:`Box`, world; e.g. the actor arm's volume)
-       by ``clearance`` m. The distance is evaluated at points at most
+       by ``clearance`` m. Table and capsules are exact (a segment's lowest point is an end;
+       segment-segment distance); for a box the distance is evaluated at points at most
        :data:`LINK_SAMPLE_M` apart along each link and the half spacing is subtracted, so the
        check is conservative (a point-to-convex-set distance is 1-Lipschitz along the link);
     4. optionally (``q_start`` given) every configuration of the straight joint-space ``movej``
@@ -333,6 +334,39 @@ class Capsule:
             raise ValueError(f"Capsule.radius must be >= 0, got {self.radius!r}")
         object.__setattr__(self, "radius", r)
 
+    def segment_distance(
+        self, p: NDArray[np.float64], q: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Distance (...,) from the segments ``p`` - ``q`` (..., 3) to the volume (negative
+        when they enter it): the closest points of two segments, clamped (Ericson, Real-Time
+        Collision Detection, 5.1.9)."""
+        d1 = q - p
+        d2 = self.b - self.a
+        r = p - self.a
+        aa = np.einsum("...i,...i->...", d1, d1)
+        e = float(d2 @ d2)
+        f = r @ d2
+        c = np.einsum("...i,...i->...", d1, r)
+        bb = d1 @ d2
+        tiny = 1e-18
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if e <= tiny:  # the volume is a ball
+                s = np.where(aa > tiny, np.clip(-c / aa, 0.0, 1.0), 0.0)
+                t = np.zeros_like(s)
+            else:
+                denom = aa * e - bb * bb
+                s = np.where(denom > tiny, np.clip((bb * f - c * e) / denom, 0.0, 1.0), 0.0)
+                t = (bb * s + f) / e
+                s = np.where(t < 0, np.clip(-c / aa, 0.0, 1.0), s)
+                s = np.where(t > 1, np.clip((bb - c) / aa, 0.0, 1.0), s)
+                t = np.clip(t, 0.0, 1.0)
+                point = aa <= tiny  # a degenerate link: a point
+                s = np.where(point, 0.0, s)
+                t = np.where(point, np.clip(f / e, 0.0, 1.0), t)
+            s = np.nan_to_num(s)
+        diff = (p + s[..., None] * d1) - (self.a + t[..., None] * d2)
+        return np.asarray(np.sqrt(np.einsum("...i,...i->...", diff, diff)) - self.radius)
+
     def distance(self, pts: NDArray[np.float64]) -> NDArray[np.float64]:
         """Distance (...,) from points (..., 3) to the volume (negative inside)."""
         ab = self.b - self.a
@@ -485,15 +519,21 @@ class ArmViewLimits:
         outside = np.any((pts < self.workspace_min) | (pts > self.workspace_max), axis=-1)
         for j, name in enumerate(ARM_POINT_NAMES):
             out.append(("workspace_box", name, outside[..., j]))
-        samples, half = self._link_samples(chain)
+        a, b = chain[..., :-1, :], chain[..., 1:, :]  # (..., 7, 3) link end points
+        boxes = any(isinstance(v, Box) for v in self.keep_out)
+        samples, half = self._link_samples(chain) if boxes else ([], np.zeros(7))
         for i, name in enumerate(LINK_NAMES):
-            need = self.link_radii[i] + self.clearance + half[i]
-            if i > 0:  # the first link stands on the table
-                low = samples[i][..., 2].min(axis=-1)
+            need = self.link_radii[i] + self.clearance
+            if i > 0:  # the first link stands on the table; a segment's lowest point is an end
+                low = np.minimum(a[..., i, 2], b[..., i, 2])
                 out.append(("table_clearance", name, low - need < self.table_z))
             for k, vol in enumerate(self.keep_out):
-                d = vol.distance(samples[i]).min(axis=-1)
-                out.append(("keep_out_volume", f"{name} (keep-out volume {k})", d < need))
+                if isinstance(vol, Capsule):  # exact segment-segment distance
+                    d = vol.segment_distance(a[..., i, :], b[..., i, :])
+                    bad = d < need
+                else:  # sampled, minus the half spacing (conservative)
+                    bad = vol.distance(samples[i]).min(axis=-1) < need + half[i]
+                out.append(("keep_out_volume", f"{name} (keep-out volume {k})", bad))
         return out
 
     def _path(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -513,11 +553,15 @@ class ArmViewLimits:
         chain, _ = self.chain(qa)
         for _, _, bad in self._chain_violations(chain):
             ok &= ~bad
-        if self.q_start is not None:
-            for i in np.flatnonzero(ok):
-                pc, _ = self.chain(self._path(qa[i]))
-                if any(np.any(bad) for _, _, bad in self._chain_violations(pc)):
-                    ok[i] = False
+        if self.q_start is not None and np.any(ok):
+            idx = np.flatnonzero(ok)
+            paths = [self._path(qa[i]) for i in idx]  # every path in one batch
+            seg = np.repeat(np.arange(idx.size), [p.shape[0] for p in paths])
+            pc, _ = self.chain(np.concatenate(paths))
+            bad_any = np.zeros(seg.shape[0], dtype=bool)
+            for _, _, bad in self._chain_violations(pc):
+                bad_any |= bad
+            ok[idx[np.unique(seg[bad_any])]] = False
         return ok
 
     def violation(self, q: ArrayLike) -> tuple[str, str] | None:
