@@ -28,6 +28,7 @@ from voa_bringup.processes import NodeLauncher, python_node
 from voa_core import names
 from voa_core.evaluation import EpisodeRecord, episode_stats
 from voa_core.report import grasp_score_at_true_pose, write_episode_report
+from voa_core.update_function import resolve_update_function
 
 #: s of spinning after the graph is discovered, before the first episode (see main).
 DISCOVERY_SETTLE_S = 1.0
@@ -35,20 +36,49 @@ TIMEOUT_START = 60.0  # s: nodes up and discovered
 TIMEOUT_EPISODE = 150.0  # s: drop, decision, placement, observation, grasp execution
 
 
-def ensure_artifact(spec: Path, out_dir: Path) -> Path:
-    """Build the artifact with ``voa prepare`` unless an up-to-date one exists (spec hash)."""
+#: Off-grid drops of the demo's calibration bag (``voa collect --drops``), and its twin
+#: profile and seed: sim.yaml's (the lab day the demo's episodes run on).
+CALIBRATION_DROPS = 100
+CALIBRATION_PROFILE = "lab"
+CALIBRATION_SEED = 0
+
+
+def ensure_artifact(spec: Path, out_dir: Path, calibrate: bool = True) -> Path:
+    """Build the artifact with ``voa prepare`` and calibrate its observation likelihood
+    (``voa collect --profile lab --drops`` then ``voa calibrate``) unless an up-to-date one
+    exists (spec hash; the calibration has its own stamp)."""
     import hashlib
+    import shutil
 
     digest = hashlib.sha256(spec.read_bytes()).hexdigest()[:16]
     stamp = out_dir / ".spec-sha256"
-    if (out_dir / "model.yaml").exists() and stamp.exists() and stamp.read_text() == digest:
+    cal_stamp = out_dir / ".calibration-sha256"
+    cal_key = f"{digest}-{CALIBRATION_PROFILE}-{CALIBRATION_DROPS}-{CALIBRATION_SEED}"
+    if not ((out_dir / "model.yaml").exists() and stamp.exists() and stamp.read_text() == digest):
+        print(f"[demo] building the artifact from {spec.name} (voa prepare) ...", flush=True)
+        subprocess.run(
+            [sys.executable, "-m", "voa_core.cli", "prepare", str(spec), "--out", str(out_dir)],
+            check=True,
+        )
+        stamp.write_text(digest)
+        cal_stamp.unlink(missing_ok=True)
+    if not calibrate or (cal_stamp.exists() and cal_stamp.read_text() == cal_key):
         return out_dir
-    print(f"[demo] building the artifact from {spec.name} (voa prepare) ...", flush=True)
+    bag = out_dir.parent / f"{out_dir.name}_calibration_bag"
+    shutil.rmtree(bag, ignore_errors=True)
+    print(
+        f"[demo] calibrating the observation likelihood: {CALIBRATION_DROPS} drops under the "
+        f"'{CALIBRATION_PROFILE}' twin profile (voa collect, voa calibrate) ...",
+        flush=True,
+    )
+    cli = [sys.executable, "-m", "voa_core.cli"]
     subprocess.run(
-        [sys.executable, "-m", "voa_core.cli", "prepare", str(spec), "--out", str(out_dir)],
+        [*cli, "collect", str(out_dir), "--out", str(bag), "--profile", CALIBRATION_PROFILE]
+        + ["--drops", str(CALIBRATION_DROPS), "--seed", str(CALIBRATION_SEED), "--quiet"],
         check=True,
     )
-    stamp.write_text(digest)
+    subprocess.run([*cli, "calibrate", str(out_dir), str(bag), "--quiet"], check=True)
+    cal_stamp.write_text(cal_key)
     return out_dir
 
 
@@ -100,13 +130,17 @@ def run_demo(args: argparse.Namespace) -> int:
     import voa_core
 
     spec = Path(voa_core.__file__).parent / "specs" / f"{args.object}_{args.sensor}.yaml"
-    artifact = ensure_artifact(spec, Path(args.artifacts).resolve() / spec.stem)
+    artifact = ensure_artifact(
+        spec, Path(args.artifacts).resolve() / spec.stem, calibrate=not args.no_calibration
+    )
     model = load_artifact(artifact)
     # The nodes take the launch files' parameters (sim.launch.py uses the same files); the
     # demo overrides only the artifact and what its own options set.
     files = parameter_files("sim", args.object, args.sensor)
     ros_args = params_file_args(files)
-    update = args.update_function or node_parameters(files, names.ACTOR_NODE)["update_function"]
+    update = resolve_update_function(
+        model, args.update_function or node_parameters(files, names.ACTOR_NODE)["update_function"]
+    )
     launcher = NodeLauncher(out / "logs")
     bag = out / "bag"
     common = {"artifact_dir": str(artifact)}
@@ -282,13 +316,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sensor", default="lidar", choices=["lidar", "depth"])
     parser.add_argument("--artifacts", default="build/artifacts", help="artifact cache folder")
     parser.add_argument("--episodes", type=int, default=3)
+    parser.add_argument(
+        "--no-calibration",
+        action="store_true",
+        help="do not calibrate the artifact (the actor then updates with the paper's tau2 / tau5)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--cost", type=float, default=None, help="sensing cost (success prob.); default: YAML"
     )
     parser.add_argument("--drop-height", type=float, default=0.1, help="m")
     parser.add_argument(
-        "--update-function", default="", help="default: the object YAML's (tau2 / tau5)"
+        "--update-function",
+        default="",
+        help="default: the object YAML's (auto: the calibrated likelihood, else tau2 / tau5)",
     )
     args = parser.parse_args(argv)
     if os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST":

@@ -59,6 +59,7 @@ from numpy.typing import NDArray
 from voa_core import likelihood_fit as _lf
 from voa_core import similarity as _similarity
 from voa_core.artifact import ObjectModel, write_calibration
+from voa_core.belief import scaled_likelihood
 from voa_core.depth_image import downsample_depth
 from voa_core.evaluation import TAU_LABELS, Dataset, update_functions_for
 
@@ -75,6 +76,7 @@ __all__ = [
     "offset_predictions",
     "pose_split",
     "predicted_matrices",
+    "reading_matrices",
     "reading_log_likelihood",
     "store",
     "write_report",
@@ -537,15 +539,49 @@ def predicted_matrices(model: ObjectModel, sim: _similarity.Similarity) -> NDArr
     return np.stack([sim.matrix(src[x], src[x]) for x in range(model.n_configs)]).astype(np.float32)
 
 
-def store(model: ObjectModel, result: CalibrationResult) -> Path:
-    """Write the fit into the artifact folder ``model.path`` (in place), with its matrices."""
+def reading_matrices(
+    model: ObjectModel, sim: _similarity.Similarity, dataset: Dataset
+) -> NDArray[np.float32]:
+    """(X, P, P) float32 VOA matrices from the calibration's own grid readings: row ``k`` of
+    configuration ``x`` is the likelihood of the real reading of pose ``k`` from ``x`` under
+    every pose ``j`` (the prediction where the dataset has no such reading), scaled to a
+    maximum of 1 over the poses the prior supports.
+
+    Why not the noise-free predictions (:func:`predicted_matrices`): a calibrated likelihood
+    is sharp, and scored on O_hat itself every pose recognises itself, so the helper predicts
+    a VOA the readings never deliver (about 0.45 for every lidar configuration of HOLDER). The
+    real readings carry the spread the actor meets: one draw of it per pose and configuration,
+    which the VOA averages over the poses.
+    """
+    src = model.similarity_input()
+    real = _real_input(model, dataset.observations)
+    prior = np.asarray(model.pose_set.weights, dtype=np.float64)
+    out = np.empty((model.n_configs, model.n_poses, model.n_poses), dtype=np.float32)
+    for x in range(model.n_configs):
+        seen = dataset.observed[x]
+        shape = (-1,) + (1,) * (src[x].ndim - 1)
+        rows = np.where(seen.reshape(shape), real[x], src[x])
+        out[x] = scaled_likelihood(sim.log_matrix(rows, src[x]), prior).astype(np.float32)
+    return out
+
+
+def store(model: ObjectModel, result: CalibrationResult, dataset: Dataset | None = None) -> Path:
+    """Write the fit into the artifact folder ``model.path`` (in place), with its VOA
+    matrices: from ``dataset``'s grid readings (:func:`reading_matrices`) when given, else
+    from the noise-free predictions (:func:`predicted_matrices`)."""
     if model.path is None:
         raise ValueError("the model has no artifact folder (load it with load_artifact)")
+    sim = result.similarity()
+    matrices = (
+        reading_matrices(model, sim, dataset)
+        if dataset is not None
+        else predicted_matrices(model, sim)
+    )
     return write_calibration(
         model.path,
         result.name,
         result.params,
-        predicted_matrices(model, result.similarity()),
+        matrices,
         provenance=result.provenance,
         metrics=result.stored_metrics(),
     )

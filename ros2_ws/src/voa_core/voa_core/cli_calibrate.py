@@ -104,7 +104,7 @@ def _run(args: argparse.Namespace) -> int:
         offset_xy=args.offset_xy,
         offset_yaw=args.offset_yaw,
     )
-    store(model, result)
+    store(model, result, ds)
     out = Path(args.out) if args.out else Path(args.artifact) / "calibration"
     report = write_report(out, model, result)
     if not args.quiet:

@@ -86,9 +86,19 @@ def test_calibrate_end_to_end(data: dict[str, Path], tmp_path: Path) -> None:
     ref = similarity.get("lidar_beam_model", **p)
     pred = model.similarity_input()[0]
     np.testing.assert_array_equal(sim.log_matrix(pred[:4], pred), ref.log_matrix(pred[:4], pred))
-    np.testing.assert_allclose(
-        model.similarity["lidar_beam_model"][0], ref.matrix(pred, pred), rtol=1e-6, atol=1e-30
-    )
+    # The VOA matrix: row k is the bag's real reading of pose k (the grid) under every pose,
+    # scaled to a maximum of 1 over the supported poses; not the noise-free prediction, on
+    # which a calibrated likelihood recognises every pose (an optimistic VOA).
+    from voa_core.belief import scaled_likelihood
+    from voa_core.evaluation import load_dataset
+
+    ds = load_dataset([data["bag"]], model)
+    assert ds.observed[0].all()
+    want = scaled_likelihood(ref.log_matrix(ds.observations[0], pred), model.pose_set.weights)
+    got = model.similarity["lidar_beam_model"][0]
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-30)
+    assert np.allclose(got.max(axis=1), 1.0)
+    assert not np.allclose(got, ref.matrix(pred, pred), atol=1e-3)
     assert {p.name: p.read_bytes() for p in (art / "arrays.npz", art / "mesh.ply")} == before
     cal = model.calibration["lidar_beam_model"]
     prov = cal["provenance"]
