@@ -150,6 +150,20 @@ def test_full_lidar_episode_in_mujoco(probe, launch_node, artifacts) -> None:
     _check_informed_episode(*_episode(probe, procs, art, "holder-lidar-0", seed=3))
 
 
+def test_full_lidar_episode_in_mujoco_through_ur_rtde(probe, launch_node, artifacts) -> None:
+    """The actor drives the MuJoCo twin through ur_rtde's control interface (#24): the twin
+    serves URScript on 30003 too, where ur_rtde uploads its rtde_control program."""
+    pytest.importorskip("rtde_control")
+    art = artifacts["endstop_holder_lidar"]
+    procs = _graph(
+        launch_node,
+        art,
+        sim_params={"extra_script_ports": [30001, 30003]},
+        actor_params={"execution": "ur_rtde"},
+    )
+    _check_informed_episode(*_episode(probe, procs, art, "holder-lidar-rtde-0", seed=3))
+
+
 def test_full_depth_episode_in_mujoco(probe, launch_node, artifacts) -> None:
     art = artifacts["endstop_holder_depth"]
     procs = _graph(launch_node, art)

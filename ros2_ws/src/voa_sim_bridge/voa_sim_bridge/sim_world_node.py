@@ -34,7 +34,7 @@ import threading
 from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
@@ -98,6 +98,20 @@ class SimWorldNode(Node):
         script_port = int(p("script_port", 30002, _desc("URScript port")).value)
         rtde_port = int(p("rtde_port", 30004, _desc("RTDE port")).value)
         dashboard_port = int(p("dashboard_port", 29999, _desc("dashboard port")).value)
+        # More URScript ports (the controller's 30001 and 30003 take programs too; ur_rtde's
+        # control interface uploads to 30003): an execution: ur_rtde actor needs [30003].
+        extra_script_ports = [
+            int(x)
+            for x in p(
+                "extra_script_ports",
+                [0],
+                ParameterDescriptor(
+                    description="more URScript ports, e.g. [30001, 30003] (0 = none)",
+                    type=ParameterType.PARAMETER_INTEGER_ARRAY,
+                ),
+            ).value
+            if int(x) > 0
+        ]
         gripper_port = int(p("gripper_port", 41414, _desc("2FG7 XML-RPC port")).value)
         self.lidar_rate = float(p("lidar_rate", 5.0, _desc("scan rate (Hz)")).value)
         noise = float(p("lidar_noise_std", 0.0, _desc("range noise std (m)")).value)
@@ -193,6 +207,7 @@ class SimWorldNode(Node):
             script_port=script_port,
             rtde_port=rtde_port,
             dashboard_port=dashboard_port,
+            extra_script_ports=tuple(extra_script_ports),
             steppers=[self.twofg7.step, self._count_motion],
         )
         self.lidar = None
