@@ -78,6 +78,11 @@ from voa_ros_common.conversions import matrix_to_pose_msg
 from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
 from voa_ros_common.node_runner import run_node
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR
+from voa_ros_common.reader_gate import (
+    DEFAULT_DISCOVERY_TIME,
+    DEFAULT_MATCH_TIMEOUT,
+    ReaderGate,
+)
 from voa_ros_common.tf import (
     CAMERA_ARM_PREFIX,
     JointStatePublisher,
@@ -87,6 +92,9 @@ from voa_ros_common.tf import (
     transform_msg,
     ur_joint_reader,
 )
+
+#: Publishers every node has; their readers are no part of an episode.
+_UNGATED_TOPICS = frozenset({"/rosout", "/parameter_events"})
 
 
 def _desc(text: str) -> ParameterDescriptor:
@@ -357,6 +365,17 @@ class HelperNode(Node):
             self._joint_states = JointStatePublisher(
                 self, ur_joint_reader(ctrl, lambda: ctrl.rtde.connected), CAMERA_ARM_PREFIX
             )
+        # A restarted helper's first messages wait (bounded) for the readers to match its new
+        # writers: a VOLATILE Assistance / goal is never resent to a reader that matches late.
+        self._reader_gate = ReaderGate(
+            self,
+            [pub for pub in self.publishers if pub.topic_name not in _UNGATED_TOPICS],
+            discovery_time=float(p("reader_discovery_time", DEFAULT_DISCOVERY_TIME, _desc(
+                "s after start in which a discovered reader gets every message (first "
+                "messages held that long)")).value),
+            timeout=float(p("reader_match_timeout", DEFAULT_MATCH_TIMEOUT, _desc(
+                "s after start at most the first messages wait for readers to match")).value),
+        )  # fmt: skip
         self._episodes: queue.Queue[tuple[_ActorLink, PoseBelief] | None] = queue.Queue()
         self._handled: set[tuple[int, str]] = set()
         self._worker = threading.Thread(target=self._run_episodes, name="helper-episodes")
@@ -509,12 +528,27 @@ class HelperNode(Node):
         return res
 
     # -- the episode flow (worker thread) ----------------------------------------------------
+    def _open_reader_gate(self) -> None:
+        short = self._reader_gate.wait()
+        waited = self._reader_gate.result[0] if self._reader_gate.result else 0.0
+        if short:
+            self.get_logger().warning(
+                f"first messages sent after {waited:.2f} s with readers still unmatched: "
+                + ", ".join(f"{t} {m}/{k}" for t, (m, k) in sorted(short.items()))
+            )
+        else:
+            self.get_logger().info(
+                f"first messages held {waited:.2f} s: every reader in the graph matched"
+            )
+
     def _run_episodes(self) -> None:
         deferred: list[tuple[_ActorLink, PoseBelief]] = []
         while True:
             item = deferred.pop(0) if deferred else self._episodes.get()
             if item is None:
                 return
+            if not self._reader_gate.is_open:
+                self._open_reader_gate()
             batch = [item]
             if len(self.actors) > 1:
                 # Several actors: the priors that arrive within actor_gather_time are served

@@ -4,6 +4,10 @@ Latched state (beliefs, decisions, markers) is TRANSIENT_LOCAL depth 1, so late 
 the last one; commands and results are RELIABLE; sensor streams (the lab drivers, the
 simulated sensors and their readers) are :data:`QOS_SENSOR`, rclpy's ``qos_profile_sensor_data``
 settings: BEST_EFFORT depth 5 (a lost scan is not resent: the next one is newer).
+
+Durability does not cover a node's first messages to a reader it has not matched yet (a latched
+topic keeps its last message only, a volatile one none): a freshly started node holds them with
+:class:`voa_ros_common.reader_gate.ReaderGate` (the helper does).
 """
 
 from __future__ import annotations

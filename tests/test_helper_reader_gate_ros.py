@@ -1,0 +1,97 @@
+"""A restarted helper's first messages reach a reader that matches late (#22 part 2, item 4a;
+docs/reliability.md finding 2). Before, the helper published its decision as soon as it had the
+actor's latched belief: a reader whose participant was still being discovered (a recorder or a
+monitor started at the same time, or the other way round: a helper restarted while they run)
+never got the VOLATILE messages. Now the helper holds its first messages until every reader in
+its graph has matched, at least ``reader_discovery_time`` after its start (voa_ros_common
+ReaderGate)."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from ros_harness import TIMEOUT_DISCOVERY, bringup_node
+
+from voa_core import names
+
+pytestmark = pytest.mark.ros
+
+
+class _LateReader:
+    """A reader in a participant of its own, made when the helper has just started."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        from voa_interfaces.msg import SensorChoice
+        from voa_ros_common.qos import QOS_RELIABLE
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("late_reader", context=self.context)
+        self.choices: list = []
+        # VOLATILE, as a generic monitor or `ros2 topic echo` subscribes: no history on match.
+        self.node.create_subscription(
+            SensorChoice, names.SENSOR_CHOICE_TOPIC, self.choices.append, QOS_RELIABLE
+        )
+        self.made_at = time.monotonic()
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(5.0)
+
+
+def test_a_restarted_helpers_first_decision_reaches_a_late_reader(
+    probe, launch_node, mug_artifact: Path
+):
+    from voa_core.artifact import load_artifact, pose_set_id
+    from voa_interfaces.msg import PoseBelief, SensorChoice
+    from voa_ros_common.qos import QOS_LATCHED
+
+    model = load_artifact(mug_artifact)
+    # The actor's prior belief of the running episode, latched (as the actor publishes it).
+    pub = probe.node.create_publisher(PoseBelief, names.ACTOR_BELIEF_TOPIC, QOS_LATCHED)
+    msg = PoseBelief(
+        episode_id="gate-1", object_id=model.object_id, pose_set_id=pose_set_id(model),
+        weights=[float(w) for w in model.pose_set.weights], source="prior",
+    )  # fmt: skip
+    pub.publish(msg)
+    seen = probe.collect(SensorChoice, names.SENSOR_CHOICE_TOPIC, QOS_LATCHED)
+    helper = launch_node(
+        "helper",
+        bringup_node(
+            "voa_helper.helper_node",
+            params={"artifact_dir": str(mug_artifact), "mover": "none"},
+        ),
+    )
+    # The helper is up (its belief subscription is in the graph): the late reader starts now,
+    # a new participant that the helper still has to discover.
+    probe.spin_until(
+        lambda: pub.get_subscription_count() >= 1, TIMEOUT_DISCOVERY, "the helper", [helper]
+    )
+    late = _LateReader()
+    try:
+        probe.spin_until(
+            lambda: any(c.episode_id == "gate-1" for c in seen), 60.0, "the decision", [helper]
+        )
+        deadline = time.monotonic() + 5.0
+        while not late.choices and time.monotonic() < deadline:
+            probe.spin(0.05)
+        assert [c.episode_id for c in late.choices][:1] == ["gate-1"], (
+            "the late reader missed the restarted helper's first decision"
+        )
+    finally:
+        late.close()
+    assert "every reader in the graph matched" in helper.log_text()
