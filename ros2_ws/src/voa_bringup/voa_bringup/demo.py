@@ -41,6 +41,8 @@ TIMEOUT_EPISODE = 150.0  # s: drop, decision, placement, observation, grasp exec
 CALIBRATION_DROPS = 100
 CALIBRATION_PROFILE = "lab"
 CALIBRATION_SEED = 0
+#: Bumped when what voa calibrate stores changes, so a cached calibration is made again.
+CALIBRATION_FORMAT = 2
 
 
 def ensure_artifact(spec: Path, out_dir: Path, calibrate: bool = True) -> Path:
@@ -53,7 +55,10 @@ def ensure_artifact(spec: Path, out_dir: Path, calibrate: bool = True) -> Path:
     digest = hashlib.sha256(spec.read_bytes()).hexdigest()[:16]
     stamp = out_dir / ".spec-sha256"
     cal_stamp = out_dir / ".calibration-sha256"
-    cal_key = f"{digest}-{CALIBRATION_PROFILE}-{CALIBRATION_DROPS}-{CALIBRATION_SEED}"
+    cal_key = (
+        f"{digest}-{CALIBRATION_PROFILE}-{CALIBRATION_DROPS}-{CALIBRATION_SEED}-"
+        f"v{CALIBRATION_FORMAT}"
+    )
     if not ((out_dir / "model.yaml").exists() and stamp.exists() and stamp.read_text() == digest):
         print(f"[demo] building the artifact from {spec.name} (voa prepare) ...", flush=True)
         subprocess.run(
