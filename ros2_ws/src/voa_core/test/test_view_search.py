@@ -665,3 +665,42 @@ def test_capsule_segment_distance_matches_dense_sampling() -> None:
         dense = cap.distance(p[:, None, :] + s[None, :, None] * (q - p)[:, None, :]).min(axis=1)
         assert np.all(exact <= dense + 1e-12)
         np.testing.assert_allclose(exact, dense, atol=2e-5)
+
+
+def test_blocked_mount_sector_makes_the_yaw_a_parameter() -> None:
+    area = _area(blocked_sector=(0.75 * np.pi, 1.25 * np.pi))
+    space = LidarViewSpace(area, DROP)
+    assert space.dim == 3 and space.periodic.tolist() == [False, False, True]
+    target = np.array([0.9, -0.3, 2.5])  # position and yaw
+
+    def land(p: np.ndarray) -> np.ndarray:
+        dyaw = (p[:, 2] - target[2] + np.pi) % (2 * np.pi) - np.pi
+        return np.exp(-np.sum((p[:, :2] - target[:2]) ** 2, axis=1) / 0.02 - dyaw**2 / 0.5)
+
+    fn = Recorder(land)
+    res = search_view(space, fn, max_evaluations=150, seed=0)
+    assert np.linalg.norm(res.params[:2] - target[:2]) < 0.02
+    assert abs((res.params[2] - target[2] + np.pi) % (2 * np.pi) - np.pi) < 0.05
+    for pose, p in zip(fn.poses, fn.params, strict=True):
+        area.check_pose(pose)
+        assert -np.pi <= p[2] <= np.pi
+        assert np.isclose(np.arctan2(pose[1, 0], pose[0, 0]), p[2])
+    # Without a blocked sector the laser faces the point of interest: two parameters.
+    free = LidarViewSpace(_area(), DROP)
+    pose = free.poses(np.array([[0.9, 0.3]]))[0]
+    assert free.dim == 2 and np.allclose(pose[:2, 0], (DROP - [0.9, 0.3]) / 0.5)
+
+
+def test_the_real_objective_is_deterministic(mug_artifact: Path) -> None:
+    model = load_artifact(mug_artifact)
+    belief = model.pose_set.weights
+
+    def run(seed: int):  # type: ignore[no-untyped-def]
+        return search_lidar_view(
+            model, "lidar_exp_norm", belief, _area(), max_evaluations=30, seed=seed
+        )
+
+    a, b = run(3), run(3)
+    np.testing.assert_array_equal(a.evaluated_params, b.evaluated_params)
+    np.testing.assert_array_equal(a.evaluated_objective, b.evaluated_objective)
+    assert a.voa == b.voa and np.array_equal(a.sensor_pose, b.sensor_pose)
