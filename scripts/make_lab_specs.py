@@ -36,12 +36,13 @@ LAB_MOUNTING: dict[str, tuple[str, str]] = {
     "mouse": ("onrobot_2fg7", "fingers outward (35-73 mm) for the 60 mm wide shell"),
     "mug": (
         "onrobot_2fg7_inward",
-        "fingers inward (1-39 mm): the rim wall and the handle; the body (80 mm) does not fit",
+        "fingers inward (1-39 mm): the rim wall and the handle (88 grasps of 4-12 mm); the "
+        "80 mm body does not fit",
     ),
     "spray_flask": (
         "onrobot_2fg7",
-        "fingers outward (35-73 mm): the neck and the trigger head; the 70 mm bottle is at "
-        "the limit",
+        "fingers outward (35-73 mm): 59 grasps of 58-63 mm (the generator keeps widths up "
+        "to the maximum less 10 mm)",
     ),
 }
 
