@@ -337,8 +337,8 @@ class GraspExecutor:
                             )
                         step = DROP_STEP
                         motions[step] = arm.movej(plan.drop_q, speed=joint_speed)
-                        tcp = motions[step].final_state
-                        if tcp is None or not plan.over_drop_area(tcp.actual_tcp_pose):
+                        there = motions[step].final_state
+                        if there is None or not plan.over_drop_area(there.actual_tcp_pose):
                             raise RobotNotReady(
                                 "drop: the arm reached drop_q but its TCP is not over the drop "
                                 f"area {plan.drop_area}: not opened"

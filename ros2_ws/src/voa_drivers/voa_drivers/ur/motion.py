@@ -635,10 +635,10 @@ class URController:
             if st.robot_mode != RobotMode.RUNNING:
                 self._stop_after_fault(f"{label}: robot mode changed")
                 step = f"{stop.state}: {stop.operator_step}; " if stop else ""
-                err = MotionAborted(f"{label}: {step}robot left RUNNING: {st.describe()}")
-                err.stop = stop.kind if stop else ""  # type: ignore[attr-defined]
-                err.operator_step = stop.operator_step if stop else ""  # type: ignore[attr-defined]
-                raise err
+                aborted = MotionAborted(f"{label}: {step}robot left RUNNING: {st.describe()}")
+                aborted.stop = stop.kind if stop else ""  # type: ignore[attr-defined]
+                aborted.operator_step = stop.operator_step if stop else ""  # type: ignore[attr-defined]
+                raise aborted
             ok, err = reached(st)
             playing = st.runtime_state == RuntimeState.PLAYING
             seen_playing = seen_playing or playing
