@@ -58,6 +58,16 @@ for line in sys.stdin:
         if op == "new":
             objs[req["obj"]] = kinds[req["obj"]]("127.0.0.1", *req.get("a", []))
             out = True
+        elif op == "path":
+            # movePath: ur_rtde uploads its program again with the path injected
+            c = objs["c"]
+            path = rtde_control.Path()
+            E = rtde_control.PathEntry
+            for kind, pos in req["entries"]:
+                move = E.MoveL if kind == "L" else E.MoveJ
+                ptype = E.PositionTcpPose if kind == "L" else E.PositionJoints
+                path.addEntry(E(move, ptype, pos))
+            out = c.movePath(path, False)
         elif op == "servo":
             # servoJ at 500 Hz for req["seconds"]: a sine on the base joint, then servoStop
             c, q0 = objs["c"], req["q0"]
@@ -386,3 +396,18 @@ def test_final_positions_equal_our_driver(ctl, client):
         target[:3],
         atol=1e-4,
     )
+
+
+def test_move_path_runs_the_injected_moves(ctl, client):
+    _connect(client)
+    assert client.call("c", "moveJ", Q_HOME, 1.05, 1.4) is True
+    n_programs = len(ctl.programs_received)
+    pose = np.array(client.call("r", "getActualTCPPose"))
+    via = pose + np.array([0.03, 0.0, -0.05, 0, 0, 0])
+    entries = [["L", list(via) + [0.1, 0.5, 0.0]], ["J", list(Q_A) + [0.5, 1.0, 0.0]]]
+    assert client.request({"op": "path", "entries": entries}) is True
+    assert len(ctl.programs_received) == n_programs + 1  # re-uploaded with the path
+    assert "movel(p[" in ctl.programs_received[-1].split("# inject move path")[1][:400]
+    np.testing.assert_allclose(ctl.state().actual_q, Q_A, atol=1e-9)
+    texts = [e.text for e in ctl.log_messages()]
+    assert "move_path done" in texts
