@@ -9,6 +9,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from rclpy.clock import Clock, ClockType
 
 from voa_actor.actor_node import ActorNode
 from voa_actor.grasp_execution import GraspExecutor, GraspPlan, GraspReport, grasp_report
@@ -121,15 +122,9 @@ def test_the_actor_logs_the_operator_step_and_publishes_the_reason():
         model=SimpleNamespace(object_id="mug"),
         _attempt=lambda ep, g: GraspReport(False, False, "open", reason, (), 0, step),
         pub_outcome=SimpleNamespace(publish=published.append),
-        get_clock=lambda: SimpleNamespace(now=lambda: SimpleNamespace(to_msg=lambda: _stamp())),
+        get_clock=lambda: Clock(clock_type=ClockType.SYSTEM_TIME),
         get_logger=lambda: log,
     )
     ActorNode._grasp(node, SimpleNamespace(episode_id="ep-1"), False, 0)
     assert published[0].reason == reason and not published[0].executed
     assert ("error", f"episode ep-1: operator: {step}") in log.lines
-
-
-def _stamp():
-    from builtin_interfaces.msg import Time
-
-    return Time()
