@@ -11,33 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from voa_core.artifact import ArtifactError, build_model, load_artifact, save_artifact
+from voa_core.artifact import ArtifactError, load_artifact, save_artifact
 from voa_core.cli import main
-from voa_core.spec import parse_spec
-
-SPEC: dict[str, Any] = {
-    "object": {"builtin": "endstop_holder"},
-    "drop_point": [0.5, 0.0],
-    "gripper": {"name": "onrobot_2fg7_inward"},
-    "pose_set": {"mode": "sampled", "n": 5, "seed": 3, "cov_xy": 1.0e-4},
-    "grasps": {"mode": "generated", "n_poses": 2, "per_pose": 1},
-    "grasp_scores": {"provider": "analytic", "params": {"sigma_xy": 0.01, "n_samples": 2}},
-    "sensor": {"type": "lidar", "ring": {"distance": 0.3, "height": 0.012, "n": 3}},
-}
-
-
-@pytest.fixture(scope="module")
-def good(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("good") / "art"
-    save_artifact(out, build_model(parse_spec(SPEC)))
-    return out
-
-
-@pytest.fixture
-def art(good: Path, tmp_path: Path) -> Path:
-    d = tmp_path / "art"
-    shutil.copytree(good, d)
-    return d
 
 
 def _meta(d: Path) -> dict[str, Any]:
