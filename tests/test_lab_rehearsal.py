@@ -5,8 +5,10 @@
 (``tests/nodes/fake_lds01.py``, the udev link replaced by ``lidar_port:=``) and the UR5e and the
 2FG7 simulated on loopback (``python -m voa_sim_bridge.ur_controller``, 127.0.0.1 only). The
 operator's commands drive everything: ``voa lab check`` (every row passes), then twice
-``voa lab episode``, ``voa lab placed --yes``, the grasp, ``voa lab label ...``; SIGINT; and the
-whole launch again in the same folder on the same day (a second bag, no "bag exists"). Then
+``voa lab episode``, ``voa lab placed --yes``, the grasp, ``voa lab label ...``; Ctrl-C
+(SIGINT to the process group); the first launch a dry run (``execution:=dry_run``: grasps
+planned and checked, nothing sent), then the whole launch again in the same folder on the same
+day with the arm executing (a second bag, no "bag exists"). Then
 ``voa evaluate BAG1 BAG2 --out DIR`` with no ``--artifact`` gives Table I and the episode
 statistics of the four labelled episodes.
 
@@ -113,11 +115,14 @@ def _stop(proc: subprocess.Popen, timeout: float = 60.0, *, group: bool = False)
         return proc.wait()
 
 
-def _one_launch(env: dict[str, str], work: Path, artifact: Path, lidar: Path, n: int) -> Path:
+def _one_launch(
+    env: dict[str, str], work: Path, artifact: Path, lidar: Path, n: int, execution: str
+) -> Path:
     """One launch of the day: check, two episodes (episode, placed, grasp, label), SIGINT.
     Returns the bag the launch recorded."""
     log = work / f"launch_{n}.log"
     args = [
+        f"execution:={execution}",
         "object:=mug",
         "sensor:=lidar",
         "robot_ip:=127.0.0.1",
@@ -148,6 +153,12 @@ def _one_launch(env: dict[str, str], work: Path, artifact: Path, lidar: Path, n:
             placed = _voa(env, work, "lab", "placed", "--yes")
             assert "height" in placed and "yaw" in placed and "confirmed" in placed, placed
             _wait_log(log, f"episode {episode_id}: grasp", TIMEOUT_GRASP, launch)
+            outcome = next(
+                line for line in log.read_text().splitlines()
+                if f"episode {episode_id}: grasp" in line
+            )  # fmt: skip
+            # the dry run plans and checks the grasp and sends nothing
+            assert ("executed=False" in outcome) == (execution == "dry_run"), outcome
             labelled = _voa(
                 env, work, "lab", "label", "--category", "0", "--x", "0.5",
                 "--y", f"{0.004 * k:.3f}", "--yaw", "0",
@@ -194,7 +205,11 @@ def test_an_operators_day_twice_in_one_folder_then_evaluate(tmp_path: Path) -> N
         while not (lidar.is_symlink() and "simulated UR5e" in (tmp_path / "ur.log").read_text()):
             assert time.monotonic() < deadline, "fake LDS-01 / simulated UR5e did not start"
             time.sleep(0.1)
-        bags = [_one_launch(env, work, artifact, lidar, n) for n in (1, 2)]
+        # the checklist's order: a dry run first, then the arm executes
+        bags = [
+            _one_launch(env, work, artifact, lidar, n, execution)
+            for n, execution in ((1, "dry_run"), (2, "ur"))
+        ]
     finally:
         for d in devices:
             _stop(d, 10.0)
@@ -209,5 +224,6 @@ def test_an_operators_day_twice_in_one_folder_then_evaluate(tmp_path: Path) -> N
     (eps,) = tables["episodes"]
     assert eps["n_episodes"] == 2 * EPISODES_PER_LAUNCH
     assert eps["n_assisted"] == 2 * EPISODES_PER_LAUNCH and eps["n_scored"] >= 1
+    assert eps["n_executed_assisted"] == EPISODES_PER_LAUNCH  # the second launch's only
     report = (out / "report.md").read_text()
     assert "## Table I" in report and "## Episodes" in report
