@@ -1,4 +1,6 @@
-# Ground truth of a simulated drop (the simulator knows it; the lab does not).
+# Ground truth of a drop: the simulator's, or in the lab the operator's label of where the
+# object lay (`voa lab label`, docs/lab.md), on the same topic voa/sim/true_pose, so that
+# `voa evaluate` pairs it with the episode's observations either way.
 
 std_msgs/Header header           # frame_id: "world"
 string episode_id
