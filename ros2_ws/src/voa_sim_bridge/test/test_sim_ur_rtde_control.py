@@ -411,3 +411,46 @@ def test_move_path_runs_the_injected_moves(ctl, client):
     np.testing.assert_allclose(ctl.state().actual_q, Q_A, atol=1e-9)
     texts = [e.text for e in ctl.log_messages()]
     assert "move_path done" in texts
+
+
+def test_kinematics_tcp_and_status_queries(ctl, client):
+    _connect(client)
+    assert client.call("c", "moveJ", Q_A, 1.05, 1.4) is True
+    fk = np.asarray(client.call("c", "getForwardKinematics"))
+    np.testing.assert_allclose(
+        fk, kin.matrix_to_pose_vector(kin.forward_kinematics(Q_A)), atol=1e-9
+    )
+    q_ik = np.asarray(client.call("c", "getInverseKinematics", fk, Q_A))
+    np.testing.assert_allclose(q_ik, Q_A, atol=1e-4)
+    assert client.call("c", "getInverseKinematicsHasSolution", fk) is True
+    off = [0.0, 0.0, 0.1, 0.0, 0.0, 0.0]
+    pt = np.asarray(client.call("c", "poseTrans", fk, off))
+    expect = kin.forward_kinematics(Q_A) @ kin.pose_vector_to_matrix(off)
+    np.testing.assert_allclose(kin.pose_vector_to_matrix(pt), expect, atol=1e-9)
+    assert client.call("c", "setTcp", [0.0, 0.0, 0.15, 0.0, 0.0, 0.0]) is True
+    np.testing.assert_allclose(client.call("c", "getTCPOffset"), [0, 0, 0.15, 0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(
+        ctl.state().actual_tcp_pose[:3], pt[:3] + expect[:3, 2] * 0.05, atol=1e-9
+    )
+    assert client.call("c", "setTcp", [0.0] * 6) is True
+    assert client.call("c", "isSteady") is True
+    assert client.call("c", "isJointsWithinSafetyLimits", Q_A) is True
+    assert client.call("c", "setPayload", 0.5, [0.0, 0.0, 0.05]) is True
+    assert client.call("c", "moveJ_IK", fk, 1.05, 1.4) is True
+    np.testing.assert_allclose(ctl.state().actual_q, Q_A, atol=1e-4)
+    assert client.call("c", "setWatchdog", 1.0) is True  # logged, not enforced
+    assert client.call("c", "triggerProtectiveStop") is True
+    ctl.wait_until(
+        lambda s: s.safety_mode == SafetyMode.PROTECTIVE_STOP, TIMEOUT, "the protective stop"
+    )
+    assert "protective_stop() called by the program" in ctl.protective_stop_reason
+
+
+def test_an_unmodelled_ur_rtde_function_stops_the_program_with_a_runtime_error(ctl, client):
+    _connect(client)
+    # forceMode is a real URScript function the twin does not model: runtime error, not a no-op
+    client.call("c", "forceMode", [0.0] * 6, [0, 0, 1, 0, 0, 0], [0, 0, 5, 0, 0, 0], 2, [2] * 6)
+    ctl.wait_until(lambda s: s.runtime_state == RuntimeState.STOPPED, TIMEOUT, "the stop")
+    (err,) = [e.text for e in ctl.log_messages() if "Runtime exception" in e.text][-1:]
+    assert "force_mode() is not supported by the simulated controller" in err
+    assert ctl.program_state()[0] == RuntimeState.STOPPED

@@ -238,6 +238,7 @@ class SimulatedURController(SafetyStopsMixin):
         self.vm_lockstep_timeout = float(vm_lockstep_timeout)
         self._vm_frame_done = -1
         self._vm_running = 0
+        self._frame_open = False
         self.script_server: ScriptServer | None = None
         self.rtde_server: RTDEServer | None = None
         self.dashboard_server: DashboardServer | None = None
@@ -350,8 +351,16 @@ class SimulatedURController(SafetyStopsMixin):
             elif now - next_wall > 0.1:
                 next_wall = now  # far behind (loaded machine): drop wall time, keep stepping
             with self._cond:
+                lockstep = (
+                    self._vm_running > 0
+                    and self.vm_lockstep_timeout > 0
+                    and self._runnable_locked()
+                )
+                # As on the controller, the cycle's outputs (RTDE) go out after the program's
+                # frame of that cycle: readers of the new snapshot wait for the frame.
+                self._frame_open = lockstep
                 due = self._tick()
-                if self._vm_running and self.vm_lockstep_timeout > 0 and self._runnable_locked():
+                if lockstep:
                     # One frame of a full-URScript program per control cycle (sync() = 2 ms).
                     deadline = time.monotonic() + self.vm_lockstep_timeout
                     while (
@@ -363,6 +372,8 @@ class SimulatedURController(SafetyStopsMixin):
                         if left <= 0:
                             break
                         self._cond.wait(left)
+                    self._frame_open = False
+                    self._cond.notify_all()
             # Outside the lock: a fault may stop the program, which joins its thread.
             for fault in due:
                 try:
@@ -454,7 +465,7 @@ class SimulatedURController(SafetyStopsMixin):
         """Block until a snapshot newer than ``after`` (sim s) exists; ``None`` on timeout."""
         deadline = time.monotonic() + timeout
         with self._cond:
-            while self._state.timestamp <= after:
+            while self._state.timestamp <= after or self._frame_open:
                 left = deadline - time.monotonic()
                 if left <= 0 or self._stop_evt.is_set():
                     return None

@@ -1124,6 +1124,7 @@ class VMProgram:
             None
         )
         self.tcp_target_speed = np.zeros(6)
+        self.waypoint: NDArray[np.float64] | None = None  # goal joints of the last move
 
     def run(self, host: Any, token: ProgramToken) -> None:
         """Run to the end on ``host``; raises ProgramCancelled or URScriptRuntimeError."""
@@ -1474,6 +1475,7 @@ def _motion(
         vm.motion_owner = th
         vm.motion_seq += 1
         seq = vm.motion_seq
+        vm.waypoint = traj.goal
         host.vm_follow(traj)
         vm.record(f"{what} start")
         replan = False
@@ -1881,6 +1883,13 @@ def _b_get_digital_out(prefix: str, hi: int) -> B:
     return f
 
 
+def _b_waypoint(vm: VMProgram, fr: _Frame, b: dict[str, Any]) -> VMPose:
+    """The target of the move running now (its goal), else the target TCP pose."""
+    st = vm.host.vm_state()
+    q = vm.waypoint if vm.waypoint is not None and vm.host.vm_moving() else st["q_ref"]
+    return _m_pose(kin.forward_kinematics(q) @ st["tcp"])
+
+
 def _b_is_steady(vm: VMProgram, fr: _Frame, b: dict[str, Any]) -> bool:
     st = vm.host.vm_state()
     return bool(not vm.host.vm_moving() and np.max(np.abs(st["qd"])) < 1e-6)
@@ -2008,6 +2017,7 @@ BUILTINS: dict[str, B] = {
     "get_configurable_digital_out": _b_get_digital_out("configurable", 8),
     "get_tool_digital_out": _b_get_digital_out("tool", 2),
     "is_steady": _b_is_steady,
+    "get_target_waypoint": _b_waypoint,
     "is_within_safety_limits": _b_within_limits,
     "protective_stop": _b_protective_stop,
     "get_steptime": lambda vm, fr, b: float(vm.host.dt),
@@ -2031,7 +2041,7 @@ KNOWN_UNSUPPORTED = frozenset(
     """
     popup force_mode end_force_mode teach_mode end_teach_mode freedrive_mode
     end_freedrive_mode get_freedrive_status tool_contact servoc movec ft_rtde_input_enable
-    enable_external_ft_sensor get_target_waypoint direct_torque get_mass_matrix
+    enable_external_ft_sensor direct_torque get_mass_matrix
     get_coriolis_and_centrifugal_torques get_jacobian get_jacobian_time_derivative
     get_target_joint_accelerations set_analog_out set_standard_analog_out set_tool_voltage
     socket_open socket_close socket_send_string socket_read_ascii_float
