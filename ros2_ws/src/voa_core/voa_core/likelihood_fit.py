@@ -840,11 +840,30 @@ def fit_lidar_beam_model(
         tol=tol,
         min_probability=min_probability,
     )
+    return _fit_exponent_on_the_rest(
+        "lidar_beam_model", prm, trace, r, t, ps, em_rows, prior, alpha_bounds
+    )
+
+
+def _fit_exponent_on_the_rest(
+    name: str,
+    prm: dict[str, float],
+    trace: EmTrace,
+    real: NDArray[Any],
+    true_index: NDArray[np.intp],
+    predicted_set: NDArray[Any],
+    em_rows: NDArray[np.bool_],
+    prior: ArrayLike | None,
+    alpha_bounds: tuple[float, float],
+) -> LikelihoodFit:
+    """The exponent fitted on the readings EM did not use (all of them when EM used all),
+    written into the EM parameters: the fit of either likelihood's ``fit_*`` function."""
     ex_rows = ~em_rows if (~em_rows).any() else em_rows
-    model1 = _similarity.get("lidar_beam_model", **prm)
-    ex = fit_exponent(model1.log_matrix(r[ex_rows], ps), t[ex_rows], prior, alpha_bounds)
+    model1 = _similarity.get(name, **prm)
+    log_lik = model1.log_matrix(real[ex_rows], predicted_set)
+    ex = fit_exponent(log_lik, true_index[ex_rows], prior, alpha_bounds)
     prm["alpha"] = ex.alpha
-    return LikelihoodFit("lidar_beam_model", prm, trace, ex, em_rows, ex_rows)
+    return LikelihoodFit(name, prm, trace, ex, em_rows, ex_rows)
 
 
 def sample_lidar_beam_model(
@@ -1038,11 +1057,9 @@ def fit_depth_pixel_model(
         tol=tol,
         min_probability=min_probability,
     )
-    ex_rows = ~em_rows if (~em_rows).any() else em_rows
-    model1 = _similarity.get("depth_pixel_model", **prm)
-    ex = fit_exponent(model1.log_matrix(r[ex_rows], ps), t[ex_rows], prior, alpha_bounds)
-    prm["alpha"] = ex.alpha
-    return LikelihoodFit("depth_pixel_model", prm, trace, ex, em_rows, ex_rows)
+    return _fit_exponent_on_the_rest(
+        "depth_pixel_model", prm, trace, r, t, ps, em_rows, prior, alpha_bounds
+    )
 
 
 def sample_depth_pixel_model(
