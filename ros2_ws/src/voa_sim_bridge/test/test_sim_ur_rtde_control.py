@@ -286,8 +286,10 @@ def test_speedj_then_speed_stop(ctl, client):
     )
     moved = st2.actual_q - Q_HOME
     # base at 0.2 rad/s for (t1 - t0) minus the ramps; wrist 3 at half that speed, backwards
+    # (an upper bound: t0 and t1 are read around the ur_rtde calls, whose commands take effect
+    # some cycles later)
     expect = 0.2 * (t1 - t0 - 0.4) + 0.2 * 0.4 / 2 + 0.2**2 / (2 * 2.0)
-    assert moved[0] == pytest.approx(expect, abs=0.02)
+    assert expect - 0.06 < moved[0] < expect + 0.005
     assert moved[5] == pytest.approx(-moved[0] / 2, abs=1e-6)
     np.testing.assert_allclose(moved[1:5], 0.0, atol=1e-9)
     assert client.call("c", "isProgramRunning") is True
@@ -415,6 +417,7 @@ def test_move_path_runs_the_injected_moves(ctl, client):
 
 def test_kinematics_tcp_and_status_queries(ctl, client):
     _connect(client)
+    assert client.call("c", "setTcp", [0.0] * 6) is True  # the TCP outlives programs
     assert client.call("c", "moveJ", Q_A, 1.05, 1.4) is True
     fk = np.asarray(client.call("c", "getForwardKinematics"))
     np.testing.assert_allclose(

@@ -67,6 +67,8 @@ __all__ = [
     "INFINITE_LOOP_ITERATIONS",
 ]
 
+#: s a speedj/speedl goes on without a frame of its program (then the arm holds its target).
+VELOCITY_HORIZON_S = 0.1
 #: Loop iterations a thread may run inside one frame before "Infinite loop detected".
 INFINITE_LOOP_ITERATIONS = 100_000
 
@@ -1124,6 +1126,7 @@ class VMProgram:
             None
         )
         self.tcp_target_speed = np.zeros(6)
+        self.velocity_frame = 0
         self.waypoint: NDArray[np.float64] | None = None  # goal joints of the last move
 
     def run(self, host: Any, token: ProgramToken) -> None:
@@ -1294,9 +1297,12 @@ class VMProgram:
             return
         owner, target, acc, current = self.velocity
         dt = self.host.dt
+        # the time since the last update: one frame, or more when frames were missed
+        elapsed = max(1, self.frame_no - self.velocity_frame) * dt
+        self.velocity_frame = self.frame_no
         diff = target - current
         lead = float(np.max(np.abs(diff)))
-        step = acc * dt
+        step = acc * elapsed
         if lead <= step or lead < 1e-12:
             current = target.copy()
         else:
@@ -1304,9 +1310,9 @@ class VMProgram:
         self.velocity = (owner, target, acc, current)
         st = self.host.vm_state()
         q0 = st["q_ref"]
-        # Two control steps at the commanded speed: the next frame replaces it, and a frame
-        # the program misses (a loaded machine) does not stop the arm at once.
-        times = np.array([0.0, dt, 2 * dt])
+        # On at the commanded speed: the next frame replaces it, and frames the program misses
+        # (a loaded machine) do not slow the arm down (VELOCITY_HORIZON_S at most).
+        times = np.array([0.0, max(2 * dt, VELOCITY_HORIZON_S)])
         self.host.vm_follow(JointTrajectory(times, q0[None, :] + times[:, None] * current))
 
 
@@ -1563,6 +1569,8 @@ def _speed(vm: VMProgram, th: _UThread, qd: NDArray[np.float64], a: float, t: fl
     if vm.motion_owner is not th or vm.velocity is None:
         vm.motion_seq += 1
     vm.motion_owner = th
+    if vm.velocity is None:
+        vm.velocity_frame = vm.frame_no
     vm.velocity = (th, qd, a, np.asarray(current, dtype=np.float64))
     seq = vm.motion_seq
     dt = vm.host.dt
