@@ -152,36 +152,45 @@ XML
 fi
 
 # ---------------------------------------------------------------------------------------------
-step "ROS launch (vendored: launch, launch_ros, composition_interfaces; not on PyPI)"
+step "ROS launch (optional: launch, launch_ros, composition_interfaces; not on PyPI)"
 # The lab rehearsal (tests/test_lab_rehearsal.py) runs lab.launch.py under the real launch
-# system. A lab PC's apt ROS 2 has these packages: never shadow them (skip when launch_ros
-# imports without this venv's own install).
-LR_SRC="$ROOT/third_party/ros2_launch"
+# system, which is neither on PyPI nor in Debian bookworm, and whose sources this repository
+# does not carry. VOA_ROS2_LAUNCH_SRC may name a folder outside the repository holding the
+# Jazzy sources of launch/, launch_ros/ and composition_interfaces/ (ros2/launch,
+# ros2/launch_ros, ros2/rcl_interfaces); they are installed into the venv from there. A lab
+# PC's apt ROS 2 has them already: never shadow it. Without either, the rehearsal is skipped.
+LR_SRC="${VOA_ROS2_LAUNCH_SRC:-}"
 LR_BUILD="$ROOT/build/composition_interfaces"
 lr_ours="$VENV/share/composition_interfaces/.voa-built"
-h=$(inputs_hash "$LR_SRC"/launch/setup.py "$LR_SRC"/launch_ros/setup.py \
-    "$LR_SRC"/composition_interfaces/srv/* "$STAMPS/pip")
 if [ ! -f "$lr_ours" ] && "$VENV/bin/python" -c "import launch_ros.actions" 2>/dev/null; then
-  echo "[setup] launch_ros already installed (system ROS): not installing the vendored copy"
-elif ! stamp_ok ros_launch "$h" || ! "$VENV/bin/python" -c "import launch_ros.actions" 2>/dev/null; then
-  rm -rf "$LR_BUILD"; mkdir -p "$ROOT/build"
-  (
-    export VIRTUAL_ENV="$VENV" AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV"
-    export PATH="$VENV/bin:$PATH"
-    cmake -S "$LR_SRC/composition_interfaces" -B "$LR_BUILD" -DCMAKE_INSTALL_PREFIX="$VENV" \
-      -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" -DCMAKE_BUILD_TYPE=Release \
-      >"$LR_BUILD.log" 2>&1 \
-      && cmake --build "$LR_BUILD" -j"$(nproc)" >>"$LR_BUILD.log" 2>&1 \
-      && cmake --install "$LR_BUILD" >>"$LR_BUILD.log" 2>&1
-  ) || { tail -40 "$LR_BUILD.log" >&2; false; }
-  touch "$lr_ours"
-  # A copy, so the build artefacts (build/, *.egg-info) stay out of the source tree.
-  rm -rf "$ROOT/build/ros2_launch_src"; mkdir -p "$ROOT/build/ros2_launch_src"
-  cp -r "$LR_SRC/launch" "$LR_SRC/launch_ros" "$ROOT/build/ros2_launch_src/"
-  "$VENV/bin/python" -m pip install -q --no-deps --no-build-isolation \
-    "$ROOT/build/ros2_launch_src/launch" "$ROOT/build/ros2_launch_src/launch_ros"
-  "$VENV/bin/python" -c "import launch, launch_ros.actions, composition_interfaces.srv"
-  stamp_set ros_launch "$h"
+  echo "[setup] launch_ros already installed (system ROS)"
+elif [ -z "$LR_SRC" ]; then
+  if ! "$VENV/bin/python" -c "import launch_ros.actions" 2>/dev/null; then
+    echo "[setup] launch_ros not installed (set VOA_ROS2_LAUNCH_SRC to install it): the lab rehearsal test will be skipped"
+  fi
+else
+  h=$(inputs_hash "$LR_SRC"/launch/setup.py "$LR_SRC"/launch_ros/setup.py \
+      "$LR_SRC"/composition_interfaces/srv/* "$STAMPS/pip")
+  if ! stamp_ok ros_launch "$h" || ! "$VENV/bin/python" -c "import launch_ros.actions" 2>/dev/null; then
+    rm -rf "$LR_BUILD"; mkdir -p "$ROOT/build"
+    (
+      export VIRTUAL_ENV="$VENV" AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV"
+      export PATH="$VENV/bin:$PATH"
+      cmake -S "$LR_SRC/composition_interfaces" -B "$LR_BUILD" -DCMAKE_INSTALL_PREFIX="$VENV" \
+        -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" -DCMAKE_BUILD_TYPE=Release \
+        >"$LR_BUILD.log" 2>&1 \
+        && cmake --build "$LR_BUILD" -j"$(nproc)" >>"$LR_BUILD.log" 2>&1 \
+        && cmake --install "$LR_BUILD" >>"$LR_BUILD.log" 2>&1
+    ) || { tail -40 "$LR_BUILD.log" >&2; false; }
+    touch "$lr_ours"
+    # A copy, so the build artefacts (build/, *.egg-info) stay out of the source folder.
+    rm -rf "$ROOT/build/ros2_launch_src"; mkdir -p "$ROOT/build/ros2_launch_src"
+    cp -r "$LR_SRC/launch" "$LR_SRC/launch_ros" "$ROOT/build/ros2_launch_src/"
+    "$VENV/bin/python" -m pip install -q --no-deps --no-build-isolation \
+      "$ROOT/build/ros2_launch_src/launch" "$ROOT/build/ros2_launch_src/launch_ros"
+    "$VENV/bin/python" -c "import launch, launch_ros.actions, composition_interfaces.srv"
+    stamp_set ros_launch "$h"
+  fi
 fi
 
 # ---------------------------------------------------------------------------------------------

@@ -12,8 +12,10 @@ day with the arm executing (a second bag, no "bag exists"). Then
 ``voa evaluate BAG1 BAG2 --out DIR`` with no ``--artifact`` gives Table I and the episode
 statistics of the four labelled episodes.
 
-Skipped when ``launch_ros`` is not importable (it is not on PyPI: ``make setup`` installs the
-vendored copy, docs/lab.md "Rehearsal").
+Skipped when ``launch_ros`` is not importable: it is neither on PyPI nor in Debian bookworm and
+the repository does not carry its sources; a lab PC's apt ROS 2 has it, and ``make setup``
+installs it from ``VOA_ROS2_LAUNCH_SRC`` (a folder outside the repository with the Jazzy
+sources of launch, launch_ros and composition_interfaces; docs/lab.md "Rehearsal").
 """
 
 from __future__ import annotations
@@ -44,7 +46,10 @@ def _install_env(tmp: Path) -> dict[str, str]:
     """The environment of ``source install/setup.bash`` on top of the venv underlay, after an
     (incremental) ``colcon build --symlink-install`` of the workspace."""
     if not _importable("launch_ros"):
-        pytest.skip("launch_ros is not installed (make setup installs the vendored copy)")
+        pytest.skip(
+            "launch_ros is not installed (not on PyPI: source ROS 2 Jazzy, or set "
+            "VOA_ROS2_LAUNCH_SRC and run make setup)"
+        )
     base = Path(os.environ.get("VOA_COLCON_BASE", REPO_ROOT / "build" / "colcon" / "symlink"))
     env = {**os.environ, "VOA_COLCON_BASE": str(base)}
     subprocess.run(
