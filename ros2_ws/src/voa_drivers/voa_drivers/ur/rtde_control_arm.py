@@ -182,6 +182,12 @@ class RTDEControlArm(URController):
             raise VoaDriverError(f"ur_rtde {kind} was refused by the controller: {text}")
         return text
 
+    def _start_state(self) -> RobotState:
+        # rtde_control runs between motions by design: no wait for "the driver's own last
+        # program" to end (URController waits for a URScript program that outlived its target)
+        self._own_running = None
+        return super()._start_state()
+
     def _motion_ended(self, st: RobotState, playing: bool, seen_playing: bool) -> bool:
         c = self._c
         if c is None:
