@@ -484,3 +484,22 @@ def test_secondary_program_runs_without_a_main_program():
             assert time.monotonic() < deadline, ctl.log_messages()
             time.sleep(0.01)
         assert ctl.state().runtime_state == RuntimeState.STOPPED
+
+
+def test_halt_in_a_thread_ends_the_program():
+    prog, _, done = _run(
+        """def prog():
+  thread t():
+    sync()
+    halt
+  end
+  h = run t()
+  while True:
+    textmsg("main")
+    sync()
+  end
+end
+"""
+    )
+    assert done
+    assert _msgs(prog) == [(0, "main", "main"), (1, "main", "main")]

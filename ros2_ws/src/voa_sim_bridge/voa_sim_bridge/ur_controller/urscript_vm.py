@@ -1127,6 +1127,7 @@ class VMProgram:
         )
         self.tcp_target_speed = np.zeros(6)
         self.velocity_frame = 0
+        self.halted = False
         self.waypoint: NDArray[np.float64] | None = None  # goal joints of the last move
 
     def run(self, host: Any, token: ProgramToken) -> None:
@@ -1136,7 +1137,7 @@ class VMProgram:
         self.threads.append(main)
         try:
             frame = -1
-            while main.alive:
+            while main.alive and not self.halted:
                 frame = host.vm_wait_frame(frame, token, self.kind == "sec")
                 self.frame_no = frame
                 self._apply_velocity()
@@ -1160,9 +1161,9 @@ class VMProgram:
             self._run_frame()
             if hasattr(host, "advance"):
                 host.advance()
-            if not main.alive:
+            if not main.alive or self.halted:
                 break
-        done = not main.alive
+        done = not main.alive or self.halted
         for th in self.threads:
             th.close()
         return done
@@ -1339,9 +1340,9 @@ class _UThread:
     def _body(self, body: list[_Stmt], fr: _Frame) -> Gen:
         try:
             yield from _run_block(body, fr)
-        except (_Return, _Halt):
-            pass
-        except _ThreadKilled:
+        except _Halt:
+            self.vm.halted = True  # halt ends the program, from any thread
+        except (_Return, _ThreadKilled):
             pass
 
     def step(self) -> None:
