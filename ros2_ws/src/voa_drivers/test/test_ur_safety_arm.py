@@ -93,8 +93,6 @@ def test_only_the_middle_of_a_movel_leaves_the_box(sim):
     with URController("127.0.0.1", timeouts=MotionTimeouts(start=3.0), **ports) as loose:
         loose.movej(qs[0])  # HOME's elbow is above zmax: get there with the loose box
     with URController("127.0.0.1", limits=tight, **ports) as ur:
-        with pytest.raises(
-            LimitViolation, match=r"movel: (upper arm|elbow) at sample \d+ of \d+"
-        ):
+        with pytest.raises(LimitViolation, match=r"movel: (upper arm|elbow) at sample \d+ of \d+"):
             ur.movel(goal)
         assert ur.programs_sent == 0
