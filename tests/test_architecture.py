@@ -72,7 +72,17 @@ THIRD_PARTY: dict[str, tuple[str | None, str]] = {
 #: The lab PC's pip-only packages (no rosdep key, or a pip key pinned to this project's version).
 LAB_PIP = Path(__file__).resolve().parents[1] / "requirements" / "lab-pip.txt"
 #: Optional imports guarded at run time (the package works without them): declared nowhere.
-OPTIONAL = {"pyrealsense2", "embreex", "pyrender", "compression"}
+OPTIONAL = {
+    "pyrealsense2",
+    "embreex",
+    "pyrender",
+    "compression",
+    # ur_rtde (the actor's execution: ur_rtde, imported at connect; pinned in
+    # requirements/python.txt and requirements/lab-pip.txt)
+    "rtde_control",
+    "rtde_receive",
+    "rtde_io",
+}
 
 
 @dataclass(frozen=True)
@@ -261,7 +271,9 @@ def test_every_import_is_declared_in_package_xml(pkg):
     for i in all_imports():
         if i.package != pkg or i.module == pkg or is_stdlib(i.module):
             continue
-        if (i.in_tests and i.module in TEST_HARNESS) or i.module in OPTIONAL:
+        # a test module may import a sibling test module's helpers (same folder, on sys.path)
+        sibling = i.in_tests and i.module.startswith("test_")
+        if (i.in_tests and i.module in TEST_HARNESS) or sibling or i.module in OPTIONAL:
             continue
         if i.module in WORKSPACE or is_ros(i.module):
             key = i.module

@@ -144,10 +144,17 @@ def _check_informed_episode(model, outcome, choices, beliefs, truth) -> None:
     assert "pre_grasp" not in outcome.reason
 
 
+#: The URScript driver's episode on seed 3, the reference of the ur_rtde one (#24: the same
+#: outcome on the same seed).
+_URSCRIPT_LIDAR_EPISODE: dict[str, object] = {}
+
+
 def test_full_lidar_episode_in_mujoco(probe, launch_node, artifacts) -> None:
     art = artifacts["endstop_holder_lidar"]
     procs = _graph(launch_node, art)
-    _check_informed_episode(*_episode(probe, procs, art, "holder-lidar-0", seed=3))
+    result = _episode(probe, procs, art, "holder-lidar-0", seed=3)
+    _check_informed_episode(*result)
+    _URSCRIPT_LIDAR_EPISODE["outcome"] = result[1]
 
 
 def test_full_lidar_episode_in_mujoco_through_ur_rtde(probe, launch_node, artifacts) -> None:
@@ -161,7 +168,19 @@ def test_full_lidar_episode_in_mujoco_through_ur_rtde(probe, launch_node, artifa
         sim_params={"extra_script_ports": [30001, 30003]},
         actor_params={"execution": "ur_rtde"},
     )
-    _check_informed_episode(*_episode(probe, procs, art, "holder-lidar-rtde-0", seed=3))
+    result = _episode(probe, procs, art, "holder-lidar-rtde-0", seed=3)
+    _check_informed_episode(*result)
+    ref = _URSCRIPT_LIDAR_EPISODE.get("outcome")
+    if ref is None:
+        pytest.skip("the URScript reference (test_full_lidar_episode_in_mujoco) did not run")
+    got = result[1]
+    # the same drop, reading, belief and grasp; and the same physical outcome
+    assert (got.config_index, got.grasp_index) == (ref.config_index, ref.grasp_index)
+    assert (got.executed, got.success, got.failed_step) == (
+        ref.executed,
+        ref.success,
+        ref.failed_step,
+    ), (got.reason, ref.reason)
 
 
 def test_full_depth_episode_in_mujoco(probe, launch_node, artifacts) -> None:
