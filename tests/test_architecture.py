@@ -71,6 +71,11 @@ THIRD_PARTY: dict[str, tuple[str | None, str]] = {
 }
 #: The lab PC's pip-only packages (no rosdep key, or a pip key pinned to this project's version).
 LAB_PIP = Path(__file__).resolve().parents[1] / "requirements" / "lab-pip.txt"
+#: (package, imported workspace package) pairs a package's tests may use without declaring it:
+#: voa_drivers' tests run against the twin (test_depend voa_sim_bridge), so the reverse
+#: test_depend would be a colcon cycle; the twin's ur_rtde tests compare with our driver only
+#: under pytest.importorskip("voa_drivers.ur").
+UNDECLARED_TEST_IMPORTS = {("voa_sim_bridge", "voa_drivers")}
 #: Optional imports guarded at run time (the package works without them): declared nowhere.
 OPTIONAL = {
     "pyrealsense2",
@@ -273,6 +278,8 @@ def test_every_import_is_declared_in_package_xml(pkg):
             continue
         # a test module may import a sibling test module's helpers (same folder, on sys.path)
         sibling = i.in_tests and i.module.startswith("test_")
+        if i.in_tests and (pkg, i.module) in UNDECLARED_TEST_IMPORTS:
+            continue
         if (i.in_tests and i.module in TEST_HARNESS) or sibling or i.module in OPTIONAL:
             continue
         if i.module in WORKSPACE or is_ros(i.module):

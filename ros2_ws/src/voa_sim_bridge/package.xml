@@ -21,9 +21,6 @@
   <exec_depend>python3-trimesh-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>
-  <!-- tests only: our driver against the twin next to ur_rtde (the package itself never
-       imports the drivers; it speaks to them over the wire) -->
-  <test_depend>voa_drivers</test_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>

@@ -328,6 +328,7 @@ def test_rtde_io_digital_outputs(ctl, client):
 
 
 def _driver(ctl):
+    pytest.importorskip("voa_drivers.ur")  # a test-only use: no test_depend (colcon cycle)
     from voa_drivers.ur import MotionTimeouts, SafetyLimits, URController
 
     return URController(
