@@ -193,6 +193,12 @@ else
   fi
 fi
 
+# The lab rehearsal builds the workspace with colcon inside its network namespace: the colcon
+# tool set must be in place before (pip cannot fetch there).
+if "$VENV/bin/python" -c "import launch_ros.actions" 2>/dev/null; then
+  bash "$ROOT/scripts/colcon_build.sh" tools >/dev/null
+fi
+
 # ---------------------------------------------------------------------------------------------
 step "install workspace python packages"
 PKGS=(voa_core voa_drivers voa_ros_common voa_recording voa_helper voa_actor voa_sim_bridge voa_trials voa_bringup)

@@ -3,8 +3,10 @@
 # of the install tree (scripts/check_install_tree.py). The same script runs in CI (the ROS 2
 # Jazzy wheels in .venv are the underlay) and in docker/Dockerfile (the image's /opt/ros/jazzy).
 #
-#   scripts/colcon_build.sh plain|symlink
+#   scripts/colcon_build.sh plain|symlink|tools
 #
+# MODE tools only installs the pinned colcon tool set (make setup calls it when the lab
+# rehearsal can run: the rehearsal builds inside a network namespace, where pip cannot fetch).
 # MODE plain = `colcon build`, symlink = `colcon build --symlink-install`; each mode has its own
 # build, install and log bases under $VOA_COLCON_BASE (default build/colcon/<mode>, gitignored).
 # Environment:
@@ -22,7 +24,8 @@ MODE="${1:-}"
 case "$MODE" in
   plain) SYMLINK=() ;;
   symlink) SYMLINK=(--symlink-install) ;;
-  *) echo "usage: $0 plain|symlink" >&2; exit 2 ;;
+  tools) SYMLINK=() ;;
+  *) echo "usage: $0 plain|symlink|tools" >&2; exit 2 ;;
 esac
 PY="${VOA_PYTHON:-$ROOT/.venv/bin/python}"
 BASE="${VOA_COLCON_BASE:-$ROOT/build/colcon/$MODE}"
@@ -48,6 +51,7 @@ else
   fi
   COLCON_PATH="$TOOLS"
 fi
+[ "$MODE" = tools ] && { echo "[colcon tools] ok"; exit 0; }
 # colcon-core requires setuptools < 80; it comes from the interpreter's environment.
 "$PY" - <<'EOF'
 import setuptools
