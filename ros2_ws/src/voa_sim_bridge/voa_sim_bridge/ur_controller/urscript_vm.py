@@ -321,7 +321,8 @@ class _Node:
     timed: bool
 
     def ev(self, fr: _Frame) -> Any:  # plain evaluation (no time used)
-        raise NotImplementedError
+        # the base of every expression node: each concrete node overrides ev (or gev)
+        raise NotImplementedError(f"{type(self).__name__} defines no plain evaluation")
 
     def gev(self, fr: _Frame) -> Gen:  # evaluation that may use time (generator)
         return self.ev(fr)
@@ -549,7 +550,8 @@ class _Stmt:
     __slots__ = ("line",)
 
     def run(self, fr: _Frame) -> Gen:
-        raise NotImplementedError
+        # the base of every statement node: each concrete statement overrides run
+        raise NotImplementedError(f"{type(self).__name__} defines no run")
         yield  # pragma: no cover
 
 
