@@ -862,13 +862,21 @@ class SimulatedURController(SafetyStopsMixin):
     def stop_program(self) -> None:
         """Stop the main program (the arm stops)."""
         with self._cond:
-            run = self._main
-            if run is not None:
-                run.token.cancelled.set()
-            self._main = None
-            self._runtime_state = RuntimeState.STOPPED
-            self._interrupt_locked()
-            self._cond.notify_all()
+            run = self._stop_program_locked()
+        self._join_stopped(run)
+
+    def _stop_program_locked(self) -> "_Run | None":
+        run = self._main
+        if run is not None:
+            run.token.cancelled.set()
+        self._main = None
+        self._runtime_state = RuntimeState.STOPPED
+        self._interrupt_locked()
+        self._cond.notify_all()
+        return run
+
+    @staticmethod
+    def _join_stopped(run: "_Run | None") -> None:
         if run is not None and run.thread is not threading.current_thread():
             run.thread.join(1.0)
 
@@ -907,11 +915,12 @@ class SimulatedURController(SafetyStopsMixin):
             return True
 
     def power_off(self) -> None:
-        """Stop the program and power the arm off."""
-        self.stop_program()
+        """Stop the program and power the arm off, in one step: no state between shows the
+        program stopped with the arm still RUNNING (a client would read a plain halt)."""
         with self._cond:
+            run = self._stop_program_locked()
             self._robot_mode = RobotMode.POWER_OFF
-            self._cond.notify_all()
+        self._join_stopped(run)
 
     def power_on(self) -> None:
         """Power on (to IDLE, brakes engaged); nothing while an e-stop is pressed."""
