@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 from ros_harness import python_node, wait_until
 
+from voa_recording.recorder_node import EXIT_DISK_FULL
+
 pytestmark = pytest.mark.ros
 
 TOPIC = "/voa/test/counter"
@@ -152,7 +154,7 @@ def test_full_disk_closes_the_bag_logs_the_loss_and_exits_nonzero(
     code = rec.popen.wait(10.0)
     launch_node.processes.remove(rec)  # failed on purpose: not a crash
     log = rec.log_text()
-    assert code == 2, log[-3000:]
+    assert code == EXIT_DISK_FULL, log[-3000:]  # a full disk (3), not another failure (2)
     m = re.search(
         r"recording failed, the bag is closed: .*File too large.*; (\d+) messages lost, "
         r"(\d+) messages written before stay readable",
@@ -185,7 +187,7 @@ def test_too_little_free_space_refuses_to_start(tmp_path: Path) -> None:
     )
     run = subprocess.run(argv, capture_output=True, text=True, timeout=60)
     out = run.stdout + run.stderr
-    assert run.returncode == 1, out
+    assert run.returncode == EXIT_DISK_FULL, out  # not 1: a launch must not retry
     assert "recorder cannot start" in out and "min_free_mb is" in out, out
     assert not bag.exists()
 
@@ -222,17 +224,19 @@ def test_free_space_below_min_free_mb_stops_with_every_message_written(
     pub, String = _publisher(probe, rec)
     i = 0
     sent_at: list[int] = []  # system clock [ns] of each publish
+    done_at: list[int] = []  # ... once publish() returned (the source time is before it)
     end = time.monotonic() + TIMEOUT_EXIT
     while rec.alive():
         assert time.monotonic() < end, "the recorder did not stop on low free space"
         sent_at.append(time.time_ns())
         pub.publish(String(data=str(i)))
+        done_at.append(time.time_ns())
         i += 1
         probe.spin(PUBLISH_PERIOD)
     code = rec.popen.wait(10.0)
     launch_node.processes.remove(rec)  # stopped on purpose: not a crash
     log = rec.log_text()
-    assert code == 2, log[-3000:]
+    assert code == EXIT_DISK_FULL, log[-3000:]  # a full disk (3), not another failure (2)
     m = re.search(
         r"recording stopped: 1\.0 MB free .* below min_free_mb 50; the bag is "
         r"closed with (\d+) messages .*every message received before the stop at (\d+) ns "
@@ -251,3 +255,22 @@ def test_free_space_below_min_free_mb_stops_with_every_message_written(
     before = sum(1 for t in sent_at if t < stop_ns - 100_000_000)
     assert len(got) >= before, (len(got), before)
     assert len(got) + int(m.group(3)) <= i
+    # What it took after the stop is listed (sequence number, SHA-1 of the bytes), and every
+    # message published before the list's taken_until_ns is in the bag or in the list: no
+    # margin (one publisher: its sequence numbers are 1, 2, ...).
+    import hashlib
+    import json
+
+    lines = [json.loads(x) for x in Path(f"{bag}.after_stop.jsonl").read_text().splitlines()]
+    head, taken = lines[0], lines[1:]
+    assert head["stop_ns"] == stop_ns and head["messages"] == len(taken) == int(m.group(3))
+    assert f"after the stop: {len(taken)} messages taken and not recorded" in log
+    assert all(t["received_ns"] > stop_ns and t["topic"] == TOPIC for t in taken), taken[:3]
+    listed = [t["seq"] - 1 for t in taken]
+    assert len(set(listed)) == len(listed) and not set(listed) & set(got), "listed twice"
+    bag_sha = {hashlib.sha1(x.data).hexdigest() for x in r.raw_messages()}
+    assert not bag_sha & {t["sha1"] for t in taken}, "a message both written and listed"
+    required = [k for k in range(i) if done_at[k] < head["taken_until_ns"]]
+    assert required and set(required) <= set(got) | set(listed), sorted(
+        set(required) - set(got) - set(listed)
+    )

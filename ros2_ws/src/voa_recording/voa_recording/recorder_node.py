@@ -25,7 +25,10 @@ system of ``output`` has less than ``min_free_mb`` free, and checks it again at 
 (each ``min(0.1, segment_seconds / 4)`` s). When the free space falls below it, the recorder
 takes the stop time, keeps taking for :data:`LOW_SPACE_DRAIN_S` the messages received before
 it (still in the subscriptions' queues), writes them and what it buffered (that margin is what
-``min_free_mb`` keeps), counts the messages received after the stop, closes the bag and exits
+``min_free_mb`` keeps), counts the messages received after the stop and lists them (topic,
+receive and source time, sequence number, SHA-1 of the bytes) in ``after_stop_log``
+(default ``<output>.after_stop.jsonl``), keeps taking what reaches the readers' queues at the
+close for :data:`CLOSE_SETTLE_S` more, closes the bag and exits
 with :data:`voa_ros_common.node_runner.EXIT_NODE_FAILED` (2). When a write fails (a full disk,
 a file-size limit, an I/O error) the bag is closed likewise: every finished segment stays
 readable and listed in ``metadata.yaml``, no temporary file is left, the error log says how
@@ -42,6 +45,8 @@ from __future__ import annotations
 
 import errno
 import fnmatch
+import hashlib
+import json
 import shutil
 import sys
 import time
@@ -80,6 +85,8 @@ DEFAULT_TOPICS = [
 ]
 #: s the recorder keeps taking queued messages after free space fell below min_free_mb.
 LOW_SPACE_DRAIN_S = 0.5
+#: s the recorder keeps taking at the close of a low-space stop (a message's delivery time).
+CLOSE_SETTLE_S = 0.25
 #: Smallest reader queue of a recorded topic (messages).
 MIN_READER_DEPTH = 50
 
@@ -216,6 +223,14 @@ class RecorderNode(Node):
         #: fell below min_free_mb; messages received after the stop are counted in after_stop.
         self._low_space: tuple[int, float, float] | None = None
         self.after_stop = 0
+        #: What the recorder took after the stop and did not write: one JSON line per message
+        #: (topic, received_ns, source_ns, seq, sha1 of the CDR bytes), written at the close
+        #: to ``after_stop_log`` (default ``<output>.after_stop.jsonl``, next to the bag).
+        self.after_stop_taken: list[dict[str, Any]] = []
+        self.after_stop_log = str(
+            p("after_stop_log", "", _desc("JSON lines of the messages taken after a stop")).value
+            or f"{Path(output).as_posix().rstrip('/')}.after_stop.jsonl"
+        )
         if storage != "mcap":
             raise ValueError(f"storage {storage!r} unsupported: the recorder writes mcap")
         if not self.min_free_mb >= 0.0:
@@ -292,7 +307,7 @@ class RecorderNode(Node):
         def on_message(data: bytes, info: Any) -> None:
             ts = int(info.get("received_timestamp", 0)) if isinstance(info, dict) else 0
             if self._low_space is not None and (ts <= 0 or ts > self._low_space[0]):
-                self.after_stop += 1  # arrived after the low-space stop: counted, not written
+                self._took_after_stop(topic, data, info)  # listed, not written
                 return
             try:
                 self.writer.write(topic, ts if ts > 0 else self.get_clock().now().nanoseconds, data)
@@ -313,6 +328,7 @@ class RecorderNode(Node):
             stop_ns, free, drain_end = self._low_space
             if time.monotonic() < drain_end:
                 return
+            taken_until_ns = self._take_queued()
             buffered = self.writer.messages_buffered
             try:
                 self.writer.close()  # writes the buffered messages into the kept margin
@@ -325,6 +341,7 @@ class RecorderNode(Node):
                 f"every message received before the stop at {stop_ns} ns (system clock) is in "
                 f"it; {self.after_stop} messages received after the stop are not recorded"
             )
+            self._write_after_stop_log(stop_ns, taken_until_ns)
             raise NodeFailed(f"free space below min_free_mb ({free:.1f} MB)")
         free = free_mb(self.writer.path)
         if free < self.min_free_mb:
@@ -339,6 +356,61 @@ class RecorderNode(Node):
             self.writer.poll()
         except BagWriteError as exc:
             self._fail(exc)
+
+    def _took_after_stop(self, topic: str, data: bytes, info: Any) -> None:
+        """A message received after the low-space stop: counted and listed, not written."""
+        info = info if isinstance(info, dict) else {}
+        self.after_stop += 1
+        self.after_stop_taken.append(
+            {
+                "topic": topic,
+                "received_ns": int(info.get("received_timestamp", 0)),
+                "source_ns": int(info.get("source_timestamp", 0)),
+                "seq": int(info.get("publication_sequence_number", 0)),
+                "sha1": hashlib.sha1(data).hexdigest(),
+            }
+        )
+
+    def _take_queued(self) -> int:
+        """At the close: keep taking every message in the readers' queues for
+        :data:`CLOSE_SETTLE_S`, so every message published before the returned time (system
+        clock ns) has had that long to arrive and is taken. Each goes through the callback:
+        written if received before the stop, else listed."""
+        taken_until_ns = time.time_ns()
+        end = time.monotonic() + CLOSE_SETTLE_S
+        while True:
+            last = time.monotonic() >= end  # one more round after the settle time
+            for topic, sub in list(self._subs.items()):
+                while True:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, True)
+                    if got is None:
+                        break
+                    self._on_message(topic)(got[0], got[1])
+            if last:
+                return taken_until_ns
+            time.sleep(0.01)
+
+    def _write_after_stop_log(self, stop_ns: int, taken_until_ns: int) -> None:
+        """Write the list of the messages taken after the stop (JSON lines; the first line
+        the stop, the close and the count) and log where it is."""
+        head = {
+            "stop_ns": stop_ns,
+            "taken_until_ns": taken_until_ns,
+            "messages": len(self.after_stop_taken),
+            "bag": str(self.writer.path),
+        }
+        try:
+            with open(self.after_stop_log, "w") as f:
+                for row in (head, *self.after_stop_taken):
+                    f.write(json.dumps(row) + "\n")
+        except OSError as exc:  # the disk is full: the log line still says what was taken
+            self.get_logger().error(f"after-stop list not written ({exc})")
+        self.get_logger().error(
+            f"after the stop: {len(self.after_stop_taken)} messages taken and not recorded, "
+            f"listed in {self.after_stop_log}; every message published before {taken_until_ns} "
+            "ns (system clock) is in the bag or in that list"
+        )
 
     def _fail(self, exc: BagWriteError) -> None:
         """Log the lost messages, close what can be closed and end the node (exit code 2)."""
