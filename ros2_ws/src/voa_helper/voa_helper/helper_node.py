@@ -22,15 +22,10 @@ ends with a ``SensorChoice`` with ``assist = false`` and the reason (``no_gain``
 ``budget_spent``, ...); its ``SensorChoice`` messages say ``sequential = true`` so the actor
 waits for that final word.
 
-Parameters (all declared with units in their descriptors): ``artifact_dir``,
-``update_function``, ``sensing_cost``, ``helper_model``, ``range_noise_std``,
-``beam_dropout``, ``depth_noise_std``, ``n_samples``, ``seed``, ``cost_base``,
-``cost_per_metre``, ``cost_per_radian``, ``max_observations``, ``belief_timeout``,
-``travel_speed`` and ``turn_speed`` (simulated mover), ``sensor_start_config``, ``mover``,
-``move_timeout``, ``observation_timeout``,
-``settle_time``, ``min_measured_fraction``, ``scan_topic``, ``depth_topic``,
-``camera_info_topic``, ``place_service``, ``arrival_topic``, ``camera_arm_host`` and ports,
-the camera arm's ``camera_arm_safety.*`` limits and ``camera_arm_tcp_offset``.
+Parameters: the table :data:`PARAMETERS` (name, type, default, unit, range, description),
+declared and checked by :func:`voa_ros_common.parameters.declare_parameters` before the
+artifact loads; a key the table does not declare stops the start. docs/parameters.md is
+generated from it.
 """
 
 from __future__ import annotations
@@ -44,7 +39,6 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
@@ -59,7 +53,12 @@ from voa_core.sensing_cost import TravelCost
 from voa_core.sensor_noise import StochasticSensorModel
 from voa_core.sequential import SequentialScheduler
 from voa_core.update_function import resolve_update_function
-from voa_drivers.ur.safety import PARAMETER_DESCRIPTIONS, SafetyLimits
+from voa_drivers.ur.safety import (
+    PARAMETER_DESCRIPTIONS,
+    PARAMETER_NAMES,
+    PARAMETER_UNITS,
+    SafetyLimits,
+)
 from voa_helper.markers import build_markers
 from voa_helper.planner import HELPER_MODELS, VoaDecision, VoaPlanner, decision_seed
 from voa_helper.sensor_movers import (
@@ -77,6 +76,15 @@ from voa_interfaces.srv import ComputeVoa
 from voa_ros_common.conversions import matrix_to_pose_msg
 from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
 from voa_ros_common.node_runner import run_node
+from voa_ros_common.parameters import (
+    ParameterSpec,
+    Range,
+    above,
+    at_least,
+    between,
+    declare_parameters,
+    spec_group,
+)
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR
 from voa_ros_common.reader_gate import (
     DEFAULT_DISCOVERY_TIME,
@@ -97,8 +105,229 @@ from voa_ros_common.tf import (
 _UNGATED_TOPICS = frozenset({"/rosout", "/parameter_events"})
 
 
-def _desc(text: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text)
+#: Prefix of the camera arm's safety limits (``camera_arm_safety.max_joint_speed``, ...).
+CAMERA_ARM_SAFETY = "camera_arm_safety."
+#: The driver's limits the camera arm takes as parameters (its TCP is camera_arm_tcp_offset).
+_ARM_LIMIT_NAMES = tuple(name for name in PARAMETER_NAMES if name != "tcp_offset")
+_ARM_LIMIT_DEFAULTS = SafetyLimits().as_parameters()
+_PORT = between(1, 65535)
+
+#: The helper's parameters (docs/parameters.md is generated from this table).
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        "artifact_dir", str, "", description="object-model artifact folder (voa prepare); required"
+    ),
+    ParameterSpec(
+        "update_function",
+        str,
+        "auto",
+        description="the actor's belief update: auto (the artifact's calibrated likelihood if "
+        "it holds one, else the paper's tau2 / tau5), a stored name, or '' (the first)",
+    ),
+    ParameterSpec(
+        "sensing_cost",
+        float,
+        0.0,
+        "success prob.",
+        Range(),
+        "the best VOA must exceed this to assist",
+    ),
+    ParameterSpec(
+        "helper_model",
+        str,
+        "shared",
+        description="VOA model: shared (the actor's belief, the noise-free prediction) or own "
+        "(the helper's own belief and noise model)",
+        choices=HELPER_MODELS,
+    ),
+    ParameterSpec(
+        "range_noise_std", float, 0.0, "m", at_least(0.0), "own model: lidar range noise std"
+    ),
+    ParameterSpec(
+        "beam_dropout",
+        float,
+        0.0,
+        "",
+        between(0.0, 1.0),
+        "own model: probability that a lidar beam is not measured (NaN)",
+    ),
+    ParameterSpec("depth_noise_std", float, 0.0, "m", at_least(0.0), "own model: depth noise std"),
+    ParameterSpec(
+        "n_samples", int, 32, "", at_least(1), "own model: Monte Carlo samples per configuration"
+    ),
+    ParameterSpec(
+        "seed", int, 0, "", description="own model: seed (with the episode id and the step)"
+    ),
+    ParameterSpec(
+        "cost_base",
+        float,
+        0.0,
+        "success prob.",
+        Range(),
+        "fixed cost of an observation (default: sensing_cost)",
+        default_from="sensing_cost",
+    ),
+    ParameterSpec(
+        "cost_per_metre",
+        float,
+        0.0,
+        "success prob./m",
+        at_least(0.0),
+        "cost per metre of sensor travel",
+    ),
+    ParameterSpec(
+        "cost_per_radian",
+        float,
+        0.0,
+        "success prob./rad",
+        at_least(0.0),
+        "cost per radian of sensor rotation",
+    ),
+    ParameterSpec(
+        "max_observations", int, 1, "", at_least(1), "observations per episode; > 1: sequential"
+    ),
+    ParameterSpec(
+        "belief_timeout",
+        float,
+        10.0,
+        "s",
+        above(0.0),
+        "sequential: wait this long for the actor's updated belief",
+    ),
+    ParameterSpec(
+        "travel_speed",
+        float,
+        0.0,
+        "m/s",
+        at_least(0.0),
+        "simulated mover speed (0: placed at once)",
+    ),
+    ParameterSpec(
+        "turn_speed",
+        float,
+        0.0,
+        "rad/s",
+        at_least(0.0),
+        "simulated mover turn rate (0: turned at once)",
+    ),
+    ParameterSpec(
+        "sensor_start_config",
+        int,
+        -1,
+        "",
+        at_least(-1),
+        "configuration the sensor starts at; -1 unknown",
+    ),
+    ParameterSpec(
+        "actor_namespaces",
+        list[str],
+        ("",),
+        description="namespaces of the actors served (relative to the helper's); [''] = its own",
+    ),
+    ParameterSpec(
+        "actor_update_functions",
+        list[str],
+        ("",),
+        description="each actor's update function ('' = update_function), in the order of "
+        "actor_namespaces",
+    ),
+    ParameterSpec(
+        "actor_gather_time",
+        float,
+        1.0,
+        "s",
+        at_least(0.0),
+        "priors arriving within this time are served together (several actors)",
+    ),
+    ParameterSpec("mover", str, "simulated", description="sensor mover", choices=MOVER_NAMES),
+    ParameterSpec(
+        "move_timeout",
+        float,
+        30.0,
+        "s",
+        above(0.0),
+        "time allowed to move (or for the operator to confirm)",
+    ),
+    ParameterSpec(
+        "observation_timeout", float, 10.0, "s", above(0.0), "wait this long for an observation"
+    ),
+    ParameterSpec(
+        "settle_time",
+        float,
+        0.25,
+        "s",
+        at_least(0.0),
+        "after arrival, before an observation counts",
+    ),
+    ParameterSpec(
+        "min_measured_fraction",
+        float,
+        DEFAULT_MIN_MEASURED_FRACTION,
+        "",
+        between(0.0, 1.0),
+        "send a scan only if this share of the object's beams is measured",
+    ),
+    ParameterSpec("scan_topic", str, names.SCAN_TOPIC, description="LaserScan topic (REP 117)"),
+    ParameterSpec(
+        "depth_topic", str, names.DEPTH_IMAGE_TOPIC, description="depth image topic (32FC1 m)"
+    ),
+    ParameterSpec(
+        "camera_info_topic", str, names.CAMERA_INFO_TOPIC, description="CameraInfo topic"
+    ),
+    ParameterSpec(
+        "place_service",
+        str,
+        names.PLACE_SENSOR_SERVICE,
+        description="simulated mover: the simulator's PlaceSensor service",
+    ),
+    ParameterSpec(
+        "arrival_topic",
+        str,
+        names.SENSOR_ARRIVED_TOPIC,
+        description="mobile_lidar mover: the base's arrival topic",
+    ),
+    ParameterSpec(
+        "camera_arm_host",
+        str,
+        "127.0.0.1",
+        description="camera_arm mover: the helper UR5e controller's address",
+    ),
+    ParameterSpec("camera_arm_script_port", int, 30002, "", _PORT, "camera arm URScript port"),
+    ParameterSpec("camera_arm_rtde_port", int, 30004, "", _PORT, "camera arm RTDE port"),
+    ParameterSpec("camera_arm_dashboard_port", int, 29999, "", _PORT, "camera arm dashboard port"),
+    ParameterSpec(
+        "reader_discovery_time",
+        float,
+        DEFAULT_DISCOVERY_TIME,
+        "s",
+        at_least(0.0),
+        "after start, a discovered reader gets every message (the first messages are held "
+        "that long)",
+    ),
+    ParameterSpec(
+        "reader_match_timeout",
+        float,
+        DEFAULT_MATCH_TIMEOUT,
+        "s",
+        at_least(0.0),
+        "after start, the first messages wait at most this long for readers to match",
+    ),
+    ParameterSpec(
+        "camera_arm_tcp_offset",
+        list[float],
+        (),
+        "m, rad",
+        description=f"camera arm {PARAMETER_DESCRIPTIONS['tcp_offset']}; [] = the artifact's "
+        "camera frame (depth), else the flange",
+    ),
+    *spec_group(
+        CAMERA_ARM_SAFETY,
+        {name: _ARM_LIMIT_DEFAULTS[name] for name in _ARM_LIMIT_NAMES},
+        PARAMETER_DESCRIPTIONS,
+        PARAMETER_UNITS,
+        description_prefix="camera arm safety: ",
+    ),
+)
 
 
 def _in(namespace: str, name: str) -> str:
@@ -126,128 +355,42 @@ class HelperNode(Node):
     def __init__(self, **node_options: Any) -> None:
         # node_options go to rclpy's Node (e.g. ``context=`` for a test's private context).
         super().__init__(names.HELPER_NODE, **node_options)
-        p = self.declare_parameter
-        artifact_dir = p("artifact_dir", "", _desc("object-model artifact folder (voa prepare)"))
-        update = p(
-            "update_function",
-            "auto",
-            _desc(
-                "the actor's belief update: auto (the artifact's calibrated likelihood if it "
-                "holds one, else the paper's tau2 / tau5), a stored name, or '' (the first)"
-            ),
-        )
-        self.sensing_cost = float(
-            p("sensing_cost", 0.0, _desc("VOA must exceed this to assist (success prob.)")).value
-        )
-        helper_model = str(
-            p("helper_model", "shared", _desc(f"VOA model: {', '.join(HELPER_MODELS)}")).value
-        )
-        if helper_model not in HELPER_MODELS:
-            raise ValueError(f"helper_model must be one of {HELPER_MODELS}, got {helper_model!r}")
+        # Every parameter from the one table, checked before the artifact loads.
+        v = declare_parameters(self, PARAMETERS)
+        self.sensing_cost = v["sensing_cost"]
+        helper_model = v["helper_model"]
         noise = StochasticSensorModel(
-            range_noise_std=float(
-                p("range_noise_std", 0.0, _desc("own model: lidar range noise std, m")).value
-            ),
-            beam_dropout=float(
-                p("beam_dropout", 0.0, _desc("own model: P(lidar beam not measured)")).value
-            ),
-            depth_noise_std=float(
-                p("depth_noise_std", 0.0, _desc("own model: depth noise std, m")).value
-            ),
+            range_noise_std=v["range_noise_std"],
+            beam_dropout=v["beam_dropout"],
+            depth_noise_std=v["depth_noise_std"],
         )
-        n_samples = int(p("n_samples", 32, _desc("own model: samples per configuration")).value)
-        self.seed = int(p("seed", 0, _desc("own model: seed (with episode id and step)")).value)
-        cost_base = float(
-            p(
-                "cost_base",
-                self.sensing_cost,
-                _desc("fixed cost of an observation, success prob. (default sensing_cost)"),
-            ).value
-        )
+        n_samples = v["n_samples"]
+        self.seed = v["seed"]
         travel = TravelCost(
-            base=cost_base,
-            per_metre=float(
-                p("cost_per_metre", 0.0, _desc("cost per metre of sensor travel")).value
-            ),
-            per_radian=float(
-                p("cost_per_radian", 0.0, _desc("cost per radian of sensor rotation")).value
-            ),
+            base=v["cost_base"], per_metre=v["cost_per_metre"], per_radian=v["cost_per_radian"]
         )
-        max_observations = int(
-            p("max_observations", 1, _desc("observations per episode; > 1: sequential")).value
-        )
-        self.belief_timeout = float(
-            p("belief_timeout", 10.0, _desc("s to wait for the actor's updated belief")).value
-        )
-        travel_speed = float(
-            p("travel_speed", 0.0, _desc("simulated mover speed, m/s (0: instant)")).value
-        )
-        turn_speed = float(
-            p("turn_speed", 0.0, _desc("simulated mover turn rate, rad/s (0: instant)")).value
-        )
-        start_config = int(
-            p(
-                "sensor_start_config", -1, _desc("configuration the sensor starts at; -1 unknown")
-            ).value
-        )
-        actor_namespaces = list(
-            p(
-                "actor_namespaces",
-                [""],
-                _desc("namespaces of the actors served (relative to the helper's); [''] = its own"),
-            ).value
-        )
-        actor_functions = list(
-            p(
-                "actor_update_functions",
-                [""],
-                _desc("each actor's update function ('' = update_function), as actor_namespaces"),
-            ).value
-        )
-        self.gather_time = float(
-            p("actor_gather_time", 1.0, _desc("s to collect the actors' priors (several)")).value
-        )
-        mover_name = p("mover", "simulated", _desc(f"sensor mover: {', '.join(MOVER_NAMES)}"))
-        self.move_timeout = float(p("move_timeout", 30.0, _desc("s allowed to move")).value)
-        self.observation_timeout = float(
-            p("observation_timeout", 10.0, _desc("s to wait for an observation")).value
-        )
-        self.settle_time = float(
-            p("settle_time", 0.25, _desc("s after arrival before an observation counts")).value
-        )
-        self.min_measured_fraction = float(
-            p(
-                "min_measured_fraction",
-                DEFAULT_MIN_MEASURED_FRACTION,
-                _desc("send a scan only if this share of the object's beams is measured"),
-            ).value
-        )
-        if not 0.0 <= self.min_measured_fraction <= 1.0:
-            raise ValueError(
-                f"min_measured_fraction must be in [0, 1], got {self.min_measured_fraction}"
-            )
-        scan_topic = p("scan_topic", names.SCAN_TOPIC, _desc("LaserScan topic (REP 117)")).value
-        depth_topic = p("depth_topic", names.DEPTH_IMAGE_TOPIC, _desc("32FC1 depth, m")).value
-        info_topic = p("camera_info_topic", names.CAMERA_INFO_TOPIC, _desc("CameraInfo")).value
-        place_service = p("place_service", names.PLACE_SENSOR_SERVICE, _desc("sim placement")).value
-        arrival_topic = p(
-            "arrival_topic", names.SENSOR_ARRIVED_TOPIC, _desc("mobile base arrival")
-        ).value
-        arm_host = p("camera_arm_host", "127.0.0.1", _desc("helper UR5e controller host")).value
-        arm_script = p("camera_arm_script_port", 30002, _desc("URScript port")).value
-        arm_rtde = p("camera_arm_rtde_port", 30004, _desc("RTDE port")).value
-        arm_dash = p("camera_arm_dashboard_port", 29999, _desc("dashboard port")).value
+        max_observations = v["max_observations"]
+        self.belief_timeout = v["belief_timeout"]
+        travel_speed, turn_speed = v["travel_speed"], v["turn_speed"]
+        start_config = v["sensor_start_config"]
+        actor_namespaces = list(v["actor_namespaces"])
+        actor_functions = list(v["actor_update_functions"])
+        self.gather_time = v["actor_gather_time"]
+        self.move_timeout = v["move_timeout"]
+        self.observation_timeout = v["observation_timeout"]
+        self.settle_time = v["settle_time"]
+        self.min_measured_fraction = v["min_measured_fraction"]
 
-        path = artifact_dir.value
+        path = v["artifact_dir"]
         if not path:
             raise ValueError("parameter artifact_dir is required")
         self.model: ObjectModel = load_artifact(path)
-        self.update_function = resolve_update_function(self.model, str(update.value))
+        self.update_function = resolve_update_function(self.model, v["update_function"])
         # The actor's update function: its range limits decide which beams see the object.
         self._similarity = self.model.similarity_function(self.update_function)
         # The camera arm's own safety limits (never the actor's gripper TCP): parameters
         # camera_arm_safety.<name> and camera_arm_tcp_offset (default: the artifact's camera).
-        self.camera_arm_limits = self._declare_camera_arm_limits()
+        self.camera_arm_limits = self._camera_arm_limits(v)
         if not actor_namespaces:
             actor_namespaces = [""]
         if actor_functions == [""]:
@@ -324,28 +467,32 @@ class HelperNode(Node):
         if self.model.sensor_type == "lidar":
             self.create_subscription(
                 LaserScan,
-                scan_topic,
+                v["scan_topic"],
                 self._on_scan,
                 QOS_SENSOR,
                 callback_group=self._cb,
             )
         else:
             self.create_subscription(
-                Image, depth_topic, self._on_depth, QOS_SENSOR, callback_group=self._cb
+                Image, v["depth_topic"], self._on_depth, QOS_SENSOR, callback_group=self._cb
             )
             self.create_subscription(
                 CameraInfo,
-                info_topic,
+                v["camera_info_topic"],
                 self._on_info,
                 QOS_SENSOR,
                 callback_group=self._cb,
             )
         self.mover = self._make_mover(
-            mover_name.value, place_service, arrival_topic, arm_host, arm_script, arm_rtde, arm_dash
+            v["mover"],
+            v["place_service"],
+            v["arrival_topic"],
+            v["camera_arm_host"],
+            v["camera_arm_script_port"],
+            v["camera_arm_rtde_port"],
+            v["camera_arm_dashboard_port"],
         )
         if isinstance(self.mover, SimulatedMover):
-            if travel_speed < 0 or turn_speed < 0:
-                raise ValueError("travel_speed and turn_speed must be >= 0 (0: instant)")
             self.mover.travel_speed, self.mover.turn_speed = travel_speed, turn_speed
         if start_config >= 0:
             if start_config >= self.model.n_configs:
@@ -370,12 +517,9 @@ class HelperNode(Node):
         self._reader_gate = ReaderGate(
             self,
             [pub for pub in self.publishers if pub.topic_name not in _UNGATED_TOPICS],
-            discovery_time=float(p("reader_discovery_time", DEFAULT_DISCOVERY_TIME, _desc(
-                "s after start in which a discovered reader gets every message (first "
-                "messages held that long)")).value),
-            timeout=float(p("reader_match_timeout", DEFAULT_MATCH_TIMEOUT, _desc(
-                "s after start at most the first messages wait for readers to match")).value),
-        )  # fmt: skip
+            discovery_time=v["reader_discovery_time"],
+            timeout=v["reader_match_timeout"],
+        )
         self._episodes: queue.Queue[tuple[_ActorLink, PoseBelief] | None] = queue.Queue()
         self._handled: set[tuple[int, str]] = set()
         self._worker = threading.Thread(target=self._run_episodes, name="helper-episodes")
@@ -421,24 +565,16 @@ class HelperNode(Node):
             max_observations=a["max_observations"],
         )
 
-    def _declare_camera_arm_limits(self) -> SafetyLimits:
-        """Declare the camera arm's ``camera_arm_safety.<name>`` (defaults: the driver's) and
-        ``camera_arm_tcp_offset`` (default: the camera frame of a depth artifact, else the
-        flange) and build its limits; invalid values fail at start."""
-        arm_spec = self.model.spec.get("sensor", {}).get("arm") or {}
-        tcp_default = camera_arm_tcp_offset(arm_spec.get("camera_offset"))
-        defaults = SafetyLimits(tcp_offset=tcp_default).as_parameters()
-        values: dict[str, Any] = {
-            "tcp_offset": self.declare_parameter(
-                "camera_arm_tcp_offset",
-                defaults.pop("tcp_offset"),
-                _desc(f"camera arm {PARAMETER_DESCRIPTIONS['tcp_offset']}; default the camera"),
-            ).value
-        }
-        for name, default in defaults.items():
-            desc = _desc(f"camera arm safety: {PARAMETER_DESCRIPTIONS[name]}")
-            values[name] = self.declare_parameter(f"camera_arm_safety.{name}", default, desc).value
-        return SafetyLimits.from_parameters(values)
+    def _camera_arm_limits(self, values: dict[str, Any]) -> SafetyLimits:
+        """The camera arm's limits from ``camera_arm_safety.<name>`` and
+        ``camera_arm_tcp_offset`` (``[]``: the camera frame of a depth artifact, else the
+        flange); invalid values fail at start."""
+        tcp = values["camera_arm_tcp_offset"]
+        if not tcp:
+            arm_spec = self.model.spec.get("sensor", {}).get("arm") or {}
+            tcp = camera_arm_tcp_offset(arm_spec.get("camera_offset"))
+        limits = {name: values[f"{CAMERA_ARM_SAFETY}{name}"] for name in _ARM_LIMIT_NAMES}
+        return SafetyLimits.from_parameters({**limits, "tcp_offset": tcp})
 
     def _make_mover(
         self,

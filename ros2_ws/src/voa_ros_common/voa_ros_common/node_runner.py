@@ -3,7 +3,7 @@
 :func:`run_node` does what each node's console script needs::
 
     rclpy.init(args)                      # SignalHandlerOptions.NO with stop_on_signal
-    node = node_factory()                 # startup_errors -> logged, exit code 1
+    node = node_factory()                 # startup_errors, ParameterError -> logged, exit 1
     executor.spin_once(timeout) until shutdown or a stop request   # or run(node)
     # KeyboardInterrupt / ExternalShutdownException end the spin normally (exit code 0)
     node.destroy_node(); rclpy.try_shutdown()   # always, also after an error
@@ -39,6 +39,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+
+from voa_ros_common.parameters import ParameterError
 
 __all__ = [
     "EXIT_NODE_FAILED",
@@ -112,7 +114,9 @@ def run_node(
     startup_errors : tuple of exception types
         Exceptions of the node's construction that mean "cannot start" (a missing device, a
         bad parameter): logged as ``<logger_name> cannot start: <error>``, exit code
-        :data:`EXIT_STARTUP_FAILED`. Others propagate.
+        :data:`EXIT_STARTUP_FAILED`. Others propagate. A
+        :class:`~voa_ros_common.parameters.ParameterError` (an undeclared key in a parameter
+        file, a value out of range) is always one of them.
     logger_name : str
         rclpy logger of that message; default the factory's ``__name__``.
     run : callable, optional
@@ -145,7 +149,7 @@ def run_node(
             rclpy.init(args=args)
         try:
             node = node_factory()
-        except startup_errors as exc:
+        except (ParameterError, *startup_errors) as exc:
             name = logger_name or getattr(node_factory, "__name__", "node")
             get_logger(name).error(f"{name} cannot start: {exc}")
             return EXIT_STARTUP_FAILED

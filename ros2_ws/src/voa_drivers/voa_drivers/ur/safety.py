@@ -53,6 +53,7 @@ __all__ = [
     "LINEAR_PATH_STEP_M",
     "PARAMETER_DESCRIPTIONS",
     "PARAMETER_NAMES",
+    "PARAMETER_UNITS",
     "PATH_SAMPLE_RAD",
     "SafetyLimits",
     "finger_box",
@@ -165,6 +166,25 @@ PARAMETER_DESCRIPTIONS = {
     "gripper_radius": "radius of the gripper body capsule, flange to the fingers' base (m)",
     "finger_box_min": "fingers' box at full opening, minimum x, y, z in the TCP frame (m)",
     "finger_box_max": "fingers' box at full opening, maximum x, y, z in the TCP frame (m)",
+}
+
+#: SI unit of each parameter (the nodes' parameter tables and docs).
+PARAMETER_UNITS = {
+    "joint_lower": "rad",
+    "joint_upper": "rad",
+    "workspace_min": "m",
+    "workspace_max": "m",
+    "max_joint_speed": "rad/s",
+    "max_joint_acc": "rad/s^2",
+    "max_tool_speed": "m/s",
+    "max_tool_acc": "m/s^2",
+    "tcp_offset": "m, rad",
+    "max_tcp_offset_m": "m",
+    "clearance": "m",
+    "table_z": "m",
+    "gripper_radius": "m",
+    "finger_box_min": "m",
+    "finger_box_max": "m",
 }
 
 
