@@ -12,7 +12,7 @@ export PYOPENGL_PLATFORM ?= egl
 PYTEST_ARGS ?=
 DEMO_ARGS ?=
 
-.PHONY: setup test lint typecheck pytest demo freeze bench clean
+.PHONY: setup test lint typecheck pytest test-durations demo freeze bench clean
 
 setup:
 	@bash scripts/bootstrap.sh
@@ -24,8 +24,15 @@ lint: setup
 typecheck: setup
 	$(VENV)/bin/mypy ros2_ws/src/voa_core/voa_core
 
+# The suite runs as parallel shards, each in its own loopback-only network namespace and ROS
+# domain (scripts/pytest_shards.sh; VOA_TEST_SHARDS=1 for one process).
 pytest: setup
-	bash scripts/netns_run.sh $(PY) -m pytest $(PYTEST_ARGS)
+	bash scripts/pytest_shards.sh $(PY) $(PYTEST_ARGS)
+
+# Refresh the stored test durations the shards are balanced by (one serial run).
+test-durations: setup
+	bash scripts/netns_run.sh $(PY) -m pytest -q --store-durations \
+	  --durations-path tests/test_durations.json $(PYTEST_ARGS)
 
 test: lint typecheck pytest
 
