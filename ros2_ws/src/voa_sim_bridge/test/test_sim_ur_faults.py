@@ -230,6 +230,38 @@ def test_silence_withholds_packages_until_resumed(sim):
     assert not sim.rtde_faults.silenced()
 
 
+def _bytes_within(s: socket.socket, seconds: float) -> int:
+    n, end = 0, time.monotonic() + seconds
+    while (left := end - time.monotonic()) > 0:
+        s.settimeout(left)
+        try:
+            n += len(s.recv(4096))
+        except TimeoutError:
+            break
+    return n
+
+
+def test_slow_drip_keeps_the_connection_open_and_sends_at_the_rate(sim):
+    """A slow-drip server: bytes still come on the open connection, at the fault's rate (an
+    11-byte package per 0.28 s at 40 B/s, not 125 per s), until resumed."""
+    with _stream(sim.rtde_port) as s:
+        assert _recv(s)[2:3] == b"U"
+        normal = _bytes_within(s, 0.4)
+        sim.drip_rtde(40.0)
+        _bytes_within(s, 0.2)  # what was sent before the drip
+        dripped = _bytes_within(s, 1.0)
+        assert 4 <= dripped <= 40 + 2 * 4, (normal, dripped)
+        assert normal > 10 * dripped / 2.5, (normal, dripped)
+        sim.resume_rtde()
+        assert sim.rtde_faults.drip_bps() == 0.0
+        _bytes_within(s, 0.1)
+        s.settimeout(TIMEOUT)
+        for _ in range(5):  # whole packages again, at the stream's pace
+            assert _recv(s)[2:3] == b"U"
+    with pytest.raises(ValueError):
+        sim.drip_rtde(-1.0)
+
+
 def test_refused_protocol_and_text_message_and_recorded_setups(sim):
     sim.refuse_rtde_protocol()
     with socket.create_connection(("127.0.0.1", sim.rtde_port), timeout=TIMEOUT) as s:

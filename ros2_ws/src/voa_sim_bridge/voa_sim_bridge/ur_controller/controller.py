@@ -1022,8 +1022,15 @@ class SimulatedURController(SafetyStopsMixin):
         (the held packages then go out at once)."""
         self.rtde_faults.delay(seconds)
 
+    def drip_rtde(self, bytes_per_s: float) -> None:
+        """A slow-drip RTDE server: every byte it sends (data packages, answers, text
+        messages) goes out at ``bytes_per_s``, a few bytes at a time, on open connections
+        (no close, no silence: the stream is only too slow). ``0`` or :meth:`resume_rtde`
+        ends it."""
+        self.rtde_faults.drip(bytes_per_s)
+
     def resume_rtde(self) -> None:
-        """End :meth:`silence_rtde` and :meth:`delay_rtde`."""
+        """End :meth:`silence_rtde`, :meth:`delay_rtde` and :meth:`drip_rtde`."""
         self.rtde_faults.resume()
 
     def refuse_rtde_protocol(self, refuse: bool = True) -> None:

@@ -34,6 +34,7 @@ class RTDEFaults:
         self.refuse_protocol = False
         self._silenced_until: float | None = None
         self._delay_s = 0.0
+        self._drip_bps = 0.0
         self._garbage: list[bytes] = []
         self._texts: list[tuple[str, str, int]] = []
 
@@ -69,6 +70,7 @@ class RTDEFaults:
         with self._lock:
             self._silenced_until = None
             self._delay_s = 0.0
+            self._drip_bps = 0.0
 
     # --- delay -----------------------------------------------------------------------------
     def delay(self, seconds: float) -> None:
@@ -89,6 +91,20 @@ class RTDEFaults:
         with self._lock:
             until = self._silenced_until
         return until is not None and time.monotonic() < until
+
+    # --- slow drip --------------------------------------------------------------------------
+    def drip(self, bytes_per_s: float) -> None:
+        """Send everything (data packages and answers) at ``bytes_per_s``, a few bytes at a
+        time: a server that still talks, too slowly (``0`` ends it)."""
+        if not (math.isfinite(bytes_per_s) and bytes_per_s >= 0):
+            raise ValueError(f"bytes_per_s must be finite and >= 0, got {bytes_per_s}")
+        with self._lock:
+            self._drip_bps = float(bytes_per_s)
+
+    def drip_bps(self) -> float:
+        """Current slow-drip rate (bytes/s; 0 = none)."""
+        with self._lock:
+            return self._drip_bps
 
     # --- text messages -----------------------------------------------------------------------
     def add_text_message(self, message: str, source: str, level: int) -> None:

@@ -61,6 +61,8 @@ _LOG = logging.getLogger("voa_sim_bridge.ur_controller")
 
 #: Highest output frequency (Hz), the e-Series control cycle.
 MAX_FREQUENCY = 500.0
+#: Bytes per write of a slow-drip fault (:meth:`SimulatedURController.drip_rtde`).
+DRIP_CHUNK = 4
 
 
 class Cmd:
@@ -303,8 +305,16 @@ class _Connection:
             self.send(self.held.popleft()[1])
 
     def send(self, data: bytes) -> None:
+        faults = self.server.controller.rtde_faults
         with self.send_lock:
-            self.conn.sendall(data)
+            view = memoryview(data)
+            # slow drip: DRIP_CHUNK bytes at a time at the fault's rate, until it is cleared
+            while view and faults.drip_bps() > 0 and not self.closed.is_set():
+                self.conn.sendall(view[:DRIP_CHUNK])
+                view = view[DRIP_CHUNK:]
+                time.sleep(DRIP_CHUNK / max(faults.drip_bps(), 1e-3))
+            if view:
+                self.conn.sendall(view)
 
     def send_text(self, message: str, source: str = "RTDE", level: int = 1) -> None:
         """Text message (v2 layout); level 0 exception, 1 error, 2 warning, 3 info."""
