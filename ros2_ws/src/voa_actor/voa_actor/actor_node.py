@@ -28,6 +28,10 @@ TCP ``tcp_offset``; the lab sets its box in ``lab.yaml``. A lidar scan is used w
 ``min_measured_fraction`` of the object's beams were measured (:mod:`voa_core.scan_coverage`).
 Stopping the node (SIGINT / SIGTERM) mid-grasp cancels the motion: the driver stops the program
 on the controller and no later step is commanded.
+
+Parameters: the table :data:`PARAMETERS`, declared and checked by
+:func:`voa_ros_common.parameters.declare_parameters` before the artifact loads (a key it does
+not declare, e.g. ``joint_sped``, stops the start); docs/parameters.md is generated from it.
 """
 
 from __future__ import annotations
@@ -42,7 +46,6 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
@@ -62,10 +65,24 @@ from voa_drivers.ur.dashboard import DASHBOARD_PORT
 from voa_drivers.ur.motion import URController
 from voa_drivers.ur.rtde import MAX_CLOCK_DRIFT, RTDE_PORT
 from voa_drivers.ur.rtde_control_arm import RTDEControlArm
-from voa_drivers.ur.safety import PARAMETER_DESCRIPTIONS, SafetyLimits, finger_box
+from voa_drivers.ur.safety import (
+    PARAMETER_DESCRIPTIONS,
+    PARAMETER_NAMES,
+    PARAMETER_UNITS,
+    SafetyLimits,
+    finger_box,
+)
 from voa_interfaces.msg import Assistance, Episode, GraspOutcome, PoseBelief, SensorChoice
 from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
 from voa_ros_common.node_runner import run_node
+from voa_ros_common.parameters import (
+    ParameterSpec,
+    above,
+    at_least,
+    between,
+    declare_parameters,
+    spec_group,
+)
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE
 from voa_ros_common.tf import JointStatePublisher, TfPublisher, arm_base_transforms, ur_joint_reader
 
@@ -78,8 +95,137 @@ EARLY_EPISODES_KEPT = 16
 FINISHED_EPISODES_KEPT = 256
 
 
-def _desc(text: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text)
+#: Prefix of the actor arm's safety limits (``safety.max_joint_speed``, ...).
+SAFETY = "safety."
+#: The driver's limits the actor takes as ``safety.<name>`` (its TCP is ``tcp_offset``).
+_LIMIT_NAMES = tuple(name for name in PARAMETER_NAMES if name != "tcp_offset")
+#: Limits whose default is the artifact's gripper (``[]`` in the table).
+_GRIPPER_LIMITS = ("finger_box_min", "finger_box_max")
+_LIMIT_DEFAULTS = SafetyLimits().as_parameters()
+_PORT = between(1, 65535)
+
+#: The actor's parameters (docs/parameters.md is generated from this table).
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        "artifact_dir", str, "", description="object-model artifact folder (voa prepare); required"
+    ),
+    ParameterSpec(
+        "update_function",
+        str,
+        "auto",
+        description="belief update: auto (the artifact's calibrated likelihood if it holds one, "
+        "else the paper's tau2 / tau5), a stored name, or '' (the first stored)",
+    ),
+    ParameterSpec(
+        "decision_timeout", float, 15.0, "s", above(0.0), "wait this long for the SensorChoice"
+    ),
+    ParameterSpec(
+        "assistance_timeout", float, 30.0, "s", above(0.0), "wait this long for the observation"
+    ),
+    ParameterSpec(
+        "execution",
+        str,
+        "dry_run",
+        description="dry_run: plan and check, send nothing; ur: the URScript / RTDE driver; "
+        "ur_rtde: ur_rtde's control interface",
+        choices=EXECUTION_MODES,
+    ),
+    ParameterSpec("robot_host", str, "127.0.0.1", description="UR controller address"),
+    ParameterSpec("script_port", int, 30002, "", _PORT, "URScript port"),
+    ParameterSpec("rtde_port", int, RTDE_PORT, "", _PORT, "RTDE port"),
+    ParameterSpec("dashboard_port", int, DASHBOARD_PORT, "", _PORT, "dashboard port"),
+    ParameterSpec("gripper_host", str, "127.0.0.1", description="2FG7 Compute Box address"),
+    ParameterSpec("gripper_port", int, 41414, "", _PORT, "2FG7 XML-RPC port"),
+    ParameterSpec(
+        "base_in_world",
+        list[float],
+        DEFAULT_ACTOR_BASE_IN_WORLD,
+        "m, rad",
+        description="the arm's base in world: x, y, z, yaw about world z",
+        length=4,
+    ),
+    ParameterSpec(
+        "tcp_offset",
+        list[float],
+        (0.0, 0.0, 0.175, 0.0, 0.0, 0.0),
+        "m, rad",
+        description="TCP in tool0 (UR pose vector x, y, z, rx, ry, rz); the grasp planning "
+        "and the safety limits use it",
+        length=6,
+    ),
+    ParameterSpec(
+        "home_q", list[float], UR5E_HOME_Q, "rad", description="start / retreat joints", length=6
+    ),
+    ParameterSpec("approach_distance", float, 0.10, "m", at_least(0.0), "pre-grasp stand-off"),
+    ParameterSpec("lift_height", float, 0.15, "m", at_least(0.0), "lift after closing"),
+    ParameterSpec(
+        "drop_area_radius",
+        float,
+        0.10,
+        "m",
+        at_least(0.0),
+        "a held object is let go within this of the episode's drop point",
+    ),
+    ParameterSpec(
+        "drop_release_height",
+        float,
+        0.30,
+        "m",
+        at_least(0.0),
+        "TCP height above the table when letting a held object go over the drop area",
+    ),
+    ParameterSpec(
+        "joint_speed",
+        float,
+        0.5,
+        "rad/s",
+        above(0.0),
+        "movej speed (at most safety.max_joint_speed)",
+    ),
+    ParameterSpec(
+        "tool_speed",
+        float,
+        0.1,
+        "m/s",
+        above(0.0),
+        "movel TCP speed (at most safety.max_tool_speed)",
+    ),
+    ParameterSpec(
+        "rtde_clock_drift",
+        float,
+        MAX_CLOCK_DRIFT,
+        "s/s",
+        at_least(0.0),
+        "how fast the controller clock may fall behind this computer's (RTDE state age); 1.0 "
+        "for a simulated controller that can run slower than real time",
+    ),
+    ParameterSpec(
+        "min_measured_fraction",
+        float,
+        DEFAULT_MIN_MEASURED_FRACTION,
+        "",
+        between(0.0, 1.0),
+        "a scan is used when this share of the object's beams is measured (not NaN)",
+    ),
+    *(
+        ParameterSpec(
+            spec.name,
+            spec.type,
+            (),
+            spec.unit,
+            description=f"{spec.description}; [] = the artifact's gripper",
+        )
+        if spec.name.removeprefix(SAFETY) in _GRIPPER_LIMITS
+        else spec
+        for spec in spec_group(
+            SAFETY,
+            {name: _LIMIT_DEFAULTS[name] for name in _LIMIT_NAMES},
+            PARAMETER_DESCRIPTIONS,
+            PARAMETER_UNITS,
+            description_prefix="actor arm safety: ",
+        )
+    ),
+)
 
 
 @dataclass
@@ -149,86 +295,44 @@ class ActorNode(Node):
     def __init__(self, **node_options: Any) -> None:
         # node_options go to rclpy's Node (e.g. ``context=`` for a test's private context).
         super().__init__(names.ACTOR_NODE, **node_options)
-        p = self.declare_parameter
-        path = p("artifact_dir", "", _desc("object-model artifact folder (voa prepare)")).value
-        update = p(
-            "update_function",
-            "auto",
-            _desc(
-                "belief update: auto (the artifact's calibrated likelihood if it holds one, "
-                "else the paper's tau2 / tau5), a stored name, or '' (the first stored)"
-            ),
-        ).value
-        self.decision_timeout = float(
-            p("decision_timeout", 15.0, _desc("s to wait for the helper's SensorChoice")).value
+        # Every parameter from the one table, checked before the artifact loads.
+        v = declare_parameters(self, PARAMETERS)
+        path = v["artifact_dir"]
+        self.decision_timeout = v["decision_timeout"]
+        self.assistance_timeout = v["assistance_timeout"]
+        self.execution = v["execution"]
+        robot_host = v["robot_host"]
+        script_port, rtde_port, dashboard_port = (
+            v["script_port"],
+            v["rtde_port"],
+            v["dashboard_port"],
         )
-        self.assistance_timeout = float(
-            p("assistance_timeout", 30.0, _desc("s to wait for the observation")).value
-        )
-        self.execution = p("execution", "dry_run", _desc("dry_run, ur or ur_rtde")).value
-        robot_host = p("robot_host", "127.0.0.1", _desc("UR controller address")).value
-        script_port = p("script_port", 30002, _desc("URScript port")).value
-        rtde_port = p("rtde_port", 30004, _desc("RTDE port")).value
-        dashboard_port = p("dashboard_port", 29999, _desc("dashboard port")).value
-        gripper_host = p("gripper_host", "127.0.0.1", _desc("2FG7 XML-RPC host")).value
-        gripper_port = p("gripper_port", 41414, _desc("2FG7 XML-RPC port")).value
-        base = p(
-            "base_in_world", list(DEFAULT_ACTOR_BASE_IN_WORLD), _desc("arm base x, y, z (m), yaw")
-        )
-        tcp = p("tcp_offset", [0.0, 0.0, 0.175, 0.0, 0.0, 0.0], _desc("TCP in tool0, UR pose"))
-        home = p("home_q", list(UR5E_HOME_Q), _desc("start/retreat joints (rad)")).value
-        approach = p("approach_distance", 0.10, _desc("pre-grasp stand-off (m)")).value
-        lift = p("lift_height", 0.15, _desc("lift after closing (m)")).value
-        self.drop_area_radius = float(
-            p("drop_area_radius", 0.10, _desc("a held object is let go within this of the "
-              "episode's drop point (m)")).value
-        )  # fmt: skip
-        self.drop_release_height = float(
-            p("drop_release_height", 0.30, _desc("TCP height above the table when letting a "
-              "held object go over the drop area (m)")).value
-        )  # fmt: skip
-        joint_speed = float(p("joint_speed", 0.5, _desc("movej speed (rad/s)")).value)
-        tool_speed = float(p("tool_speed", 0.1, _desc("movel TCP speed (m/s)")).value)
-        clock_drift = float(
-            p(
-                "rtde_clock_drift",
-                MAX_CLOCK_DRIFT,
-                _desc(
-                    "s per s the controller clock may fall behind this computer's (RTDE state "
-                    "age); 1.0 for a simulated controller that can run slower than real time"
-                ),
-            ).value
-        )
-        min_measured = float(
-            p(
-                "min_measured_fraction",
-                DEFAULT_MIN_MEASURED_FRACTION,
-                _desc("a scan is used when this share of the object's beams is measured (not NaN)"),
-            ).value
-        )
-        if self.execution not in EXECUTION_MODES:
-            raise ValueError(f"execution must be one of {EXECUTION_MODES}, got {self.execution!r}")
+        gripper_host, gripper_port = v["gripper_host"], v["gripper_port"]
+        self.drop_area_radius = v["drop_area_radius"]
+        self.drop_release_height = v["drop_release_height"]
+        joint_speed, tool_speed = v["joint_speed"], v["tool_speed"]
+        clock_drift = v["rtde_clock_drift"]
         if not path:
             raise ValueError("parameter artifact_dir is required")
 
         self.model: ObjectModel = load_artifact(path)
-        self.update_function = resolve_update_function(self.model, str(update))
+        self.update_function = resolve_update_function(self.model, v["update_function"])
         self.belief = ActorBelief(
             self.model.pose_set.weights,
             self.model.grasp_scores,
             self.model.similarity_input(),
             self.model.similarity_function(self.update_function),
-            min_measured_fraction=min_measured,
+            min_measured_fraction=v["min_measured_fraction"],
         )
-        bx, by, bz, byaw = (float(v) for v in base.value)
+        bx, by, bz, byaw = v["base_in_world"]
         # Open as wide before the approach as the grasp generation assumed (both sides).
         margin = float(self.model.spec.get("grasps", {}).get("pre_grasp_margin", 0.0075))
         self.geometry = GraspGeometry(
             base_in_world=yaw_matrix(bx, by, bz, byaw),
-            tcp_offset=np.asarray(tcp.value, dtype=np.float64),
-            home_q=np.asarray(home, dtype=np.float64),
-            approach_distance=float(approach),
-            lift_height=float(lift),
+            tcp_offset=np.asarray(v["tcp_offset"], dtype=np.float64),
+            home_q=np.asarray(v["home_q"], dtype=np.float64),
+            approach_distance=v["approach_distance"],
+            lift_height=v["lift_height"],
             open_margin_mm=2000.0 * margin,
         )
         self._controller: URController | None = None
@@ -238,7 +342,7 @@ class ActorNode(Node):
         self._may_hold = False  # the last grasp closed and nothing opened since
         # This arm's safety limits: ROS parameters ``safety.<name>`` (the lab sets its box in
         # lab.yaml); the TCP is ``tcp_offset``, one value for the grasp planning and the limits.
-        self.limits = self._declare_limits(self.geometry.tcp_offset)
+        self.limits = self._limits(v, self.geometry.tcp_offset)
         if self.execution in ("ur", "ur_rtde"):
             limits = self.limits
             # A speed the driver would refuse at the first motion is refused at start instead.
@@ -331,18 +435,16 @@ class ActorNode(Node):
             f"{self.update_function}, execution {self.execution}"
         )
 
-    def _declare_limits(self, tcp_offset: np.ndarray) -> SafetyLimits:
-        """Declare ``safety.<name>`` for every field of :class:`SafetyLimits` but the TCP
-        (defaults: the driver's), and build the limits; invalid values fail at start."""
-        g = self.model.gripper  # the fingers' box defaults to the artifact's gripper
+    def _limits(self, values: dict[str, Any], tcp_offset: np.ndarray) -> SafetyLimits:
+        """The arm's limits from ``safety.<name>`` (the fingers' box ``[]``: the artifact's
+        gripper) and the TCP ``tcp_offset``; invalid values fail at start."""
+        g = self.model.gripper
         fingers = finger_box(g.max_width, g.finger_width, g.finger_thickness, g.finger_length,
                              g.pad_length)  # fmt: skip
-        defaults = SafetyLimits(tcp_offset=tcp_offset, **fingers).as_parameters()
-        values: dict[str, Any] = {"tcp_offset": defaults.pop("tcp_offset")}
-        for name, default in defaults.items():
-            desc = _desc(f"actor arm safety: {PARAMETER_DESCRIPTIONS[name]}")
-            values[name] = self.declare_parameter(f"safety.{name}", default, desc).value
-        return SafetyLimits.from_parameters(values)
+        limits = {name: values[f"{SAFETY}{name}"] for name in _LIMIT_NAMES}
+        for name in _GRIPPER_LIMITS:
+            limits[name] = limits[name] or fingers[name]
+        return SafetyLimits.from_parameters({**limits, "tcp_offset": tcp_offset})
 
     # -- callbacks ---------------------------------------------------------------------------
     def _on_episode(self, msg: Episode) -> None:
