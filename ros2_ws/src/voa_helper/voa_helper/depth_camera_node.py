@@ -29,7 +29,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
@@ -55,12 +54,55 @@ from voa_ros_common.conversions import (
 )
 from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
 from voa_ros_common.node_runner import run_node
+from voa_ros_common.parameters import ParameterSpec, above, at_least, declare_parameters
 from voa_ros_common.qos import QOS_SENSOR
 from voa_ros_common.reader_thread import ReaderThread
 
 REALSENSE_READ_TIMEOUT_S = 1.0  # one frame wait in RealSense mode
 JOIN_TIMEOUT_S = 3.0  # wait for the RealSense reader thread at shutdown
 MODES = ("topic", "realsense")
+
+#: The depth camera node's parameters (docs/parameters.md is generated from this table).
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("mode", str, "topic", description="source", choices=MODES),
+    ParameterSpec(
+        "input_image_topic",
+        str,
+        names.DEPTH_CAMERA_INPUT_IMAGE_TOPIC,
+        description="topic mode: upstream REP 118 depth Image",
+    ),
+    ParameterSpec(
+        "input_camera_info_topic",
+        str,
+        names.DEPTH_CAMERA_INPUT_INFO_TOPIC,
+        description="topic mode: upstream CameraInfo",
+    ),
+    ParameterSpec(
+        "output_image_topic", str, names.DEPTH_IMAGE_TOPIC, description="32FC1 depth (m) output"
+    ),
+    ParameterSpec(
+        "output_camera_info_topic", str, names.CAMERA_INFO_TOPIC, description="CameraInfo output"
+    ),
+    ParameterSpec("downsample", int, 1, "pixels", at_least(1), "block size, 1 = off"),
+    ParameterSpec(
+        "downsample_method",
+        str,
+        DownsampleMethod.MIN_VALID.value,
+        description="block reduction (voa_core.depth_image.DownsampleMethod)",
+        choices=tuple(m.value for m in DownsampleMethod),
+    ),
+    ParameterSpec("frame_id", str, "", description="output frame; '' keeps the upstream one"),
+    ParameterSpec(
+        "reject_log_period", float, 5.0, "s", at_least(0.0), "minimum time between rejection logs"
+    ),
+    ParameterSpec("realsense_width", int, 1280, "pixels", at_least(1), "RealSense depth width"),
+    ParameterSpec("realsense_height", int, 720, "pixels", at_least(1), "RealSense depth height"),
+    ParameterSpec("realsense_fps", int, 30, "Hz", at_least(1), "RealSense frame rate"),
+    ParameterSpec("realsense_serial", str, "", description="RealSense serial number, '' = first"),
+    ParameterSpec(
+        "stale_after", float, 2.0, "s", above(0.0), "diagnostics WARN without a frame this long"
+    ),
+)
 
 
 class DepthCameraNode(Node):
@@ -69,39 +111,17 @@ class DepthCameraNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         """Create the node; ``node_kwargs`` go to :class:`rclpy.node.Node` (e.g. overrides)."""
         super().__init__(names.DEPTH_CAMERA_NODE, **node_kwargs)
-        self.mode = str(self._param("mode", "topic", f"source: one of {MODES}"))
-        in_image = self._param(
-            "input_image_topic",
-            names.DEPTH_CAMERA_INPUT_IMAGE_TOPIC,
-            "upstream REP 118 depth Image",
-        )
-        in_info = self._param(
-            "input_camera_info_topic", names.DEPTH_CAMERA_INPUT_INFO_TOPIC, "upstream CameraInfo"
-        )
-        out_image = self._param(
-            "output_image_topic", names.DEPTH_IMAGE_TOPIC, "32FC1 depth [m] output"
-        )
-        out_info = self._param(
-            "output_camera_info_topic", names.CAMERA_INFO_TOPIC, "CameraInfo out"
-        )
-        self.downsample = int(self._param("downsample", 1, "block size [pixels], 1 = off"))
-        method = str(self._param("downsample_method", "min_valid", "'min_valid' or 'median'"))
-        self.frame_id = str(self._param("frame_id", "", "output frame; '' keeps the upstream"))
-        self.reject_log_period = float(
-            self._param("reject_log_period", 5.0, "minimum time between rejection logs [s]")
-        )
-        rs_width = int(self._param("realsense_width", 1280, "RealSense depth width [pixels]"))
-        rs_height = int(self._param("realsense_height", 720, "RealSense depth height [pixels]"))
-        rs_fps = int(self._param("realsense_fps", 30, "RealSense frame rate [Hz]"))
-        rs_serial = str(self._param("realsense_serial", "", "RealSense serial, '' = first"))
-        if self.mode not in MODES:
-            raise ValueError(f"parameter mode must be one of {MODES}, got {self.mode!r}")
-        if self.downsample < 1:
-            raise ValueError(f"parameter downsample must be >= 1, got {self.downsample}")
-        self.method = DownsampleMethod(method)
-        self.stale_after = float(
-            self._param("stale_after", 2.0, "diagnostics WARN without a frame for this long [s]")
-        )
+        v = declare_parameters(self, PARAMETERS)
+        self.mode = v["mode"]
+        in_image, in_info = v["input_image_topic"], v["input_camera_info_topic"]
+        out_image, out_info = v["output_image_topic"], v["output_camera_info_topic"]
+        self.downsample = v["downsample"]
+        self.method = DownsampleMethod(v["downsample_method"])
+        self.frame_id = v["frame_id"]
+        self.reject_log_period = v["reject_log_period"]
+        rs_width, rs_height = v["realsense_width"], v["realsense_height"]
+        rs_fps, rs_serial = v["realsense_fps"], v["realsense_serial"]
+        self.stale_after = v["stale_after"]
         self.rejections: collections.Counter[str] = collections.Counter()
         self.published = 0
         self._last_frame_t: float | None = None  # monotonic [s]
@@ -133,10 +153,6 @@ class DepthCameraNode(Node):
         hardware = in_image if self.mode == "topic" else f"realsense:{rs_serial or 'first'}"
         self.diagnostics = DiagnosticsPublisher(self)
         self.diagnostics.add("depth", hardware, self.diagnostic_status)
-
-    def _param(self, name: str, default: Any, description: str) -> Any:
-        self.declare_parameter(name, default, ParameterDescriptor(description=description))
-        return self.get_parameter(name).value
 
     # --- topic mode ---------------------------------------------------------------------------
     def _on_info(self, msg: CameraInfo) -> None:
