@@ -25,7 +25,6 @@ import time
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -33,12 +32,41 @@ from voa_core import names
 from voa_core.bags import BagReader, RawMessage
 from voa_recording.recorder_node import known_qos, message_class
 from voa_ros_common.node_runner import run_node
+from voa_ros_common.parameters import ParameterSpec, above, at_least, declare_parameters
 
-__all__ = ["PlayerNode", "parse_remaps", "main"]
+__all__ = ["PARAMETERS", "PlayerNode", "parse_remaps", "main"]
 
 
-def _desc(text: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text)
+#: The player's parameters (docs/parameters.md is generated from this table).
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("bag", str, "", description="bag directory or storage file; required"),
+    ParameterSpec(
+        "topics", list[str], ("",), description="topics to play (names or patterns); [''] = all"
+    ),
+    ParameterSpec("remap", list[str], ("",), description="remappings '/from:=/to'"),
+    ParameterSpec("rate", float, 1.0, "", above(0.0), "playback speed factor"),
+    ParameterSpec("as_fast_as_possible", bool, False, description="ignore the recorded timing"),
+    ParameterSpec(
+        "wait_for_subscribers",
+        list[str],
+        ("",),
+        description="topics that must have a subscriber before playing starts",
+    ),
+    ParameterSpec(
+        "wait_timeout", float, 30.0, "s", at_least(0.0), "wait this long for those subscribers"
+    ),
+    ParameterSpec(
+        "start_delay", float, 0.0, "s", at_least(0.0), "after the wait, before the first message"
+    ),
+    ParameterSpec(
+        "linger",
+        float,
+        1.0,
+        "s",
+        at_least(0.0),
+        "stay up this long after the last message (late joiners get latched topics)",
+    ),
+)
 
 
 def parse_remaps(items: list[str]) -> dict[str, str]:
@@ -78,24 +106,18 @@ class PlayerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(names.PLAYER_NODE)
-        p = self.declare_parameter
-        path = p("bag", "", _desc("bag directory or storage file")).value
-        patterns = list(p("topics", [""], _desc("topics to play (patterns); [''] = all")).value)
-        remap = parse_remaps(list(p("remap", [""], _desc("/from:=/to remappings")).value))
-        self.rate = float(p("rate", 1.0, _desc("playback speed factor")).value)
-        self.fast = bool(p("as_fast_as_possible", False, _desc("ignore timing")).value)
-        self.wait_topics = [
-            t
-            for t in p("wait_for_subscribers", [""], _desc("topics needing a subscriber")).value
-            if t
-        ]
-        self.wait_timeout = float(p("wait_timeout", 30.0, _desc("s to wait for them")).value)
-        self.start_delay = float(p("start_delay", 0.0, _desc("s before the first message")).value)
-        self.linger = float(p("linger", 1.0, _desc("s to stay up after the last message")).value)
+        v = declare_parameters(self, PARAMETERS)
+        path = v["bag"]
+        patterns = list(v["topics"])
+        remap = parse_remaps(list(v["remap"]))
+        self.rate = v["rate"]
+        self.fast = v["as_fast_as_possible"]
+        self.wait_topics = [t for t in v["wait_for_subscribers"] if t]
+        self.wait_timeout = v["wait_timeout"]
+        self.start_delay = v["start_delay"]
+        self.linger = v["linger"]
         if not path:
             raise ValueError("parameter bag is required")
-        if not self.rate > 0:
-            raise ValueError(f"rate must be > 0, got {self.rate}")
         # Relative names resolve in this node's namespace, as a remap rule's do; the bag holds
         # full names (a replay keeps them: remap to move a recording into another namespace).
         ns = self.get_namespace()
