@@ -277,13 +277,8 @@ def _grasp_trials(quick: bool) -> None:
     then 1 against 2 local workers."""
     from voa_core.artifact import build_model
     from voa_core.spec import load_spec
-    from voa_sim_bridge.grasp_trials import (
-        TrialModel,
-        TrialParams,
-        run_grasp_trials,
-        run_grasp_trials_result,
-        trial_setup,
-    )
+    from voa_sim_bridge.grasp_trials import TrialModel, TrialParams
+    from voa_sim_bridge.trial_runs import run_grasp_trials, run_grasp_trials_result, trial_setup
 
     # (a) the issue's case: 2F-85 on a box (mostly successes: little to stop early)
     box = trimesh.creation.box([0.05, 0.04, 0.06])

@@ -51,7 +51,7 @@ def main() -> None:
 
     from voa_core.artifact import build_model
     from voa_core.spec import load_spec
-    from voa_sim_bridge.grasp_trials import run_grasp_trials_result, trial_setup
+    from voa_sim_bridge.trial_runs import run_grasp_trials_result, trial_setup
 
     all_p: list[float] = []
     for name in [s for s in args.specs.split(",") if s]:

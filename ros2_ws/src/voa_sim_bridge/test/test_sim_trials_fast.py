@@ -20,13 +20,12 @@ from voa_sim_bridge.grasp_trials import (
     TrialParams,
     certain_miss,
     noisy_pose,
-    run_grasp_trials,
-    run_grasp_trials_result,
     run_pair_result,
     run_trial,
     trial_seed,
     wilson_interval,
 )
+from voa_sim_bridge.trial_runs import run_grasp_trials, run_grasp_trials_result
 
 _DOWN = np.array([[-1.0, 0, 0], [0, 1.0, 0], [0, 0, -1.0]])
 
@@ -196,7 +195,7 @@ _CHILD = """
 import sys
 sys.path.insert(0, {testdir!r})
 from test_sim_trials_fast import box_model
-from voa_sim_bridge.grasp_trials import TrialParams, run_grasp_trials
+from voa_sim_bridge.trial_runs import TrialParams, run_grasp_trials
 m = box_model()
 run_grasp_trials(m, 3, 0.015, scheduler={addr!r}, seed=5, params=TrialParams(gripper="2fg7"),
                  pairs=[(p, g) for p in range(2) for g in range(m.n_grasps)], progress=False,

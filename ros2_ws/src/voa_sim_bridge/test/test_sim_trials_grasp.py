@@ -15,11 +15,10 @@ from voa_sim_bridge.grasp_trials import (
     TrialModel,
     TrialParams,
     noisy_pose,
-    run_grasp_trials,
     run_trial,
     trial_seed,
-    trial_setup,
 )
+from voa_sim_bridge.trial_runs import run_grasp_trials, trial_setup
 
 #: tcp pointing down (approach along -world z), closing along world y.
 _DOWN = np.array([[-1.0, 0, 0], [0, 1.0, 0], [0, 0, -1.0]])

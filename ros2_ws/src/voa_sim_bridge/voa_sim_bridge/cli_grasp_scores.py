@@ -145,7 +145,7 @@ def write_grasp_scores(
         For a parameter out of range.
     """
     from voa_core.artifact import load_artifact, save_artifact
-    from voa_sim_bridge.grasp_trials import run_grasp_trials_result, trial_setup
+    from voa_sim_bridge.trial_runs import run_grasp_trials_result, trial_setup
 
     if trials < 1:
         raise ValueError("--trials must be >= 1")

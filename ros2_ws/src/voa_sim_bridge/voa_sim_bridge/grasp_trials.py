@@ -32,6 +32,12 @@ Seeding: the noise of attempt ``k`` of pair ``(p, g)`` comes from
 freshly reset simulation, so the matrix is identical whatever the number of workers or the
 scheduler.
 
+Modules: the data of a run (model, parameters, seeds) is :mod:`voa_sim_bridge.trial_model`;
+this module is the physics of one attempt, of one pair and of one chunk of pairs (the task);
+:mod:`voa_sim_bridge.trial_chunks` schedules the chunks (pool, Dask, resume) and
+:mod:`voa_sim_bridge.trial_runs` assembles whole score matrices (``run_grasp_trials``,
+``trial_setup``, the ``mujoco`` provider). None of them imports a module that imports it.
+
 Parallelism: pairs are distributed over a :class:`concurrent.futures.ProcessPoolExecutor`
 (``workers > 1``) or, with ``scheduler`` (a ``dask.distributed`` scheduler address or
 ``Client``), over a Dask cluster (the model is scattered once to every worker). Each worker
@@ -40,12 +46,10 @@ builds its MuJoCo world once per model and reuses it.
 
 from __future__ import annotations
 
-import hashlib
 import math
 import threading
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import trimesh
@@ -56,7 +60,7 @@ from voa_sim_bridge.drop import pose_to_transform
 from voa_sim_bridge.grippers import TwoFG7Params
 from voa_sim_bridge.mujoco_base import matrix_to_pos_quat, mujoco
 from voa_sim_bridge.scene import build_world
-from voa_sim_bridge.scene_object import ObjectSpec, convex_decomposition
+from voa_sim_bridge.scene_object import ObjectSpec
 from voa_sim_bridge.sim_world import SimWorld
 from voa_sim_bridge.trial_geometry import (
     GeomPoints,
@@ -65,191 +69,39 @@ from voa_sim_bridge.trial_geometry import (
     separated,
     separation_gap,
 )
+from voa_sim_bridge.trial_model import (
+    TRIAL_METHODS,
+    TrialMethod,
+    TrialModel,
+    TrialOutcome,
+    TrialParams,
+    noisy_pose,
+    trial_seed,
+)
 from voa_sim_bridge.world_config import WorldConfig
 
 __all__ = [
-    "MuJoCoProvider",
-    "trial_setup",
-    "noisy_pose",
     "TrialParams",
     "TrialModel",
     "TrialOutcome",
     "trial_seed",
+    "noisy_pose",
     "run_trial",
     "run_pair",
     "run_pair_result",
     "run_chunk",
-    "run_grasp_trials",
-    "run_grasp_trials_result",
     "certain_miss",
     "miss_gap",
     "wilson_interval",
     "PairResult",
-    "GraspTrialResult",
     "TRIAL_METHODS",
 ]
-
-
-@dataclass(frozen=True)
-class TrialParams:
-    """Timing and thresholds of one attempt (seconds, metres)."""
-
-    gripper: Literal["2f85", "2fg7"] = "2f85"
-    approach_distance: float = 0.08
-    approach_time: float = 0.3
-    close_time: float = 0.5
-    lift_height: float = 0.12
-    lift_time: float = 0.5
-    hold_time: float = 0.3
-    success_lift: float = 0.10
-    reach_tolerance: float = 0.005
-    settle_time: float = 0.05
-    timestep: float = 0.002
-    #: Geometry of the 2FG7-like gripper (None: ``TwoFG7Params()`` defaults).
-    twofg7: TwoFG7Params | None = None
-
-    def __post_init__(self) -> None:
-        if self.lift_height < self.success_lift:
-            raise ValueError("lift_height must be >= success_lift")
-        for name in ("approach_time", "close_time", "lift_time", "timestep"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive")
-
-
-@dataclass(frozen=True)
-class TrialModel:
-    """What the trials need of an object model (plain arrays, cheap to pickle).
-
-    Attributes
-    ----------
-    vertices : (V, 3) float
-        Object mesh vertices (m, object frame).
-    faces : (F, 3) int
-    stable_transforms : (C, 4, 4) float
-    poses : (P, 4) float
-        Rows ``[category, yaw, x, y]``.
-    grasps : (G, 4, 4) float
-        ``world -> tcp`` grasp transforms.
-    widths : (G,) float
-        Opening width before closing (m).
-    mass : float
-        kg.
-    friction : (3,) float
-    """
-
-    vertices: NDArray[np.float64]
-    faces: NDArray[np.int64]
-    stable_transforms: NDArray[np.float64]
-    poses: NDArray[np.float64]
-    grasps: NDArray[np.float64]
-    widths: NDArray[np.float64]
-    mass: float = 0.15
-    friction: tuple[float, float, float] = (1.0, 0.01, 0.0005)
-    #: Convex parts for contacts (``world.convex_decomposition``); None: the mesh's hull.
-    parts: tuple[tuple[NDArray[np.float64], NDArray[np.int64]], ...] | None = None
-    token: str = field(default="", compare=False)
-
-    def __post_init__(self) -> None:
-        v = np.asarray(self.vertices, dtype=np.float64)
-        f = np.asarray(self.faces, dtype=np.int64)
-        s = np.asarray(self.stable_transforms, dtype=np.float64)
-        p = np.asarray(self.poses, dtype=np.float64)
-        g = np.asarray(self.grasps, dtype=np.float64)
-        w = np.asarray(self.widths, dtype=np.float64)
-        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
-            raise ValueError("vertices must be (V, 3) and faces (F, 3)")
-        if s.ndim != 3 or s.shape[1:] != (4, 4) or s.shape[0] == 0:
-            raise ValueError(f"stable_transforms must be (C, 4, 4), got {s.shape}")
-        if p.ndim != 2 or p.shape[1] != 4 or p.shape[0] == 0:
-            raise ValueError(f"poses must be (P, 4), got {p.shape}")
-        if g.ndim != 3 or g.shape[1:] != (4, 4) or g.shape[0] == 0:
-            raise ValueError(f"grasps must be (G, 4, 4), got {g.shape}")
-        if w.shape != (g.shape[0],):
-            raise ValueError(f"widths must be ({g.shape[0]},), got {w.shape}")
-        if np.any(p[:, 0] < 0) or np.any(p[:, 0] >= s.shape[0]):
-            raise ValueError("pose categories out of range")
-        for arr in (v, s, p, g, w):
-            if not np.all(np.isfinite(arr)):
-                raise ValueError("non-finite values in the trial model")
-        named: tuple[tuple[str, NDArray[Any]], ...] = (
-            ("vertices", v),
-            ("faces", f),
-            ("stable_transforms", s),
-            ("poses", p),
-            ("grasps", g),
-            ("widths", w),
-        )
-        for name, arr in named:
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
-        h = hashlib.sha1()
-        extra = np.array([self.mass, *self.friction])
-        for chunk in (v.tobytes(), f.tobytes(), s.tobytes(), extra.tobytes()):
-            h.update(chunk)
-        for pv, pf in self.parts or ():
-            h.update(np.ascontiguousarray(pv, dtype=np.float64).tobytes())
-            h.update(np.ascontiguousarray(pf, dtype=np.int64).tobytes())
-        object.__setattr__(self, "token", h.hexdigest())
-
-    @classmethod
-    def from_mesh(
-        cls,
-        mesh: trimesh.Trimesh,
-        stable_transforms: ArrayLike,
-        poses: ArrayLike,
-        grasps: ArrayLike,
-        widths: ArrayLike,
-        mass: float = 0.15,
-        friction: tuple[float, float, float] = (1.0, 0.01, 0.0005),
-        parts: tuple[tuple[NDArray[np.float64], NDArray[np.int64]], ...] | None = None,
-    ) -> TrialModel:
-        """Build from a trimesh mesh and arrays (see the attributes)."""
-        return cls(
-            np.asarray(mesh.vertices),
-            np.asarray(mesh.faces),
-            np.asarray(stable_transforms),
-            np.asarray(poses),
-            np.asarray(grasps),
-            np.asarray(widths),
-            mass,
-            friction,
-            parts,
-        )
-
-    @property
-    def n_poses(self) -> int:
-        return int(self.poses.shape[0])
-
-    @property
-    def n_grasps(self) -> int:
-        return int(self.grasps.shape[0])
-
-
-@dataclass(frozen=True)
-class TrialOutcome:
-    """One attempt: success, the lift of the object (m) and a reason on failure."""
-
-    success: bool
-    lift: float
-    reason: str
-
-
-def trial_seed(seed: int, pose_idx: int, grasp_idx: int, trial_idx: int) -> np.random.Generator:
-    """The generator of one attempt, independent of scheduling."""
-    return np.random.default_rng(
-        np.random.SeedSequence(int(seed), spawn_key=(int(pose_idx), int(grasp_idx), int(trial_idx)))
-    )
 
 
 # ----------------------------------------------------------------------------- world cache
 #: Per-thread cache of trial worlds (a Dask worker runs tasks in several threads; a MuJoCo
 #: MjData must never be shared between concurrent trials).
 _LOCAL = threading.local()
-
-#: Methods of :func:`run_trial`: "fast" (default: cached gripper opening, early stop, geometric
-#: skip) and "reference" (the code path before issue #16, kept for comparisons).
-TrialMethod = Literal["fast", "reference"]
-TRIAL_METHODS: tuple[str, ...] = ("fast", "reference")
 
 #: Steps between two early-stop checks (20 ms at the 2 ms timestep).
 _CHECK_EVERY = 10
@@ -824,17 +676,6 @@ def run_trial(
     return TrialOutcome(True, lift, "")
 
 
-def noisy_pose(pose: ArrayLike, sigma: float, rng: np.random.Generator) -> NDArray[np.float64]:
-    """``[c, yaw, x, y]`` with N(0, sigma^2) added to yaw (rad), x and y (m)."""
-    p = np.array(pose, dtype=np.float64)
-    if sigma > 0:
-        e = rng.normal(0.0, sigma, size=3)
-        p[1] += e[0]
-        p[2] += e[1]
-        p[3] += e[2]
-    return p
-
-
 @dataclass(frozen=True)
 class PairResult:
     """The attempts of one (pose, grasp) pair: counts of successes, attempts, and attempts
@@ -942,333 +783,3 @@ def run_chunk(
         )
         out[r] = (res.pose_idx, res.grasp_idx, res.successes, res.trials, res.skipped)
     return out
-
-
-@dataclass
-class GraspTrialResult:
-    """The outcome of :func:`run_grasp_trials_result`; (P, G) arrays, NaN / 0 where not run.
-
-    Attributes
-    ----------
-    gamma : (P, G) float
-        Success fractions.
-    successes, trials, skipped : (P, G) int
-        Counts per cell (``skipped``: attempts decided without physics).
-    interval : (P, G, 2) float
-        95 % Wilson interval of each cell's success rate.
-    resumed_chunks, total_chunks : int
-        Chunks read back from the chunk folder / all chunks of the run.
-    """
-
-    gamma: NDArray[np.float64]
-    successes: NDArray[np.int64]
-    trials: NDArray[np.int64]
-    skipped: NDArray[np.int64]
-    interval: NDArray[np.float64]
-    resumed_chunks: int = 0
-    total_chunks: int = 0
-
-
-def run_grasp_trials(
-    model: TrialModel,
-    trials: int,
-    noise: float,
-    workers: int = 1,
-    scheduler: Any = None,
-    *,
-    seed: int = 0,
-    params: TrialParams | None = None,
-    pairs: Sequence[tuple[int, int]] | None = None,
-    progress: bool = True,
-    on_result: Callable[[int, int, int], None] | None = None,
-    method: TrialMethod = "fast",
-    adaptive: float | None = None,
-    chunk_pairs: int = 16,
-    chunk_dir: str | None = None,
-) -> NDArray[np.float64]:
-    """The grasp-score matrix ``Gamma`` (P, G): success fraction of ``trials`` noisy attempts.
-
-    Parameters
-    ----------
-    model : TrialModel
-    trials : int
-        Attempts per (pose, grasp) pair (the paper: 100; the most with ``adaptive``).
-    noise : float
-        Standard deviation of the pose noise (m for x, y; rad for yaw).
-    workers : int
-        Local processes (1 runs in this process). Ignored when ``scheduler`` is given.
-    scheduler : str, dask.distributed.Client or None
-        A Dask scheduler address (``"tcp://127.0.0.1:8786"``) or a connected Client.
-    seed : int
-        Root seed.
-    pairs : sequence of (pose_idx, grasp_idx), optional
-        Only these pairs (others stay NaN); default all.
-    progress : bool
-        Show a tqdm progress bar (pairs, with ETA).
-    on_result : callable, optional
-        Called with ``(pose_idx, grasp_idx, successes)`` as results arrive.
-    method : {"fast", "reference"}
-        See :func:`run_trial`.
-    adaptive : float, optional
-        Wilson-interval width at which a pair stops early (see :func:`run_pair_result`).
-    chunk_pairs : int
-        Pairs per task.
-    chunk_dir : path, optional
-        Keep every finished chunk there and resume from them (see
-        :mod:`voa_sim_bridge.trial_chunks`).
-
-    Returns
-    -------
-    (P, G) float64
-        Success fractions in [0, 1] (NaN for pairs not run).
-    """
-    return run_grasp_trials_result(
-        model,
-        trials,
-        noise,
-        workers,
-        scheduler,
-        seed=seed,
-        params=params,
-        pairs=pairs,
-        progress=progress,
-        on_result=on_result,
-        method=method,
-        adaptive=adaptive,
-        chunk_pairs=chunk_pairs,
-        chunk_dir=chunk_dir,
-    ).gamma
-
-
-def run_grasp_trials_result(
-    model: TrialModel,
-    trials: int,
-    noise: float,
-    workers: int = 1,
-    scheduler: Any = None,
-    *,
-    seed: int = 0,
-    params: TrialParams | None = None,
-    pairs: Sequence[tuple[int, int]] | None = None,
-    progress: bool = True,
-    on_result: Callable[[int, int, int], None] | None = None,
-    method: TrialMethod = "fast",
-    adaptive: float | None = None,
-    chunk_pairs: int = 16,
-    chunk_dir: str | None = None,
-) -> GraspTrialResult:
-    """:func:`run_grasp_trials` with the counts and Wilson intervals of every cell."""
-    from voa_sim_bridge.trial_chunks import run_chunks
-
-    if trials < 1:
-        raise ValueError("trials must be >= 1")
-    if not (noise >= 0 and math.isfinite(noise)):
-        raise ValueError("noise must be a finite value >= 0")
-    if workers < 1:
-        raise ValueError("workers must be >= 1")
-    if method not in TRIAL_METHODS:
-        raise ValueError(f"method must be one of {TRIAL_METHODS}, got {method!r}")
-    if adaptive is not None and not 0 < adaptive <= 1:
-        raise ValueError("adaptive (Wilson interval width) must be in (0, 1]")
-    if chunk_pairs < 1:
-        raise ValueError("chunk_pairs must be >= 1")
-    prm = params or TrialParams()
-    todo = (
-        [(p, g) for p in range(model.n_poses) for g in range(model.n_grasps)]
-        if pairs is None
-        else [(int(p), int(g)) for p, g in pairs]
-    )
-    for p, g in todo:
-        if not (0 <= p < model.n_poses and 0 <= g < model.n_grasps):
-            raise ValueError(f"pair ({p}, {g}) out of range")
-    shape = (model.n_poses, model.n_grasps)
-    succ = np.zeros(shape, dtype=np.int64)
-    n = np.zeros(shape, dtype=np.int64)
-    skipped = np.zeros(shape, dtype=np.int64)
-
-    def record(rows: NDArray[np.int64]) -> None:
-        for p, g, s, k, sk in rows:
-            succ[p, g], n[p, g], skipped[p, g] = s, k, sk
-            if on_result is not None:
-                on_result(int(p), int(g), int(s))
-
-    resumed, total = run_chunks(
-        model,
-        np.asarray(todo, dtype=np.int64).reshape(-1, 2),
-        trials,
-        noise,
-        seed,
-        prm,
-        method,
-        adaptive,
-        record,
-        workers=workers,
-        scheduler=scheduler,
-        chunk_pairs=chunk_pairs,
-        chunk_dir=chunk_dir,
-        progress=progress,
-    )
-    with np.errstate(invalid="ignore", divide="ignore"):
-        gamma = np.where(n > 0, succ / np.maximum(n, 1), np.nan)
-    lo, hi = wilson_interval(succ, n)
-    interval = np.stack([np.where(n > 0, lo, np.nan), np.where(n > 0, hi, np.nan)], axis=-1)
-    return GraspTrialResult(gamma, succ, n, skipped, interval, resumed, total)
-
-
-# ----------------------------------------------------------------------------- voa_core glue
-def _gripper_kind(gripper: Any, choice: str) -> Literal["2f85", "2fg7"]:
-    if choice in ("2f85", "2fg7"):
-        return choice  # type: ignore[return-value]
-    if choice != "auto":
-        raise ValueError(f"gripper must be 'auto', '2f85' or '2fg7', got {choice!r}")
-    name = str(getattr(gripper, "name", "")).lower()
-    if "2f85" in name or "2f-85" in name:
-        return "2f85"
-    if "2fg7" in name:
-        return "2fg7"
-    raise ValueError(f"no MuJoCo model for gripper {name!r}; pass gripper='2f85' or '2fg7'")
-
-
-def trial_setup(
-    mesh: trimesh.Trimesh,
-    stable_transforms: ArrayLike,
-    poses: ArrayLike,
-    grasp_poses: ArrayLike,
-    grasp_widths: ArrayLike,
-    gripper: Any,
-    *,
-    gripper_choice: str = "auto",
-    pre_grasp_margin: float = 0.005,
-    mass: float = 0.15,
-    friction: tuple[float, float, float] = (1.0, 0.01, 0.0005),
-    params: TrialParams | None = None,
-    collision: Literal["hull", "coacd"] = "hull",
-) -> tuple[TrialModel, TrialParams]:
-    """Trial model and parameters from ``voa_core`` object-model data.
-
-    Parameters
-    ----------
-    poses : (P, 4) float
-        ``[category, yaw, x, y]`` rows.
-    grasp_poses : (G, 4, 4) float
-        ``voa_core.grasps.GraspSet.poses`` (tcp -> world; the same tcp convention as here).
-    grasp_widths : (G,) float
-        Object widths between the contacts; the gripper pre-opens to
-        ``min(width + 2 * pre_grasp_margin, max_width)`` as in ``voa_core.grasps``.
-    gripper : voa_core.grasps.GripperModel
-        The actor's gripper: a Robotiq 2F-85 is simulated with the Menagerie model, an OnRobot
-        2FG7 with the parametric model sized from it.
-    collision : {"hull", "coacd"}
-        Object contact geometry: its convex hull, or a CoACD decomposition computed once here
-        (then shipped to every worker).
-    """
-    kind = _gripper_kind(gripper, gripper_choice)
-    base = params or TrialParams()
-    if kind == "2fg7":
-        g7 = (
-            TwoFG7Params.from_gripper_model(gripper)
-            if hasattr(gripper, "pad_length")
-            else (TwoFG7Params())
-        )
-        base = replace(base, gripper="2fg7", twofg7=g7)
-        max_w = g7.max_width
-    else:
-        base = replace(base, gripper="2f85", twofg7=None)
-        max_w = 0.085
-    widths = np.minimum(np.asarray(grasp_widths, dtype=np.float64) + 2 * pre_grasp_margin, max_w)
-    if collision not in ("hull", "coacd"):
-        raise ValueError(f"collision must be 'hull' or 'coacd', got {collision!r}")
-    parts = convex_decomposition(mesh) if collision == "coacd" else None
-    model = TrialModel.from_mesh(
-        mesh,
-        stable_transforms,
-        poses,
-        grasp_poses,
-        widths,
-        mass=mass,
-        friction=friction,
-        parts=parts,
-    )
-    return model, base
-
-
-try:  # register as a voa_core grasp-score provider when voa_core is importable
-    from voa_core.grasp_scores import GraspScoreProvider, register_provider
-except ImportError:  # pragma: no cover - voa_core is a dependency of this package
-    pass
-else:
-
-    class MuJoCoProvider(GraspScoreProvider):
-        """``voa_core`` grasp-score provider ``'mujoco'``: :func:`run_grasp_trials`.
-
-        Parameters: ``trials`` (attempts per pair), ``noise`` (std of x, y in m and yaw in
-        rad), ``workers``, ``scheduler`` (Dask address), ``seed``, ``gripper`` ('auto',
-        '2f85', '2fg7'), ``pre_grasp_margin`` (m), ``mass`` (kg), ``progress``.
-        """
-
-        name = "mujoco"
-
-        def __init__(
-            self,
-            trials: int = 100,
-            noise: float = 0.0,
-            workers: int = 1,
-            scheduler: str | None = None,
-            seed: int = 0,
-            gripper: str = "auto",
-            pre_grasp_margin: float = 0.005,
-            mass: float = 0.15,
-            progress: bool = False,
-            collision: str = "hull",
-        ) -> None:
-            if trials < 1 or noise < 0 or workers < 1:
-                raise ValueError("need trials >= 1, noise >= 0, workers >= 1")
-            self.trials = int(trials)
-            self.noise = float(noise)
-            self.workers = int(workers)
-            self.scheduler = scheduler
-            self.seed = int(seed)
-            self.gripper = gripper
-            self.pre_grasp_margin = float(pre_grasp_margin)
-            self.mass = float(mass)
-            self.progress = bool(progress)
-            self.collision = collision
-
-        def scores(self, geometry: Any, pose_set: Any, grasps: Any) -> NDArray[np.float64]:
-            """(P, G) success fractions of the MuJoCo trials."""
-            model, prm = trial_setup(
-                geometry.mesh,
-                geometry.stable_transforms,
-                pose_set.as_array(),
-                grasps.poses,
-                grasps.widths,
-                geometry.gripper,
-                gripper_choice=self.gripper,
-                pre_grasp_margin=self.pre_grasp_margin,
-                mass=self.mass,
-                collision=self.collision,  # type: ignore[arg-type]
-            )
-            return run_grasp_trials(
-                model,
-                self.trials,
-                self.noise,
-                self.workers,
-                self.scheduler,
-                seed=self.seed,
-                params=prm,
-                progress=self.progress,
-            )
-
-        def params(self) -> dict[str, Any]:
-            """Plain-type parameters for the artifact's model.yaml."""
-            return {
-                "trials": self.trials,
-                "noise": self.noise,
-                "seed": self.seed,
-                "gripper": self.gripper,
-                "pre_grasp_margin": self.pre_grasp_margin,
-                "mass": self.mass,
-                "collision": self.collision,
-            }
-
-    register_provider("mujoco", MuJoCoProvider)

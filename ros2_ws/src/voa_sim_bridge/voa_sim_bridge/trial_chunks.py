@@ -3,7 +3,7 @@
 The pairs of a run are cut, in their given order, into chunks of ``chunk_pairs``; chunk ``i``
 is one task (:func:`voa_sim_bridge.grasp_trials.run_chunk`), run in this process, in a local
 process pool or on a Dask cluster. Every attempt is seeded by its own ``(seed, pose, grasp,
-trial)`` (:func:`voa_sim_bridge.grasp_trials.trial_seed`), so a chunk's result does not
+trial)`` (:func:`voa_sim_bridge.trial_model.trial_seed`), so a chunk's result does not
 depend on where, when or next to what it ran: the matrix is identical for any number of
 workers and any scheduler.
 
@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from voa_sim_bridge.grasp_trials import TrialModel, TrialParams, run_chunk
+from voa_sim_bridge.grasp_trials import run_chunk
+from voa_sim_bridge.trial_model import TrialModel, TrialParams
 
 __all__ = ["run_chunks", "chunk_key", "load_finished"]
 

@@ -409,7 +409,7 @@ class EpisodeRunner:
 
     def __init__(self, settings: TrialSettings) -> None:
         from voa_sim_bridge.artifact_world import collision_parts, object_sensor, sim_gripper
-        from voa_sim_bridge.grasp_trials import TrialParams, trial_setup
+        from voa_sim_bridge.trial_runs import TrialParams, trial_setup
         from voa_sim_bridge.scene import build_world
         from voa_sim_bridge.scene_object import ObjectSpec
         from voa_sim_bridge.twin_imperfections import SessionDraw, get_profile, scaled_object
