@@ -94,7 +94,8 @@ from .lidar_prediction import LDS01, LidarModel
 from .sensing_cost import TravelCost
 from .sensor_configs import look_at_yaw_pose, project_points
 from .stable_poses import rotation_z
-from .view_limits import ArmViewLimits, LidarArea
+from .ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD
+from .view_limits import ArmViewLimits, Capsule, Disc, LidarArea
 from .view_prediction import (
     RayCaster,
     _depth_hits,
@@ -112,6 +113,8 @@ __all__ = [
     "ViewSearchResult",
     "ViewSpace",
     "arm_limits_from_model",
+    "lidar_area_from_model",
+    "view_limits_from_model",
     "blocked_beams",
     "predict_lidar_culled",
     "predicted_observations",
@@ -1016,6 +1019,90 @@ def arm_limits_from_model(model: Any, **overrides: Any) -> ArmViewLimits:
     }
     kw.update(overrides)
     return ArmViewLimits(**kw)
+
+
+#: Defaults of :func:`lidar_area_from_model`: the reachable square's half side and the drop
+#: area's keep-out radius in units of the artifact's ring distance, the keep-out radius around
+#: the actor arm's base (m) and the mobile base's footprint (m).
+LIDAR_AREA_REACH = 1.25
+LIDAR_AREA_DROP_KEEP_OUT = 0.5
+LIDAR_AREA_ACTOR_KEEP_OUT_M = 0.2
+LIDAR_AREA_FOOTPRINT_M = 0.05
+
+
+def lidar_area_from_model(
+    model: Any,
+    *,
+    reach: float = LIDAR_AREA_REACH,
+    drop_keep_out: float = LIDAR_AREA_DROP_KEEP_OUT,
+    actor_base_xy: ArrayLike | None = None,
+    actor_keep_out: float = LIDAR_AREA_ACTOR_KEEP_OUT_M,
+    footprint_radius: float = LIDAR_AREA_FOOTPRINT_M,
+    **overrides: Any,
+) -> LidarArea:
+    """The default :class:`LidarArea` of a lidar artifact (the helper's and ``voa trial``'s
+    when no area is configured): a square centred on the point of interest with half side
+    ``reach * d`` (``d``: the spec's ``sensor.ring.distance``), at the ring's beam height,
+    minus a disc of radius ``drop_keep_out * d`` around the point of interest (where the object
+    falls and rolls) and one of ``actor_keep_out`` m around the actor arm's base
+    (``actor_base_xy``, default :data:`~voa_core.ur5e_constants.DEFAULT_ACTOR_BASE_IN_WORLD`),
+    each with the base's ``footprint_radius`` to spare. With the defaults every shipped ring
+    configuration lies inside it. Any :class:`LidarArea` field can be overridden."""
+    if model.sensor_type != "lidar":
+        raise ValueError(f"lidar_area_from_model needs a lidar artifact, got {model.sensor_type!r}")
+    ring = model.spec["sensor"]["ring"]
+    d = float(ring["distance"])
+    for name, v in (("reach", reach), ("drop_keep_out", drop_keep_out)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be > 0, got {v!r}")
+    cx, cy = float(model.poi[0]), float(model.poi[1])
+    h = reach * d
+    base = (
+        np.asarray(DEFAULT_ACTOR_BASE_IN_WORLD[:2], dtype=np.float64)
+        if actor_base_xy is None
+        else np.asarray(actor_base_xy, dtype=np.float64).reshape(2)
+    )
+    discs = [Disc(np.array([cx, cy]), drop_keep_out * d)]
+    if actor_keep_out > 0:
+        discs.append(Disc(base, float(actor_keep_out)))
+    kw: dict[str, Any] = {
+        "polygon": [[cx - h, cy - h], [cx + h, cy - h], [cx + h, cy + h], [cx - h, cy + h]],
+        "height": float(ring["height"]),
+        "keep_out_discs": discs,
+        "footprint_radius": float(footprint_radius),
+    }
+    kw.update(overrides)
+    return LidarArea(**kw)
+
+
+#: The actor arm's volume the camera arm keeps out of by default (:func:`view_limits_from_model`):
+#: a vertical capsule on the actor's base, this radius and height (m).
+ACTOR_KEEP_OUT_RADIUS_M = 0.2
+ACTOR_KEEP_OUT_HEIGHT_M = 0.9
+
+
+def view_limits_from_model(
+    model: Any, *, actor_base_xy: ArrayLike | None = None
+) -> LidarArea | ArmViewLimits:
+    """The default limits of an artifact's searched views, what the helper node, its movers and
+    ``voa trial`` use unless configured otherwise: :func:`lidar_area_from_model` for a lidar;
+    for the camera arm :func:`arm_limits_from_model` with the driver's default arm-safety box
+    and a keep-out capsule around the actor arm (``actor_base_xy``, default
+    :data:`~voa_core.ur5e_constants.DEFAULT_ACTOR_BASE_IN_WORLD`; radius
+    :data:`ACTOR_KEEP_OUT_RADIUS_M`, up to :data:`ACTOR_KEEP_OUT_HEIGHT_M`)."""
+    base = np.asarray(
+        DEFAULT_ACTOR_BASE_IN_WORLD[:2] if actor_base_xy is None else actor_base_xy,
+        dtype=np.float64,
+    ).reshape(2)
+    if model.sensor_type == "lidar":
+        return lidar_area_from_model(model, actor_base_xy=base)
+    z0 = float(model.table_z)
+    keep = Capsule(
+        np.array([base[0], base[1], z0]),
+        np.array([base[0], base[1], z0 + ACTOR_KEEP_OUT_HEIGHT_M]),
+        ACTOR_KEEP_OUT_RADIUS_M,
+    )
+    return arm_limits_from_model(model, keep_out=[keep])
 
 
 def _stored_fixed_voa(

@@ -56,17 +56,23 @@ PAIRS = (
     ("sequential", "voa"),
     ("helper_model", "voa"),
     ("full_information", "voa"),
+    ("voa_continuous", "voa"),
+    ("sequential_continuous", "sequential"),
+    ("sequential_continuous", "voa_continuous"),
 )
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
-    from voa_trials.closed_loop import POLICIES
+    from voa_trials.closed_loop import ALL_POLICIES, POLICIES
 
     p.add_argument("artifacts", nargs="+", metavar="ARTIFACT", help="object-model artifact dirs")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--episodes", type=int, default=200, help="episodes per policy")
     p.add_argument(
-        "--policies", default=",".join(POLICIES), help=f"comma-separated subset of {POLICIES}"
+        "--policies",
+        default=",".join(POLICIES),
+        help=f"comma-separated subset of {ALL_POLICIES} (default: all but the view-search "
+        "policies voa_continuous, sequential_continuous)",
     )
     p.add_argument(
         "--update-function",
@@ -125,6 +131,20 @@ def _configure(p: argparse.ArgumentParser) -> None:
         help="reading noise std (m) of the helper_model policy's own sensor model (default: "
         "the extra Gaussian noise)",
     )
+    p.add_argument(
+        "--search-evaluations",
+        type=int,
+        default=0,
+        help="evaluation budget of one view search of the continuous policies (default 0: "
+        "32 lidar, 16 depth)",
+    )
+    p.add_argument(
+        "--search-coarse",
+        type=int,
+        default=2,
+        help="depth view search: rank on one ray per (downsample * k)^2 pixels, re-score the "
+        "best two exactly (0: exact)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=run)
 
@@ -158,6 +178,8 @@ def run_trials(
     profile: str = "ideal",
     progress: bool = False,
     helper_noise: float | None = None,
+    search_evaluations: int = 0,
+    search_coarse: int = 2,
 ) -> dict[str, Any]:
     """Run the trials of every artifact and write the report (see the module docstring).
 
@@ -177,6 +199,8 @@ def run_trials(
 
     if episodes < 1:
         raise ValueError("--episodes must be >= 1")
+    if search_evaluations < 0 or search_coarse < 0:
+        raise ValueError("--search-evaluations and --search-coarse must be >= 0")
     if workers < 1:
         raise ValueError("--workers must be >= 1")
     base_noise = DEFAULT_NOISE if profile == "ideal" else {"lidar": 0.0, "depth": 0.0}
@@ -198,6 +222,8 @@ def run_trials(
             artifact_sha=artifact_hash(model),
             twin_profile=profile,
             helper_noise_std=None if helper_noise is None else float(helper_noise),
+            search_evaluations=int(search_evaluations),
+            search_coarse=int(search_coarse),
         )
         t0 = time.perf_counter()
         results = run_episodes(
@@ -223,7 +249,13 @@ def _run_record(
     workers: int,
     scheduler: str | None,
 ) -> dict[str, Any]:
-    from voa_trials.closed_loop import paired_difference, settings_dict, summarise
+    from voa_trials.closed_loop import (
+        SEARCH_POLICIES,
+        paired_difference,
+        search_summary,
+        settings_dict,
+        summarise,
+    )
 
     present = set(results[0].outcomes) if results else set()
     pairs = [paired_difference(results, a, b) for a, b in PAIRS if {a, b} <= present]
@@ -232,6 +264,7 @@ def _run_record(
         "sensor_type": model.sensor_type,
         "sizes": {"poses": model.n_poses, "grasps": model.n_grasps, "configs": model.n_configs},
         "grasp_provider": model.grasp_provider or {},
+        "grasp_score_source": model.grasp_score_source,
         "settings": settings_dict(settings),
         "workers": int(workers),
         "scheduler": scheduler,
@@ -239,6 +272,7 @@ def _run_record(
         "episodes_per_minute": 60.0 * len(results) / elapsed if elapsed > 0 else math.nan,
         "summary": [asdict(s) for s in summarise(results)],
         "paired": [asdict(p) for p in pairs],
+        "view_search": [search_summary(results, p) for p in SEARCH_POLICIES if p in present],
         "calibration": _calibration(results),
         "brier": _brier(results),
         "drops": {
@@ -306,6 +340,8 @@ _LABELS = {
     "sequential": "sequential (budget k)",
     "helper_model": "helper's own model",
     "full_information": "full information (bound)",
+    "voa_continuous": "VOA, searched view",
+    "sequential_continuous": "sequential, searched views",
 }
 
 
@@ -319,7 +355,7 @@ def _num(v: Any, digits: int = 3) -> str:
 def _run_md(run: dict[str, Any]) -> list[str]:
     s = run["settings"]
     sz = run["sizes"]
-    prov = run["grasp_provider"].get("provider", "?")
+    prov = run.get("grasp_score_source") or run["grasp_provider"].get("provider", "?")
     n = run["summary"][0]["n"] if run["summary"] else 0
     lines = [
         f"## {run['object_id']} / {run['sensor_type']}",
@@ -374,6 +410,24 @@ def _run_md(run: dict[str, Any]) -> list[str]:
                 f"[{_num(p['low'])}, {_num(p['high'])}] | {p['a_only']} | {p['b_only']} | "
                 f"{_num(p['score_mean'])} | "
                 f"[{_num(p['score_low'])}, {_num(p['score_high'])}] |"
+            )
+    if run.get("view_search"):
+        lines += [
+            "",
+            "View search (issue #23): every search decision's VOA against the best fixed "
+            "configuration's on the same belief; observations from a searched pose (not a fixed "
+            "configuration) and searched poses the movers' limit checks refused:",
+            "",
+            "| policy | decisions | VOA >= best fixed | mean searched VOA | mean best fixed VOA | "
+            "mean gain | observations | from a searched pose | refusals |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for v in run["view_search"]:
+            lines.append(
+                f"| {_LABELS.get(v['policy'], v['policy'])} | {v['decisions']} | "
+                f"{_num(v['at_least_fixed'])} | {_num(v['mean_voa'])} | "
+                f"{_num(v['mean_fixed_voa'])} | {_num(v['mean_gain'])} | {v['observations']} | "
+                f"{v['searched_observations']} | {v['refusals']} |"
             )
     lines += [
         "",
@@ -516,6 +570,8 @@ def run(args: argparse.Namespace) -> int:
         profile=args.profile,
         progress=not args.quiet,
         helper_noise=args.helper_noise,
+        search_evaluations=args.search_evaluations,
+        search_coarse=args.search_coarse,
     )
     if not args.quiet:
         for r in doc["runs"]:

@@ -62,6 +62,28 @@ Policies (:data:`POLICIES`)
     Its physical success is therefore that of the best option in hindsight: per episode, at
     least that of ``no_help``, ``voa``, ``random`` and ``helper_model`` (the one-observation
     policies; ``sequential`` may observe more than once and can beat it).
+``voa_continuous``
+    The helper searches the sensor poses it can reach for the best VOA instead of taking the
+    best of the fixed set (issue #23): :func:`voa_core.view_search.search_lidar_view` /
+    :func:`~voa_core.view_search.search_depth_view` on the prior, within the limits of
+    :func:`voa_core.view_search.view_limits_from_model` (the helper's defaults), starting from
+    the fixed configurations (their VOA from the artifact's stack, so the searched VOA is never
+    below the best fixed VOA), with one seed per run (a node's fixed parameter: the same belief
+    gives the same view; the decision time is the search's, cached or not); then the ``voa``
+    policy's rule on the searched VOA. The chosen
+    pose is checked as a mover checks it (``LidarArea.check_pose`` /
+    ``ArmViewLimits.check_joints`` with the camera pose): a refusal is counted and the best
+    fixed configuration taken instead. When the search keeps a fixed configuration, the
+    observation is that configuration's (the ``voa`` policy's reading); a searched pose is read
+    by the simulator's sensor at that pose (under a non-ideal twin profile with a calibration
+    offset drawn from the same distribution as a configuration's, seeded per episode and step,
+    plus the placement and reading errors), and the actor updates with
+    :class:`~voa_actor.belief_tracker.ActorBelief` on the observations predicted at that pose
+    (:func:`voa_core.view_search.predicted_observations`).
+``sequential_continuous``
+    ``sequential`` with the search: after every observation the helper searches again on the
+    actor's posterior and senses from the searched pose while ``next_observation`` says it pays
+    (at most ``budget`` observations). Its first step is ``voa_continuous``'s.
 ``full_information``
     The ceiling any sensing can reach: the grasp of maximal score at the true pose's nearest
     set pose, ``argmax_g Gamma[t, g]`` (lowest index on ties, :func:`voa_core.voa.best_grasp` on
@@ -135,13 +157,16 @@ from voa_core.transforms import yaw_matrix
 from voa_core.update_function import AUTO, PAPER_UPDATE_FUNCTION, resolve_update_function
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
 from voa_core.ur5e_kinematics import matrix_to_pose_vector
+from voa_core.view_limits import ViewLimitError
 from voa_core.voa import best_grasp, choose_assistance
 from voa_helper.planner import VoaPlanner
 from voa_sim_bridge import DEFAULT_DROP_HEIGHT_M, DEFAULT_OBJECT_MASS_KG
 
 __all__ = [
     "DEFAULT_UPDATE_FUNCTION",
+    "ALL_POLICIES",
     "POLICIES",
+    "SEARCH_POLICIES",
     "STREAM_DROP",
     "STREAM_HELPER",
     "STREAM_NOISE",
@@ -156,6 +181,7 @@ __all__ = [
     "episode_seed",
     "paired_difference",
     "run_episodes",
+    "search_summary",
     "summarise",
     "wilson_interval",
 ]
@@ -170,6 +196,14 @@ POLICIES: tuple[str, ...] = (
     "helper_model",
     "full_information",
 )
+#: The policies that search the reachable sensor poses (issue #23); not run unless asked for
+#: (each decision is a view search: ~0.1-0.5 s lidar, ~1-2 s depth).
+SEARCH_POLICIES: tuple[str, ...] = ("voa_continuous", "sequential_continuous")
+#: Every policy :class:`TrialSettings` accepts, in report order.
+ALL_POLICIES: tuple[str, ...] = POLICIES[:2] + SEARCH_POLICIES + POLICIES[2:]
+#: Evaluation budget of one view search per sensor (``search_evaluations = 0``); the depth
+#: search ranks on the coarse surrogate (``search_coarse``) and re-scores the best two exactly.
+DEFAULT_SEARCH_EVALUATIONS = {"lidar": 32, "depth": 16}
 
 #: The paper's update function per sensor, what ``update_function: auto`` (the launch files'
 #: object YAML, voa_bringup config/objects/<object>_<sensor>.yaml) gives the actor and the
@@ -184,6 +218,14 @@ STREAM_RANDOM = 2
 STREAM_HELPER = 3
 STREAM_TWIN_PLACEMENT = 4
 STREAM_TWIN_READING = 5
+#: Streams of a searched view (issue #23): the search's seed (one per run, as a node's
+#: parameter), and the reading noise, twin calibration offset, placement and reading errors of
+#: the observation from a searched pose, keyed by the decision step.
+STREAM_SEARCH = 6
+STREAM_SEARCH_NOISE = 7
+STREAM_SEARCH_OFFSET = 8
+STREAM_SEARCH_PLACEMENT = 9
+STREAM_SEARCH_READING = 10
 
 #: Two-sided 95 % standard-normal quantile of the Wilson interval.
 WILSON_Z = WILSON_Z_95
@@ -205,7 +247,7 @@ class TrialSettings:
     seed : int
         Root seed.
     policies : tuple of str
-        Subset of :data:`POLICIES` (``oracle`` also needs nothing else).
+        Subset of :data:`ALL_POLICIES` (``oracle`` also needs nothing else).
     sensing_cost : float
         The VOA policy senses only when the best VOA exceeds it (success probability).
     drop_mode : {"prior", "random"}
@@ -232,6 +274,12 @@ class TrialSettings:
     helper_noise_std : float or None
         The ``helper_model`` policy's own sensor model: Gaussian reading noise std [m]
         (``P_h``); None = ``noise_std``.
+    search_evaluations : int
+        Evaluation budget of one view search of the continuous policies (0: the sensor's
+        :data:`DEFAULT_SEARCH_EVALUATIONS`).
+    search_coarse : int
+        Depth only: the search ranks on one ray per ``(downsample * search_coarse)^2`` pixels
+        and re-scores its best two exactly (0: exact throughout).
     """
 
     artifact: str
@@ -249,11 +297,15 @@ class TrialSettings:
     artifact_sha: str = ""
     twin_profile: str = "ideal"
     helper_noise_std: float | None = None
+    search_evaluations: int = 0
+    search_coarse: int = 2
 
     def __post_init__(self) -> None:
-        bad = [p for p in self.policies if p not in POLICIES]
+        bad = [p for p in self.policies if p not in ALL_POLICIES]
         if bad or not self.policies:
-            raise ValueError(f"policies must be a non-empty subset of {POLICIES}, got {bad}")
+            raise ValueError(f"policies must be a non-empty subset of {ALL_POLICIES}, got {bad}")
+        if self.search_evaluations < 0 or self.search_coarse < 0:
+            raise ValueError("search_evaluations and search_coarse must be >= 0")
         if len(set(self.policies)) != len(self.policies):
             raise ValueError("policies must not repeat")
         if not (math.isfinite(self.noise_std) and self.noise_std >= 0):
@@ -310,6 +362,16 @@ class PolicyOutcome:
         The actor's final belief at the true pose's nearest set pose ``t`` (the prior's weight
         without an observation; NaN without a nearest pose, and for ``full_information``,
         which is no belief).
+    views : tuple of tuple of float
+        The continuous policies: the view parameters of every observation, in order (laser
+        ``(x, y)`` in world m, or the camera arm's six joints in rad); its ``configs`` entry is
+        the fixed configuration when the search kept one, else -1. Empty for the others.
+    search_voa, search_fixed_voa : tuple of float
+        The continuous policies, per view search (the final declining one included): the
+        searched view's VOA and the best fixed configuration's VOA on the same belief.
+    refusals : int
+        Searched poses the limit checks of a mover refused (the best fixed configuration was
+        taken instead).
     """
 
     policy: str
@@ -324,6 +386,10 @@ class PolicyOutcome:
     rejected: int = 0
     degenerate: int = 0
     true_pose_weight: float = math.nan
+    views: tuple[tuple[float, ...], ...] = ()
+    search_voa: tuple[float, ...] = ()
+    search_fixed_voa: tuple[float, ...] = ()
+    refusals: int = 0
 
     @property
     def n_observations(self) -> int:
@@ -409,9 +475,9 @@ class EpisodeRunner:
 
     def __init__(self, settings: TrialSettings) -> None:
         from voa_sim_bridge.artifact_world import collision_parts, object_sensor, sim_gripper
-        from voa_sim_bridge.trial_runs import TrialParams, trial_setup
         from voa_sim_bridge.scene import build_world
         from voa_sim_bridge.scene_object import ObjectSpec
+        from voa_sim_bridge.trial_runs import TrialParams, trial_setup
         from voa_sim_bridge.twin_imperfections import SessionDraw, get_profile, scaled_object
         from voa_sim_bridge.world_config import WorldConfig
 
@@ -436,6 +502,9 @@ class EpisodeRunner:
         self.planner = VoaPlanner(self.gamma, model.similarity[fn_name], settings.sensing_cost)
         self.no_help_grasp = int(best_grasp(self.prior, self.gamma)[0])
         self._own_model: OwnModelVoa | None = None
+        self._view_limits: Any = None
+        self._predicted_at: dict[bytes, NDArray[np.float32]] = {}
+        self._searches: dict[bytes, tuple[Any, float]] = {}
 
         collision, parts = collision_parts(model, settings.collision)
         self.profile = get_profile(settings.twin_profile)
@@ -517,6 +586,97 @@ class EpisodeRunner:
                 deterministic_likelihood=m.similarity[self.update_function],
             )
         return self._own_model
+
+    @property
+    def view_limits(self) -> Any:
+        """Where a searched view may be (:func:`voa_core.view_search.view_limits_from_model`:
+        a LidarArea or the camera arm's ArmViewLimits), the limits every mover checks."""
+        if self._view_limits is None:
+            from voa_core.view_search import view_limits_from_model
+
+            self._view_limits = view_limits_from_model(self.model)
+        return self._view_limits
+
+    def search(self, belief: NDArray[np.float64], seed: int) -> Any:
+        """The helper's view search on ``belief`` (a ViewSearchResult), seeded."""
+        from voa_core.view_search import search_depth_view, search_lidar_view
+
+        s, m = self.settings, self.model
+        evals = s.search_evaluations or DEFAULT_SEARCH_EVALUATIONS[m.sensor_type]
+        if m.sensor_type == "lidar":
+            return search_lidar_view(
+                m, self.update_function, belief, self.view_limits, max_evaluations=evals, seed=seed
+            )
+        return search_depth_view(
+            m,
+            self.update_function,
+            belief,
+            self.view_limits,
+            coarse=s.search_coarse,
+            max_evaluations=evals,
+            seed=seed,
+        )
+
+    def cached_search(self, belief: NDArray[np.float64]) -> tuple[Any, float]:
+        """:meth:`search` on ``belief`` with the run's one search seed (as a helper node with a
+        fixed ``sensor_search`` seed: the same belief gives the same view), and the wall time
+        it took when computed; cached per belief (every episode starts from the prior)."""
+        key = bytes(np.asarray(belief, dtype=np.float64).tobytes())
+        hit = self._searches.get(key)
+        if hit is None:
+            ss = np.random.SeedSequence(self.settings.seed, spawn_key=(STREAM_SEARCH,))
+            t0 = time.perf_counter()
+            res = self.search(belief, int(ss.generate_state(1, np.uint32)[0]))
+            hit = (res, time.perf_counter() - t0)
+            if len(self._searches) >= 256:
+                self._searches.clear()
+            self._searches[key] = hit
+        return hit
+
+    def check_view(self, result: Any) -> None:
+        """Refuse a searched view as a mover does (raises ViewLimitError): the laser pose
+        against the area, or the joints and the camera pose they must give against the arm's
+        limits."""
+        if self.model.sensor_type == "lidar":
+            self.view_limits.check_pose(result.sensor_pose)
+        else:
+            self.view_limits.check_joints(result.params, result.sensor_pose)
+
+    def predicted_at(self, pose: NDArray[np.float64]) -> NDArray[np.float32]:
+        """``O_hat(p, x)`` of every set pose at a searched sensor pose (cached)."""
+        from voa_core.view_search import predicted_observations
+
+        key = bytes(np.round(np.asarray(pose, dtype=np.float64), 12).tobytes())
+        if key not in self._predicted_at:
+            if len(self._predicted_at) > 64:
+                self._predicted_at.clear()
+            self._predicted_at[key] = predicted_observations(self.model, pose)
+        return self._predicted_at[key]
+
+    def observe_pose(
+        self,
+        pose: NDArray[np.float64],
+        rng: np.random.Generator,
+        offset_seed: int,
+        placement_rng: np.random.Generator | None = None,
+        errors_rng: np.random.Generator | None = None,
+    ) -> NDArray[np.float32]:
+        """The reading from a searched sensor pose (4, 4), as :meth:`observe` from a
+        configuration: under a non-ideal profile the pose gets a calibration offset drawn from
+        the configurations' distribution (``offset_seed``), then the placement error."""
+        from voa_sim_bridge.twin_imperfections import SessionDraw, perturb_sensor_pose
+
+        t = np.array(pose, dtype=np.float64)
+        planar = self.model.sensor_type == "lidar"
+        if not self.profile.is_ideal:
+            off = SessionDraw.draw(self.profile, int(offset_seed), 1, planar).config_offsets[0]
+            t = perturb_sensor_pose(t @ off, self.profile, None, -1, placement_rng, planar)
+        if self._lidar is not None:
+            out: NDArray[np.float32] = self._lidar.scan(t, rng=rng, errors_rng=errors_rng)
+            return out
+        depth = self._camera.render(t, rng=rng, errors_rng=errors_rng)
+        ds = int(self.model.downsample)
+        return downsample_depth(depth, ds) if ds > 1 else depth
 
     def close(self) -> None:
         """Release the renderer (idempotent)."""
@@ -629,6 +789,7 @@ class _Episode:
     readings: dict[tuple[int, int], NDArray[np.float32]] = field(default_factory=dict)
     executed: dict[int, tuple[bool, str]] = field(default_factory=dict)
     _decision: Any = None
+    searched_readings: dict[tuple[int, bytes], NDArray[np.float32]] = field(default_factory=dict)
 
     def reading(self, x: int, j: int = 0) -> NDArray[np.float32]:
         """The ``j``-th reading from configuration ``x`` in this episode (seeded, cached)."""
@@ -670,6 +831,64 @@ class _Episode:
         weight = float(actor.belief[self.nearest]) if self.nearest >= 0 else math.nan
         return _ActorResult(int(g), float(expected), rejected, degenerate, weight)
 
+    def searched_reading(self, pose: NDArray[np.float64], step: int) -> NDArray[np.float32]:
+        """The reading from a searched pose at decision step ``step`` (seeded, cached)."""
+        key = (int(step), bytes(np.round(pose, 12).tobytes()))
+        if key not in self.searched_readings:
+            seed, i = self.runner.settings.seed, self.index
+            ss = np.random.SeedSequence(seed, spawn_key=(i, STREAM_SEARCH_OFFSET, int(step)))
+            self.searched_readings[key] = self.runner.observe_pose(
+                pose,
+                _stream(seed, i, STREAM_SEARCH_NOISE, step),
+                int(ss.generate_state(1, np.uint32)[0]),
+                _stream(seed, i, STREAM_SEARCH_PLACEMENT, step),
+                _stream(seed, i, STREAM_SEARCH_READING, step),
+            )
+        return self.searched_readings[key]
+
+    def search(self, belief: NDArray[np.float64]) -> tuple[Any, float]:
+        """The helper's view search on ``belief`` and its wall time (:meth:`EpisodeRunner.
+        cached_search`)."""
+        return self.runner.cached_search(belief)
+
+    def actor_after_views(self, views: Sequence[tuple[int, Any]]) -> _ActorResult:
+        """The actor's grasp after observations from ``views`` since the prior: ``(x, None)``
+        a fixed configuration's reading, ``(step, pose)`` the reading from a searched pose at
+        that decision step (the actor's ActorBelief on the observations predicted there)."""
+        r = self.runner
+        actor = r.actor
+        belief = r.prior.copy()
+        rejected = degenerate = 0
+        seen: dict[int, int] = {}
+        sensor = r.model.sensor_type
+        for key, pose in views:
+            try:
+                if pose is None:
+                    x = int(key)
+                    j = seen.get(x, 0)
+                    seen[x] = j + 1
+                    actor.reset(belief)
+                    out = actor.update(self.reading(x, j), x, sensor)
+                    belief = actor.belief.copy()
+                else:
+                    at = ActorBelief(
+                        belief,
+                        r.gamma,
+                        r.predicted_at(pose)[None],
+                        actor.similarity,
+                        min_measured_fraction=actor.min_measured_fraction,
+                    )
+                    out = at.update(self.searched_reading(pose, int(key)), 0, sensor)
+                    belief = at.belief.copy()
+            except ObservationRejected:
+                rejected += 1
+                continue
+            degenerate += int(out.degenerate)
+        actor.reset(belief)
+        g, expected = actor.choose_grasp()
+        weight = float(actor.belief[self.nearest]) if self.nearest >= 0 else math.nan
+        return _ActorResult(int(g), float(expected), rejected, degenerate, weight)
+
     def score(self, g: int) -> float:
         """``Gamma[t, g]`` at the true pose's nearest pose (NaN without one)."""
         return float(self.runner.gamma[self.nearest, g]) if self.nearest >= 0 else math.nan
@@ -702,10 +921,12 @@ class _Episode:
         predicted_voa: float,
         decision_time: float,
         actor: _ActorResult | None = None,
+        **search: Any,
     ) -> PolicyOutcome:
         a = actor if actor is not None else self.actor_after(configs)
         success, reason = self.execute(a.grasp)
         return PolicyOutcome(
+            **search,
             policy=policy,
             configs=tuple(int(x) for x in configs),
             grasp=a.grasp,
@@ -793,6 +1014,76 @@ def _helper_model(ep: _Episode) -> PolicyOutcome:
     return ep.outcome("helper_model", (int(x),), float(est.voa[x]), dt)
 
 
+def _continuous(ep: _Episode, policy: str, budget: int) -> PolicyOutcome:
+    """``voa_continuous`` (``budget`` 1, the one-shot rule) and ``sequential_continuous``."""
+    r = ep.runner
+    cost = r.settings.sensing_cost
+    belief = r.prior.copy()
+    views: list[tuple[int, Any]] = []
+    configs: list[int] = []
+    params: list[tuple[float, ...]] = []
+    voas: list[float] = []
+    fixed_voas: list[float] = []
+    predicted = decision_time = 0.0
+    refusals = 0
+    while len(views) < budget:  # at the budget the stop rule says budget_spent: no search
+        res, dt = ep.search(belief)
+        decision_time += dt
+        voas.append(float(res.voa))
+        fixed_voas.append(float(res.best_fixed_voa))
+        if budget == 1:  # the voa policy's rule
+            assist = choose_assistance(np.array([res.voa]), cost) is not None
+        else:
+            assist = next_observation(np.array([res.voa]), cost, len(views), budget).assist
+        if not assist:
+            break
+        v, pose = float(res.voa), np.asarray(res.sensor_pose, dtype=np.float64)
+        x = int(res.best_fixed_index) if res.from_fixed else -1
+        if x < 0:
+            try:
+                r.check_view(res)  # as the mover refuses a pose
+            except ViewLimitError:
+                refusals += 1
+                if res.best_fixed_index is None:
+                    break
+                x, v = int(res.best_fixed_index), float(res.best_fixed_voa)
+                pose = np.asarray(r.model.sensor_poses[x], dtype=np.float64)
+        step = len(views)
+        views.append((x, None) if x >= 0 else (step, pose))
+        configs.append(x)
+        params.append(tuple(float(p) for p in (res.params if x < 0 else _fixed_params(r, x))))
+        predicted += v
+        ep.actor_after_views(views)  # leaves the actor's belief after these observations
+        belief = np.asarray(r.actor.belief, dtype=np.float64).copy()
+    return ep.outcome(
+        policy,
+        configs,
+        predicted,
+        decision_time,
+        actor=ep.actor_after_views(views),
+        views=tuple(params),
+        search_voa=tuple(voas),
+        search_fixed_voa=tuple(fixed_voas),
+        refusals=refusals,
+    )
+
+
+def _fixed_params(r: EpisodeRunner, x: int) -> NDArray[np.float64]:
+    """View parameters of fixed configuration ``x``: laser (x, y) or the arm's joints."""
+    m = r.model
+    if m.sensor_type == "lidar":
+        return np.asarray(m.sensor_poses[x][:2, 3], dtype=np.float64)
+    return np.asarray(m.sensor_joints[x], dtype=np.float64)
+
+
+def _voa_continuous(ep: _Episode) -> PolicyOutcome:
+    return _continuous(ep, "voa_continuous", 1)
+
+
+def _sequential_continuous(ep: _Episode) -> PolicyOutcome:
+    return _continuous(ep, "sequential_continuous", ep.runner.settings.budget)
+
+
 def _full_information(ep: _Episode) -> PolicyOutcome:
     if ep.nearest < 0:  # no nearest set pose: nothing to know; grasp on the prior
         return ep.outcome("full_information", (), 0.0, math.nan)
@@ -811,6 +1102,8 @@ _POLICY_FUNCS: dict[str, Callable[[_Episode], PolicyOutcome]] = {
     "sequential": _sequential,
     "helper_model": _helper_model,
     "full_information": _full_information,
+    "voa_continuous": _voa_continuous,
+    "sequential_continuous": _sequential_continuous,
 }
 
 
@@ -1088,7 +1381,7 @@ def summarise(results: Sequence[EpisodeResult]) -> list[PolicySummary]:
     """One :class:`PolicySummary` per policy present in ``results``, in :data:`POLICIES` order."""
     if not results:
         return []
-    present = [p for p in POLICIES if p in results[0].outcomes]
+    present = [p for p in ALL_POLICIES if p in results[0].outcomes]
     out = []
     for p in present:
         o = [r.outcomes[p] for r in results]
@@ -1126,6 +1419,32 @@ def summarise(results: Sequence[EpisodeResult]) -> list[PolicySummary]:
             )
         )
     return out
+
+
+def search_summary(results: Sequence[EpisodeResult], policy: str) -> dict[str, Any]:
+    """A continuous policy's view searches over the episodes: ``decisions`` (every search, the
+    final declining one included), ``at_least_fixed`` (the fraction whose searched VOA is >=
+    the best fixed VOA on the same belief, within :data:`voa_core.voa.TIE_ATOL`),
+    ``mean_voa`` / ``mean_fixed_voa`` (their means), ``mean_gain`` (the mean difference),
+    ``observations`` and ``searched_observations`` (those from a searched pose, not a fixed
+    configuration), ``refusals`` (searched poses the limit checks refused)."""
+    from voa_core.voa import TIE_ATOL
+
+    o = [r.outcomes[policy] for r in results if policy in r.outcomes]
+    v = np.array([x for oc in o for x in oc.search_voa], dtype=np.float64)
+    f = np.array([x for oc in o for x in oc.search_fixed_voa], dtype=np.float64)
+    n = int(v.size)
+    return {
+        "policy": policy,
+        "decisions": n,
+        "at_least_fixed": float(np.mean(v >= f - TIE_ATOL)) if n else math.nan,
+        "mean_voa": float(v.mean()) if n else math.nan,
+        "mean_fixed_voa": float(f.mean()) if n else math.nan,
+        "mean_gain": float((v - f).mean()) if n else math.nan,
+        "observations": int(sum(oc.n_observations for oc in o)),
+        "searched_observations": int(sum(sum(x < 0 for x in oc.configs) for oc in o)),
+        "refusals": int(sum(oc.refusals for oc in o)),
+    }
 
 
 def settings_dict(settings: TrialSettings) -> dict[str, Any]:
