@@ -72,17 +72,20 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import soak_checks as checks  # noqa: E402 (bench/ on the path first)
+from soak_checks import MOTIONS  # noqa: E402
+
 FAULT_KINDS = (
     "ur_socket_drop",
     "ur_protective_stop",
     "ur_program_abort",
+    "ur_half_open",
+    "ur_slow_drip",
     "gripper_unreachable",
     "lidar_unplug",
     "helper_killed",
     "disk_nearly_full",
 )
-#: The grasp's arm motions in order (the motion index the simulator counts).
-MOTIONS = ("pre_grasp", "approach", "lift", "retreat")
 GRIPPER_STEPS = {"open": -1, "close": 1, "lift": 2}  # armed at: at once, approach, lift motion
 LIDAR_STEPS = ("drop", "decision", "placement", "observation")
 HELPER_STEPS = ("drop", "decision", "placement", "grasp")
@@ -160,17 +163,20 @@ class Fault:
     variant: str = ""
     delay_s: float = 0.0  # after the step's trigger
     duration_s: float = 0.0  # lidar: unplugged this long
+    rate_bps: float = 0.0  # ur_slow_drip: the RTDE server's bytes per second
     fired: bool = False
     fired_at: float | None = None
     detail: dict[str, Any] = field(default_factory=dict)
 
 
-def draw_faults(n: int, rng: np.random.Generator) -> list[Fault]:
+def draw_faults(
+    n: int, rng: np.random.Generator, kinds_drawn: tuple[str, ...] = FAULT_KINDS
+) -> list[Fault]:
     """``n`` faults: the kinds in balanced blocks (each block a random permutation of all
     kinds, so every kind occurs), each with a random step and parameters."""
     kinds: list[str] = []
     while len(kinds) < n:
-        kinds += [FAULT_KINDS[i] for i in rng.permutation(len(FAULT_KINDS))]
+        kinds += [kinds_drawn[i] for i in rng.permutation(len(kinds_drawn))]
     out = []
     for kind in kinds[:n]:
         if kind.startswith("ur_"):
@@ -183,6 +189,11 @@ def draw_faults(n: int, rng: np.random.Generator) -> list[Fault]:
             f = Fault(kind, step, motion=m, fraction=float(rng.uniform(0.1, 0.9)))
             if kind == "ur_socket_drop":
                 f.variant = "all" if rng.random() < 0.5 else "script+rtde"
+            elif kind == "ur_slow_drip":
+                # well below the stream's ~40 kB/s: a package takes more than the driver's
+                # 1 s stale limit to arrive, yet bytes keep coming
+                f.rate_bps = float(rng.uniform(10.0, 40.0))
+                f.variant = f"{f.rate_bps:.0f} B/s"
         elif kind == "gripper_unreachable":
             step = str(rng.choice(list(GRIPPER_STEPS)))
             f = Fault(kind, step, motion=GRIPPER_STEPS[step], fraction=float(rng.uniform(0.2, 0.9)))
@@ -249,7 +260,11 @@ class Soak:
         self.exits: list[dict[str, Any]] = []
         self.timers: list[tuple[float, str, Callable[[], None]]] = []
         self.bags: list[Path] = []
-        self.published: list[tuple[str, int, str]] = []  # (topic, receive ns, sha1)
+        #: (topic, soak receive ns, sha1, source ns, publication sequence number)
+        self.published: list[tuple[str, int, str, int, int]] = []
+        #: the LDS-01 driver's own count (its /diagnostics ``scans_published``) per process
+        self.lds01_published: dict[int, int] = {}
+        self.feed_lidar = True
         self.last_scan_t = 0.0
         self.fault_events: list[dict[str, Any]] = []
         self.inbox: dict[str, list[Any]] = collections.defaultdict(list)
@@ -283,7 +298,11 @@ class Soak:
                 "voa_helper.helper_node", *params_file_args(sim_files), params=common
             )
         if name == "actor":
-            return python_node("voa_actor.actor_node", *params_file_args(sim_files), params=common)
+            # --break dry_run: the actor plans only, so its outcomes' reason is "dry_run"
+            dry = {"execution": "dry_run"} if "dry_run" in a.breaks else {}
+            return python_node(
+                "voa_actor.actor_node", *params_file_args(sim_files), params={**common, **dry}
+            )
         if name == "recorder":
             bag = self.disk / f"bag_{len(self.bags):03d}"
             self.bags.append(bag)
@@ -417,6 +436,14 @@ class Soak:
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
         )
         n.create_subscription(String, FAULT_EVENTS_TOPIC, self._on_fault_event, QOS_FAULTS)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        n.create_subscription(
+            DiagnosticArray,
+            "/diagnostics",
+            self._on_diagnostics,
+            QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE),
+        )
         self.pub_episode = n.create_publisher(Episode, names.EPISODE_TOPIC, QOS_RELIABLE)
         assert FAULT_CMD == FAULT_CMD_TOPIC
         self.pub_fault = n.create_publisher(String, FAULT_CMD_TOPIC, QOS_FAULTS)
@@ -426,8 +453,17 @@ class Soak:
     def _raw_cb(self, topic: str) -> Callable[[bytes], None]:
         resolved = self.node.resolve_topic_name(topic)
 
-        def cb(data: bytes) -> None:
-            self.published.append((resolved, time.time_ns(), hashlib.sha1(data).hexdigest()))
+        def cb(data: bytes, info: Any) -> None:
+            info = info if isinstance(info, dict) else {}
+            self.published.append(
+                (
+                    resolved,
+                    time.time_ns(),
+                    hashlib.sha1(data).hexdigest(),
+                    int(info.get("source_timestamp", 0)),
+                    int(info.get("publication_sequence_number", 0)),
+                )
+            )
             if resolved == self.scan_topic:
                 self.last_scan_t = time.monotonic()
 
@@ -440,7 +476,17 @@ class Soak:
         return cb
 
     def _on_sim_scan(self, msg: Any) -> None:
-        self.lidar.write_scan(msg.ranges, msg.range_min, msg.range_max)
+        if self.feed_lidar:
+            self.lidar.write_scan(msg.ranges, msg.range_min, msg.range_max)
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        """The LDS-01 driver's own count of the scans it published (publisher side)."""
+        for st in msg.status:
+            if st.name.endswith(": LDS-01"):
+                values = {kv.key: kv.value for kv in st.values}
+                if "scans_published" in values:
+                    gen = self.generation["lds01_driver"] - 1
+                    self.lds01_published[gen] = int(values["scans_published"])
 
     def _on_fault_event(self, msg: Any) -> None:
         self.fault_events.append(json.loads(msg.data))
@@ -450,6 +496,11 @@ class Soak:
         self.lidar.drain_commands()
         self._check_processes()
         self._run_timers()
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.spin()
 
     def spin_until(self, pred: Callable[[], bool], timeout: float, what: str) -> bool:
         deadline = time.monotonic() + timeout
@@ -563,6 +614,14 @@ class Soak:
                 arm.movej(self.home_q)
         return done
 
+    def _send_program(self, text: str) -> None:
+        """A URScript program to the controller's script port (as any client may send)."""
+        import socket
+
+        with socket.create_connection(("127.0.0.1", self.ports["script"]), timeout=5.0) as s:
+            s.sendall(text.encode())
+        self.spin_for(0.5)
+
     def fill_disk(self) -> dict[str, Any]:
         """A ballast file leaving half of ``min_free_mb`` free on the bag file system."""
         free = free_mb(self.disk)
@@ -603,7 +662,7 @@ class Soak:
         self.lidar.plug()
         self.episode_id = "start"
         rng = np.random.default_rng(a.seed)
-        faults = draw_faults(a.episodes, rng)
+        faults = draw_faults(a.episodes, rng, tuple(a.kinds.split(",")))
         self._setup_probe()
         t_start = time.time()
         for name in ("sim_world", "lds01_driver", "helper", "actor", "recorder"):
@@ -627,6 +686,9 @@ class Soak:
                     flush=True,
                 )
             rss_end = self.memory()
+            # publisher side: stop feeding the pty, then the driver's last /diagnostics count
+            self.feed_lidar = False
+            self.spin_for(2.5)
         finally:
             self.shutdown()
         return {
@@ -671,7 +733,10 @@ class Soak:
                 "motion": fault.motion,
                 "fraction": fault.fraction,
                 "variant": fault.variant,
+                "rate_bps": fault.rate_bps,
             }
+            if "unfired" in self.args.breaks:  # --break unfired: a motion that never comes
+                cmd["motion"] = len(MOTIONS) + 10
             self.pub_fault.publish(self._String(data=json.dumps(cmd)))
             self.spin_until(
                 lambda: any(
@@ -775,6 +840,8 @@ class Soak:
                 fault.detail = {
                     k: v for k, v in fired[0].items() if k not in ("episode", "kind", "event", "t")
                 }
+        if "leftover" in self.args.breaks:  # --break leftover: a program left running
+            self._send_program("def soak_leftover():\n  sleep(30.0)\nend\n")
         # operator: the lidar back in, a new bag after a full disk, the arm recovered
         if fault.kind == "lidar_unplug" and not self.lidar.plugged:
             self.timers = [t for t in self.timers if t[1] != "replug lidar"]
@@ -790,6 +857,7 @@ class Soak:
             ][-1:]
             disk_info["bag"] = self.bags[-1].name
             disk_info.update(parse_recorder_stop("".join(disk_info["recorder_log"])))
+            disk_info.update(read_after_stop_list(after_stop_path(self.bags[-1])))
             self.ballast.unlink(missing_ok=True)
             if rec.alive():
                 rec.stop()
@@ -848,6 +916,26 @@ class Soak:
 
 
 # --------------------------------------------------------------------------------- analysis
+def after_stop_path(bag: Path) -> Path:
+    """The recorder's list of the messages it took after a low-space stop (its default
+    ``after_stop_log``: ``<output>.after_stop.jsonl``, next to the bag)."""
+    return bag.parent / f"{bag.name}.after_stop.jsonl"
+
+
+def read_after_stop_list(path: Path) -> dict[str, Any]:
+    """``taken_until_ns`` and ``listed`` (``[topic, sha1, received ns, source ns]``) of the
+    recorder's after-stop list; empty if there is none."""
+    if not path.exists():
+        return {}
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    head, taken = rows[0], rows[1:]
+    return {
+        "taken_until_ns": int(head["taken_until_ns"]),
+        "listed_count": int(head["messages"]),
+        "listed": [[t["topic"], t["sha1"], t["received_ns"], t["source_ns"]] for t in taken],
+    }
+
+
 def parse_recorder_stop(line: str) -> dict[str, int]:
     """The recorder's low-space stop line: ``stop_ns`` (the stop time it took, system clock
     ns: every message it received until then is in the bag), ``bag_messages`` (the bag's
@@ -889,9 +977,15 @@ def compare_messages(
     episode between that point and the stop are "at the stop" (which side of it the recorder
     received them on is not known from outside), later ones "after the stop".
     """
+    from soak_checks import disk_stop_unaccounted, duplicates
+
     from voa_core.bags import BagReader
 
+    # (topic, soak ns, sha1, source ns); runs before the source time was kept: the soak's
+    with_source = [(p[0], p[1], p[2], p[3] if len(p) > 3 and p[3] else p[1]) for p in published]
+    published = [(p[0], p[1], p[2]) for p in published]
     recorded: dict[str, collections.Counter[str]] = collections.defaultdict(collections.Counter)
+    bag_counts: dict[str, collections.Counter[tuple[str, str]]] = {}
     recorded_times: list[tuple[str, int, str, str]] = []  # (topic, bag ns, sha1, bag)
     damage = []
     per_bag = {}
@@ -901,9 +995,11 @@ def compare_messages(
             continue
         reader = BagReader(bag)
         n = 0
+        bag_counts[bag.name] = collections.Counter()
         for m in reader.raw_messages():
             h = hashlib.sha1(m.data).hexdigest()
             recorded[m.topic][h] += 1
+            bag_counts[bag.name][(m.topic, h)] += 1
             recorded_times.append((m.topic, m.timestamp, h, bag.name))
             n += 1
         per_bag[bag.name] = n
@@ -966,6 +1062,11 @@ def compare_messages(
         return any(a <= t <= b for a, b in ws)
 
     result: dict[str, Any] = {"bags": per_bag, "damage": damage, "skew": skew}
+    result["duplicates"] = duplicates(bag_counts, pub_count)
+    result["scans_received"] = sum(1 for t, _, _ in published if t.endswith("/scan"))
+    result["scans_in_bags"] = sum(
+        n for c in bag_counts.values() for (t, _), n in c.items() if t.endswith("/scan")
+    )
     for label, ws in (
         ("compared", compared),
         ("disk_full_episodes", whole),
@@ -1028,7 +1129,33 @@ def compare_messages(
             bag_messages_read=len(bag_msgs),
             bag_messages_after_stop=sum(ts > stop for _, ts, _, _ in bag_msgs),
         )
-        row["lost"] = row["received_before_stop"] - row["before_stop_in_bag"]
+        # the recorder's after-stop list: every soak message published before the list's
+        # taken_until_ns is in the bag or in the list, with no margin
+        if "taken_until_ns" in d:
+            listed = {(t, h) for t, h, *_ in d["listed"]}
+            bag_set = {(t, h) for t, _, h, b in recorded_times if b == d.get("bag")}
+            lost = disk_stop_unaccounted(
+                [x for x in with_source if x[0] in topics],
+                bag_set,
+                listed,
+                (w0, w1),
+                d["taken_until_ns"],
+            )
+            row.update(
+                listed=len(d["listed"]),
+                listed_logged=d["listed_count"],
+                listed_in_bag=len(listed & bag_set),
+                taken_until_s_after_stop=(d["taken_until_ns"] - stop) / 1e9,
+                soak_before_taken_until=sum(
+                    1
+                    for t, ts, _, src in with_source
+                    if t in topics and w0 <= ts <= w1 and src <= d["taken_until_ns"]
+                ),
+                unaccounted=[(t, ts, owner(ts)) for t, ts, _ in lost],
+            )
+            row["lost"] = len(lost)
+        else:
+            row.update(listed=None, unaccounted=[], lost=None)
         stops.append(row)
     result["disk_stops"] = stops
     return result
@@ -1041,6 +1168,7 @@ def soak_state(soak: Soak) -> dict[str, Any]:
         "exits": soak.exits,
         "peaks": dict(soak.peaks),
         "shutdown_problems": soak.shutdown_problems,
+        "lds01_published": dict(soak.lds01_published),
         "lidar": {
             "revolutions_written": soak.lidar.revolutions_written,
             "revolutions_dropped": soak.lidar.revolutions_dropped,
@@ -1052,8 +1180,45 @@ def soak_state(soak: Soak) -> dict[str, Any]:
     }
 
 
-def summarise(run: dict[str, Any], msgs: dict[str, Any], soak: dict[str, Any]) -> dict[str, Any]:
+def disk_stop_problems(r: dict[str, Any]) -> list[str]:
+    """What is wrong with one full-disk stop (empty when the recorder's account holds): its
+    stop line and after-stop list are there, every soak message published before the list's
+    ``taken_until_ns`` is in the bag or the list (no margin), no message is in both, the
+    bag holds the count logged and none received after the stop, the list the count logged,
+    and the recorder exited with 2."""
+    e = r["episode"]
+    if not r["parsed"]:
+        return [f"{e}: no stop line in the recorder's log"]
+    out = []
+    if r.get("listed") is None:
+        out.append(f"{e}: no after-stop list")
+    else:
+        if r["lost"]:
+            out.append(f"{e}: {r['lost']} soak messages in neither the bag nor the list")
+        if r["listed"] != r["listed_logged"] or r["listed"] != r["after_stop_recorder"]:
+            out.append(
+                f"{e}: list {r['listed']} messages, its head {r['listed_logged']}, the stop "
+                f"line {r['after_stop_recorder']}"
+            )
+        if r["listed_in_bag"]:
+            out.append(f"{e}: {r['listed_in_bag']} messages both in the bag and listed")
+    if r["bag_messages_read"] != r["bag_messages_logged"]:
+        out.append(f"{e}: bag {r['bag_messages_read']} messages, log {r['bag_messages_logged']}")
+    if r["bag_messages_after_stop"]:
+        out.append(f"{e}: {r['bag_messages_after_stop']} bag messages after the stop")
+    if r["recorder_exit"] != 2:
+        out.append(f"{e}: recorder exit {r['recorder_exit']}")
+    return out
+
+
+def summarise(
+    run: dict[str, Any],
+    msgs: dict[str, Any],
+    soak: dict[str, Any],
+    mem_bound_mb: float = checks.MEM_GROWTH_BOUND_MB,
+) -> dict[str, Any]:
     eps = run["episodes"]
+    growth, over = checks.memory_growth(eps, mem_bound_mb)
     kinds = {
         k: {
             "armed": sum(e["fault"]["kind"] == k for e in eps),
@@ -1087,34 +1252,28 @@ def summarise(run: dict[str, Any], msgs: dict[str, Any], soak: dict[str, Any]) -
         "successes": sum(e["success"] for e in eps),
         "without_outcome": [e["episode"] for e in eps if not e["has_outcome"]],
         "graph_not_ready_before": [e["episode"] for e in eps if not e["graph_ready_before"]],
-        "recovery_failures": [e["episode"] for e in eps if "failed" in e["recovery"]],
+        "recovery_failures": checks.failed_recoveries(eps),
         "messages_equal": all(r["missing"] == 0 and r["extra"] == 0 for r in compared.values()),
-        "lost_before_disk_stop": sum(r["missing"] for r in msgs["disk_full_before_stop"].values()),
+        # soak messages in neither the stopped recorder's bag nor its after-stop list
+        "lost_before_disk_stop": sum(r.get("lost") or 0 for r in msgs["disk_stops"]),
         # every fired full-disk episode: the recorder logged its stop line, the bag holds the
         # messages it says, none received after the stop, and all received before it
-        "disk_stop_problems": [
-            r["episode"]
-            + (
-                ": no stop line in the recorder's log"
-                if not r["parsed"]
-                else f": {r['lost']} lost before the stop"
-                if r["lost"]
-                else f": bag {r['bag_messages_read']} messages, log {r['bag_messages_logged']}"
-                if r["bag_messages_read"] != r["bag_messages_logged"]
-                else f": {r['bag_messages_after_stop']} bag messages after the stop"
-                if r["bag_messages_after_stop"]
-                else f": recorder exit {r['recorder_exit']}"
-            )
-            for r in msgs["disk_stops"]
-            if not r["parsed"]
-            or r["lost"]
-            or r["bag_messages_read"] != r["bag_messages_logged"]
-            or r["bag_messages_after_stop"]
-            or r["recorder_exit"] != 2
-        ],
-        "leftover_programs_stopped": [
-            e["episode"] for e in eps if e["recovery"].get("stopped_program")
-        ],
+        "disk_stop_problems": [p for r in msgs["disk_stops"] for p in disk_stop_problems(r)],
+        "leftover_programs_stopped": checks.leftover_programs(eps),
+        "unexplained": checks.unexplained(eps),
+        "unfired_faults": checks.unfired_faults(eps),
+        "motion_faults_not_failing": checks.motion_faults_not_failing(eps),
+        "duplicates": msgs.get("duplicates", []),
+        "unplanned": unplanned,
+        "memory_growth": growth,
+        "memory_over_bound": over,
+        "memory_bound_mb": mem_bound_mb,
+        "scans": {
+            "published_by_driver": dict(soak.get("lds01_published", {})),
+            "published_by_driver_total": sum(soak.get("lds01_published", {}).values()),
+            "received_by_soak": msgs.get("scans_received"),
+            "in_bags": msgs.get("scans_in_bags"),
+        },
         "operator_actions": dict(
             collections.Counter(
                 "homed" if k == "homed_from" else k for e in eps for k in e["recovery"]
@@ -1159,6 +1318,37 @@ def markdown(
         f"({', '.join(s['leftover_programs_stopped']) or '-'})",
         f"* unplanned node exits: {s['unplanned_exits']}; operator recoveries failed: "
         f"{', '.join(s['recovery_failures']) or 'none'}",
+        f"* scans: the LDS-01 driver published {s['scans']['published_by_driver_total']} (its "
+        f"/diagnostics scans_published, per process {s['scans']['published_by_driver']}), the "
+        f"soak received {s['scans']['received_by_soak']}, the bags hold "
+        f"{s['scans']['in_bags']}",
+        "* memory: VmHWM growth over the second half of each process's samples, bound "
+        f"{s['memory_bound_mb']:g} MB: "
+        + ", ".join(
+            f"{n} {g['growth_mb']:+.1f} MB (process {g['generation']}, {g['samples']} samples)"
+            for n, g in s["memory_growth"].items()
+        ),
+        "",
+        "## Exit code",
+        "",
+        f"**{1 if s['exit_problems'] else 0}**. Conditions (each must hold):",
+        "",
+    ]
+    conditions = [
+        ("every outcome explained by its own fault only", s["unexplained"]),
+        ("every armed fault fired", s["unfired_faults"]),
+        ("every motion fault failed the step it hit", s["motion_faults_not_failing"]),
+        ("published == recorded (no missing, no extra)", [] if s["messages_equal"] else ["no"]),
+        ("no duplicate in a bag", s["duplicates"]),
+        ("every full-disk stop accounted for (bag or list, no margin)", s["disk_stop_problems"]),
+        ("no leftover program", s["leftover_programs_stopped"]),
+        ("no failed recovery", s["recovery_failures"]),
+        ("no unplanned exit", [f"{x['node']} {x['code']}" for x in s["unplanned"]]),
+        (f"memory growth under {s['memory_bound_mb']:g} MB", s["memory_over_bound"]),
+    ]
+    for name, bad in conditions:
+        lines.append(f"* {name}: " + ("yes" if not bad else "**NO**: " + "; ".join(bad)[:600]))
+    lines += [
         "",
         "## Faults",
         "",
@@ -1194,20 +1384,28 @@ def markdown(
         "",
         "| episode | step | stop s into episode | received before the stop (soak time) | "
         "in the bag | of them within the margin | after the stop until the close: soak saw / "
-        "recorder counted | bag messages read / logged | bag messages after the stop | exit |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "recorder counted | bag messages read / logged | bag messages after the stop | "
+        "listed after the stop | list taken until (s after the stop) | soak messages "
+        "published before it | in neither bag nor list | exit |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in msgs["disk_stops"]:
         if not r["parsed"]:
-            lines.append(f"| {r['episode']} | {r['step']} | no stop line | | | | | | | |")
+            lines.append(f"| {r['episode']} | {r['step']} | no stop line |" + " |" * 11)
             continue
+        listed = (
+            f"{r['listed']} | {r['taken_until_s_after_stop']:.2f} | "
+            f"{r['soak_before_taken_until']} | {r['lost']}"
+            if r.get("listed") is not None
+            else "no list | | |"
+        )
         lines.append(
             f"| {r['episode']} | {r['step']} | {r['stop_s_into_episode']:.2f} | "
             f"{r['received_before_stop'] + r['at_stop']} | "
             f"{r['before_stop_in_bag'] + r['at_stop_in_bag']} | {r['at_stop']} | "
             f"{r['after_stop_until_close_soak']} / {r['after_stop_recorder']} | "
             f"{r['bag_messages_read']} / {r['bag_messages_logged']} | "
-            f"{r['bag_messages_after_stop']} | {r['recorder_exit']} |"
+            f"{r['bag_messages_after_stop']} | {listed} | {r['recorder_exit']} |"
         )
     lines += [
         "",
@@ -1322,6 +1520,8 @@ def soak_main(args: argparse.Namespace, argv: list[str]) -> int:
         for bag in soak.bags:
             if bag.exists():
                 shutil.copytree(bag, out / "bags" / bag.name)
+            if after_stop_path(bag).exists():
+                shutil.copy2(after_stop_path(bag), after_stop_path(out / "bags" / bag.name))
         subprocess.run(["umount", str(disk)], check=False)
     # everything the report is made of, so that --reanalyse can make it again from the files
     raw = {
@@ -1333,17 +1533,30 @@ def soak_main(args: argparse.Namespace, argv: list[str]) -> int:
         "state": soak_state(soak),
     }
     (out / "raw.json").write_text(json.dumps(raw, default=str))
-    return report(out, json.loads((out / "raw.json").read_text()))
+    return report(
+        out, json.loads((out / "raw.json").read_text()), args.mem_bound_mb, tuple(args.breaks)
+    )
 
 
-def report(out: Path, raw: dict[str, Any]) -> int:
+def report(
+    out: Path,
+    raw: dict[str, Any],
+    mem_bound_mb: float = checks.MEM_GROWTH_BOUND_MB,
+    breaks: tuple[str, ...] = (),
+) -> int:
     """Compare, summarise, write ``soak.json`` and ``soak.md``, print the table; the exit
-    code (0: every episode explained, nothing lost, no unplanned exit)."""
+    code: 0 only when :func:`soak_checks.exit_problems` finds nothing."""
     run = raw["run"]
     published = [tuple(p) for p in raw["published"]]
     bags = [out / "bags" / name for name in raw["bags"]]
+    if "drop_listed" in breaks:  # --break drop_listed: the recorder's lists lose an entry
+        for e in run["episodes"]:
+            if e.get("disk", {}).get("listed"):
+                e["disk"]["listed"] = e["disk"]["listed"][1:]
+                e["disk"]["listed_count"] -= 1
     msgs = compare_messages(published, bags, run["episodes"], raw["recorded_topics"])
-    summary = summarise(run, msgs, raw["state"])
+    summary = summarise(run, msgs, raw["state"], mem_bound_mb)
+    summary["exit_problems"] = checks.exit_problems(summary)
     command = raw["command"]
     (out / "soak.json").write_text(
         json.dumps(
@@ -1355,14 +1568,9 @@ def report(out: Path, raw: dict[str, Any]) -> int:
     (out / "soak.md").write_text(markdown(summary, msgs, run["episodes"], command))
     print_table(summary, msgs)
     print(f"[soak] report: {out / 'soak.md'}")
-    ok = (
-        summary["with_outcome_and_reason_or_success"] == summary["episodes"]
-        and summary["messages_equal"]
-        and not summary["lost_before_disk_stop"]
-        and not summary["disk_stop_problems"]
-        and not summary["unplanned_exits"]
-    )
-    return 0 if ok else 1
+    for problem in summary["exit_problems"]:
+        print(f"[soak] FAIL {problem}")
+    return 1 if summary["exit_problems"] else 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -1394,10 +1602,37 @@ def main(argv: list[str] | None = None) -> int:
         metavar="DIR",
         help="make the report again from DIR/raw.json and DIR/bags of an earlier run",
     )
+    ap.add_argument(
+        "--kinds",
+        default=",".join(FAULT_KINDS),
+        help="comma-separated fault kinds to draw from (default: all)",
+    )
+    ap.add_argument(
+        "--mem-bound-mb",
+        type=float,
+        default=checks.MEM_GROWTH_BOUND_MB,
+        help="most a process's VmHWM may grow over the second half of its samples (MB)",
+    )
+    ap.add_argument(
+        "--break",
+        dest="breaks",
+        action="append",
+        default=[],
+        choices=["dry_run", "unfired", "leftover", "drop_listed"],
+        help="break one exit condition on purpose (the exit code must then be 1): dry_run "
+        "(the actor only plans), unfired (simulator faults armed at a motion that never "
+        "comes), leftover (a program left running after each episode), drop_listed (the "
+        "analysis drops the first entry of each after-stop list; also with --reanalyse)",
+    )
     args = ap.parse_args(argv)
+    unknown = set(args.kinds.split(",")) - set(FAULT_KINDS)
+    if unknown:
+        ap.error(f"unknown fault kinds {sorted(unknown)}")
     if args.reanalyse:
         d = Path(args.reanalyse).resolve()
-        return report(d, json.loads((d / "raw.json").read_text()))
+        return report(
+            d, json.loads((d / "raw.json").read_text()), args.mem_bound_mb, tuple(args.breaks)
+        )
     if os.environ.get("VOA_SOAK_MNTNS") != "1" or not _in_private_netns():
         if os.environ.get("VOA_SOAK_MNTNS") == "1":
             print("[soak] not in the private network namespace", file=sys.stderr)

@@ -20,12 +20,16 @@ the 2FG7's own fault API, nothing else):
 ``ur_socket_drop``          ``drop_connections``: ``script`` + ``rtde`` (or also ``dashboard``)
 ``ur_protective_stop``      ``trigger_protective_stop`` (the soak unlocks it over the dashboard)
 ``ur_program_abort``        ``abort_program`` (a runtime exception ends the program)
+``ur_half_open``            ``silence_rtde()``: the RTDE connection stays open and no FIN comes,
+                            the packets just stop (a pulled cable, a switch gone)
+``ur_slow_drip``            ``drip_rtde(rate)``: the RTDE server still sends, ``rate`` bytes/s
+                            (variant ``<rate> B/s``), on the open connection
 ``gripper_unreachable``     ``set_device_connected(False)`` (variant ``unplugged``) or
                             ``fail_calls`` of every 2FG7 method (variant ``xmlrpc_faults``)
 ==========================  ======================================================================
 
-``clear`` disarms a fault that has not fired (a grasp that stopped before its motion point)
-and plugs the gripper back in.
+``clear`` disarms a fault that has not fired (a grasp that stopped before its motion point),
+plugs the gripper back in and ends an RTDE silence or drip (``resume_rtde``).
 
 Run like the node: ``python bench/soak_sim_world.py --ros-args --params-file ...``.
 """
@@ -51,6 +55,8 @@ SIM_FAULT_KINDS = (
     "ur_socket_drop",
     "ur_protective_stop",
     "ur_program_abort",
+    "ur_half_open",
+    "ur_slow_drip",
     "gripper_unreachable",
 )
 QOS_FAULTS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -71,6 +77,7 @@ class SoakSimWorldNode(SimWorldNode):
         self._fault_lock = threading.Lock()
         self._armed: dict[str, Any] | None = None  # the live fault (one at a time)
         self._gripper_faulted = False
+        self._rtde_faulted = False
         self.pub_fault_events = self.create_publisher(String, FAULT_EVENTS_TOPIC, QOS_FAULTS)
         self.create_subscription(String, FAULT_CMD_TOPIC, self._on_fault_cmd, QOS_FAULTS)
 
@@ -139,6 +146,14 @@ class SoakSimWorldNode(SimWorldNode):
             elif kind == "ur_program_abort":
                 ctl.abort_program(f"soak fault, episode {cmd['episode']}")
                 detail = {}
+            elif kind == "ur_half_open":
+                self._rtde_faulted = True
+                ctl.silence_rtde(None)  # open connections, no FIN, no packets
+                detail = {"rtde_connections_open": ctl.rtde_server.connection_count()}
+            elif kind == "ur_slow_drip":
+                self._rtde_faulted = True
+                ctl.drip_rtde(float(cmd["rate_bps"]))
+                detail = {"rtde_connections_open": ctl.rtde_server.connection_count()}
             else:  # gripper_unreachable
                 if variant == "xmlrpc_faults":
                     self.twofg7.fail_calls(*TWOFG7_METHODS, text="soak fault: Compute Box fails")
@@ -168,6 +183,10 @@ class SoakSimWorldNode(SimWorldNode):
             self.twofg7.set_device_connected(True)
             self._gripper_faulted = False
             restored.append("gripper")
+        if self._rtde_faulted:
+            self.controller.resume_rtde()
+            self._rtde_faulted = False
+            restored.append("rtde")
         kind = live["cmd"]["kind"] if live is not None else ""
         fired = bool(live and live["fired"])
         self._event(episode, kind, "cleared", fired=fired, restored=restored)
