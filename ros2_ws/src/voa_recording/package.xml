@@ -11,8 +11,15 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <test_depend>voa_interfaces</test_depend>
+  <!-- the message packages of the recorded topics (recorder_node.KNOWN_TOPICS), imported by name -->
+  <exec_depend>voa_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <test_depend>std_msgs</test_depend>
+  <test_depend>unique_identifier_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

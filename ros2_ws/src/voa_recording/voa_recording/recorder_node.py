@@ -2,11 +2,21 @@
 
 Subscribes with ``raw=True`` (the CDR bytes are stored untouched) to every topic matching the
 ``topics`` parameter (shell patterns, ``*`` also crosses ``/``; relative ones resolve in the
-node's namespace; default: every ``voa/`` topic, ``scan`` and ``camera/depth/*``). The topics
-of the architecture table are subscribed at start with their known type and QoS; others when
-discovery first sees them (every ``discovery_period`` s), with a QoS compatible with their
-publishers (reliable / transient local only if every publisher offers it), as
-``ros2 bag record`` does. Every change of the
+node's namespace; default :data:`DEFAULT_TOPICS`: every ``voa/`` topic, ``scan``,
+``camera/depth/*``, the cell's ``tf``, ``tf_static`` and ``joint_states``, and the absolute
+``/diagnostics``, which carries every cell's statuses, each naming its node). The topics of the
+architecture table (:data:`KNOWN_TOPICS`) are subscribed at start with their known type and QoS
+(``tf_static`` transient local, so a recorder started late, or started again, still gets every
+publisher's static frames); others when discovery first sees them (every ``discovery_period``
+s), with a QoS compatible with their publishers (reliable / transient local only if every
+publisher offers it), as ``ros2 bag record`` does.
+
+A discovered type is imported only when it names a message of an interface package of
+:data:`KNOWN_INTERFACE_PACKAGES` (``<package>/msg/<Name>``, identifiers only): the type
+string comes from the graph (any process may announce any string), so the recorder never
+imports a module it names otherwise. A topic of any other type (another package, a package
+that is not installed, a name that is not a message) is not recorded: logged once and counted
+(:attr:`RecorderNode.skipped_types`, summed up in the log at the stop). Every change of the
 number of publishers matched to a subscription is logged (``<topic>: <n> publisher(s)
 matched``), so a test or an operator can tell when recording of a topic is effective.
 
@@ -20,7 +30,7 @@ write. The bag timestamp of a message is its middleware receive time (``received
 the message info, system clock, ns), as in ``ros2 bag record``, so the recorded order is the
 order of arrival even when the executor handles several pending messages at once.
 
-Disk space and write errors: the recorder refuses to start (exit code 1) when the file
+Disk space and write errors: the recorder refuses to start (exit code 3) when the file
 system of ``output`` has less than ``min_free_mb`` free, and checks it again at every poll
 (each ``min(0.1, segment_seconds / 4)`` s). When the free space falls below it, the recorder
 takes the stop time, keeps taking for :data:`LOW_SPACE_DRAIN_S` the messages received before
@@ -29,11 +39,15 @@ it (still in the subscriptions' queues), writes them and what it buffered (that 
 receive and source time, sequence number, SHA-1 of the bytes) in ``after_stop_log``
 (default ``<output>.after_stop.jsonl``), keeps taking what reaches the readers' queues at the
 close for :data:`CLOSE_SETTLE_S` more, closes the bag and exits
-with :data:`voa_ros_common.node_runner.EXIT_NODE_FAILED` (2). When a write fails (a full disk,
+with :data:`EXIT_DISK_FULL` (3). When a write fails (a full disk,
 a file-size limit, an I/O error) the bag is closed likewise: every finished segment stays
 readable and listed in ``metadata.yaml``, no temporary file is left, the error log says how
-many messages were lost, and the exit code is 2; it is 2 too when the final write at a stop
-fails. Never a silent loss.
+many messages were lost, and the exit code is :data:`EXIT_DISK_FULL` (3) when the disk is
+full (``ENOSPC``, ``EDQUOT``, ``EFBIG``, or less than ``min_free_mb`` left), else
+:data:`voa_ros_common.node_runner.EXIT_NODE_FAILED` (2); the same holds when the final write
+at a stop fails. Never a silent loss. The exit code tells a launch what to do:
+``lab.launch.py`` (:mod:`voa_bringup.recorder_respawn`) starts the recorder again into a new
+bag after any exit but a full disk (3), where a new bag would fail the same way.
 
 Parameters: ``output`` (str, bag directory; default ``voa_<UTC time>``), ``topics`` (string
 array), ``segment_seconds`` (s), ``discovery_period`` (s), ``storage`` (``mcap`` only),
@@ -69,6 +83,9 @@ from voa_ros_common.qos import QOS_LATCHED
 
 __all__ = [
     "DEFAULT_TOPICS",
+    "DISK_FULL_ERRNOS",
+    "EXIT_DISK_FULL",
+    "KNOWN_INTERFACE_PACKAGES",
     "KNOWN_TOPICS",
     "RecorderNode",
     "free_mb",
@@ -76,13 +93,42 @@ __all__ = [
     "main",
     "message_class",
     "rosbags_qos",
+    "UnknownMessageType",
 ]
 
 DEFAULT_TOPICS = [
     f"{names.VOA_NAMESPACE}/*",
     names.SCAN_TOPIC,
     f"{names.CAMERA_DEPTH_NAMESPACE}/*",
+    names.TF_TOPIC,
+    names.TF_STATIC_TOPIC,
+    names.JOINT_STATES_TOPIC,
+    names.DIAGNOSTICS_TOPIC,
 ]
+#: Interface packages whose message types the recorder (and the player) import: the packages
+#: of the graph's topics and of the standard ROS 2 message sets a lab may add. Anything else a
+#: discovered topic (or a bag) names is not imported.
+KNOWN_INTERFACE_PACKAGES = frozenset(
+    {
+        "builtin_interfaces",
+        "diagnostic_msgs",
+        "geometry_msgs",
+        "nav_msgs",
+        "sensor_msgs",
+        "shape_msgs",
+        "std_msgs",
+        "tf2_msgs",
+        "trajectory_msgs",
+        "visualization_msgs",
+        "voa_interfaces",
+    }
+)
+#: Exit code of a recorder stopped by a full disk (low space, ENOSPC / EDQUOT / EFBIG at a
+#: write, or too little space at the start): a launch must not record again (any other exit:
+#: it may, into a new bag). Neither 1 (cannot start) nor 2 (failed) of the node runner.
+EXIT_DISK_FULL = 3
+#: errno values of a write failing for want of space (EFBIG: a file-size limit).
+DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
 #: s the recorder keeps taking queued messages after free space fell below min_free_mb.
 LOW_SPACE_DRAIN_S = 0.5
 #: s the recorder keeps taking at the close of a low-space stop (a message's delivery time).
@@ -95,6 +141,15 @@ MIN_READER_DEPTH = 50
 QOS_RELIABLE_RECORDING = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 QOS_SENSOR_RECORDING = QoSProfile(
     depth=20, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT
+)
+# tf_static: transient local, as tf2's static broadcasters offer it, so every publisher's
+# latched frames reach a recorder that starts after them; depth 100 (not the broadcasters' 1),
+# so a replay, which re-offers it from one publisher, keeps every publisher's frames.
+QOS_STATIC_RECORDING = QoSProfile(
+    depth=100,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 #: topic -> (type, QoS kind) of the architecture's topic table.
@@ -110,11 +165,16 @@ KNOWN_TOPICS: dict[str, tuple[str, str]] = {
     names.SCAN_TOPIC: ("sensor_msgs/msg/LaserScan", "sensor"),
     names.DEPTH_IMAGE_TOPIC: ("sensor_msgs/msg/Image", "sensor"),
     names.CAMERA_INFO_TOPIC: ("sensor_msgs/msg/CameraInfo", "sensor"),
+    names.TF_TOPIC: ("tf2_msgs/msg/TFMessage", "reliable"),
+    names.TF_STATIC_TOPIC: ("tf2_msgs/msg/TFMessage", "static"),
+    names.JOINT_STATES_TOPIC: ("sensor_msgs/msg/JointState", "reliable"),
+    names.DIAGNOSTICS_TOPIC: ("diagnostic_msgs/msg/DiagnosticArray", "reliable"),
 }
 _QOS = {
     "latched": QOS_LATCHED,
     "reliable": QOS_RELIABLE_RECORDING,
     "sensor": QOS_SENSOR_RECORDING,
+    "static": QOS_STATIC_RECORDING,
 }
 
 
@@ -122,12 +182,17 @@ def known_qos(topic: str) -> QoSProfile | None:
     """QoS of a topic of :data:`KNOWN_TOPICS`, relative or resolved in any namespace.
 
     ``/cell_a/voa/episode`` and ``voa/episode`` both give the QoS of
-    :data:`voa_core.names.EPISODE_TOPIC`; None for topics outside the table.
+    :data:`voa_core.names.EPISODE_TOPIC`; None for topics outside the table. An absolute
+    name of the table (``/diagnostics``) matches only itself.
     """
     k = KNOWN_TOPICS.get(topic)
     if k is None and topic.startswith("/"):
         k = next(
-            (v for rel, v in KNOWN_TOPICS.items() if names.recorded_namespaces([topic], rel)),
+            (
+                v
+                for rel, v in KNOWN_TOPICS.items()
+                if not rel.startswith("/") and names.recorded_namespaces([topic], rel)
+            ),
             None,
         )
     return None if k is None else _QOS[k[1]]
@@ -163,25 +228,59 @@ def rosbags_qos(profile: QoSProfile) -> Any:
     )
 
 
+class UnknownMessageType(ValueError):
+    """A type string the recorder does not import (see :func:`message_class`)."""
+
+
 def message_class(msgtype: str) -> Any:
     """``pkg/msg/Name`` (or ``pkg/Name``) -> the rclpy message class.
 
+    Only a message (``msg``) of a package of :data:`KNOWN_INTERFACE_PACKAGES` is imported:
+    the package and name must be identifiers not starting with ``_``, and the attribute found
+    must be a rosidl message class. Nothing is imported for any other string.
+
     Raises
     ------
+    UnknownMessageType
+        Malformed name, not a message, or a package outside the known ones.
     ValueError
-        Malformed name, or the package / type is not installed.
+        A known package or its type is not installed.
     """
     import importlib
 
     parts = msgtype.split("/")
     if len(parts) == 2:
         parts = [parts[0], "msg", parts[1]]
-    if len(parts) != 3 or not all(parts):
-        raise ValueError(f"malformed message type {msgtype!r}")
+    if len(parts) != 3 or not all(p.isidentifier() and not p.startswith("_") for p in parts):
+        raise UnknownMessageType(f"malformed message type {msgtype!r}")
+    pkg, kind, name = parts
+    if kind != "msg":
+        raise UnknownMessageType(f"{msgtype!r} is not a message type (pkg/msg/Name)")
+    if pkg not in KNOWN_INTERFACE_PACKAGES:
+        raise UnknownMessageType(
+            f"{msgtype!r} is not of an interface package the recorder knows "
+            f"({', '.join(sorted(KNOWN_INTERFACE_PACKAGES))})"
+        )
     try:
-        return getattr(importlib.import_module(f"{parts[0]}.{parts[1]}"), parts[2])
+        cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
     except (ImportError, AttributeError) as exc:
         raise ValueError(f"message type {msgtype} not installed ({exc})") from exc
+    if not isinstance(cls, type) or not hasattr(cls, "_TYPE_SUPPORT"):
+        raise UnknownMessageType(f"{msgtype!r} names no message class")
+    return cls
+
+
+def is_disk_full(exc: BaseException) -> bool:
+    """Whether ``exc`` or an error it was raised from is an OSError of
+    :data:`DISK_FULL_ERRNOS`."""
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, OSError) and e.errno in DISK_FULL_ERRNOS:
+            return True
+        e = e.__cause__ or e.__context__
+    return False
 
 
 def free_mb(path: str | Path) -> float:
@@ -223,6 +322,8 @@ class RecorderNode(Node):
         #: fell below min_free_mb; messages received after the stop are counted in after_stop.
         self._low_space: tuple[int, float, float] | None = None
         self.after_stop = 0
+        #: The recording ended for want of space (see :data:`EXIT_DISK_FULL`).
+        self.disk_full = False
         #: What the recorder took after the stop and did not write: one JSON line per message
         #: (topic, received_ns, source_ns, seq, sha1 of the CDR bytes), written at the close
         #: to ``after_stop_log`` (default ``<output>.after_stop.jsonl``, next to the bag).
@@ -256,6 +357,9 @@ class RecorderNode(Node):
         self._subs: dict[str, Any] = {}
         self._matched: dict[str, int] = {}
         self.dropped_unknown: set[str] = set()
+        #: topic -> its type, for every topic not recorded because of its type (unknown
+        #: package, not installed, not a message, several types): each logged once.
+        self.skipped_types: dict[str, str] = {}
         for topic, (typ, kind) in self.known_topics.items():
             if self._wanted(topic):
                 self._subscribe(topic, typ, _QOS[kind])
@@ -271,19 +375,15 @@ class RecorderNode(Node):
     def _subscribe(self, topic: str, typ: str, qos: QoSProfile | None) -> None:
         try:
             cls = message_class(typ)
-        except ValueError as exc:
-            if topic not in self.dropped_unknown:
-                self.get_logger().warning(f"not recording {topic}: type {typ} unavailable ({exc})")
-                self.dropped_unknown.add(topic)
+        except ValueError as exc:  # UnknownMessageType included: nothing was imported
+            self._skip_type(topic, typ, str(exc))
             return
         if qos is None:
             qos = self._adapted_qos(topic)
         try:
             self.writer.add_topic(topic, typ, [rosbags_qos(qos)])
-        except ValueError as exc:
-            if topic not in self.dropped_unknown:
-                self.get_logger().warning(f"not recording {topic}: {exc}")
-                self.dropped_unknown.add(topic)
+        except ValueError as exc:  # a type the bag's typestore has no definition of
+            self._skip_type(topic, typ, str(exc))
             return
 
         # The metadata keeps the offered QoS (a replay re-offers it: latched depth 1), but the
@@ -299,6 +399,17 @@ class RecorderNode(Node):
             cls, topic, self._on_message(topic), reader_qos, raw=True
         )
         self.get_logger().info(f"recording {topic} ({typ})")
+
+    def _skip_type(self, topic: str, typ: str, why: str) -> None:
+        """Do not record ``topic`` because of its type: logged once, counted."""
+        if topic in self.dropped_unknown:
+            return
+        self.dropped_unknown.add(topic)
+        self.skipped_types[topic] = typ
+        self.get_logger().warning(
+            f"not recording {topic}: {why} ({len(self.skipped_types)} topic(s) skipped for "
+            "their type)"
+        )
 
     def _on_message(self, topic: str) -> Any:
         """Callback storing a message at its middleware receive time (as ``ros2 bag record``
@@ -342,6 +453,7 @@ class RecorderNode(Node):
                 f"it; {self.after_stop} messages received after the stop are not recorded"
             )
             self._write_after_stop_log(stop_ns, taken_until_ns)
+            self.disk_full = True
             raise NodeFailed(f"free space below min_free_mb ({free:.1f} MB)")
         free = free_mb(self.writer.path)
         if free < self.min_free_mb:
@@ -414,9 +526,16 @@ class RecorderNode(Node):
 
     def _fail(self, exc: BagWriteError) -> None:
         """Log the lost messages, close what can be closed and end the node (exit code 2)."""
+        self._note_disk_full(exc)
         self.writer.close()  # after a failure: only retries metadata.yaml, never raises
         self.get_logger().error(f"recording failed, the bag is closed: {exc}")
         raise NodeFailed(str(exc)) from exc
+
+    def _note_disk_full(self, exc: BaseException) -> None:
+        """Whether a failed write means a full disk (its errno, or the free space now)."""
+        self.disk_full = (
+            self.disk_full or is_disk_full(exc) or (free_mb(self.writer.path) < self.min_free_mb)
+        )
 
     def _adapted_qos(self, topic: str) -> QoSProfile:
         infos = self.get_publishers_info_by_topic(topic)
@@ -443,20 +562,25 @@ class RecorderNode(Node):
             if topic in self._subs or topic in self.dropped_unknown or not self._wanted(topic):
                 continue
             if len(types) != 1:
-                self.get_logger().warning(f"not recording {topic}: several types {types}")
-                self.dropped_unknown.add(topic)
+                self._skip_type(topic, ", ".join(types), f"several types {types}")
                 continue
             self._subscribe(topic, types[0], None)
 
     def destroy_node(self) -> None:
         try:
             self.writer.close()
-        except BagWriteError as exc:  # the last segment at a stop: reported, exit code 2
+        except BagWriteError as exc:  # the last segment at a stop: reported, exit code 2 / 3
+            self._note_disk_full(exc)
             self.get_logger().error(f"recording failed at the stop, the bag is closed: {exc}")
         self.get_logger().info(
             f"wrote {self.writer.path}: {self.writer.messages_written} messages in "
             f"{len(self.writer.files)} files"
         )
+        if self.skipped_types:
+            skipped = ", ".join(f"{t} ({typ})" for t, typ in sorted(self.skipped_types.items()))
+            self.get_logger().warning(
+                f"{len(self.skipped_types)} topic(s) not recorded for their type: {skipped}"
+            )
         super().destroy_node()
 
 
@@ -466,9 +590,15 @@ def main(args: list[str] | None = None) -> int:
     # KeyboardInterrupt raised inside a callback could strike between the rename of a finished
     # segment and the metadata rewrite.
     nodes: list[RecorderNode] = []
+    refused_for_space: list[BaseException] = []
 
     def make_node() -> RecorderNode:
-        nodes.append(RecorderNode())
+        try:
+            nodes.append(RecorderNode())
+        except OSError as exc:  # too little free space (or none to create the bag)
+            if is_disk_full(exc):
+                refused_for_space.append(exc)
+            raise
         return nodes[-1]
 
     code = run_node(
@@ -478,8 +608,12 @@ def main(args: list[str] | None = None) -> int:
         startup_errors=(OSError, ValueError),
         logger_name=names.RECORDER_NODE,
     )
+    if refused_for_space:
+        return EXIT_DISK_FULL
     if code == EXIT_OK and nodes and nodes[0].writer.failure is not None:
-        return EXIT_NODE_FAILED  # the final write at the stop failed (logged by destroy_node)
+        code = EXIT_NODE_FAILED  # the final write at the stop failed (logged by destroy_node)
+    if code == EXIT_NODE_FAILED and nodes and nodes[0].disk_full:
+        return EXIT_DISK_FULL
     return code
 
 
