@@ -17,6 +17,16 @@ from (bags and their sha256, readings, split seed, date, twin profile) and the h
 ``similarity.<name>`` entry (the same params) and matrix, so ``model.similarity_function(name)``
 and the VOA planner use it like tau1-tau6. :func:`load_calibration` returns ``{name: params}``.
 
+``model.yaml`` ``grasp_scores`` (optional, written by ``voa grasp-scores``; absent: the scores
+are the spec provider's, ``grasp_provider``): ``{version, source, sha256, mujoco: {params,
+prior, prior_strength, provenance}}``. ``source`` (``analytic`` | ``mujoco``) says which matrix
+``grasp_scores`` is: the spec's scores (kept as ``grasp_scores_analytic``) or the MuJoCo trial
+counts ``grasp_score_successes`` / ``grasp_score_trials`` smoothed towards them
+(:mod:`voa_core.grasp_source`: ``(s + K a) / (n + K)``, ``K = prior_strength``). ``sha256`` is
+over the canonical JSON of ``{source, mujoco}``; the loader recomputes the active matrix from
+the counts and raises :class:`ArtifactError` when ``grasp_scores`` is not it.
+:func:`select_grasp_scores` switches the source in place.
+
 ``arrays.npz`` keys and shapes (C categories, P poses, G grasps, X sensor configurations):
 
 - ``stable_transforms`` (C, 4, 4) f8, ``stable_probabilities`` (C,) f8
@@ -24,7 +34,9 @@ and the VOA planner use it like tau1-tau6. :func:`load_calibration` returns ``{n
 - ``pose_transforms`` (P, 4, 4) f8: T = Trans(x, y, 0) Rz(yaw) T_stable[c] (object -> world)
 - ``grasp_poses`` (G, 4, 4) f8 (TCP -> world), ``grasp_widths`` (G,) f8,
   ``grasp_categories`` (G,) i8
-- ``grasp_scores`` (P, G) f8 in [0, 1]
+- ``grasp_scores`` (P, G) f8 in [0, 1]: the active scores (``grasp_scores.source``)
+- with MuJoCo scores: ``grasp_score_successes`` / ``grasp_score_trials`` (P, G) i8,
+  ``grasp_scores_analytic`` (P, G) f8 (the spec's); ``grasp_score_interval`` (P, G, 2) f8
 - ``sensor_poses`` (X, 4, 4) f8: laser frame or camera optical frame -> world
 - ``sensor_joints`` (X, 6) f8 and ``sensor_scores`` (X,) f8 (H(x)): depth only
 - ``observations``: lidar (X, P, B) f4 ranges (m, +-inf per REP 117); depth (X, P, H, W) f4
@@ -50,7 +62,7 @@ import os
 import time
 import zipfile
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +75,7 @@ from . import similarity as _similarity
 from .depth_image import CameraIntrinsics, downsample_depth
 from .depth_prediction import predict_depth
 from .grasp_scores import ObjectGeometry, get_provider
+from .grasp_source import GRASP_SCORES_VERSION, GRASP_SOURCES, MujocoScores
 from .grasps import (
     ArmReach,
     GraspSet,
@@ -99,6 +112,8 @@ __all__ = [
     "likelihood_parameters",
     "load_calibration",
     "write_calibration",
+    "grasp_scores_hash",
+    "select_grasp_scores",
 ]
 
 SCHEMA_VERSION = 1
@@ -120,7 +135,7 @@ class ObjectModel:
     pose_transforms : (P, 4, 4) f8 object -> world
     grasps : GraspSet, G world-frame grasps
     gripper : GripperModel
-    grasp_scores : (P, G) f8
+    grasp_scores : (P, G) f8, the active scores (``grasp_score_source``'s)
     sensor_type : 'lidar' or 'depth'
     sensor_poses : (X, 4, 4) f8
     observations : (X, P, B) or (X, P, H, W) f4
@@ -138,6 +153,8 @@ class ObjectModel:
     grasp_score_interval : (P, G, 2) f8 or None, 95 % Wilson interval of each score
     calibration : dict name -> {params, provenance, metrics}, the calibrated likelihoods
         (``model.yaml`` ``calibration.likelihoods``; empty when not calibrated)
+    grasp_score_source : 'analytic' or 'mujoco', where ``grasp_scores`` comes from
+    mujoco_scores : MujocoScores or None, the MuJoCo trial counts and the spec's scores
     path : Path of the artifact folder, when loaded or saved
     """
 
@@ -167,6 +184,8 @@ class ObjectModel:
     grasp_score_trials: NDArray[np.int64] | None = None
     grasp_score_interval: NDArray[np.float64] | None = None
     calibration: dict[str, dict[str, Any]] = field(default_factory=dict)
+    grasp_score_source: str = "analytic"
+    mujoco_scores: MujocoScores | None = None
     path: Path | None = None
 
     @property
@@ -540,6 +559,10 @@ def _arrays(model: ObjectModel) -> dict[str, NDArray[Any]]:
         a["grasp_score_trials"] = np.asarray(model.grasp_score_trials, dtype=np.int64)
     if model.grasp_score_interval is not None:
         a["grasp_score_interval"] = np.asarray(model.grasp_score_interval, dtype=np.float64)
+    if model.mujoco_scores is not None:
+        a["grasp_score_successes"] = model.mujoco_scores.successes
+        a["grasp_score_trials"] = model.mujoco_scores.trials
+        a["grasp_scores_analytic"] = model.mujoco_scores.prior
     return a
 
 
@@ -611,6 +634,8 @@ def save_artifact(directory: str | Path, model: ObjectModel) -> Path:
     }
     if model.calibration:
         meta["calibration"] = _calibration_section(model.calibration)
+    if model.mujoco_scores is not None:
+        meta["grasp_scores"] = _grasp_scores_section(model.grasp_score_source, model.mujoco_scores)
     (d / "model.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
     model.path = d
     return d
@@ -847,6 +872,109 @@ def write_calibration(
     return d
 
 
+# -- grasp_scores section (the score source) -------------------------------------------------------
+
+
+def grasp_scores_hash(body: dict[str, Any]) -> str:
+    """sha256 of the canonical JSON of ``{source, mujoco}`` of the ``grasp_scores`` section."""
+    return calibration_hash(body)
+
+
+def _grasp_scores_section(source: str, ms: MujocoScores) -> dict[str, Any]:
+    mujoco = {
+        "params": ms.params,
+        "prior": "analytic",
+        "prior_strength": float(ms.prior_strength),
+        "provenance": ms.provenance,
+    }
+    body = yaml.safe_load(yaml.safe_dump(_plain({"source": source, "mujoco": mujoco})))
+    return {"version": GRASP_SCORES_VERSION, "sha256": grasp_scores_hash(body), **body}
+
+
+def _check_grasp_scores(
+    meta: dict[str, Any],
+    provider: dict[str, Any],
+    yaml_path: Path,
+    npz: Path,
+    a: dict[str, NDArray[Any]],
+) -> tuple[str, MujocoScores | None]:
+    """Validate ``model.yaml`` ``grasp_scores`` against the arrays: ``(source, counts)``."""
+    sec = meta.get("grasp_scores")
+    if sec is None:
+        # Written before the section existed: the provider's matrix (``voa grasp-scores`` used
+        # to write MuJoCo fractions there, with provider ``mujoco``).
+        return ("mujoco" if provider.get("provider") == "mujoco" else "analytic"), None
+    f = "grasp_scores"
+    if not isinstance(sec, dict):
+        raise ArtifactError(yaml_path, f, "must be a mapping")
+    version = sec.get("version")
+    if isinstance(version, bool) or version != GRASP_SCORES_VERSION:
+        raise ArtifactError(
+            yaml_path,
+            f"{f}.version",
+            f"{version!r} unsupported (this code reads {GRASP_SCORES_VERSION})",
+        )
+    source = sec.get("source")
+    if source not in GRASP_SOURCES:
+        raise ArtifactError(yaml_path, f"{f}.source", f"{source!r} is not one of {GRASP_SOURCES}")
+    mj = sec.get("mujoco")
+    if not isinstance(mj, dict):
+        raise ArtifactError(yaml_path, f"{f}.mujoco", "missing or not a mapping")
+    sha = sec.get("sha256")
+    if not isinstance(sha, str):
+        raise ArtifactError(yaml_path, f"{f}.sha256", "missing or not a string")
+    if grasp_scores_hash({"source": source, "mujoco": mj}) != sha:
+        raise ArtifactError(yaml_path, f"{f}.sha256", "does not match the section (edited?)")
+    for key in ("params", "provenance"):
+        if not isinstance(mj.get(key), dict):
+            raise ArtifactError(yaml_path, f"{f}.mujoco.{key}", "missing or not a mapping")
+    for name in ("grasp_score_successes", "grasp_score_trials", "grasp_scores_analytic"):
+        if name not in a:
+            raise ArtifactError(npz, name, "missing array (model.yaml grasp_scores.mujoco)")
+    try:
+        ms = MujocoScores(
+            successes=a["grasp_score_successes"],
+            trials=a["grasp_score_trials"],
+            prior=a["grasp_scores_analytic"],
+            prior_strength=mj.get("prior_strength"),  # type: ignore[arg-type]
+            params=mj["params"],
+            provenance=mj["provenance"],
+        )
+    except (TypeError, ValueError) as exc:
+        raise ArtifactError(npz, "grasp_score_successes", str(exc)) from exc
+    want = ms.for_source(source)
+    if not np.allclose(np.asarray(a["grasp_scores"], dtype=np.float64), want, rtol=0, atol=1e-12):
+        raise ArtifactError(
+            npz, "grasp_scores", f"is not the {source} matrix that model.yaml grasp_scores states"
+        )
+    return str(source), ms
+
+
+def select_grasp_scores(directory: str | Path, source: str) -> ObjectModel:
+    """Make ``source`` (``analytic`` | ``mujoco``) the artifact's active grasp scores, in place.
+
+    Raises :class:`ArtifactError` when the artifact does not hold that source (``mujoco``
+    without trial counts; ``analytic`` when the only scores are MuJoCo's of an old artifact).
+    Returns the model as saved.
+    """
+    if source not in GRASP_SOURCES:
+        raise ValueError(f"grasp score source must be one of {GRASP_SOURCES}, got {source!r}")
+    model = load_artifact(directory, mmap=False)
+    if model.mujoco_scores is None:
+        if source != model.grasp_score_source:
+            raise ArtifactError(
+                Path(directory) / "model.yaml",
+                "grasp_scores",
+                f"the artifact holds no {source} scores (run voa grasp-scores first)",
+            )
+        return model
+    new = replace(
+        model, grasp_scores=model.mujoco_scores.for_source(source), grasp_score_source=source
+    )
+    save_artifact(directory, new)
+    return new
+
+
 class ArtifactError(ValueError):
     """A malformed or incomplete artifact folder, naming the file and the field.
 
@@ -896,6 +1024,8 @@ _OPTIONAL_ARRAYS: dict[str, tuple[str, tuple[Any, ...]]] = {
     "similarity_observations": ("float32", ("X", "P", "sim_obs")),
     "grasp_score_trials": ("i", ("P", "G")),
     "grasp_score_interval": ("f", ("P", "G", 2)),
+    "grasp_score_successes": ("i", ("P", "G")),
+    "grasp_scores_analytic": ("f", ("P", "G")),
 }
 _SIZE_KEYS = {"C": "categories", "P": "poses", "G": "grasps", "X": "configs"}
 
@@ -1143,6 +1273,8 @@ def load_artifact(directory: str | Path, *, mmap: bool = True) -> ObjectModel:
                     yaml_path, f"similarity.{n}.params", "differ from calibration.likelihoods"
                 )
 
+    source, mujoco_scores = _check_grasp_scores(meta, provider, yaml_path, npz, a)
+
     try:
         gripper = GripperModel(**g)
     except (TypeError, ValueError) as exc:
@@ -1200,5 +1332,7 @@ def load_artifact(directory: str | Path, *, mmap: bool = True) -> ObjectModel:
         grasp_score_trials=a.get("grasp_score_trials"),
         grasp_score_interval=a.get("grasp_score_interval"),
         calibration=calibration,
+        grasp_score_source=source,
+        mujoco_scores=mujoco_scores,
         path=d,
     )

@@ -296,7 +296,7 @@ def test_reproduce_on_a_two_worker_cluster_equals_one_worker(tmp_path: Path) -> 
     np.testing.assert_array_equal(a.grasp_scores, b.grasp_scores)
     np.testing.assert_array_equal(a.grasp_score_interval, b.grasp_score_interval)
     assert a.grasp_score_trials is not None and np.all(a.grasp_score_trials == 2)
-    assert a.grasp_provider["provider"] == "mujoco"
+    assert a.grasp_score_source == "mujoco"
     # the tables are the same but for the output folder in the bag paths
     ta = (tmp_path / "one" / "tables.json").read_text().replace(str(tmp_path / "one"), "OUT")
     tb = (tmp_path / "two" / "tables.json").read_text().replace(str(tmp_path / "two"), "OUT")

@@ -214,7 +214,15 @@ def test_cli_writes_the_matrix_into_the_artifact(tmp_path) -> None:
     assert after.grasp_scores.shape == before.grasp_scores.shape
     assert np.all((after.grasp_scores >= 0) & (after.grasp_scores <= 1))
     assert set(np.unique(after.grasp_scores * 2)) <= {0.0, 1.0, 2.0}  # 2 trials per pair
-    assert after.grasp_provider["provider"] == "mujoco"
-    assert after.grasp_provider["params"]["trials"] == 2
+    # the active scores are MuJoCo's; the spec's provider and scores stay next to the counts
+    assert after.grasp_score_source == "mujoco"
+    assert after.grasp_provider == before.grasp_provider
+    assert after.mujoco_scores is not None
+    assert after.mujoco_scores.params["trials"] == 2
+    assert after.mujoco_scores.params["protocol"] == "paper"
+    np.testing.assert_array_equal(after.mujoco_scores.prior, before.grasp_scores)
+    np.testing.assert_array_equal(after.grasp_scores * 2, after.mujoco_scores.successes)
     np.testing.assert_array_equal(after.observations, before.observations)
+    assert main([str(out), "--select", "analytic", "--quiet"]) == 0
+    np.testing.assert_array_equal(load_artifact(out).grasp_scores, before.grasp_scores)
     assert main([str(out), "--trials", "0", "--quiet"]) == 1

@@ -1,13 +1,22 @@
-"""``voa grasp-scores MODEL_DIR --trials N --noise STD [--workers W] [--scheduler A] [--seed S]
-[--adaptive WIDTH] [--chunk-dir DIR]``.
+"""``voa grasp-scores MODEL_DIR --trials N --noise STD [--protocol paper|actor] [--prior-strength K]
+[--workers W] [--scheduler A] [--seed S] [--adaptive WIDTH] [--chunk-dir DIR]`` and
+``voa grasp-scores MODEL_DIR --select analytic|mujoco``.
 
 Runs every grasp of an object-model artifact on every pose in MuJoCo
-(:mod:`voa_sim_bridge.grasp_trials`) and writes the (P, G) success-fraction matrix into the
-artifact (``grasp_scores`` in ``arrays.npz``, with ``grasp_score_trials``, the attempts behind
-each cell, and ``grasp_score_interval``, its 95 % Wilson interval; ``grasp_provider`` in
-``model.yaml`` records the provider ``mujoco`` and its parameters). The trials run in chunks of
-pairs kept in ``--chunk-dir`` (default ``MODEL_DIR/trial_chunks``): a rerun with the same
-settings resumes from the finished ones (:mod:`voa_sim_bridge.trial_chunks`).
+(:mod:`voa_sim_bridge.trial_runs`) and stores the counts in the artifact
+(``grasp_score_successes`` / ``grasp_score_trials`` in ``arrays.npz``, the 95 % Wilson interval
+``grasp_score_interval``, and the ``model.yaml`` ``grasp_scores`` section: settings, smoothing,
+provenance, sha256; :mod:`voa_core.grasp_source`). The active scores ``grasp_scores`` become
+the MuJoCo ones, ``(s + K a) / (n + K)`` with the spec's analytic scores ``a`` as the prior
+(``--prior-strength K``, default 0: the success fraction), and ``grasp_scores.source`` says
+``mujoco``; the spec's scores stay as ``grasp_scores_analytic``. ``--select`` switches the
+source without running anything.
+
+``--protocol``: ``paper`` (default; the paper's simulation, ``TrialParams`` defaults) or
+``actor`` (the actor's own execution, what ``voa trial`` attempts:
+:func:`voa_sim_bridge.trial_runs.execution_setup`). The trials run in chunks of pairs kept in
+``--chunk-dir`` (default ``MODEL_DIR/trial_chunks``): a rerun with the same settings resumes
+from the finished ones (:mod:`voa_sim_bridge.trial_chunks`).
 
 Registration: ``voa_core.cli`` discovers commands through the ``voa_core.cli`` entry-point
 group; this package declares ``grasp-scores = voa_sim_bridge.cli_grasp_scores:add_parser``.
@@ -48,9 +57,31 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mass", type=float, default=0.15, help="object mass (kg)")
     p.add_argument(
         "--collision",
-        choices=["hull", "coacd"],
-        default="hull",
-        help="object contact geometry: convex hull, or a CoACD decomposition (needs coacd)",
+        choices=["auto", "hull", "coacd"],
+        default=None,
+        help="object contact geometry: convex hull, a CoACD decomposition (needs coacd), or "
+        "auto (CoACD for a non-convex mesh, as the simulator; actor protocol only); default "
+        "hull (paper) / auto (actor)",
+    )
+    p.add_argument(
+        "--protocol",
+        choices=["paper", "actor"],
+        default="paper",
+        help="attempt protocol: the paper's simulation, or the actor's own execution (the "
+        "attempts of voa trial)",
+    )
+    p.add_argument(
+        "--prior-strength",
+        type=float,
+        default=0.0,
+        metavar="K",
+        help="pseudo-attempts at the spec's analytic score (Beta prior); 0: success fraction",
+    )
+    p.add_argument(
+        "--select",
+        choices=["analytic", "mujoco"],
+        default=None,
+        help="only switch the artifact's active grasp scores to this source (no trials)",
     )
     p.add_argument(
         "--adaptive",
@@ -94,12 +125,14 @@ def write_grasp_scores(
     seed: int = 0,
     gripper: str = "auto",
     mass: float = 0.15,
-    collision: str = "hull",
+    collision: str | None = None,
     progress: bool = False,
     adaptive: float | None = None,
     chunk_dir: str | Path | None = None,
     chunk_pairs: int = 16,
     method: str = "fast",
+    protocol: str = "paper",
+    prior_strength: float = 0.0,
 ) -> str:
     """Run the MuJoCo grasp trials of an artifact and write the scores into it.
 
@@ -121,8 +154,8 @@ def write_grasp_scores(
         Simulated gripper (auto: from the artifact's gripper model).
     mass : float
         Object mass [kg].
-    collision : {"hull", "coacd"}
-        Object contact geometry.
+    collision : {"auto", "hull", "coacd"} or None
+        Object contact geometry (None: ``hull`` for ``paper``, ``auto`` for ``actor``).
     progress : bool
         Progress bar.
     adaptive : float or None
@@ -133,6 +166,10 @@ def write_grasp_scores(
         Pairs per task.
     method : {"fast", "reference"}
         Trial code path (:func:`voa_sim_bridge.grasp_trials.run_trial`).
+    protocol : {"paper", "actor"}
+        :func:`voa_sim_bridge.trial_runs.protocol_setup`.
+    prior_strength : float
+        ``K >= 0``, pseudo-attempts at the spec's analytic score.
 
     Returns
     -------
@@ -145,7 +182,8 @@ def write_grasp_scores(
         For a parameter out of range.
     """
     from voa_core.artifact import load_artifact, save_artifact
-    from voa_sim_bridge.trial_runs import run_grasp_trials_result, trial_setup
+    from voa_core.grasp_source import MujocoScores
+    from voa_sim_bridge.trial_runs import protocol_setup, run_grasp_trials_result
 
     if trials < 1:
         raise ValueError("--trials must be >= 1")
@@ -157,18 +195,22 @@ def write_grasp_scores(
         raise ValueError("--adaptive must be in (0, 1]")
     if method not in ("fast", "reference"):
         raise ValueError("--method must be fast or reference")
+    if not (np.isfinite(prior_strength) and prior_strength >= 0):
+        raise ValueError("--prior-strength must be a finite number >= 0")
+    coll = collision or ("auto" if protocol == "actor" else "hull")
     t0 = time.perf_counter()
     model = load_artifact(model_dir, mmap=False)
-    trial_model, params = trial_setup(
-        model.mesh,
-        model.stable.transforms,
-        model.pose_set.as_array(),
-        model.grasps.poses,
-        model.grasps.widths,
-        model.gripper,
-        gripper_choice=gripper,
-        mass=mass,
-        collision=collision,
+    if model.mujoco_scores is not None:
+        prior = model.mujoco_scores.prior
+    elif model.grasp_score_source == "analytic":
+        prior = np.asarray(model.grasp_scores, dtype=np.float64)
+    else:
+        raise ValueError(
+            f"{model_dir} holds MuJoCo scores without the spec's analytic ones (written before "
+            "the grasp_scores section): rebuild it with voa prepare"
+        )
+    trial_model, params = protocol_setup(
+        model, protocol, gripper=gripper, mass=mass, collision=coll
     )
     res = run_grasp_trials_result(
         trial_model,
@@ -184,35 +226,53 @@ def write_grasp_scores(
         chunk_dir=str(chunk_dir if chunk_dir is not None else Path(model_dir) / "trial_chunks"),
         method=method,  # type: ignore[arg-type]
     )
-    gamma = res.gamma
-    provider = {
-        "provider": "mujoco",
-        "params": {
+    elapsed = time.perf_counter() - t0
+    scores = MujocoScores(
+        successes=res.successes,
+        trials=res.trials,
+        prior=prior,
+        prior_strength=float(prior_strength),
+        params={
+            "protocol": protocol,
             "trials": int(trials),
             "noise": float(noise),
             "seed": int(seed),
             "gripper": params.gripper,
             "mass": float(mass),
-            "collision": collision,
+            "collision": coll,
             "adaptive": None if adaptive is None else float(adaptive),
             "method": method,
+            "approach_distance": float(params.approach_distance),
+            "lift_height": float(params.lift_height),
         },
-    }
+        provenance={
+            "command": "voa grasp-scores",
+            "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "attempts": int(res.trials.sum()),
+            "decided_without_physics": int(res.skipped.sum()),
+            "chunks": f"{res.resumed_chunks}/{res.total_chunks} resumed",
+            "elapsed_s": round(float(elapsed), 1),
+        },
+    )
+    gamma = scores.scores()
     save_artifact(
         model_dir,
         replace(
             model,
             grasp_scores=gamma,
-            grasp_provider=provider,
+            grasp_score_source="mujoco",
+            mujoco_scores=scores,
             grasp_score_trials=res.trials,
             grasp_score_interval=res.interval,
         ),
     )
     width = res.interval[..., 1] - res.interval[..., 0]
+    how = f"{trials} trials" + (f" max, adaptive {adaptive}" if adaptive else "")
     return (
-        f"wrote grasp scores {gamma.shape[0]} poses x {gamma.shape[1]} grasps "
-        f"({trials} trials{' max, adaptive ' + str(adaptive) if adaptive else ''}, noise "
-        f"{noise}, {params.gripper}) into {model_dir} in {time.perf_counter() - t0:.1f} s; "
+        f"wrote MuJoCo grasp scores {gamma.shape[0]} poses x {gamma.shape[1]} grasps "
+        f"({protocol} protocol, {how}"
+        f", noise {noise}, {params.gripper}, prior strength {prior_strength:g}) into "
+        f"{model_dir} (grasp_scores.source: mujoco) in {elapsed:.1f} s; "
         f"mean {gamma.mean():.3f}; {int(res.trials.sum())} trials run "
         f"({int(res.skipped.sum())} decided without physics), mean Wilson width "
         f"{float(np.mean(width)):.3f}; {res.resumed_chunks}/{res.total_chunks} chunks resumed"
@@ -221,6 +281,16 @@ def write_grasp_scores(
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``voa grasp-scores``: returns the exit code."""
+    if args.select is not None:
+        from voa_core.artifact import select_grasp_scores
+
+        m = select_grasp_scores(args.model_dir, args.select)
+        if not args.quiet:
+            print(
+                f"{args.model_dir}: grasp_scores.source is {m.grasp_score_source} "
+                f"(mean {float(np.mean(m.grasp_scores)):.3f})"
+            )
+        return 0
     summary = write_grasp_scores(
         args.model_dir,
         trials=args.trials,
@@ -236,6 +306,8 @@ def run(args: argparse.Namespace) -> int:
         chunk_dir=args.chunk_dir,
         chunk_pairs=args.chunk_pairs,
         method=args.method,
+        protocol=args.protocol,
+        prior_strength=args.prior_strength,
     )
     if not args.quiet:
         print(summary)

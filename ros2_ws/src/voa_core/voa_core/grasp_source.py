@@ -1,0 +1,165 @@
+"""Which grasp scores an artifact uses: the spec's (analytic) ones, or MuJoCo's success rates.
+
+An artifact holds one active score matrix ``grasp_scores`` (P, G), the one the actor, the
+helper, ``voa trial`` and ``voa evaluate`` use (``load_artifact`` gives it as
+``ObjectModel.grasp_scores``), and states where it comes from in ``model.yaml``
+``grasp_scores.source``:
+
+- ``analytic``: the spec's provider (``grasp_provider``; ``voa prepare``);
+- ``mujoco``: MuJoCo grasp trials (``voa grasp-scores``), kept as counts per pair
+  (:class:`MujocoScores`: successes ``s`` and attempts ``n``) with the spec's scores ``a`` as a
+  Beta prior of strength ``K`` pseudo-attempts, so the stored score is the posterior mean
+
+      Gamma[p, g] = (s + K a) / (n + K)          (a pair with n + K = 0 keeps a)
+
+  ``K = 0`` is the plain success fraction (right for noise-free trials, which are deterministic:
+  one attempt is the whole answer); ``K > 0`` shrinks few noisy attempts towards the analytic
+  score instead of towards 0 or 1.
+
+The spec's scores stay in the artifact next to the counts, so the source can be switched back
+and forth without running the trials again (``voa grasp-scores DIR --select analytic``).
+:mod:`voa_core.artifact` stores and validates the section (version, sha256, counts against the
+active matrix) and raises ``ArtifactError`` on any mismatch.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "GRASP_SOURCES",
+    "GRASP_SCORES_VERSION",
+    "MujocoScores",
+    "smoothed_scores",
+    "brier_score",
+    "calibration_table",
+]
+
+#: The sources ``model.yaml`` ``grasp_scores.source`` may name.
+GRASP_SOURCES: tuple[str, ...] = ("analytic", "mujoco")
+#: Version of the ``model.yaml`` ``grasp_scores`` section.
+GRASP_SCORES_VERSION = 1
+
+
+def smoothed_scores(
+    successes: ArrayLike, trials: ArrayLike, prior: ArrayLike, strength: float
+) -> NDArray[np.float64]:
+    """Posterior-mean success rate ``(s + K a) / (n + K)`` per cell (``a`` where ``n + K = 0``).
+
+    Parameters
+    ----------
+    successes, trials : (P, G) int
+        Successful and all attempts per pair.
+    prior : (P, G) float in [0, 1]
+        The prior mean (the spec's analytic scores).
+    strength : float
+        ``K >= 0``, the prior's weight in attempts.
+    """
+    s = np.asarray(successes, dtype=np.float64)
+    n = np.asarray(trials, dtype=np.float64)
+    a = np.asarray(prior, dtype=np.float64)
+    k = float(strength)
+    den = n + k
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(den > 0, (s + k * a) / np.where(den > 0, den, 1.0), a)
+    return np.clip(out, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class MujocoScores:
+    """MuJoCo grasp-trial counts of an artifact and how they become scores.
+
+    Attributes
+    ----------
+    successes, trials : (P, G) int64
+        Per pair; ``0 <= successes <= trials``; ``trials`` may be 0 (pair not run: the prior).
+    prior : (P, G) float64 in [0, 1]
+        The spec's (analytic) scores: the Beta prior's mean and the ``analytic`` source.
+    prior_strength : float
+        ``K >= 0`` pseudo-attempts at the prior mean.
+    params : dict
+        The trial settings (protocol, trials, noise, seed, gripper, ...), YAML-safe.
+    provenance : dict
+        Where the counts come from (date, command), YAML-safe.
+    """
+
+    successes: NDArray[np.int64]
+    trials: NDArray[np.int64]
+    prior: NDArray[np.float64]
+    prior_strength: float = 0.0
+    params: dict[str, Any] = field(default_factory=dict)
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        s = np.asarray(self.successes)
+        n = np.asarray(self.trials)
+        a = np.asarray(self.prior, dtype=np.float64)
+        if s.ndim != 2 or s.shape != n.shape or s.shape != a.shape:
+            raise ValueError(
+                f"successes {s.shape}, trials {n.shape} and prior {a.shape} must be one (P, G)"
+            )
+        for name, arr in (("successes", s), ("trials", n)):
+            if arr.dtype.kind not in "iu":
+                raise ValueError(f"{name} must be integers, got {arr.dtype}")
+        if np.any(n < 0) or np.any(s < 0) or np.any(s > n):
+            raise ValueError("need 0 <= successes <= trials in every cell")
+        if not np.all(np.isfinite(a)) or np.any(a < 0) or np.any(a > 1):
+            raise ValueError("prior scores must be in [0, 1]")
+        k = self.prior_strength
+        if isinstance(k, bool) or not (math.isfinite(float(k)) and float(k) >= 0):
+            raise ValueError(f"prior_strength must be a finite number >= 0, got {k!r}")
+        object.__setattr__(self, "successes", s.astype(np.int64))
+        object.__setattr__(self, "trials", n.astype(np.int64))
+        object.__setattr__(self, "prior", a)
+        object.__setattr__(self, "prior_strength", float(k))
+
+    def scores(self) -> NDArray[np.float64]:
+        """The ``mujoco`` source's (P, G) score matrix (:func:`smoothed_scores`)."""
+        return smoothed_scores(self.successes, self.trials, self.prior, self.prior_strength)
+
+    def for_source(self, source: str) -> NDArray[np.float64]:
+        """The score matrix of ``source`` (``analytic``: the prior; ``mujoco``: the counts')."""
+        if source not in GRASP_SOURCES:
+            raise ValueError(f"grasp score source must be one of {GRASP_SOURCES}, got {source!r}")
+        return self.prior.copy() if source == "analytic" else self.scores()
+
+
+def brier_score(forecast: ArrayLike, outcome: ArrayLike) -> tuple[float, float]:
+    """Brier score ``mean((f - y)^2)`` of forecasts against 0/1 outcomes, and that of the
+    constant forecast at the mean outcome (the reference a score must beat). NaN when empty."""
+    f = np.asarray(forecast, dtype=np.float64).reshape(-1)
+    y = np.asarray(outcome, dtype=np.float64).reshape(-1)
+    if f.shape != y.shape:
+        raise ValueError(f"forecast {f.shape} and outcome {y.shape} differ")
+    if f.size == 0:
+        return math.nan, math.nan
+    return float(np.mean((f - y) ** 2)), float(np.mean((y.mean() - y) ** 2))
+
+
+def calibration_table(
+    forecast: ArrayLike, outcome: ArrayLike, edges: ArrayLike
+) -> list[dict[str, float]]:
+    """Per forecast bin (right-open, the last closed): count, mean forecast, observed rate."""
+    f = np.asarray(forecast, dtype=np.float64).reshape(-1)
+    y = np.asarray(outcome, dtype=np.float64).reshape(-1)
+    e = np.asarray(edges, dtype=np.float64)
+    rows: list[dict[str, float]] = []
+    for i in range(len(e) - 1):
+        last = i == len(e) - 2
+        sel = (f >= e[i]) & ((f <= e[i + 1]) if last else (f < e[i + 1]))
+        n = int(sel.sum())
+        rows.append(
+            {
+                "low": float(e[i]),
+                "high": float(e[i + 1]),
+                "n": n,
+                "mean_forecast": float(f[sel].mean()) if n else math.nan,
+                "rate": float(y[sel].mean()) if n else math.nan,
+            }
+        )
+    return rows

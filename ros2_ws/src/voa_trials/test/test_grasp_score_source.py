@@ -1,0 +1,77 @@
+"""MuJoCo grasp scores of the actor's protocol (#21 item 3): ``voa grasp-scores --protocol
+actor`` attempts what ``voa trial`` attempts, and ``voa trial`` uses the scores the artifact
+states (``grasp_scores.source``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from voa_core.artifact import build_model, load_artifact, save_artifact, select_grasp_scores
+from voa_core.spec import parse_spec
+from voa_sim_bridge.cli_grasp_scores import write_grasp_scores
+from voa_sim_bridge.grasp_trials import run_trial
+from voa_sim_bridge.trial_runs import execution_setup
+from voa_trials.closed_loop import EpisodeRunner, TrialSettings
+
+pytestmark = pytest.mark.timeout(600)
+
+#: A tiny HOLDER lidar model (5 poses, 3 configurations, 2FG7: fast attempts).
+TINY: dict[str, Any] = {
+    "object": {"builtin": "endstop_holder"},
+    "drop_point": [0.5, 0.0],
+    "gripper": {"name": "onrobot_2fg7_inward"},
+    "pose_set": {"mode": "sampled", "n": 5, "seed": 3, "cov_xy": 1.0e-4},
+    "grasps": {"mode": "generated", "n_poses": 3, "per_pose": 2, "pre_grasp_margin": 0.01},
+    "grasp_scores": {"provider": "analytic", "params": {"sigma_xy": 0.01, "n_samples": 2}},
+    "sensor": {"type": "lidar", "ring": {"distance": 0.3, "height": 0.012, "n": 3}},
+}
+
+
+def test_actor_protocol_scores_are_the_closed_loops_attempts(tmp_path: Path) -> None:
+    art = tmp_path / "art"
+    save_artifact(art, build_model(parse_spec(TINY)))
+    analytic = np.asarray(load_artifact(art).grasp_scores).copy()
+    write_grasp_scores(art, trials=1, noise=0.0, protocol="actor", collision="hull")
+    m = load_artifact(art)
+    assert m.grasp_score_source == "mujoco"
+    assert m.mujoco_scores is not None
+    assert m.mujoco_scores.params["approach_distance"] == 0.10
+    assert m.mujoco_scores.params["lift_height"] == 0.15
+    runner = EpisodeRunner(
+        TrialSettings(artifact=str(art), collision="hull", policies=("no_help",))
+    )
+    try:
+        # voa trial's actor and helper use the matrix the artifact states
+        np.testing.assert_array_equal(runner.gamma, m.grasp_scores)
+        np.testing.assert_array_equal(runner.actor.grasp_scores, m.grasp_scores)
+        # the scores' attempt is the closed loop's: same gripper, opening, approach, lift,
+        # contact geometry and object (the ideal twin's object is the artifact's mesh)
+        tm, prm = execution_setup(m, collision="hull")
+        assert prm == runner.trial_params
+        assert tm.token == runner.trial_model.token
+        np.testing.assert_allclose(tm.widths, runner.trial_model.widths)
+        # noise-free attempts are deterministic: the stored outcome is the closed loop's
+        poses = m.pose_set.as_array()
+        for p in range(m.n_poses):
+            for g in range(m.n_grasps):
+                out = run_trial(
+                    runner.trial_model,
+                    poses[p],
+                    runner.trial_model.grasps[g],
+                    float(runner.trial_model.widths[g]),
+                    runner.trial_params,
+                )
+                assert out.success == bool(m.mujoco_scores.successes[p, g]), (p, g)
+    finally:
+        runner.close()
+    assert m.mujoco_scores.successes.sum() > 0  # the tiny model has grasps that work
+    select_grasp_scores(art, "analytic")
+    back = EpisodeRunner(TrialSettings(artifact=str(art), collision="hull", policies=("no_help",)))
+    try:
+        np.testing.assert_array_equal(back.gamma, analytic)
+    finally:
+        back.close()
