@@ -43,7 +43,8 @@ def summary(model: Any) -> str:
         f"drop point {np.round(model.poi[:2], 3).tolist()} m",
         f"  grasps G={model.n_grasps} with {model.gripper.name}, widths "
         f"{np.round(model.grasps.widths, 3).tolist()} m",
-        f"  grasp scores ({model.grasp_provider.get('provider', '?')}): mean "
+        f"  grasp scores (source {model.grasp_score_source}; spec provider "
+        f"{model.grasp_provider.get('provider', '?')}): mean "
         f"{float(np.mean(model.grasp_scores)):.3f}, best expected "
         f"{float(np.max(np.asarray(model.pose_set.weights) @ model.grasp_scores)):.3f}",
         f"  sensor configurations X={model.n_configs}",

@@ -75,3 +75,29 @@ def test_actor_protocol_scores_are_the_closed_loops_attempts(tmp_path: Path) -> 
         np.testing.assert_array_equal(back.gamma, analytic)
     finally:
         back.close()
+
+
+def test_trial_report_scores_both_sources_on_the_same_attempts() -> None:
+    from types import SimpleNamespace
+
+    from voa_core.grasp_source import MujocoScores
+    from voa_trials.cli_trial import _brier_by_source
+    from voa_trials.closed_loop import EpisodeResult
+
+    ms = MujocoScores(
+        successes=np.array([[1, 0], [0, 1]]),
+        trials=np.array([[1, 1], [1, 1]]),
+        prior=np.array([[0.5, 0.25], [1.0, 0.0]]),
+    )
+    # (nearest pose, attempts (grasp, success, score)); an attempt off the pose set is left out
+    eps = [(0, [(0, True), (1, False)]), (1, [(1, True)]), (-1, [(0, True)])]
+    results = [
+        EpisodeResult(
+            i, 0, (0.0,) * 4, t, True, 0, 0.0, False, {}, tuple((g, ok, 0.0) for g, ok in att), 0.0
+        )
+        for i, (t, att) in enumerate(eps)
+    ]
+    got = _brier_by_source(results, SimpleNamespace(mujoco_scores=ms))
+    assert got["mujoco"]["brier"] == 0.0 and got["mujoco"]["n"] == 3
+    assert got["analytic"]["brier"] == pytest.approx((0.25 + 0.0625 + 1.0) / 3)
+    assert _brier_by_source(results, SimpleNamespace(mujoco_scores=None)) == {}

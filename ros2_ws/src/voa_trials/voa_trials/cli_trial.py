@@ -275,12 +275,32 @@ def _run_record(
         "view_search": [search_summary(results, p) for p in SEARCH_POLICIES if p in present],
         "calibration": _calibration(results),
         "brier": _brier(results),
+        "brier_by_source": _brier_by_source(results, model),
         "drops": {
             "not_settled": int(sum(not r.settled for r in results)),
             "off_pose_set": int(sum(r.nearest_pose < 0 for r in results)),
         },
         "episodes": [_episode_json(r) for r in results],
     }
+
+
+def _brier_by_source(results: Sequence[Any], model: Any) -> dict[str, dict[str, float]]:
+    """The Brier score of every score source the artifact holds (``analytic``, ``mujoco``) over
+    the same attempted grasps: each attempt's ``Gamma[t, g]`` under that source."""
+    ms = getattr(model, "mujoco_scores", None)
+    if ms is None:
+        return {}
+    from voa_core.grasp_source import GRASP_SOURCES, brier_score
+
+    att = [(r.nearest_pose, g, ok) for r in results for g, ok, _ in r.attempts]
+    att = [a for a in att if a[0] >= 0]
+    out: dict[str, dict[str, float]] = {}
+    for src in GRASP_SOURCES:
+        gamma = ms.for_source(src)
+        f = [gamma[t, g] for t, g, _ in att]
+        b, ref = brier_score(f, [float(ok) for _, _, ok in att])
+        out[src] = {"brier": b, "reference": ref, "n": len(att)}
+    return out
 
 
 def _episode_json(r: Any) -> dict[str, Any]:
@@ -449,6 +469,8 @@ def _run_md(run: dict[str, Any]) -> list[str]:
             f"{b['n']} attempts (a constant forecast at the mean success: "
             f"{_num(b['reference'])}).",
         ]
+    for src, v in (run.get("brier_by_source") or {}).items():
+        lines.append(f"- the artifact's {src} scores on the same attempts: {_num(v['brier'])}")
     return lines + [""]
 
 
