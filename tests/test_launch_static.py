@@ -1,7 +1,8 @@
 """Static checks of the launch files (launch/launch_ros are not installable on CI machines).
 
 Every node a launch file starts must exist as a console script of its package, pointing at a
-module with ``main()``, every parameter its YAML files set must be declared by that node, the
+module with ``main()``, every parameter its YAML files set must be declared by that node (in
+its parameter table, nested keys included), the
 parameter files of every object resolve, a missing one (or a missing artifact) is an error, and
 the simulated gripper's TCP in the sim files is the simulator's own.
 """
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import ast
 import configparser
+import importlib
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -86,7 +88,8 @@ def test_every_launched_node_exists_and_takes_its_parameters(launch_file: str) -
             continue  # not ours (rviz2): declared as an exec_depend, checked below
         scripts = _console_scripts(n["package"])
         assert n["executable"] in scripts, f"{n['package']} has no executable {n['executable']}"
-        by_name[n["name"]] = _module_source(scripts[n["executable"]])
+        _module_source(scripts[n["executable"]])  # the module exists and has main()
+        by_name[n["name"]] = scripts[n["executable"]]
     yamls = [BRINGUP / "config" / ("sim.yaml" if "sim" in launch_file else "lab.yaml")]
     yamls += [BRINGUP / "config" / "objects" / f"{o}_{s}.yaml" for o in OBJECTS for s in SENSORS]
     if "sim" in launch_file:
@@ -96,11 +99,28 @@ def test_every_launched_node_exists_and_takes_its_parameters(launch_file: str) -
             node_name = key.removeprefix("/**/")
             if node_name not in by_name:
                 continue  # e.g. depth_camera settings when the lidar is launched
-            source = by_name[node_name]
-            declared = set(DECLARED.findall(source)) | set(DECLARED_GROUP.findall(source))
-            declared |= IMPLICIT
-            unknown = set(body["ros__parameters"]) - declared
+            target = by_name[node_name]
+            table = getattr(importlib.import_module(target.split(":")[0]), "PARAMETERS", None)
+            if table is None:  # a node that does not declare from a table (yet)
+                source = _module_source(target)
+                declared = set(DECLARED.findall(source)) | set(DECLARED_GROUP.findall(source))
+                keys = set(body["ros__parameters"])
+            else:  # the names rcl makes of the file's (nested) keys, against the node's table
+                declared = {spec.name for spec in table}
+                keys = set(_flat_keys(body["ros__parameters"]))
+            unknown = keys - declared - IMPLICIT
             assert not unknown, f"{y.name}: {node_name} does not declare {sorted(unknown)}"
+
+
+def _flat_keys(mapping: dict, prefix: str = "") -> list[str]:
+    """Parameter names of a ``ros__parameters`` mapping: nested keys joined by dots (rcl)."""
+    keys = []
+    for key, value in mapping.items():
+        if isinstance(value, dict):
+            keys += _flat_keys(value, f"{prefix}{key}.")
+        else:
+            keys.append(f"{prefix}{key}")
+    return keys
 
 
 @pytest.mark.parametrize("launch_file", ["sim.launch.py", "lab.launch.py"])
@@ -122,12 +142,24 @@ def _respawned(path: Path) -> dict[str, bool]:
     return out
 
 
-def test_the_lab_sensor_drivers_are_respawned_and_the_recorder_is_not() -> None:
-    """A driver whose reader thread died exits with code 2 and is started again; a recorder
-    that stopped on a full disk must not start a new bag by itself."""
-    respawned = _respawned(BRINGUP / "launch" / "lab.launch.py")
+def test_the_lab_sensor_drivers_are_respawned_and_the_recorder_by_its_respawner() -> None:
+    """A driver whose reader thread died exits with code 2 and is started again; the recorder
+    not by launch's ``respawn`` (the same command: the same bag, and on a full disk too) but by
+    ``voa_bringup.recorder_respawn``: a new bag, none after a full disk (exit code 3; its
+    behaviour under the real launch: tests/test_recorder_respawn.py)."""
+    path = BRINGUP / "launch" / "lab.launch.py"
+    respawned = _respawned(path)
     assert respawned["lds01_driver"] and respawned["depth_camera"]
     assert not respawned["recorder"]
+    calls = [
+        c
+        for c in ast.walk(ast.parse(path.read_text()))
+        if isinstance(c, ast.Call) and getattr(c.func, "id", None) == "RecorderRespawner"
+    ]
+    assert len(calls) == 1 and [getattr(a, "id", None) for a in calls[0].args] == [
+        "bag",
+        "make_recorder",
+    ]
 
 
 def test_the_lab_launch_needs_no_simulator() -> None:

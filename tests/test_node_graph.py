@@ -244,7 +244,7 @@ def test_actor_refuses_a_motion_speed_outside_the_limits(mug_artifact, name, val
     )
     run = subprocess.run(argv, capture_output=True, text=True, timeout=60)
     assert run.returncode != 0
-    assert f"parameter {name} must be in (0, " in run.stdout + run.stderr
+    assert f"parameter {name} must be in (0" in run.stdout + run.stderr
 
 
 def test_actor_holds_a_decision_that_arrives_before_its_episode(

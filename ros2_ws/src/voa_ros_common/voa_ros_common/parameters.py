@@ -204,7 +204,7 @@ class ParameterSpec:
         )
         problem = self.problem(default)
         if problem:
-            raise ValueError(f"parameter {self.name}: default {problem}")
+            raise ValueError(f"parameter {self.name}: the default {problem}")
 
     @property
     def ros_type(self) -> Parameter.Type:
@@ -239,17 +239,18 @@ class ParameterSpec:
         )
 
     def problem(self, value: Any) -> str:
-        """Why ``value`` (already coerced) is refused: '' when it passes range, choices and
-        length."""
+        """Why ``value`` (already coerced) is refused, as ``must ..., got ...``; '' when it
+        passes range, choices and length."""
         items = list(value) if self.type in _ELEMENT_TYPES else [value]
         if self.length is not None and len(items) != self.length:
-            return f"{_format_value(value)} has {len(items)} elements, expected {self.length}"
+            return f"must have {self.length} elements, got {len(items)}: {_format_value(value)}"
+        each = "every element " if self.type in _ELEMENT_TYPES else ""
         for item in items:
             if self.range is not None and not self.range.contains(item):
                 unit = f" {self.unit}" if self.unit else ""
-                return f"{_format_value(item)}{unit} is outside {self.range}"
+                return f"{each}must be in {self.range}, got {_format_value(item)}{unit}"
             if self.choices and item not in self.choices:
-                return f"{item!r} is not one of {', '.join(self.choices)}"
+                return f"{each}must be one of {', '.join(self.choices)}, got {item!r}"
         return ""
 
     def descriptor(self) -> ParameterDescriptor:
@@ -386,7 +387,7 @@ def declare_parameters(node: Node, specs: Sequence[ParameterSpec]) -> dict[str, 
         value = list(value) if isinstance(value, tuple | list) else value
         problem = spec.problem(value)
         if problem:
-            problems.append(f"parameter {spec.name}: {problem}")
+            problems.append(f"parameter {spec.name} {problem}")
         values[spec.name] = value
     if problems:
         raise ParameterError(f"node {node.get_name()}: " + "; ".join(problems))

@@ -22,7 +22,6 @@ import sys
 import threading
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import Header
@@ -32,6 +31,7 @@ from voa_core.artifact import load_artifact
 from voa_interfaces.msg import TruePose
 from voa_interfaces.srv import PlaceSensor
 from voa_ros_common.node_runner import run_node
+from voa_ros_common.parameters import ParameterSpec, above, at_least, declare_parameters
 from voa_ros_common.qos import QOS_RELIABLE, QOS_SENSOR
 from voa_sim_bridge.sensor_messages import depth_messages, scan_message
 
@@ -46,28 +46,40 @@ FAULTS = (
 )
 
 
-def _desc(text: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text)
+#: The stand-in's parameters (docs/parameters.md is generated from this table).
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("artifact_dir", str, "", description="object-model artifact folder; required"),
+    ParameterSpec("true_pose_index", int, 0, "", at_least(0), "true pose (pose-set index)"),
+    ParameterSpec(
+        "initial_config", int, -1, "", at_least(-1), "configuration before any placement; -1 none"
+    ),
+    ParameterSpec("rate", float, 5.0, "Hz", above(0.0), "publish rate"),
+    ParameterSpec("noise_std", float, 0.0, "m", at_least(0.0), "range noise std"),
+    ParameterSpec("frame_id", str, names.LASER_FRAME, description="frame of the published scan"),
+    ParameterSpec("seed", int, 0, description="noise seed"),
+    ParameterSpec(
+        "fault", str, "none", description="inject a fault into the scans", choices=FAULTS
+    ),
+    ParameterSpec(
+        "fault_scans", int, 2, "", at_least(0), "scans hit by unmeasured_after_placement"
+    ),
+)
 
 
 class PredictedSensorNode(Node):
     def __init__(self) -> None:
         super().__init__(names.PREDICTED_SENSOR_NODE)
-        p = self.declare_parameter
-        self.model = load_artifact(p("artifact_dir", "", _desc("artifact folder")).value)
-        self.true_index = int(p("true_pose_index", 0, _desc("true pose (pose-set index)")).value)
-        self.config = int(p("initial_config", -1, _desc("config before any placement")).value)
-        rate = float(p("rate", 5.0, _desc("publish rate (Hz)")).value)
-        self.noise_std = float(p("noise_std", 0.0, _desc("range noise std (m)")).value)
-        self.frame_id = p("frame_id", names.LASER_FRAME, _desc("frame of the published scan")).value
-        seed = int(p("seed", 0, _desc("noise seed")).value)
-        self.fault = p("fault", "none", _desc(f"inject a fault: {', '.join(FAULTS)}")).value
-        self.fault_scans = int(
-            p("fault_scans", 2, _desc("scans hit by unmeasured_after_placement")).value
-        )
+        v = declare_parameters(self, PARAMETERS)
+        self.true_index = v["true_pose_index"]
+        self.config = v["initial_config"]
+        rate = v["rate"]
+        self.noise_std = v["noise_std"]
+        self.frame_id = v["frame_id"]
+        seed = v["seed"]
+        self.fault = v["fault"]
+        self.fault_scans = v["fault_scans"]
         self._since_placement = 0
-        if self.fault not in FAULTS:
-            raise ValueError(f"fault must be one of {FAULTS}, got {self.fault!r}")
+        self.model = load_artifact(v["artifact_dir"])
         if not 0 <= self.true_index < self.model.n_poses:
             raise ValueError(f"true_pose_index {self.true_index} not in [0, {self.model.n_poses})")
         self._rng = np.random.default_rng(seed)

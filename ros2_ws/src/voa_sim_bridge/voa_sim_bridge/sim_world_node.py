@@ -34,7 +34,6 @@ import threading
 from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
@@ -48,6 +47,7 @@ from voa_interfaces.msg import Episode, TruePose
 from voa_interfaces.srv import PlaceSensor
 from voa_ros_common.conversions import matrix_to_pose_msg, mesh_marker, pose_msg_to_matrix
 from voa_ros_common.node_runner import run_node
+from voa_ros_common.parameters import ParameterSpec, above, at_least, between, declare_parameters
 from voa_ros_common.qos import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR
 from voa_sim_bridge import DEFAULT_DROP_HEIGHT_M, DEFAULT_OBJECT_MASS_KG
 from voa_sim_bridge.artifact_world import (
@@ -64,6 +64,7 @@ from voa_sim_bridge.sensor_messages import depth_messages, scan_message
 from voa_sim_bridge.sim_sensors import LidarParams, SimDepthCamera, SimLidar
 from voa_sim_bridge.twin_imperfections import (
     DEFAULT_PROFILE,
+    PROFILES,
     STREAM_READING,
     STREAM_SENSOR_PLACEMENT,
     SessionDraw,
@@ -83,8 +84,76 @@ LOOPBACK = ("127.0.0.1", "localhost")
 TRUE_POSE_MARKER_NS = "true_pose"
 
 
-def _desc(text: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text)
+#: Server ports: 0 lets the system choose one.
+_PORT = between(0, 65535)
+
+#: The simulator's parameters (docs/parameters.md is generated from this table).
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("artifact_dir", str, "", description="object-model artifact folder; required"),
+    ParameterSpec(
+        "controller_host",
+        str,
+        "127.0.0.1",
+        description="bind address of the simulated controller and 2FG7 (loopback only)",
+        choices=LOOPBACK,
+    ),
+    ParameterSpec("script_port", int, 30002, "", _PORT, "URScript port"),
+    ParameterSpec("rtde_port", int, 30004, "", _PORT, "RTDE port"),
+    ParameterSpec("dashboard_port", int, 29999, "", _PORT, "dashboard port"),
+    ParameterSpec(
+        "extra_script_ports",
+        list[int],
+        (0,),
+        "",
+        _PORT,
+        "more URScript ports, e.g. [30001, 30003] (0 = none; ur_rtde uploads to 30003)",
+    ),
+    ParameterSpec("gripper_port", int, 41414, "", _PORT, "2FG7 XML-RPC port"),
+    ParameterSpec("lidar_rate", float, 5.0, "Hz", above(0.0), "scan rate"),
+    ParameterSpec(
+        "lidar_noise_std", float, 0.0, "m", at_least(0.0), "range noise std on top of the profile"
+    ),
+    ParameterSpec("depth_noise_std", float, 0.0, "m", at_least(0.0), "depth noise std"),
+    ParameterSpec(
+        "arm_base",
+        list[float],
+        DEFAULT_ACTOR_BASE_IN_WORLD,
+        "m, rad",
+        description="actor base x, y, z, yaw in world",
+        length=4,
+    ),
+    ParameterSpec(
+        "home_q", list[float], UR5E_HOME_Q, "rad", description="initial joints", length=6
+    ),
+    ParameterSpec("object_mass", float, DEFAULT_OBJECT_MASS_KG, "kg", above(0.0), "object mass"),
+    ParameterSpec(
+        "collision", str, "auto", description="object contacts", choices=("auto", "hull", "coacd")
+    ),
+    ParameterSpec(
+        "drop_mode",
+        str,
+        "prior",
+        description="prior: release in a pose drawn from the artifact's drop prior; random: "
+        "release with a uniformly random orientation",
+        choices=("prior", "random"),
+    ),
+    ParameterSpec(
+        "inject_protective_stop_after",
+        float,
+        0.0,
+        "s",
+        at_least(0.0),
+        "fault injection: protective stop after this much arm motion; 0 = off",
+    ),
+    ParameterSpec("seed", int, 0, description="sensor noise seed"),
+    ParameterSpec(
+        "twin_profile",
+        str,
+        DEFAULT_PROFILE,
+        description="the twin's imperfections: ideal, lab (the paper's lab errors), datasheet",
+        choices=tuple(PROFILES),
+    ),
+)
 
 
 class SimWorldNode(Node):
@@ -92,78 +161,25 @@ class SimWorldNode(Node):
 
     def __init__(self) -> None:
         super().__init__(names.SIM_WORLD_NODE)
-        p = self.declare_parameter
-        path = p("artifact_dir", "", _desc("object-model artifact folder")).value
-        host = p("controller_host", "127.0.0.1", _desc("bind address (loopback only)")).value
-        script_port = int(p("script_port", 30002, _desc("URScript port")).value)
-        rtde_port = int(p("rtde_port", 30004, _desc("RTDE port")).value)
-        dashboard_port = int(p("dashboard_port", 29999, _desc("dashboard port")).value)
+        v = declare_parameters(self, PARAMETERS)
+        path, host = v["artifact_dir"], v["controller_host"]
+        script_port, rtde_port = v["script_port"], v["rtde_port"]
+        dashboard_port, gripper_port = v["dashboard_port"], v["gripper_port"]
         # More URScript ports (the controller's 30001 and 30003 take programs too; ur_rtde's
         # control interface uploads to 30003): an execution: ur_rtde actor needs [30003].
-        extra_script_ports = [
-            int(x)
-            for x in p(
-                "extra_script_ports",
-                [0],
-                ParameterDescriptor(
-                    description="more URScript ports, e.g. [30001, 30003] (0 = none)",
-                    type=ParameterType.PARAMETER_INTEGER_ARRAY,
-                ),
-            ).value
-            if int(x) > 0
-        ]
-        gripper_port = int(p("gripper_port", 41414, _desc("2FG7 XML-RPC port")).value)
-        self.lidar_rate = float(p("lidar_rate", 5.0, _desc("scan rate (Hz)")).value)
-        noise = float(p("lidar_noise_std", 0.0, _desc("range noise std (m)")).value)
-        depth_noise = float(p("depth_noise_std", 0.0, _desc("depth noise std (m)")).value)
-        base = [
-            float(v)
-            for v in p(
-                "arm_base",
-                list(DEFAULT_ACTOR_BASE_IN_WORLD),
-                _desc("actor base x, y, z (m), yaw (rad) in world"),
-            ).value
-        ]
-        home = [
-            float(v)
-            for v in p(
-                "home_q",
-                list(UR5E_HOME_Q),
-                _desc("initial joints (rad)"),
-            ).value
-        ]
-        self.object_mass = float(
-            p("object_mass", DEFAULT_OBJECT_MASS_KG, _desc("object mass (kg)")).value
-        )
-        collision_mode = p("collision", "auto", _desc("object contacts: auto, hull, coacd")).value
-        self.drop_mode = p(
-            "drop_mode",
-            "prior",
-            _desc(
-                "prior: release in a pose drawn from the artifact's drop prior; random: release "
-                "with a uniformly random orientation"
-            ),
-        ).value
-        if self.drop_mode not in ("prior", "random"):
-            raise ValueError(f"drop_mode must be prior or random, got {self.drop_mode!r}")
-        self.pstop_after = float(
-            p(
-                "inject_protective_stop_after",
-                0.0,
-                _desc("fault injection: protective stop after this much arm motion (s); 0 = off"),
-            ).value
-        )
+        extra_script_ports = [x for x in v["extra_script_ports"] if x > 0]
+        self.lidar_rate = v["lidar_rate"]
+        noise, depth_noise = v["lidar_noise_std"], v["depth_noise_std"]
+        base, home = v["arm_base"], v["home_q"]
+        self.object_mass = v["object_mass"]
+        collision_mode = v["collision"]
+        self.drop_mode = v["drop_mode"]
+        self.pstop_after = v["inject_protective_stop_after"]
         self._moving_time = 0.0
         self._pstop_fired = False
         self._log_seen = 0
-        seed = int(p("seed", 0, _desc("sensor noise seed")).value)
-        self.profile = get_profile(
-            p(
-                "twin_profile",
-                DEFAULT_PROFILE,
-                _desc("the twin's imperfections: ideal, lab (the paper's lab errors), datasheet"),
-            ).value
-        )
+        seed = v["seed"]
+        self.profile = get_profile(v["twin_profile"])
         if host not in LOOPBACK:
             raise ValueError(f"the simulated controller binds loopback only, got {host!r}")
         if not path:
