@@ -9,7 +9,10 @@ default on purpose. ``execution:=dry_run`` plans and checks every grasp and send
 arm or the gripper (``ur``, the default, executes). The bag is a new folder
 ``<data_dir>/<UTC time>_<object>_<sensor>`` for every launch (``bag:=`` names one; an existing
 one stops the launch before any node starts), and ``<data_dir>/session.yaml`` tells the
-operator's ``voa lab`` commands what runs. The node parameters are the files of
+operator's ``voa lab`` commands what runs. A recorder that exits for any reason but a full disk
+is started again into a new bag ``<bag>_r2``, ``_r3``, ... next to it (the session's ``bag`` and
+``bags`` follow; ``voa_bringup.recorder_respawn``); a full disk stops the recording. The node
+parameters are the files of
 ``voa_bringup.params.parameter_files("lab", ..., gripper=<the artifact's gripper>)``: the
 actor's TCP is the one of the 2FG7 finger mounting the artifact was built for
 (``config/grippers/``). A missing parameter file or artifact, or an artifact built for a
@@ -38,6 +41,7 @@ from voa_bringup.params import (
     node_parameters,
     parameter_files,
 )
+from voa_bringup.recorder_respawn import RecorderRespawner
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD
 
 #: Seconds before a sensor driver that exited is started again (the device may be replugging).
@@ -138,6 +142,8 @@ def _nodes(context, *_args, **_kwargs):
             **lab_info,
             "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "bag": str(bag) if record else "",
+            "bags": [str(bag)] if record else [],
+            "recorder": "recording" if record else "off (record:=false)",
             "namespace": namespace,
             "robot_ip": robot["robot_host"],
             "gripper_ip": robot["gripper_host"],
@@ -173,6 +179,22 @@ def _nodes(context, *_args, **_kwargs):
             output="screen",
         )
     )
+    # The recorder is started again into a new bag (<bag>_r2, _r3, ...) when it exits for any
+    # reason but a full disk (exit code 3; voa_bringup.recorder_respawn). Its namespace is given
+    # absolute: a respawned recorder starts from an event handler, outside the namespace group.
+    recorder_ns = f"/{namespace.strip('/')}" if namespace.strip("/") else None
+
+    def make_recorder(bag_path, generation):
+        return Node(
+            package="voa_recording",
+            executable="recorder",
+            name="voa_recorder",
+            namespace=recorder_ns,
+            parameters=[{"output": str(bag_path), "lab_info": yaml.safe_dump(lab_info)}],
+            output="screen",
+        )
+
+    recorder = RecorderRespawner(bag, make_recorder, data_dir=data_dir).actions() if record else []
     nodes = [
         sensor_node,
         Node(
@@ -189,14 +211,7 @@ def _nodes(context, *_args, **_kwargs):
             parameters=[node_parameters(files, "voa_actor"), {"artifact_dir": artifact}, robot],
             output="screen",
         ),
-        Node(
-            package="voa_recording",
-            executable="recorder",
-            name="voa_recorder",
-            parameters=[{"output": str(bag), "lab_info": yaml.safe_dump(lab_info)}],
-            condition=IfCondition(LaunchConfiguration("record")),
-            output="screen",
-        ),
+        *recorder,
         Node(
             package="rviz2",
             executable="rviz2",
