@@ -54,6 +54,7 @@ __all__ = [
     "SCAN_TOPIC",
     "SENSOR_ARRIVED_TOPIC",
     "SENSOR_CHOICE_TOPIC",
+    "SENSOR_GOAL_MARKER_TOPIC",
     "SENSOR_GOAL_TOPIC",
     "SENSOR_PLACED_SERVICE",
     "SIM_NAMESPACE",
@@ -93,6 +94,9 @@ ACTOR_BELIEF_TOPIC = f"{VOA_NAMESPACE}/actor_belief"
 SENSOR_CHOICE_TOPIC = f"{VOA_NAMESPACE}/sensor_choice"
 #: ``geometry_msgs/PoseStamped``: where the helper sends its sensor (frame :data:`WORLD_FRAME`).
 SENSOR_GOAL_TOPIC = f"{VOA_NAMESPACE}/sensor_goal"
+#: ``visualization_msgs/MarkerArray`` (latched): where the manual mover asks the operator to
+#: put the sensor (the pose of a configuration or of a searched view, issue #23).
+SENSOR_GOAL_MARKER_TOPIC = f"{VOA_NAMESPACE}/sensor_goal_marker"
 #: ``geometry_msgs/PoseStamped``: the mobile base reports the pose it reached.
 SENSOR_ARRIVED_TOPIC = f"{VOA_NAMESPACE}/sensor_arrived"
 #: ``voa_interfaces/Assistance``: the helper's observation for the actor.

@@ -20,6 +20,14 @@ class _Logger:
         self.lines.append(text)
 
 
+class _Publisher:
+    def __init__(self) -> None:
+        self.sent: list[Any] = []
+
+    def publish(self, msg: Any) -> None:
+        self.sent.append(msg)
+
+
 class _Node:
     def __init__(self) -> None:
         self.logger = _Logger()
@@ -27,6 +35,14 @@ class _Node:
 
     def create_service(self, srv: Any, name: str, cb: Any) -> None:
         self.services.append((srv, name))
+
+    def create_publisher(self, msg_type: Any, topic: str, qos: Any) -> Any:
+        return _Publisher()
+
+    def get_clock(self) -> Any:
+        from rclpy.clock import Clock, ClockType
+
+        return Clock(clock_type=ClockType.SYSTEM_TIME)
 
     def get_logger(self) -> _Logger:
         return self.logger

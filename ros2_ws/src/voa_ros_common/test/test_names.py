@@ -74,6 +74,7 @@ VALUES = {
     "ACTOR_BELIEF_TOPIC": "voa/actor_belief",
     "SENSOR_CHOICE_TOPIC": "voa/sensor_choice",
     "SENSOR_GOAL_TOPIC": "voa/sensor_goal",
+    "SENSOR_GOAL_MARKER_TOPIC": "voa/sensor_goal_marker",
     "SENSOR_ARRIVED_TOPIC": "voa/sensor_arrived",
     "ASSISTANCE_TOPIC": "voa/assistance",
     "DATASET_INFO_TOPIC": "voa/dataset/info",
