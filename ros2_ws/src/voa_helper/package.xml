@@ -21,6 +21,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <test_depend>voa_sim_bridge</test_depend>
   <test_depend>diagnostic_msgs</test_depend>
+  <test_depend>rosgraph_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

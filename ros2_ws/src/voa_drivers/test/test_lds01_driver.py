@@ -287,23 +287,39 @@ def test_bad_arguments() -> None:
             drv.read(timeout=-1.0)
 
 
-def test_loop_transport_and_monotonic_corrected_clock() -> None:
-    """Same stream on pyserial's loop:// transport; stamps follow the injected wall anchor."""
+#: s from the first beam of a revolution to the arrival of its last byte, all 60 packets in one
+#: chunk at 300 rpm: 60 * 42 bytes at 10 / 230400 s, plus the 5 beams after beam 0 in packet 0.
+FIRST_BEAM_TO_LAST_BYTE_S = 60 * 42 * 10 / 230400 + 5 * 60 / (300 * 360)
+
+
+def test_loop_transport_and_stamps_following_a_wall_clock_step() -> None:
+    """Same stream on pyserial's loop:// transport. The stamp is the first beam's time on the
+    stamp clock read when the scan completes, so after a step of that clock (an NTP step, the
+    ROS clock of the node) the next scans follow the new time, forward and back (#22)."""
     ports: list = []
 
     def factory(url: str, **kw):
         ports.append(serial.serial_for_url(url, **kw))
         return ports[-1]
 
+    wall = [1.0e9]
     ranges = _ranges(4)
-    with Lds01Driver("loop://", serial_factory=factory, wall_clock=lambda: 1.0e9) as drv:
+    with Lds01Driver("loop://", serial_factory=factory, wall_clock=lambda: wall[0]) as drv:
         (loop,) = ports
-        loop.write(packets_for_revolution(300.0, ranges))  # the loop holds 4096 bytes
-        (s1,) = _read_scans(drv, 1)
-        loop.write(packets_for_revolution(300.0, ranges))
-        (s2,) = _read_scans(drv, 1)
-        np.testing.assert_allclose(s1.ranges, ranges[::-1] * 1e-3, rtol=1e-6)
-        assert 1.0e9 - 1.0 < s1.stamp <= s2.stamp < 1.0e9 + 60.0
+        stamps = []
+        for step in (0.0, 3600.0, -7200.0):  # the clock stepped 1 h forward, then 2 h back
+            wall[0] += step
+            loop.write(packets_for_revolution(300.0, ranges))  # the loop holds 4096 bytes
+            (scan,) = _read_scans(drv, 1)
+            np.testing.assert_allclose(scan.ranges, ranges[::-1] * 1e-3, rtol=1e-6)
+            assert scan.scan_time == pytest.approx(0.2)
+            stamps.append(scan.stamp)
+            # the first beam, ~0.11 s before the last byte arrived, on the clock as it is now
+            age = wall[0] - scan.stamp
+            assert FIRST_BEAM_TO_LAST_BYTE_S - 1e-3 < age < FIRST_BEAM_TO_LAST_BYTE_S + 0.1, age
+        assert drv.now() == wall[0]
+        assert stamps[1] - stamps[0] == pytest.approx(3600.0, abs=0.1)
+        assert stamps[2] - stamps[1] == pytest.approx(-7200.0, abs=0.1)
         assert drv.stats().rejects["garbage"] == 1  # the looped-back motor start byte
 
 

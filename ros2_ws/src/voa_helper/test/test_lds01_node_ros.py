@@ -251,3 +251,77 @@ def test_diagnostics_report_rpm_packets_and_missing_packets(context, pty_pair, t
     missing = int(st["missing_packets"])
     assert missing % 2 == 0 and 2 <= missing <= 2 * int(st["revolutions_incomplete"])
     assert int(st["scans_published"]) >= 1 and float(st["seconds_since_last_scan"]) >= 0.0
+
+
+def test_stamps_are_the_first_beam_on_the_nodes_ros_clock_after_a_step(
+    context, pty_pair, tmp_path: Path
+) -> None:
+    """header.stamp comes from the node's ROS clock, read per scan (#22): with sim time, a step
+    of /clock (as an NTP step of the system clock) moves the next scans' stamps with it."""
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    master, slave = pty_pair
+    link = tmp_path / "ttyLDS"
+    link.symlink_to(os.ttyname(slave))
+    rev = packets_for_revolution(300.0, np.full(360, 1000))
+    stop = threading.Event()
+
+    def feed() -> None:
+        while not stop.is_set():
+            _, w, _ = select.select([], [master], [], 0.2)
+            if not w:
+                continue
+            try:
+                os.write(master, rev)
+            except OSError:
+                return
+            time.sleep(0.05)
+
+    node = Lds01Node(
+        context=context,
+        parameter_overrides=[
+            Parameter("port", value=str(link)),
+            Parameter("topic", value="test_scan"),
+            Parameter("use_sim_time", value=True),
+        ],
+    )
+    probe = rclpy.create_node("probe", context=context)
+    got: list[LaserScan] = []
+    probe.create_subscription(LaserScan, "test_scan", got.append, QOS_SENSOR)
+    clock = probe.create_publisher(Clock, "/clock", 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(probe)
+    feeder = threading.Thread(target=feed, daemon=True)
+
+    def stamps_near(t: float) -> None:
+        """Publish /clock = t until a scan stamped within 1 s before t arrives."""
+        deadline = time.monotonic() + TIMEOUT_SCAN_MSG_S
+        while True:
+            clock.publish(Clock(clock=Time(sec=int(t), nanosec=0)))
+            executor.spin_once(timeout_sec=0.05)
+            stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got]
+            if any(t - 1.0 < s <= t for s in stamps):
+                return
+            assert time.monotonic() < deadline, f"no scan stamped near {t}: {stamps[-5:]}"
+
+    try:
+        deadline = time.monotonic() + TIMEOUT_SCAN_MSG_S
+        while node.get_clock().now().nanoseconds == 0:  # the node's clock runs on /clock
+            assert time.monotonic() < deadline, "the node never received /clock"
+            clock.publish(Clock(clock=Time(sec=1000, nanosec=0)))
+            executor.spin_once(timeout_sec=0.05)
+        feeder.start()
+        stamps_near(1000.0)
+        got.clear()
+        stamps_near(5000.0)  # the ROS clock stepped 4000 s forward
+        got.clear()
+        stamps_near(2000.0)  # and back
+        assert node.reader.failure is None and node.scans_unstamped == 0
+    finally:
+        stop.set()
+        feeder.join(timeout=2.0)
+        executor.shutdown()
+        node.destroy_node()
+        probe.destroy_node()

@@ -3,9 +3,11 @@
 ``ros2 run voa_helper lds01_driver --ros-args -p port:=/dev/ttyUSB0 -p frame_id:=laser``
 
 A thin adapter around :class:`voa_drivers.lds01.Lds01Driver`: a reader thread calls
-``driver.read()`` and publishes each revolution with sensor QoS (BEST_EFFORT). Angles and beam
-order are the official ``hls_lfcd_lds_driver``'s; range values follow REP 117 (+inf for no
-return, where the official driver publishes 0.0). See :mod:`voa_drivers.lds01.scan`.
+``driver.read()`` and publishes each revolution with sensor QoS (BEST_EFFORT). ``header.stamp``
+is the time of the revolution's first beam on the node's ROS clock, mapped from the driver's
+monotonic arrival times when the scan completes (so it follows a step of the system clock).
+Angles and beam order are the official ``hls_lfcd_lds_driver``'s; range values follow REP 117
+(+inf for no return, where the official driver publishes 0.0). See :mod:`voa_drivers.lds01.scan`.
 
 The driver itself rides out a lost port (it reopens it with backoff). Anything else that ends
 the reader thread (an unexpected error of the driver or of the serial layer) is logged as an
@@ -17,8 +19,9 @@ Diagnostics: ``/diagnostics`` every second, status ``"lds01_driver: LDS-01"`` (h
 port): the driver state (OK streaming; WARN connected without data, no data, disconnected;
 ERROR motor stopped or reader dead; STALE closed), the motor speed of the last revolution,
 packets, rejections by reason (checksum among them), missing packets of the published
-revolutions, complete / incomplete / dropped revolutions, queue overflows, reconnects and the
-age of the last scan.
+revolutions, complete / incomplete / dropped revolutions, queue overflows, reconnects, the
+scans not published because the ROS clock was not running yet (sim time before the first
+``/clock``: no stamp) and the age of the last scan.
 """
 
 from __future__ import annotations
@@ -96,9 +99,13 @@ class Lds01Node(Node):
             range_max=float(range_max),
             max_missing_packets=int(max_missing),
             logger=self._pylog,
+            # header.stamp (the first beam) on this node's ROS clock, read for every scan: it
+            # follows an NTP step of the system clock as the other nodes' stamps do (#22)
+            wall_clock=self._ros_now,
         )
         self.publisher = self.create_publisher(LaserScan, topic, QOS_SENSOR)
         self.scans_published = 0
+        self.scans_unstamped = 0  # not published: read before the ROS clock ran (sim time)
         self.missing_packets = 0  # over the published revolutions
         self.last_rpm = float("nan")
         self._last_scan_t: float | None = None  # monotonic [s]
@@ -110,6 +117,10 @@ class Lds01Node(Node):
             f"LDS-01 on {self.port} -> '{self.publisher.topic_name}' (frame '{self.frame_id}', "
             f"REP 117 ranges: +inf = no return, -inf = too close)"
         )
+
+    def _ros_now(self) -> float:
+        """The node's ROS clock [s since the epoch] (system time; sim time if enabled)."""
+        return self.get_clock().now().nanoseconds * 1e-9
 
     def _param(self, name: str, default: Any, description: str) -> Any:
         self.declare_parameter(name, default, ParameterDescriptor(description=description))
@@ -125,6 +136,9 @@ class Lds01Node(Node):
                     return  # closed by destroy_node
                 raise
             if scan is None:
+                continue
+            if scan.stamp < 0.0:  # the ROS clock is not running yet (sim time, no /clock)
+                self.scans_unstamped += 1
                 continue
             try:
                 self.publisher.publish(laser_scan_to_msg(scan, self.frame_id))
@@ -145,6 +159,7 @@ class Lds01Node(Node):
             "state": stats.state.value,
             "rpm": self.last_rpm,
             "scans_published": self.scans_published,
+            "scans_unstamped": self.scans_unstamped,
             "seconds_since_last_scan": "never" if age is None else age,
             "packets_ok": stats.packets_ok,
             "checksum_rejects": stats.rejects.get("checksum", 0),

@@ -11,9 +11,17 @@ backoff (``reconnect_initial_s`` doubling up to ``reconnect_max_s``), restarting
 it succeeds. When no valid packet arrives for ``stall_timeout_s`` it re-sends the motor start
 byte (once per stall period). Every state change (:class:`DriverState`) is logged exactly once.
 
-Time: stamps are wall-clock seconds (``time.time()`` at construction) advanced with
-``time.monotonic()``, so they are comparable with ROS system time but never jump backwards when
-the wall clock is stepped.
+Time: each packet's arrival is taken on the monotonic clock (``monotonic_clock``), and the
+revolution's first-beam time is estimated on it from the packets' byte times
+(:class:`~voa_drivers.lds01.protocol.RevolutionAssembler`); ``LaserScan.header.stamp`` is the
+time of the first beam. When a scan is complete that time is mapped to the stamp clock
+(``wall_clock``: system time by default; the ROS node passes its ROS clock) *at that moment*:
+``stamp = wall_clock() - (monotonic_clock() - first_beam_time)``. The offset between the two
+clocks is read for every scan, not once at start, so after an NTP step (or slew) of the system
+clock the next scan's stamps follow the new time, as every other node's stamps and the
+recorder's receive times do; within a scan the beam times keep the monotonic clock's precision.
+(Before #22 the offset was taken once at construction: after a step the stamps stayed off by
+the step for the driver's whole life.)
 """
 
 from __future__ import annotations
@@ -33,7 +41,13 @@ import serial
 from voa_core.laser_scan import LaserScanData
 
 from ..errors import DriverInitError, DriverOperationError
-from .protocol import DEFAULT_RPM_RANGE, LdsPacketParser, RejectReason, RevolutionAssembler
+from .protocol import (
+    DEFAULT_RPM_RANGE,
+    LdsPacketParser,
+    RejectReason,
+    Revolution,
+    RevolutionAssembler,
+)
 from .scan import DEFAULT_RANGE_MAX, DEFAULT_RANGE_MIN, revolution_to_scan
 
 __all__ = [
@@ -117,8 +131,11 @@ class Lds01Driver:
         Where state changes are logged (default ``voa_drivers.lds01.driver``).
     serial_factory : callable, optional
         Replaces :func:`serial.serial_for_url` (tests).
-    wall_clock, monotonic_clock : callable, optional
-        Time sources [s] (tests).
+    wall_clock : callable, optional
+        Clock of the stamps [s since the Unix epoch], read once per scan (default
+        ``time.time``; the node passes its ROS clock; tests step it).
+    monotonic_clock : callable, optional
+        Clock of arrival times, backoff and stall timing [s] (default ``time.monotonic``).
 
     Raises
     ------
@@ -164,7 +181,7 @@ class Lds01Driver:
         self._log = logger if logger is not None else _LOG
         self._factory = serial_factory if serial_factory is not None else serial.serial_for_url
         self._mono = monotonic_clock
-        self._wall_offset = wall_clock() - monotonic_clock()
+        self._wall = wall_clock
         byte_time = 10.0 / self.baud  # 8N1: start + 8 data + stop bits
         self._parser = LdsPacketParser(
             checksum=checksum, rpm_range=rpm_range, byte_time_s=byte_time
@@ -194,8 +211,8 @@ class Lds01Driver:
 
     # --- public API ---------------------------------------------------------------------------
     def now(self) -> float:
-        """Current driver time [s since the Unix epoch, monotonic-corrected]."""
-        return self._mono() + self._wall_offset
+        """Current time of the stamp clock [s since the Unix epoch]."""
+        return self._wall()
 
     @property
     def state(self) -> DriverState:
@@ -359,7 +376,7 @@ class Lds01Driver:
         return 0.0
 
     def _on_data(self, data: bytes) -> None:
-        t_rx = self.now()
+        t_rx = self._mono()  # arrival on the monotonic clock; mapped to the stamp clock per scan
         with self._stats_lock:
             self._bytes_read += len(data)
             stopped_before = self._parser.rejects[RejectReason.MOTOR_STOPPED]
@@ -372,8 +389,17 @@ class Lds01Driver:
         elif stopped_now > stopped_before:
             self._set_state(DriverState.MOTOR_STOPPED, "packets report 0 rpm")
         for rev in revs:
-            self._push(revolution_to_scan(rev, range_min=self.range_min, range_max=self.range_max))
+            self._push(self._scan(rev))
         self._check_stall()
+
+    def _scan(self, rev: Revolution) -> LaserScanData:
+        """The published scan of ``rev``, its first-beam time (monotonic) mapped to the stamp
+        clock now (see the module docstring)."""
+        t0 = rev.first_beam_time
+        stamp = None if t0 is None else self._wall() - (self._mono() - t0)
+        return revolution_to_scan(
+            rev, range_min=self.range_min, range_max=self.range_max, stamp=stamp
+        )
 
     def _on_idle(self) -> None:
         # A pause in the stream: emit a final packet that only waited for its successor.
@@ -383,7 +409,7 @@ class Lds01Driver:
         if packets:
             self._last_packet_t = self._mono()
         for rev in revs:
-            self._push(revolution_to_scan(rev, range_min=self.range_min, range_max=self.range_max))
+            self._push(self._scan(rev))
         self._check_stall()
 
     def _check_stall(self) -> None:
