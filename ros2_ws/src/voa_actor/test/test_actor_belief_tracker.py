@@ -86,3 +86,24 @@ def test_depth_observations() -> None:
         actor.update(np.zeros((8, 8)), 0, "depth")
     with pytest.raises(ValueError, match="4-D"):
         ActorBelief([0.5, 0.5], GAMMA[:2], pred[:, :, 0], similarity.get("depth_iou"))
+
+
+def test_an_observation_from_a_searched_view_updates_on_its_predicted_observations() -> None:
+    """#23: a view outside the configurations is compared with O_hat predicted at it, exactly
+    as a configuration's; a bad observation is rejected before any change; the belief so far
+    is the prior of the update (sequential sensing)."""
+    actor, again = _lidar_model(), _lidar_model()
+    at_view = actor.predicted[0].copy()  # a view that sees what configuration 0 sees
+    first = actor.update(actor.predicted[1, 0], 1, "lidar")  # an earlier reading, config 1
+    again.update(again.predicted[1, 0], 1, "lidar")
+    out = actor.update_at_view(at_view[1], at_view, "lidar")
+    ref = again.update(again.predicted[0, 1], 0, "lidar")
+    assert out.prior == pytest.approx(first.posterior)
+    assert out.posterior == pytest.approx(ref.posterior) and actor.belief == pytest.approx(
+        again.belief
+    )
+    before = actor.belief.copy()
+    with pytest.raises(ObservationRejected) as exc:
+        actor.update_at_view(np.full(359, 0.5), at_view, "lidar")
+    assert exc.value.reason is RejectReason.WRONG_SHAPE
+    assert actor.belief == pytest.approx(before)

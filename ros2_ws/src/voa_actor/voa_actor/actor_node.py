@@ -585,6 +585,20 @@ class ActorNode(Node):
                 break
         self._grasp(ep, assisted, config)
 
+    def _predicted_at(self, pose_msg: Any) -> np.ndarray:
+        """``O_hat(p, x)`` of every set pose at a searched view's pose (the similarity's form);
+        a pose that is no rigid transform is rejected as an unknown configuration."""
+        from voa_core.view_search import predicted_observations
+        from voa_ros_common.conversions import pose_msg_to_matrix
+
+        try:
+            pose = pose_msg_to_matrix(pose_msg)
+        except ValueError as exc:
+            raise ObservationRejected(
+                RejectReason.UNKNOWN_CONFIG, f"searched view with a bad sensor pose: {exc}"
+            ) from exc
+        return predicted_observations(self.model, pose)
+
     def _apply(self, msg: Assistance) -> tuple[bool, int]:
         try:
             if msg.object_id != self.model.object_id:
@@ -600,7 +614,12 @@ class ActorNode(Node):
                 raise ObservationRejected(
                     RejectReason.WRONG_SENSOR, f"unknown sensor type {msg.sensor_type!r}"
                 )
-            outcome = self.belief.update(obs, msg.config_index, msg.sensor_type)
+            if msg.config_index == -1:  # a searched view (#23): O_hat predicted at its pose
+                outcome = self.belief.update_at_view(
+                    obs, self._predicted_at(msg.sensor_pose), msg.sensor_type
+                )
+            else:
+                outcome = self.belief.update(obs, msg.config_index, msg.sensor_type)
         except ObservationRejected as exc:
             self._reject(exc.reason, str(exc))
             return False, -1

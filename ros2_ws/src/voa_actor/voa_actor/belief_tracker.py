@@ -184,6 +184,24 @@ class ActorBelief:
             log_evidence=result.log_evidence,
         )
 
+    def update_at_view(
+        self, observation: ArrayLike, predicted: NDArray[np.floating], sensor: str
+    ) -> UpdateOutcome:
+        """Bayes update with an observation from a searched view outside the artifact's
+        configurations (issue #23): ``predicted`` (P, ...) is ``O_hat(p, x)`` of every pose at
+        that view (:func:`voa_core.view_search.predicted_observations`), validated and compared
+        exactly as a configuration's; raises :class:`ObservationRejected` before any change."""
+        view = ActorBelief(
+            self.belief,
+            self.grasp_scores,
+            np.asarray(predicted)[None],
+            self.similarity,
+            min_measured_fraction=self.min_measured_fraction,
+        )
+        out = view.update(observation, 0, sensor)
+        self.belief = view.belief
+        return out
+
     def choose_grasp(self) -> tuple[int, float]:
         """Grasp of maximal expected score under the current belief (lowest index on ties)."""
         return best_grasp(self.belief, self.grasp_scores)

@@ -1,7 +1,9 @@
 """``predicted_sensor``: a sensor stand-in that publishes the artifact's predicted observations.
 
 It plays the simulator's sensor side without physics: it serves ``PlaceSensor`` (the sensor
-"moves" to a configuration of the artifact) and publishes, at ``rate`` Hz, the predicted
+"moves" to a configuration of the artifact, or to a searched view, ``config_index`` -1, inside
+:func:`voa_core.view_search.view_limits_from_model`'s limits, issue #23: then the observation
+is predicted at that pose) and publishes, at ``rate`` Hz, the predicted
 observation ``O_hat(p_true, x)`` of the configured true pose from the current configuration,
 as the lab drivers would (``sensor_msgs/LaserScan`` on ``/scan``, REP 117; or 32FC1 depth +
 CameraInfo). Gaussian range noise (``noise_std``, m) is optional and seeded; ``fault``
@@ -84,6 +86,8 @@ class PredictedSensorNode(Node):
             raise ValueError(f"true_pose_index {self.true_index} not in [0, {self.model.n_poses})")
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()
+        #: (P, ...) observations predicted at the searched view the sensor is at (None: none)
+        self._searched: np.ndarray | None = None
         if self.model.sensor_type == "lidar":
             self.pub = self.create_publisher(LaserScan, names.SCAN_TOPIC, QOS_SENSOR)
         else:
@@ -100,6 +104,8 @@ class PredictedSensorNode(Node):
                 self.true_index = int(msg.nearest_pose_index)
 
     def _on_place(self, req: PlaceSensor.Request, res: PlaceSensor.Response):
+        if req.config_index == -1:
+            return self._place_searched(req, res)
         if not 0 <= req.config_index < self.model.n_configs:
             res.success = False
             res.message = (
@@ -109,9 +115,48 @@ class PredictedSensorNode(Node):
             return res
         with self._lock:
             self.config = int(req.config_index)
+            self._searched = None
             self._since_placement = 0
         res.success = True
         res.message = f"at configuration {req.config_index}"
+        res.reached = req.target
+        return res
+
+    def _place_searched(self, req: PlaceSensor.Request, res: PlaceSensor.Response):
+        """A searched view: refused outside the view limits (the movers' checks), else the
+        observations of every set pose predicted at it (full resolution for depth)."""
+        from voa_core.depth_prediction import predict_depth
+        from voa_core.view_limits import ViewLimitError
+        from voa_core.view_search import predicted_observations, view_limits_from_model
+        from voa_ros_common.conversions import pose_msg_to_matrix
+
+        m = self.model
+        try:
+            pose = pose_msg_to_matrix(req.target.pose)
+            lim = view_limits_from_model(m)
+            if m.sensor_type == "lidar":
+                lim.check_pose(pose)
+                obs = predicted_observations(m, pose)
+            else:
+                joints = np.asarray(req.joints, dtype=np.float64)
+                if joints.size:
+                    lim.check_joints(joints, pose)
+                else:
+                    lim.check_camera_pose(pose, m.sensor_joints[0])
+                assert m.intrinsics is not None
+                obs = predict_depth(m.mesh, m.pose_transforms, pose[None], m.intrinsics)[0]
+        except ViewLimitError as exc:
+            res.success, res.message = False, f"refused: {exc.limit}: {exc}"
+            return res
+        except ValueError as exc:
+            res.success, res.message = False, f"bad target pose: {exc}"
+            return res
+        with self._lock:
+            self.config = -1
+            self._searched = np.asarray(obs, dtype=np.float32)
+            self._since_placement = 0
+        res.success = True
+        res.message = "at the searched view"
         res.reached = req.target
         return res
 
@@ -120,9 +165,13 @@ class PredictedSensorNode(Node):
             x, k = self.config, self.true_index
             since = self._since_placement
             self._since_placement += 1
-        if x < 0:
+            searched = self._searched
+        if x < 0 and searched is None:
             return
-        obs = np.array(self.model.observations[x, k], dtype=np.float32)
+        obs = np.array(
+            self.model.observations[x, k] if x >= 0 else searched[k],  # type: ignore[index]
+            dtype=np.float32,
+        )
         now = self.get_clock().now()
         if self.model.sensor_type == "lidar":
             lidar = self.model.lidar

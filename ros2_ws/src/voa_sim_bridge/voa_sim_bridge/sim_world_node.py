@@ -12,7 +12,11 @@ ROS side:
 * ``/voa/episode`` -> drop the object at the drop point (orientation seeded by
   ``Episode.seed``), let it settle, classify it against the artifact's stable poses and publish
   ``/voa/sim/true_pose`` (with the nearest pose of the artifact's pose set);
-* ``/voa/sim/place_sensor`` (``PlaceSensor``) moves the helper's sensor;
+* ``/voa/sim/place_sensor`` (``PlaceSensor``) moves the helper's sensor: to a configuration, or
+  to a searched view (``config_index`` -1, issue #23) only inside the view limits
+  (:func:`voa_core.view_search.view_limits_from_model` with this world's actor base: the
+  laser's area, or the camera arm's limits on the request's joints or by IK from the
+  configurations' joints), else it refuses with the violated limit;
 * ``/scan`` (``sensor_msgs/LaserScan``, REP 117, LDS-01 angles, ``lidar_rate`` Hz) or
   ``/camera/depth/image_raw`` 32FC1 + ``camera_info`` from the current sensor pose.
 
@@ -43,6 +47,8 @@ from visualization_msgs.msg import MarkerArray
 from voa_core import names
 from voa_core.artifact import load_artifact
 from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD, UR5E_HOME_Q
+from voa_core.view_limits import ViewLimitError
+from voa_core.view_search import view_limits_from_model
 from voa_interfaces.msg import Episode, TruePose
 from voa_interfaces.srv import PlaceSensor
 from voa_ros_common.conversions import matrix_to_pose_msg, mesh_marker, pose_msg_to_matrix
@@ -247,6 +253,8 @@ class SimWorldNode(Node):
             self.pub_info = self.create_publisher(CameraInfo, names.CAMERA_INFO_TOPIC, QOS_SENSOR)
         self.sensor_pose = np.array(m.sensor_poses[0], dtype=np.float64)
         self._set_sensor_pose(self.sensor_pose)
+        #: Where a searched view may be (the helper's movers check the same limits).
+        self.view_limits = view_limits_from_model(m, actor_base_xy=[base[0], base[1]])
 
         self._cb = ReentrantCallbackGroup()
         self.pub_true = self.create_publisher(TruePose, names.TRUE_POSE_TOPIC, QOS_RELIABLE)
@@ -333,6 +341,11 @@ class SimWorldNode(Node):
         except ValueError as exc:
             res.success, res.message = False, f"bad target pose: {exc}"
             return res
+        if int(req.config_index) < 0:
+            why = self._refusal(pose, np.asarray(req.joints, dtype=np.float64))
+            if why:
+                res.success, res.message = False, why
+                return res
         self.sensor_pose = pose
         real = pose
         if not self.profile.is_ideal:
@@ -352,6 +365,30 @@ class SimWorldNode(Node):
         res.message = "sensor placed"
         res.reached = req.target
         return res
+
+    def _refusal(self, pose: np.ndarray, joints: np.ndarray) -> str:
+        """Why a searched view cannot be taken ("" when it can): the laser's area, or the
+        camera arm's limits on the given joints (with the pose they must give) or, without
+        joints, on an IK solution from one of the configurations' joints."""
+        lim = self.view_limits
+        try:
+            if self.model.sensor_type == "lidar":
+                lim.check_pose(pose)
+            elif joints.size:
+                lim.check_joints(joints, pose)
+            else:
+                seeds = self.model.sensor_joints
+                err: ViewLimitError | None = None
+                for q in [] if seeds is None else seeds:
+                    try:
+                        lim.check_camera_pose(pose, q)
+                        return ""
+                    except ViewLimitError as exc:
+                        err = err or exc
+                raise err or ViewLimitError("ik", "no joints to solve IK from")
+        except ViewLimitError as exc:
+            return f"refused: {exc.limit}: {exc}"
+        return ""
 
     def _reading_rng(self) -> Any:
         if self.profile.is_ideal:

@@ -854,7 +854,8 @@ class _Episode:
     def actor_after_views(self, views: Sequence[tuple[int, Any]]) -> _ActorResult:
         """The actor's grasp after observations from ``views`` since the prior: ``(x, None)``
         a fixed configuration's reading, ``(step, pose)`` the reading from a searched pose at
-        that decision step (the actor's ActorBelief on the observations predicted there)."""
+        that decision step (:meth:`ActorBelief.update_at_view` on the observations predicted
+        there, as the actor node does)."""
         r = self.runner
         actor = r.actor
         belief = r.prior.copy()
@@ -870,16 +871,11 @@ class _Episode:
                     actor.reset(belief)
                     out = actor.update(self.reading(x, j), x, sensor)
                     belief = actor.belief.copy()
-                else:
-                    at = ActorBelief(
-                        belief,
-                        r.gamma,
-                        r.predicted_at(pose)[None],
-                        actor.similarity,
-                        min_measured_fraction=actor.min_measured_fraction,
-                    )
-                    out = at.update(self.searched_reading(pose, int(key)), 0, sensor)
-                    belief = at.belief.copy()
+                else:  # the actor node's update for a searched view
+                    actor.reset(belief)
+                    obs = self.searched_reading(pose, int(key))
+                    out = actor.update_at_view(obs, r.predicted_at(pose), sensor)
+                    belief = actor.belief.copy()
             except ObservationRejected:
                 rejected += 1
                 continue
