@@ -26,6 +26,8 @@ its parameters at random) and injected through the real mechanism:
 ``ur_protective_stop``      a protective stop at a random point of a random grasp motion (the
                             soak, as the operator, unlocks it over the dashboard afterwards)
 ``ur_program_abort``        the running program ends with a runtime exception there
+``ur_half_open``            the RTDE connection stays open, no FIN, and its packets stop there
+``ur_slow_drip``            the RTDE server sends on, 10-40 bytes/s, on the open connection
 ``gripper_unreachable``     the 2FG7 unplugged from its Compute Box, or every XML-RPC call
                             failing, from the open, the close or the lift on
 ``lidar_unplug``            the LDS-01's pty vanishes at the drop, decision, placement or
@@ -41,10 +43,13 @@ brings the arm home if it stopped elsewhere, and waits until the graph is matche
 
 Report (stdout table, ``soak.json``, ``soak.md`` in ``--out``): episodes, faults of each kind
 (armed / fired), episodes that ended with a ``GraspOutcome`` and a reason (or a success),
-messages published (received by the soak's own subscriptions to the recorded topics) vs
-recorded (read back from the bags), node restarts, peak RSS (``VmHWM``) per node at the start
-and at the end. ``raw.json`` keeps what the report is made of (every message the soak received,
-the episodes, the bookkeeping); ``--reanalyse DIR`` makes the report again from it and the bags.
+messages published (received by the soak's own subscriptions to the recorded topics; for
+``scan`` also the LDS-01 driver's own count) vs recorded (read back from the bags), node
+restarts, peak RSS (``VmHWM``) per node at the start and at the end. The exit code is 0 only
+when every condition of :func:`soak_checks.exit_problems` holds (``--break`` breaks one on
+purpose, to see it fail). ``raw.json`` keeps what the report is made of (every message the
+soak received, the episodes, the bookkeeping); ``--reanalyse DIR`` makes the report again from
+it and the bags.
 """
 
 from __future__ import annotations
@@ -92,6 +97,15 @@ HELPER_STEPS = ("drop", "decision", "placement", "grasp")
 DISK_STEPS = ("drop", "decision", "observation", "grasp")
 SIM_SCAN_TOPIC = "/soak/sim_scan"
 FAULT_CMD = "/soak/fault_cmd"  # soak_sim_world.FAULT_CMD_TOPIC (checked at start)
+#: The kinds the simulator's fault port arms (soak_sim_world.SIM_FAULT_KINDS, checked at start).
+SIM_FAULT_KINDS = (
+    "ur_socket_drop",
+    "ur_protective_stop",
+    "ur_program_abort",
+    "ur_half_open",
+    "ur_slow_drip",
+    "gripper_unreachable",
+)
 
 TIMEOUT_START = 120.0  # s: every node up and matched (two shared cores, MuJoCo + artifacts)
 TIMEOUT_EPISODE = 240.0  # s: decision 15 + observation 30 + the grasp's motion timeouts, margin
@@ -99,6 +113,8 @@ TIMEOUT_READY = 90.0  # s: the graph matched again after restarts
 HELPER_RESTART_DELAY_S = 2.0  # s between the SIGKILL and the new helper process
 WINDOW_TAIL_S = 1.0  # s after the outcome still counted in the episode's message window
 UNLOCK_DELAY_S = 5.0  # s: the controller refuses to unlock a protective stop sooner
+RECOVERY_ATTEMPTS = 2  # the operator's recovery is tried again once after a failure
+RECOVERY_RETRY_S = 3.0  # s between the two attempts
 HOME_TOL_RAD = 0.01
 #: The recorder's error line when it stops on low free space (voa_recording.recorder_node):
 #: bag messages, those written at the close, the stop time (system clock, ns) and the messages
@@ -446,6 +462,9 @@ class Soak:
         )
         self.pub_episode = n.create_publisher(Episode, names.EPISODE_TOPIC, QOS_RELIABLE)
         assert FAULT_CMD == FAULT_CMD_TOPIC
+        from soak_sim_world import SIM_FAULT_KINDS as SIM_KINDS
+
+        assert set(SIM_KINDS) == set(SIM_FAULT_KINDS), (SIM_KINDS, SIM_FAULT_KINDS)
         self.pub_fault = n.create_publisher(String, FAULT_CMD_TOPIC, QOS_FAULTS)
         self._String = String
         self._Episode = Episode
@@ -719,12 +738,7 @@ class Soak:
         for key in self.inbox:
             self.inbox[key].clear()
         events_before = len(self.fault_events)
-        sim_fault = fault.kind in (
-            "ur_socket_drop",
-            "ur_protective_stop",
-            "ur_program_abort",
-            "gripper_unreachable",
-        )
+        sim_fault = fault.kind in SIM_FAULT_KINDS  # the simulator's fault port arms these
         if sim_fault:
             cmd = {
                 "op": "arm",
@@ -852,6 +866,7 @@ class Soak:
             self.spin_until(lambda: not rec.alive(), 10.0, "the recorder to stop on a full disk")
             recorder_exit = rec.popen.poll()
             disk_info["recorder_exit"] = recorder_exit
+            disk_info["recorder_exit_expected"] = recorder_disk_full_exit()
             disk_info["recorder_log"] = [
                 line for line in rec.log_text().splitlines() if "recording stopped" in line
             ][-1:]
@@ -863,10 +878,22 @@ class Soak:
                 rec.stop()
             self.start("recorder", "new bag after the disk was freed (soak fault)")
         self.spin_until(lambda: not self.timers, 30.0, "pending restarts")
-        try:
-            recovery = self.operator_recover()
-        except Exception as exc:
-            recovery = {"failed": f"{type(exc).__name__}: {exc}"[:300]}
+        # the operator tries again once, a few seconds later, as one would at the pendant;
+        # the first error is kept in the record, and a second failure is a failed recovery
+        first_error = ""
+        for attempt in range(RECOVERY_ATTEMPTS):
+            try:
+                recovery = self.operator_recover()
+                break
+            except Exception as exc:
+                error = f"{type(exc).__name__}: {exc}"[:300]
+                recovery = {"failed": error}
+                first_error = first_error or error
+                if attempt + 1 < RECOVERY_ATTEMPTS:
+                    print(f"[soak] {ep_id}: recovery failed ({error[:120]}); again", flush=True)
+                    self.spin_for(RECOVERY_RETRY_S)
+        if first_error and "failed" not in recovery:
+            recovery["retried_after"] = first_error
         actor_lines = [
             line.split("]: ", 1)[-1]
             for line in self.procs["actor"].log_text().splitlines()
@@ -916,6 +943,14 @@ class Soak:
 
 
 # --------------------------------------------------------------------------------- analysis
+def recorder_disk_full_exit() -> int:
+    """The exit code of a recorder stopped by low free space (its ``EXIT_DISK_FULL`` where it
+    has one, else the node runner's ``EXIT_NODE_FAILED``, 2)."""
+    from voa_recording import recorder_node
+
+    return int(getattr(recorder_node, "EXIT_DISK_FULL", 2))
+
+
 def after_stop_path(bag: Path) -> Path:
     """The recorder's list of the messages it took after a low-space stop (its default
     ``after_stop_log``: ``<output>.after_stop.jsonl``, next to the bag)."""
@@ -1102,6 +1137,7 @@ def compare_messages(
         d = e.get("disk", {})
         row: dict[str, Any] = {"episode": e["episode"], "step": e["fault"]["step"]}
         row["recorder_exit"] = d.get("recorder_exit")
+        row["recorder_exit_expected"] = d.get("recorder_exit_expected", 2)
         if "stop_ns" not in d:
             row["parsed"] = False
             stops.append(row)
@@ -1206,8 +1242,10 @@ def disk_stop_problems(r: dict[str, Any]) -> list[str]:
         out.append(f"{e}: bag {r['bag_messages_read']} messages, log {r['bag_messages_logged']}")
     if r["bag_messages_after_stop"]:
         out.append(f"{e}: {r['bag_messages_after_stop']} bag messages after the stop")
-    if r["recorder_exit"] != 2:
-        out.append(f"{e}: recorder exit {r['recorder_exit']}")
+    if r["recorder_exit"] != r.get("recorder_exit_expected", 2):
+        out.append(
+            f"{e}: recorder exit {r['recorder_exit']}, not {r.get('recorder_exit_expected', 2)}"
+        )
     return out
 
 

@@ -10,8 +10,9 @@ hardware at a chosen point of the grasp:
 * ``/soak/fault_events`` (``std_msgs/String``, JSON, reliable): ``armed``, ``fired`` (with the
   controller's or gripper's answer), ``cleared`` (with what was restored).
 
-Motion points: ``motion`` m counts the arm programs of the grasp after arming (0 pre-grasp
-movej, 1 approach movel, 2 lift movel, 3 retreat movej); the fault fires through
+Motion points: ``motion`` m counts the arm programs of the grasp after its open (the first 2FG7
+grip command after arming; a drop move before it is not counted): 0 pre-grasp movej, 1
+approach movel, 2 lift movel, 3 retreat movej; the fault fires through
 :meth:`SimulatedURController.when_motion_reaches` once that program's motion has run
 ``fraction`` of its duration. ``motion = -1`` fires at once. Kinds (all the controller's or
 the 2FG7's own fault API, nothing else):
@@ -107,19 +108,33 @@ class SoakSimWorldNode(SimWorldNode):
         if int(cmd["motion"]) < 0:
             self._fire(live)
             return
-        base = _motion_programs(list(self.controller.programs_received))
-        target = base + int(cmd["motion"]) + 1
+        calls = list(self.twofg7.calls)
         threading.Thread(
-            target=self._watch, args=(live, target), name="soak-fault", daemon=True
+            target=self._watch,
+            args=(live, int(cmd["motion"]), calls[-1] if calls else None),
+            name="soak-fault",
+            daemon=True,
         ).start()
 
-    def _watch(self, live: dict[str, Any], target: int) -> None:
-        """Wait until the chosen motion program arrived, then hook the fault on its motion."""
+    def _watch(self, live: dict[str, Any], motion: int, last_call: Any) -> None:
+        """Wait for the grasp's open (its first 2FG7 grip command after arming: a drop move
+        before it, when the gripper may still hold the object, is no grasp motion), then for
+        the chosen motion program after it, then hook the fault on its motion."""
+        target: int | None = None
         while True:
             with self._fault_lock:
                 if self._armed is not live:
                     return  # cleared: the grasp never got there
-            if _motion_programs(list(self.controller.programs_received)) >= target:
+            if target is None:
+                calls = list(self.twofg7.calls)
+                ids = [id(c) for c in calls]
+                new = calls[ids.index(id(last_call)) + 1 :] if id(last_call) in ids else calls
+                if calls:
+                    last_call = calls[-1]
+                if any(name.startswith("twofg_grip") for name, _ in new):
+                    base = _motion_programs(list(self.controller.programs_received))
+                    target = base + motion + 1
+            elif _motion_programs(list(self.controller.programs_received)) >= target:
                 break
             time.sleep(WATCH_PERIOD_S)
         self.controller.when_motion_reaches(
