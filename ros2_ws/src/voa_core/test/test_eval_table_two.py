@@ -109,8 +109,11 @@ def _rosbags_types():
     return ts
 
 
-def write_hand_bag(path: Path, storage: str, *, real=REAL, skip=()) -> Path:
-    """The dataset as observation + true-pose messages, via rosbags' Writer."""
+def write_hand_bag(
+    path: Path, storage: str, *, real=REAL, skip=(), labels=True, observations=True
+) -> Path:
+    """The dataset as observation + true-pose messages, via rosbags' Writer (``labels`` /
+    ``observations`` False: without the true poses / the observations)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     ts = _rosbags_types()
@@ -178,10 +181,11 @@ def write_hand_bag(path: Path, storage: str, *, real=REAL, skip=()) -> Path:
                 pose=pose,
                 nearest_pose_index=k,
             )
-            w.write(c_tp, t, ts.serialize_cdr(tp, "voa_interfaces/msg/TruePose"))
+            if labels:
+                w.write(c_tp, t, ts.serialize_cdr(tp, "voa_interfaces/msg/TruePose"))
             t += 1
             for x in range(3):
-                if (x, k) in skip:
+                if (x, k) in skip or not observations:
                     continue
                 ranges = np.broadcast_to(np.asarray(real[x][k], np.float32), (N_BEAMS,))
                 scan = T["sensor_msgs/msg/LaserScan"](ranges=ranges.copy(), **scan0)
@@ -204,6 +208,19 @@ def write_hand_bag(path: Path, storage: str, *, real=REAL, skip=()) -> Path:
 @pytest.fixture(params=["mcap", "sqlite3"])
 def hand_bag(request, tmp_path: Path) -> Path:
     return write_hand_bag(tmp_path / f"hand_{request.param}", request.param)
+
+
+def test_labels_are_matched_across_bags(tmp_path: Path) -> None:
+    """An episode split by a respawned recorder: its observations in one bag, its label in the
+    next (either order); one bag alone has no label for them."""
+    model = hand_model()
+    obs = write_hand_bag(tmp_path / "obs", "mcap", labels=False)
+    lab = write_hand_bag(tmp_path / "lab", "mcap", observations=False)
+    for bags in ([obs, lab], [lab, obs]):
+        ds = load_dataset(bags, model)
+        assert ds.observed.all() and not ds.skipped, ds.skipped
+    with pytest.raises(ValueError, match="no TruePose for its episode_id"):
+        load_dataset(obs, model)
 
 
 def _row(rows, name, variant):

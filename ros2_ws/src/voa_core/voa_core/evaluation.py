@@ -303,13 +303,16 @@ def load_dataset(
     dup = 0
     obs_topics = set(topics)
     rows: list[tuple[int, int, bool, tuple[float, float, float, float], Any]] = []
+    # Labels and observations are matched over all the bags: a lab recorder started again
+    # after a crash (voa_bringup.recorder_respawn) puts the label of an episode under way into
+    # the next bag, its observation into the earlier one.
+    true_pose: dict[str, int] = {}
+    real_pose: dict[str, tuple[float, float, float, float]] = {}
+    pending: list[Any] = []
     for path in paths:
         reader = BagReader(path)
         if "voa_dataset" in reader.custom_data():
             info.update(yaml.safe_load(reader.custom_data()["voa_dataset"]) or {})
-        true_pose: dict[str, int] = {}
-        real_pose: dict[str, tuple[float, float, float, float]] = {}
-        pending: list[Any] = []
         want = obs_topics | {TRUE_POSE_TOPIC, DATASET_INFO_TOPIC}
         for topic, _, msg in tqdm(
             reader.messages(want), disable=not progress, desc=f"read {path.name}", unit="msg"
@@ -328,30 +331,30 @@ def load_dataset(
             else:
                 pending.append(msg)
         damage.extend(reader.damage)
-        for msg in pending:
-            if msg.object_id != model.object_id:
-                _skip(skipped, f"other object {msg.object_id!r}")
-                continue
-            k = true_pose.get(msg.episode_id)
-            if k is None:
-                _skip(skipped, "no TruePose for its episode_id")
-                continue
-            x = int(msg.config_index)
-            if not (0 <= k < shape[1] and 0 <= x < shape[0]):
-                _skip(skipped, "pose or configuration index outside the artifact")
-                continue
-            try:
-                o = _observation(msg, model)
-            except ValueError as exc:
-                _skip(skipped, f"wrong observation ({exc})")
-                continue
-            off = is_drop_episode(msg.episode_id)
-            rows.append((x, k, off, real_pose[msg.episode_id], o))
-            if off:  # a reading between the set's poses: not the grid's (Table I / II)
-                continue
-            dup += int(seen[x, k])
-            obs[x, k] = o
-            seen[x, k] = True
+    for msg in pending:
+        if msg.object_id != model.object_id:
+            _skip(skipped, f"other object {msg.object_id!r}")
+            continue
+        k = true_pose.get(msg.episode_id)
+        if k is None:
+            _skip(skipped, "no TruePose for its episode_id")
+            continue
+        x = int(msg.config_index)
+        if not (0 <= k < shape[1] and 0 <= x < shape[0]):
+            _skip(skipped, "pose or configuration index outside the artifact")
+            continue
+        try:
+            o = _observation(msg, model)
+        except ValueError as exc:
+            _skip(skipped, f"wrong observation ({exc})")
+            continue
+        off = is_drop_episode(msg.episode_id)
+        rows.append((x, k, off, real_pose[msg.episode_id], o))
+        if off:  # a reading between the set's poses: not the grid's (Table I / II)
+            continue
+        dup += int(seen[x, k])
+        obs[x, k] = o
+        seen[x, k] = True
     want_id = info.get("pose_set_id")
     if want_id and want_id != pose_set_id(model):
         raise ValueError(
