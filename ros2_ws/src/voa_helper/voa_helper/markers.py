@@ -3,7 +3,8 @@
 One array holds everything, because the topic is TRANSIENT_LOCAL depth 1 and a late RViz only
 gets the last message: the belief (one arrow per pose of the pose set at its (x, y) and yaw,
 coloured by weight, plus the object mesh at the most likely pose), the VOA of every candidate
-sensor configuration (arrows coloured by VOA) and the chosen sensor. Every marker is in
+sensor configuration (arrows coloured by VOA) and the chosen sensor (a configuration or a
+searched view). Every marker is in
 ``world``. The colour scale is monotone: a larger value is redder and less blue
 (:func:`level_colour`).
 """
@@ -120,8 +121,13 @@ def _decision_markers(model: ObjectModel, decision: VoaDecision, stamp: Time) ->
     if decision.config_index is None:
         # No assistance: remove a previous episode's chosen sensor.
         chosen.action = Marker.DELETE
-    else:
-        chosen.pose = matrix_to_pose_msg(model.sensor_poses[decision.config_index])
+    else:  # a configuration, or a searched view (#23: config_index -1, its own pose)
+        pose = (
+            decision.view.pose
+            if decision.searched and decision.view is not None
+            else model.sensor_poses[decision.config_index]
+        )
+        chosen.pose = matrix_to_pose_msg(pose)
         chosen.scale.x = chosen.scale.y = chosen.scale.z = _CHOSEN_SPHERE
         chosen.color = ColorRGBA(r=0.1, g=1.0, b=0.1, a=0.9)
     out.append(chosen)

@@ -19,13 +19,21 @@ per_radian * rotation`` from the sensor's current pose; the choice is
 :func:`voa_core.sequential.next_observation` (``argmax VOA - cost`` while positive and fewer
 than ``max_observations`` observations were taken). With one observation allowed and a
 constant cost this is exactly the former rule (:func:`voa_core.voa.choose_assistance`).
+
+Views beyond the fixed set (issue #23, the node's ``sensor_search: continuous``):
+:meth:`ViewSearcher.decide` takes the fixed-set decision and searches the sensor poses the mover
+can reach (:func:`voa_core.view_search.search_lidar_view` / ``search_depth_view`` within the
+mover's limits, starting from the fixed configurations), then applies the same stop rule to
+the searched view's net VOA. Its decision keeps the configuration when the search found nothing
+better, else it is ``config_index = -1`` with the view (pose, joints for the camera arm) in
+:attr:`VoaDecision.view`.
 """
 
 from __future__ import annotations
 
 import time
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -37,9 +45,20 @@ from voa_core.sensing_cost import TravelCost
 from voa_core.sequential import next_observation
 from voa_core.voa import best_grasp, voa_all
 
-__all__ = ["HELPER_MODELS", "VoaDecision", "VoaPlanner", "decision_seed"]
+__all__ = [
+    "HELPER_MODELS",
+    "SENSOR_SEARCH_MODES",
+    "SearchedView",
+    "ViewSearcher",
+    "VoaDecision",
+    "VoaPlanner",
+    "decision_seed",
+]
 
 HELPER_MODELS = ("shared", "own")
+#: The node's ``sensor_search``: the artifact's configurations, or a search of the reachable
+#: poses starting from them (issue #23).
+SENSOR_SEARCH_MODES = ("fixed", "continuous")
 
 
 def decision_seed(seed: int, episode_id: str, step: int) -> int:
@@ -50,6 +69,39 @@ def decision_seed(seed: int, episode_id: str, step: int) -> int:
             [int(seed), zlib.crc32(episode_id.encode()), int(step)]
         ).generate_state(1)[0]
     )
+
+
+@dataclass(frozen=True)
+class SearchedView:
+    """The view search's outcome for one decision (:class:`ViewSearcher`).
+
+    Attributes
+    ----------
+    pose : (4, 4) float
+        The searched view's sensor pose (laser / camera optical frame -> world).
+    joints : (6,) float or None
+        The camera arm's joints for it (the ``movej`` target); None for the lidar.
+    voa, cost : float
+        Its VOA and the cost charged for it.
+    from_fixed : bool
+        The search kept a fixed configuration (nothing beat it).
+    best_fixed_index : int or None
+        The best feasible fixed configuration on the same belief.
+    best_fixed_voa : float
+    n_evaluations : int
+    search_time : float
+        Seconds the search took.
+    """
+
+    pose: NDArray[np.float64]
+    joints: NDArray[np.float64] | None
+    voa: float
+    cost: float
+    from_fixed: bool
+    best_fixed_index: int | None
+    best_fixed_voa: float
+    n_evaluations: int
+    search_time: float
 
 
 @dataclass(frozen=True)
@@ -81,6 +133,9 @@ class VoaDecision:
         ``'assist'``, ``'no_gain'`` or ``'budget_spent'`` (:mod:`voa_core.sequential`).
     observations_taken : int
         Observations delivered in the episode before this decision.
+    view : SearchedView or None
+        With ``sensor_search: continuous``: the view search of this decision. A searched view
+        outside the fixed set is taken as ``config_index = -1``.
     """
 
     voa: NDArray[np.float64]
@@ -94,10 +149,26 @@ class VoaDecision:
     helper_model: str = "shared"
     reason: str = ""
     observations_taken: int = 0
+    view: SearchedView | None = None
 
     @property
     def assist(self) -> bool:
         return self.config_index is not None
+
+    @property
+    def searched(self) -> bool:
+        """The chosen view is a searched pose, not a configuration (``config_index`` -1)."""
+        return self.config_index == -1 and self.view is not None
+
+    @property
+    def chosen_voa(self) -> float:
+        """VOA of the chosen view (NaN without assistance)."""
+        if self.config_index is None:
+            return float("nan")
+        if self.searched:
+            assert self.view is not None
+            return float(self.view.voa)
+        return float(self.voa[self.config_index])
 
 
 class VoaPlanner:
@@ -263,4 +334,130 @@ class VoaPlanner:
             helper_model=self.helper_model,
             reason=step.reason,
             observations_taken=int(observations_taken),
+        )
+
+
+class ViewSearcher:
+    """The helper's view search for one artifact and likelihood (issue #23).
+
+    Parameters
+    ----------
+    model : voa_core.artifact.ObjectModel
+    update_function : str
+        The actor's likelihood by name (an artifact matrix: the fixed set's VOA comes from its
+        stored stack, as :class:`VoaPlanner`'s).
+    limits : LidarArea or ArmViewLimits
+        The mover's limits (:func:`voa_core.view_search.view_limits_from_model`); every
+        candidate passes them before it is scored.
+    max_evaluations : int
+        Evaluation budget of one search.
+    time_budget : float or None
+        Seconds per search (checked between batches; the result then depends on the machine).
+    coarse : int
+        Depth: rank on one ray per ``(downsample * coarse)^2`` pixels, re-score the best two
+        exactly.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        update_function: str,
+        limits: Any,
+        *,
+        max_evaluations: int = 32,
+        time_budget: float | None = None,
+        coarse: int = 2,
+    ) -> None:
+        if int(max_evaluations) < 1:
+            raise ValueError(f"max_evaluations must be >= 1, got {max_evaluations!r}")
+        if time_budget is not None and not time_budget > 0:
+            raise ValueError(f"time_budget must be > 0 or None, got {time_budget!r}")
+        self.model = model
+        self.update_function = update_function
+        self.limits = limits
+        self.max_evaluations = int(max_evaluations)
+        self.time_budget = time_budget
+        self.coarse = int(coarse)
+
+    def search(
+        self,
+        belief: ArrayLike,
+        *,
+        cost: Any = None,
+        current_pose: ArrayLike | None = None,
+        seed: int = 0,
+    ) -> Any:
+        """:func:`voa_core.view_search.search_lidar_view` / ``search_depth_view`` on
+        ``belief``: a ViewSearchResult."""
+        from voa_core.view_search import search_depth_view, search_lidar_view
+
+        kw: dict[str, Any] = {
+            "max_evaluations": self.max_evaluations,
+            "time_budget": self.time_budget,
+            "seed": int(seed) % (2**32),
+            "cost": cost,
+            "current_pose": current_pose,
+        }
+        b = as_belief(belief)
+        if self.model.sensor_type == "lidar":
+            return search_lidar_view(self.model, self.update_function, b, self.limits, **kw)
+        return search_depth_view(
+            self.model, self.update_function, b, self.limits, coarse=self.coarse, **kw
+        )
+
+    def decide(
+        self,
+        decision: VoaDecision,
+        planner: VoaPlanner,
+        belief: ArrayLike,
+        *,
+        current_pose: ArrayLike | None = None,
+        sensing_cost: float | None = None,
+        seed: int = 0,
+    ) -> VoaDecision:
+        """The fixed-set ``decision`` (of ``planner`` on ``belief``) with the view search: the
+        stop rule of :func:`voa_core.sequential.next_observation` on the searched view's VOA
+        and cost (the planner's travel cost from ``current_pose``, or its constant cost);
+        ``config_index`` the kept configuration, -1 for a searched pose, None to stop."""
+        t0 = time.perf_counter()
+        if sensing_cost is not None or planner.travel is None:
+            cost: Any = planner.sensing_cost if sensing_cost is None else float(sensing_cost)
+        else:
+            cost = planner.travel
+        res = self.search(belief, cost=cost, current_pose=current_pose, seed=seed)
+        dt = time.perf_counter() - t0
+        c = float(res.voa - res.objective)  # objective = VOA - cost (no centring prior)
+        view = SearchedView(
+            pose=np.asarray(res.sensor_pose, dtype=np.float64),
+            joints=None
+            if self.model.sensor_type == "lidar"
+            else np.asarray(res.params, dtype=np.float64),
+            voa=float(res.voa),
+            cost=c,
+            from_fixed=bool(res.from_fixed),
+            best_fixed_index=None if res.best_fixed_index is None else int(res.best_fixed_index),
+            best_fixed_voa=float(res.best_fixed_voa),
+            n_evaluations=int(res.n_evaluations),
+            search_time=dt,
+        )
+        step = next_observation(
+            np.array([view.voa]),
+            np.array([c]),
+            decision.observations_taken,
+            planner.max_observations,
+        )
+        if not step.assist:
+            choice: int | None = None
+        elif view.from_fixed and view.best_fixed_index is not None:
+            choice = view.best_fixed_index
+        else:
+            choice = -1
+        with_help = decision.expected_without_help + (0.0 if choice is None else view.voa)
+        return replace(
+            decision,
+            config_index=choice,
+            expected_with_help=with_help,
+            decision_time=decision.decision_time + dt,
+            reason=step.reason,
+            view=view,
         )
