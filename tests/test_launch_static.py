@@ -173,6 +173,7 @@ def test_node_names_in_yaml_are_launched_somewhere() -> None:
         n["name"]
         for f in ("sim.launch.py", "lab.launch.py")
         for n in _launch_nodes(BRINGUP / "launch" / f)
+        if "name" in n  # a name that is not a literal (one robot_state_publisher per arm)
     }
     for y in (BRINGUP / "config").rglob("*.yaml"):
         keys = set(yaml.safe_load(y.read_text()))

@@ -19,7 +19,6 @@ actor's TCP is the one of the 2FG7 finger mounting the artifact was built for
 gripper the lab does not have, stops the launch with an error.
 """
 
-import math
 import os
 import time
 from pathlib import Path
@@ -33,6 +32,7 @@ from launch.substitutions import Command, LaunchConfiguration
 from launch_ros.actions import Node, PushRosNamespace
 from launch_ros.parameter_descriptions import ParameterValue
 
+from voa_bringup.arm_models import artifact_camera_arm, lab_arm_models
 from voa_bringup.lab_session import default_data_dir, new_bag_path, write_session
 from voa_bringup.params import (
     ParameterFileError,
@@ -42,7 +42,6 @@ from voa_bringup.params import (
     parameter_files,
 )
 from voa_bringup.recorder_respawn import RecorderRespawner
-from voa_core.ur5e_constants import DEFAULT_ACTOR_BASE_IN_WORLD
 
 #: Seconds before a sensor driver that exited is started again (the device may be replugging).
 SENSOR_RESPAWN_DELAY_S = 2.0
@@ -59,34 +58,33 @@ def _have_package(name):
     return True
 
 
-def _arm_state_publishers(share, files):
-    """robot_state_publisher with ur_description's UR5e model of the actor arm, hung from
-    ``world`` at the actor's ``base_in_world`` (the pose its tf_static gives base_link), reading
-    the ``joint_states`` the actor publishes from RTDE; none when ur_description, xacro or
-    robot_state_publisher is not installed (RViz then shows the frames only)."""
+def _arm_state_publishers(share, models):
+    """One robot_state_publisher per arm model (``voa_bringup.arm_models``): ur_description's
+    UR5e hung from ``world`` at the arm's base (the pose the nodes give its base_link on
+    tf_static), reading the ``joint_states`` its node publishes from RTDE (the actor's; the
+    helper's camera arm, prefixed ``camera_arm_``, with the ``camera_arm`` mover) and publishing
+    its ``robot_description`` on the model's own topic, which voa.rviz's RobotModel displays
+    read; none when ur_description, xacro or robot_state_publisher is not installed (RViz then
+    shows the frames only)."""
     if not all(_have_package(p) for p in ("ur_description", "xacro", "robot_state_publisher")):
         return []
-    bx, by, bz, byaw = node_parameters(files, "voa_actor").get(
-        "base_in_world", DEFAULT_ACTOR_BASE_IN_WORLD
-    )
-    # base_link is the controller base turned by pi about z (ur_description's convention)
-    xyz, rpy = f"{bx} {by} {bz}", f"0 0 {float(byaw) + math.pi}"
-    description = Command(
-        [
-            "xacro ",
-            os.path.join(share, "urdf", "voa_ur5e.urdf.xacro"),
-            f" name:=actor_arm xyz:='{xyz}' rpy:='{rpy}'",
-        ]
-    )
+    xacro_file = os.path.join(share, "urdf", "voa_ur5e.urdf.xacro")
     return [
         Node(
             package="robot_state_publisher",
             executable="robot_state_publisher",
-            name="actor_arm_state_publisher",
-            parameters=[{"robot_description": ParameterValue(description, value_type=str)}],
-            remappings=TF_REMAPS,
+            name=model.node_name,
+            parameters=[
+                {
+                    "robot_description": ParameterValue(
+                        Command(model.xacro_command(xacro_file)), value_type=str
+                    )
+                }
+            ],
+            remappings=[*TF_REMAPS, ("robot_description", model.description_topic)],
             output="screen",
         )
+        for model in models
     ]
 
 
@@ -150,6 +148,9 @@ def _nodes(context, *_args, **_kwargs):
             "parameter_files": files,
         },
     )
+    # The actor arm, and with a depth artifact the helper's camera arm (its spec's base).
+    camera_arm = artifact_camera_arm(artifact) if sensor == "depth" else None
+    arm_models = lab_arm_models(files, camera_arm)
     lidar = node_parameters(files, "lds01_driver")
     port = LaunchConfiguration("lidar_port").perform(context)
     if port:
@@ -221,7 +222,7 @@ def _nodes(context, *_args, **_kwargs):
             condition=IfCondition(LaunchConfiguration("rviz")),
             output="screen",
         ),
-        *_arm_state_publishers(share, files),
+        *_arm_state_publishers(share, arm_models),
     ]
     return [GroupAction([PushRosNamespace(namespace), *nodes])] if namespace else nodes
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 __all__ = [
+    "ACTOR_ARM_DESCRIPTION_TOPIC",
     "ACTOR_BELIEF_TOPIC",
     "ACTOR_NODE",
     "ASSISTANCE_TOPIC",
@@ -39,6 +40,7 @@ __all__ = [
     "GRASP_OUTCOME_TOPIC",
     "ACTOR_BASE_FRAME",
     "CAMERA_ARM_BASE_FRAME",
+    "CAMERA_ARM_DESCRIPTION_TOPIC",
     "JOINT_STATES_TOPIC",
     "OBJECT_ML_FRAME",
     "TF_STATIC_TOPIC",
@@ -123,6 +125,13 @@ CAMERA_INFO_TOPIC = f"{CAMERA_DEPTH_NAMESPACE}/camera_info"
 #: ``diagnostic_msgs/DiagnosticArray``: every node's health (absolute: the ROS convention's one
 #: lab-wide topic, which ``diagnostic_aggregator`` reads).
 DIAGNOSTICS_TOPIC = "/diagnostics"
+
+# -- robot models (robot_state_publisher -> RViz RobotModel; std_msgs/String, latched) -----------
+#: The actor arm's URDF (ur_description's UR5e, links without prefix), from its
+#: robot_state_publisher (``voa_bringup.arm_models``).
+ACTOR_ARM_DESCRIPTION_TOPIC = "actor_arm/robot_description"
+#: The helper's camera arm's URDF (links and joints prefixed ``camera_arm_``).
+CAMERA_ARM_DESCRIPTION_TOPIC = "camera_arm/robot_description"
 
 # -- defaults of the lab driver nodes (relative: a namespace or a remap places them) -------------
 #: ``depth_camera`` input: the upstream camera driver's depth image and CameraInfo, as

@@ -108,6 +108,8 @@ VALUES = {
     "TF_TOPIC": "tf",
     "TF_STATIC_TOPIC": "tf_static",
     "JOINT_STATES_TOPIC": "joint_states",
+    "ACTOR_ARM_DESCRIPTION_TOPIC": "actor_arm/robot_description",
+    "CAMERA_ARM_DESCRIPTION_TOPIC": "camera_arm/robot_description",
 }
 
 
