@@ -613,24 +613,33 @@ class Soak:
                 dash.stop()
                 done["stopped_program"] = True
         limits = SafetyLimits(tcp_offset=np.asarray(self.actor_params["tcp_offset"], float))
-        with URController(
-            "127.0.0.1",
-            limits=limits,
-            script_port=self.ports["script"],
-            rtde_port=self.ports["rtde"],
-            dashboard_port=self.ports["dashboard"],
-        ) as arm:
-            st = arm.state()
-            if float(np.abs(st.actual_q - self.home_q).max()) > HOME_TOL_RAD:
+
+        def arm() -> Any:
+            # one driver session per motion: its controller-clock mapping starts afresh (a
+            # simulator slower than real time makes a long session's states look old)
+            return URController(
+                "127.0.0.1",
+                limits=limits,
+                script_port=self.ports["script"],
+                rtde_port=self.ports["rtde"],
+                dashboard_port=self.ports["dashboard"],
+            )
+
+        with arm() as a:
+            st = a.state()
+            away = float(np.abs(st.actual_q - self.home_q).max()) > HOME_TOL_RAD
+            if away:
                 done["homed_from"] = [round(float(v), 3) for v in st.actual_q]
                 pose = np.array(st.actual_tcp_pose, dtype=np.float64)
                 try:
                     up = pose.copy()
                     up[2] = min(up[2] + 0.15, 0.6)
-                    arm.movel(up)
+                    a.movel(up)
                 except Exception as exc:  # out of reach or blocked: go straight home
                     done["lift_failed"] = f"{type(exc).__name__}: {exc}"[:200]
-                arm.movej(self.home_q)
+        if away:
+            with arm() as a:
+                a.movej(self.home_q)
         return done
 
     def _send_program(self, text: str) -> None:
