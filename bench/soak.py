@@ -1357,8 +1357,8 @@ def markdown(
         f"* without an outcome: {', '.join(s['without_outcome']) or 'none'}",
         f"* published == recorded on every recorded topic (non-disk episodes): "
         f"{'yes' if s['messages_equal'] else 'NO'}",
-        f"* full-disk stops: messages received before the recorder's stop and missing from "
-        f"the bag: {s['lost_before_disk_stop']}; problems: "
+        f"* full-disk stops: soak messages in neither the stopped recorder's bag nor its "
+        f"after-stop list: {s['lost_before_disk_stop']}; problems: "
         f"{'; '.join(s['disk_stop_problems']) or 'none'}",
         f"* operator actions: {s['operator_actions'] or 'none'}; leftover programs stopped: "
         f"{len(s['leftover_programs_stopped'])} "
