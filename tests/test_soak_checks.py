@@ -216,6 +216,9 @@ def test_disk_stop_problems_of_the_recorder_account(tmp_path: Path) -> None:
         bad = copy.deepcopy(good)
         bad[key] = value
         assert soak.disk_stop_problems(bad), key
+    # the recorder's own disk-full code (EXIT_DISK_FULL, 3) where it has one
+    assert soak.disk_stop_problems(dict(good, recorder_exit=3, recorder_exit_expected=3)) == []
+    assert soak.disk_stop_problems(dict(good, recorder_exit=2, recorder_exit_expected=3))
     # the recorder's list file as soak.py reads it
     path = soak.after_stop_path(tmp_path / "bag_003")
     rows = [{"stop_ns": 1, "taken_until_ns": 9, "messages": 1, "bag": "x"}]
