@@ -1,7 +1,9 @@
-"""The lab's recorder respawn (#22) under the real ``launch``: killed (SIGKILL), the recorder is
-started again into a new bag next to the first; stopped by a full disk (exit code 3) it is not,
-and the launch ends. The decisions on the other exit codes and at a shutdown:
-test_respawn_decisions_by_exit_code. Private netns (the recorders are nodes)."""
+"""The lab's recorder respawn (#22) under the real ``launch`` and ``launch_ros``, as
+``lab.launch.py`` builds it (a ``Node`` with the cell's namespace, absolute, inside a
+``PushRosNamespace`` group): killed (SIGKILL), the recorder is started again into a new bag next
+to the first, in the cell's namespace; at a Ctrl-C it is not. test_respawn_decisions_by_exit_code:
+every decision (exit codes 0, 1, 2, 3, signals, a shutdown during the delay) through the
+handlers (``launch`` only). Private netns (the recorders are nodes)."""
 
 from __future__ import annotations
 
@@ -16,6 +18,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+pytest.importorskip("launch", reason="launch is not installed (not on PyPI: docs/lab.md)")
+
 from voa_bringup.lab_session import write_session
 from voa_bringup.recorder_respawn import respawn_bag_path
 
@@ -23,28 +27,37 @@ pytestmark = pytest.mark.ros
 
 TIMEOUT_UP = 30.0  # s: a recorder process up and its bag created, on a loaded machine
 TIMEOUT_END = 30.0  # s: the launch ending on its own once no recorder is left
+CELL = "cell_r"
 
-# The launch: generation 2 finds min_free_mb out of reach, as on a full disk (exit code 3).
 _LAUNCH = """
 import sys
 from pathlib import Path
 from launch import LaunchDescription, LaunchService
-from launch.actions import ExecuteProcess
+from launch.actions import GroupAction
+from launch_ros.actions import Node, PushRosNamespace
 from voa_bringup.recorder_respawn import RecorderRespawner
 
-data_dir, first = Path(sys.argv[1]), Path(sys.argv[2])
+data_dir, first, cell = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3]
 
 def make(bag, generation):
-    min_free = 1e15 if generation >= 2 else 0.0
-    return ExecuteProcess(
-        cmd=[sys.executable, "-m", "voa_recording.recorder_node", "--ros-args",
-             "-p", f"output:={bag}", "-p", "topics:=[/voa/test/respawn]",
-             "-p", f"min_free_mb:={min_free}"],
-        name=f"recorder{generation}", output="screen")
+    return Node(
+        executable=sys.executable,
+        arguments=["-m", "voa_recording.recorder_node"],
+        exec_name=f"recorder{generation}",
+        name="voa_recorder",
+        namespace=f"/{cell}",  # absolute, as lab.launch.py's make_recorder
+        parameters=[{
+            "output": str(bag),
+            "topics": ["voa/test/respawn"],
+        }],
+        output="screen",
+    )
 
 respawner = RecorderRespawner(first, make, delay=0.2, data_dir=data_dir)
 service = LaunchService(noninteractive=True)
-service.include_launch_description(LaunchDescription(respawner.actions()))
+service.include_launch_description(
+    LaunchDescription([GroupAction([PushRosNamespace(cell), *respawner.actions()])])
+)
 code = service.run()
 print("EXITS", respawner.exits, flush=True)
 sys.exit(code)
@@ -69,6 +82,13 @@ def _pid(log: Path, generation: int) -> int | None:
     return None if m is None else int(m.group(1))
 
 
+def _recording(log: Path, bag: Path) -> list[str] | None:
+    """The topic patterns the recorder of ``bag`` logged it records (once subscribed)."""
+    m = re.search(rf"recording \[([^\]]*)\] into {re.escape(str(bag))} ",
+                  log.read_text(errors="replace"))  # fmt: skip
+    return None if m is None else [t.strip(" '") for t in m.group(1).split(",")]
+
+
 def test_respawn_bag_path_is_next_to_the_first_and_free(tmp_path: Path) -> None:
     first = tmp_path / "20260101_000000_mug_lidar"
     assert respawn_bag_path(first, 2) == tmp_path / "20260101_000000_mug_lidar_r2"
@@ -79,44 +99,51 @@ def test_respawn_bag_path_is_next_to_the_first_and_free(tmp_path: Path) -> None:
         respawn_bag_path(first, 1)
 
 
-def test_recorder_is_respawned_into_new_bags_but_not_after_a_full_disk(tmp_path: Path) -> None:
+def test_a_killed_recorder_records_again_in_its_namespace_and_not_after_ctrl_c(
+    tmp_path: Path,
+) -> None:
+    pytest.importorskip("launch_ros", reason="launch_ros is not installed (docs/lab.md)")
     data = tmp_path / "data"
     first = data / "20260101_000000_mug_lidar"
+    r2, r3 = first.with_name(first.name + "_r2"), first.with_name(first.name + "_r3")
     write_session(data, {"bag": str(first)})
     log = tmp_path / "launch.log"
     with open(log, "wb") as out:
         proc = subprocess.Popen(
-            [sys.executable, "-c", _LAUNCH, str(data), str(first)],
+            [sys.executable, "-c", _LAUNCH, str(data), str(first), CELL],
             stdout=out,
             stderr=subprocess.STDOUT,
             start_new_session=True,
             env={**os.environ, "ROS_LOG_DIR": str(tmp_path / "ros_log")},
         )
     try:
-        r2, r3 = first.with_name(first.name + "_r2"), first.with_name(first.name + "_r3")
-        # killed outright (no clean stop): a new recorder into <first>_r2, which finds the disk
-        # full (exit code 3) and is not started again
-        _wait(lambda: (first / "metadata.yaml").is_file() and _pid(log, 1), TIMEOUT_UP,
-              "the first recorder's bag", proc, log)  # fmt: skip
+        # killed outright (no clean stop): a new recorder into <first>_r2
+        _wait(lambda: _recording(log, first) and _pid(log, 1), TIMEOUT_UP,
+              "the first recorder recording", proc, log)  # fmt: skip
         os.kill(_pid(log, 1), signal.SIGKILL)
-        proc.wait(TIMEOUT_END)  # no recorder left, no timer pending: the launch ends itself
+        _wait(lambda: _recording(log, r2) and _pid(log, 2), TIMEOUT_UP,
+              "the second recorder recording", proc, log)  # fmt: skip
+        assert yaml.safe_load((data / "session.yaml").read_text())["bag"] == str(r2)
+        # Ctrl-C in the operator's terminal: SIGINT to the whole process group
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(TIMEOUT_END)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     text = log.read_text(errors="replace")
-    assert proc.returncode == 0, text[-4000:]
-    assert "EXITS [(1, -9), (2, 3)]" in text, text[-4000:]
-    assert "the recorder stopped on a full disk (exit code 3" in text
-    assert text.count("recording again into a new bag") == 1
-    assert not r2.exists() and not r3.exists()  # the second refused to start: no bag, no third
-    assert sorted(p.name for p in data.iterdir() if p.is_dir()) == [first.name]
+    assert "EXITS [(1, -9), (2, 0)]" in text, text[-4000:]  # nothing started after the Ctrl-C
+    assert text.count("recording again into a new bag") == 1, text[-4000:]
+    # both ran in the cell's namespace (a respawned node starts outside the group)
+    assert _recording(log, first) == _recording(log, r2) == [f"/{CELL}/voa/test/respawn"], text
+    assert not r3.exists()
+    assert sorted(p.name for p in data.iterdir() if p.is_dir()) == [first.name, r2.name]
     session = yaml.safe_load((data / "session.yaml").read_text())
-    assert session["bags"] == [str(first), str(r2)]
-    assert session["recorder"] == "stopped: full disk (exit code 3)"
+    assert session["bags"] == [str(first), str(r2)] and session["recorder"] == "recording"
     from voa_core.bags import BagReader
 
-    assert not BagReader(first).damage  # readable after the SIGKILL
+    for bag in (first, r2):  # both readable, SIGKILL included
+        assert not BagReader(bag).damage
 
 
 def _exit(entities: list, code: int, context) -> list | None:
