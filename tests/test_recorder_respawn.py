@@ -173,11 +173,16 @@ def _respawned(out: list, context) -> list:
 
 def test_respawn_decisions_by_exit_code(tmp_path: Path) -> None:
     """Any exit but a full disk (3) starts a new recorder into a new bag; none at a shutdown;
-    none after MAX_STARTUP_FAILURES exits with code 1 in a row (a code 2 resets the count)."""
+    none after MAX_STARTUP_FAILURES exits with code 1 in a row (a code 2 resets the count), nor
+    after MAX_QUICK_EXITS recorders in a row that ended at once."""
     from launch import LaunchContext
     from launch.actions import ExecuteProcess
 
-    from voa_bringup.recorder_respawn import MAX_STARTUP_FAILURES, RecorderRespawner
+    from voa_bringup.recorder_respawn import (
+        MAX_QUICK_EXITS,
+        MAX_STARTUP_FAILURES,
+        RecorderRespawner,
+    )
 
     made: list[tuple[Path, int]] = []
 
@@ -186,7 +191,13 @@ def test_respawn_decisions_by_exit_code(tmp_path: Path) -> None:
         return ExecuteProcess(cmd=["recorder", str(bag)], name=f"recorder{generation}")
 
     first = tmp_path / "bag"
-    r = RecorderRespawner(first, make, delay=0.0)
+    now = [0.0]
+
+    def clock() -> float:  # every recorder lives a minute: no quick exits here
+        now[0] += 30.0
+        return now[0]
+
+    r = RecorderRespawner(first, make, delay=0.0, clock=clock)
     ctx = LaunchContext()
     entities = r.actions()
     for code in (-9, 0, 2, 1, 2, *[1] * (MAX_STARTUP_FAILURES - 1)):
@@ -194,6 +205,14 @@ def test_respawn_decisions_by_exit_code(tmp_path: Path) -> None:
     assert [g for _, g in made] == list(range(1, len(made) + 1))
     assert [b.name for b, _ in made] == ["bag"] + [f"bag_r{g}" for g in range(2, len(made) + 1)]
     assert _exit(entities, 1, ctx) is None  # MAX_STARTUP_FAILURES exits with code 1 in a row
+    quick = RecorderRespawner(tmp_path / "quick", make, delay=0.0, clock=lambda: 0.0)
+    entities = quick.actions()
+    codes = [2, -9, 0, 2]  # any exit but 3, each at once after its start
+    assert len(codes) == MAX_QUICK_EXITS - 1
+    for code in codes:
+        entities = _respawned(_exit(entities, code, ctx), ctx)
+    assert _exit(entities, 2, ctx) is None  # MAX_QUICK_EXITS in a row, each at once
+    assert len(quick.bags) == MAX_QUICK_EXITS
     full = RecorderRespawner(tmp_path / "full", make, delay=0.0)
     assert _exit(full.actions(), 3, ctx) is None
     down = RecorderRespawner(tmp_path / "down", make, delay=0.0)

@@ -12,7 +12,9 @@ first, so a day's folder keeps a launch's bags together), unless
   the same way, and the operator must free space (docs/lab.md);
 - the launch is shutting down (Ctrl-C: the recorder's exit is the shutdown's);
 - :data:`MAX_STARTUP_FAILURES` recorders in a row could not start (exit code 1: a bad
-  parameter, an unwritable data folder), which another try would not change.
+  parameter, an unwritable data folder), which another try would not change;
+- :data:`MAX_QUICK_EXITS` recorders in a row ended within :data:`QUICK_EXIT_S` of their start
+  for any reason (a disk failing every write with EIO): no new empty bag every few seconds.
 
 Every decision is logged by the launch. With a ``data_dir``, the lab session file
 (``voa_bringup.lab_session``) follows: ``bag`` names the bag being recorded, ``bags`` every bag
@@ -26,6 +28,8 @@ respawned node is started from the event handler, outside the ``PushRosNamespace
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -39,7 +43,9 @@ from voa_recording.recorder_node import EXIT_DISK_FULL
 from voa_ros_common.node_runner import EXIT_STARTUP_FAILED
 
 __all__ = [
+    "MAX_QUICK_EXITS",
     "MAX_STARTUP_FAILURES",
+    "QUICK_EXIT_S",
     "RECORDER_RESPAWN_DELAY_S",
     "RecorderRespawner",
     "respawn_bag_path",
@@ -49,6 +55,10 @@ __all__ = [
 RECORDER_RESPAWN_DELAY_S = 2.0
 #: Recorders in a row that could not start (exit code 1) after which none is started again.
 MAX_STARTUP_FAILURES = 3
+#: s: a recorder that ends sooner after its start is a quick exit ...
+QUICK_EXIT_S = 10.0
+#: ... and after this many quick exits in a row none is started again.
+MAX_QUICK_EXITS = 5
 
 
 def respawn_bag_path(first: Path, generation: int) -> Path:
@@ -78,6 +88,8 @@ class RecorderRespawner:
         The lab data folder whose ``session.yaml`` names the bags.
     max_startup_failures : int
         See :data:`MAX_STARTUP_FAILURES`.
+    clock : callable () -> float
+        Monotonic seconds (injectable for tests), for :data:`QUICK_EXIT_S`.
     """
 
     def __init__(
@@ -88,6 +100,7 @@ class RecorderRespawner:
         delay: float = RECORDER_RESPAWN_DELAY_S,
         data_dir: Path | None = None,
         max_startup_failures: int = MAX_STARTUP_FAILURES,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if not delay >= 0.0:
             raise ValueError(f"delay must be >= 0, got {delay}")
@@ -103,6 +116,8 @@ class RecorderRespawner:
         #: (generation, exit code) of every recorder that exited.
         self.exits: list[tuple[int, int]] = []
         self._startup_failures = 0
+        self._quick_exits = 0
+        self._clock = clock
         self._log = launch.logging.get_logger("voa_bringup.recorder_respawn")
 
     def actions(self) -> list[Any]:
@@ -113,14 +128,18 @@ class RecorderRespawner:
         self.bags.append(bag)
         generation = len(self.bags)
         action = self.make_action(bag, generation)
+        started = self._clock()
 
         def on_exit(event: Any, context: Any) -> list[Any] | None:
-            return self._on_exit(generation, bag, int(event.returncode), context)
+            lived = self._clock() - started
+            return self._on_exit(generation, bag, int(event.returncode), context, lived)
 
         handler = OnProcessExit(target_action=action, on_exit=on_exit, handle_once=True)
         return [RegisterEventHandler(handler), action]
 
-    def _on_exit(self, generation: int, bag: Path, code: int, context: Any) -> list[Any] | None:
+    def _on_exit(
+        self, generation: int, bag: Path, code: int, context: Any, lived: float = math.inf
+    ) -> list[Any] | None:
         self.exits.append((generation, code))
         if context.is_shutdown:
             return None  # Ctrl-C / the launch ending: the recorder closed its bag for it
@@ -139,6 +158,15 @@ class RecorderRespawner:
                 f"{code}, last bag {bag}): not started again; see the recorder's log"
             )
             self._session(recorder=f"stopped: could not start (exit code {code})")
+            return None
+        self._quick_exits = self._quick_exits + 1 if lived < QUICK_EXIT_S else 0
+        if self._quick_exits >= MAX_QUICK_EXITS:
+            self._log.error(
+                f"{self._quick_exits} recorders in a row ended within {QUICK_EXIT_S:g} s of "
+                f"their start (last: exit code {code}, bag {bag}): not started again; see the "
+                "recorder's log"
+            )
+            self._session(recorder=f"stopped: {self._quick_exits} quick exits (exit code {code})")
             return None
         self._log.warning(
             f"the recorder exited with code {code} (bag {bag}, which stays readable): "
