@@ -106,21 +106,25 @@ def test_every_launched_node_exists_and_takes_its_parameters(launch_file: str) -
                 declared = set(DECLARED.findall(source)) | set(DECLARED_GROUP.findall(source))
                 keys = set(body["ros__parameters"])
             else:  # the names rcl makes of the file's (nested) keys, against the node's table
-                declared = {spec.name for spec in table}
-                keys = set(_flat_keys(body["ros__parameters"]))
+                specs = {spec.name: spec for spec in table}
+                items = _flat_items(body["ros__parameters"])
+                declared, keys = set(specs), set(items)
+                for key in keys & declared:  # and each value passes the node's start checks
+                    value = specs[key].coerce(items[key], f"{y.name} value")
+                    assert not specs[key].problem(value), f"{y.name}: {node_name}.{key}"
             unknown = keys - declared - IMPLICIT
             assert not unknown, f"{y.name}: {node_name} does not declare {sorted(unknown)}"
 
 
-def _flat_keys(mapping: dict, prefix: str = "") -> list[str]:
-    """Parameter names of a ``ros__parameters`` mapping: nested keys joined by dots (rcl)."""
-    keys = []
+def _flat_items(mapping: dict, prefix: str = "") -> dict:
+    """Parameters of a ``ros__parameters`` mapping: nested keys joined by dots (as rcl does)."""
+    items = {}
     for key, value in mapping.items():
         if isinstance(value, dict):
-            keys += _flat_keys(value, f"{prefix}{key}.")
+            items.update(_flat_items(value, f"{prefix}{key}."))
         else:
-            keys.append(f"{prefix}{key}")
-    return keys
+            items[f"{prefix}{key}"] = value
+    return items
 
 
 @pytest.mark.parametrize("launch_file", ["sim.launch.py", "lab.launch.py"])
