@@ -115,6 +115,7 @@ WINDOW_TAIL_S = 1.0  # s after the outcome still counted in the episode's messag
 UNLOCK_DELAY_S = 5.0  # s: the controller refuses to unlock a protective stop sooner
 RECOVERY_ATTEMPTS = 2  # the operator's recovery is tried again once after a failure
 RECOVERY_RETRY_S = 3.0  # s between the two attempts
+OWN_PROGRAM_WAIT_S = 5.0  # s the operator waits for its lift program to end before homing
 HOME_TOL_RAD = 0.01
 #: The recorder's error line when it stops on low free space (voa_recording.recorder_node):
 #: bag messages, those written at the close, the stop time (system clock, ns) and the messages
@@ -638,6 +639,12 @@ class Soak:
                 except Exception as exc:  # out of reach or blocked: go straight home
                     done["lift_failed"] = f"{type(exc).__name__}: {exc}"[:200]
         if away:
+            # the lift's program may outlive its target (a slow simulator): a new session does
+            # not know it as its own, so wait for it to end before the movej home
+            with DashboardClient("127.0.0.1", self.ports["dashboard"]) as dash:
+                deadline = time.monotonic() + OWN_PROGRAM_WAIT_S
+                while dash.running() and time.monotonic() < deadline:
+                    self.spin(0.1)
             with arm() as a:
                 a.movej(self.home_q)
         return done
