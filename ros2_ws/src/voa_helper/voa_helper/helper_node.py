@@ -22,6 +22,16 @@ ends with a ``SensorChoice`` with ``assist = false`` and the reason (``no_gain``
 ``budget_spent``, ...); its ``SensorChoice`` messages say ``sequential = true`` so the actor
 waits for that final word.
 
+Views beyond the fixed set (issue #23): ``sensor_search: continuous`` searches, at every
+decision (the prior, then each posterior when sequential), the sensor poses the mover can reach
+for the best VOA (:class:`voa_helper.planner.ViewSearcher`, ``sensor_search_evaluations`` per
+search, ``sensor_search_time_budget``), starting from the fixed configurations and within
+:func:`voa_core.view_search.view_limits_from_model` (the camera arm's with its
+``camera_arm_safety.workspace_*`` box). A searched view goes out as ``config_index = -1`` with
+the pose itself (``SensorChoice.searched``, ``sensor_joints`` for the camera arm), to the mover
+(which refuses a pose outside the same limits), on ``/tf`` and as ``Assistance`` from that
+pose. ``helper_model: own`` and several actors keep the fixed set.
+
 Parameters: the table :data:`PARAMETERS` (name, type, default, unit, range, description),
 declared and checked by :func:`voa_ros_common.parameters.declare_parameters` before the
 artifact loads; a key the table does not declare stops the start. docs/parameters.md is
@@ -53,6 +63,8 @@ from voa_core.sensing_cost import TravelCost
 from voa_core.sensor_noise import StochasticSensorModel
 from voa_core.sequential import SequentialScheduler
 from voa_core.update_function import resolve_update_function
+from voa_core.view_search import predicted_observations, view_limits_from_model
+from voa_core.voa import max_voa_configuration
 from voa_drivers.ur.safety import (
     PARAMETER_DESCRIPTIONS,
     PARAMETER_NAMES,
@@ -60,7 +72,14 @@ from voa_drivers.ur.safety import (
     SafetyLimits,
 )
 from voa_helper.markers import build_markers
-from voa_helper.planner import HELPER_MODELS, VoaDecision, VoaPlanner, decision_seed
+from voa_helper.planner import (
+    HELPER_MODELS,
+    SENSOR_SEARCH_MODES,
+    ViewSearcher,
+    VoaDecision,
+    VoaPlanner,
+    decision_seed,
+)
 from voa_helper.sensor_movers import (
     MOVER_NAMES,
     CameraArmMover,
@@ -209,6 +228,30 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "rad/s",
         at_least(0.0),
         "simulated mover turn rate (0: turned at once)",
+    ),
+    ParameterSpec(
+        "sensor_search",
+        str,
+        "fixed",
+        description="fixed (the artifact's configurations) or continuous (search the poses the "
+        "mover can reach for the best VOA, from the fixed ones; issue #23)",
+        choices=SENSOR_SEARCH_MODES,
+    ),
+    ParameterSpec(
+        "sensor_search_evaluations",
+        int,
+        32,
+        "",
+        at_least(1),
+        "continuous: predicted candidates per view search (its budget)",
+    ),
+    ParameterSpec(
+        "sensor_search_time_budget",
+        float,
+        0.0,
+        "s",
+        at_least(0.0),
+        "continuous: seconds per view search, checked between batches (0: none)",
     ),
     ParameterSpec(
         "sensor_start_config",
@@ -391,6 +434,16 @@ class HelperNode(Node):
         # The camera arm's own safety limits (never the actor's gripper TCP): parameters
         # camera_arm_safety.<name> and camera_arm_tcp_offset (default: the artifact's camera).
         self.camera_arm_limits = self._camera_arm_limits(v)
+        # Where a searched view may be (issue #23); the movers refuse a pose outside it.
+        self.sensor_search = v["sensor_search"]
+        self.view_limits = self._view_limits(v)
+        self._search_args = {
+            "max_evaluations": v["sensor_search_evaluations"],
+            "time_budget": v["sensor_search_time_budget"] or None,
+        }
+        self._searchers: dict[str, ViewSearcher] = {}
+        if self.sensor_search == "continuous" and helper_model == "own":
+            raise ValueError("sensor_search continuous needs helper_model shared")
         if not actor_namespaces:
             actor_namespaces = [""]
         if actor_functions == [""]:
@@ -458,6 +511,10 @@ class HelperNode(Node):
         # Compatibility: the first actor's publishers under their former names.
         self.pub_choice = self.actors[0].pub_choice
         self.pub_assist = self.actors[0].pub_assist
+        if self.sensor_search == "continuous" and len(self.actors) > 1:
+            self.get_logger().warning(
+                "sensor_search continuous: several actors are scheduled over the fixed set"
+            )
         self.create_service(
             ComputeVoa, names.COMPUTE_VOA_SERVICE, self._on_compute_voa, callback_group=self._cb
         )
@@ -494,6 +551,7 @@ class HelperNode(Node):
         )
         if isinstance(self.mover, SimulatedMover):
             self.mover.travel_speed, self.mover.turn_speed = travel_speed, turn_speed
+        self.mover.limits = self.view_limits
         if start_config >= 0:
             if start_config >= self.model.n_configs:
                 raise ValueError(
@@ -564,6 +622,27 @@ class HelperNode(Node):
             config_poses=self.model.sensor_poses,
             max_observations=a["max_observations"],
         )
+
+    def _view_limits(self, values: dict[str, Any]) -> Any:
+        """The limits of a searched view: the artifact's default area for a lidar; for the
+        camera arm its default limits with this node's ``camera_arm_safety.workspace_*``."""
+        limits = view_limits_from_model(self.model)
+        if self.model.sensor_type == "depth":
+            limits = replace(
+                limits,
+                workspace_min=np.asarray(values[f"{CAMERA_ARM_SAFETY}workspace_min"], float),
+                workspace_max=np.asarray(values[f"{CAMERA_ARM_SAFETY}workspace_max"], float),
+            )
+        return limits
+
+    def _searcher(self, link: _ActorLink) -> ViewSearcher:
+        """The view search for an actor's update function (one per function)."""
+        s = self._searchers.get(link.update_function)
+        if s is None:
+            s = self._searchers[link.update_function] = ViewSearcher(
+                self.model, link.update_function, self.view_limits, **self._search_args
+            )
+        return s
 
     def _camera_arm_limits(self, values: dict[str, Any]) -> SafetyLimits:
         """The camera arm's limits from ``camera_arm_safety.<name>`` and
@@ -736,6 +815,14 @@ class HelperNode(Node):
                 observations_taken=taken,
                 seed=decision_seed(self.seed, ep, taken),
             )
+            if self.sensor_search == "continuous":  # search again on this belief (#23)
+                decision = self._searcher(link).decide(
+                    decision,
+                    planner,
+                    actor_belief,
+                    current_pose=self.mover.current_pose,
+                    seed=decision_seed(self.seed, ep, taken),
+                )
             self.decisions += 1
             self._publish_choice(link, belief_msg, decision)
             self._publish_markers(decision=decision)
@@ -748,7 +835,7 @@ class HelperNode(Node):
                 return
             x = int(decision.config_index)  # type: ignore[arg-type]
             seen = self._belief_count(link, ep)
-            sent = self._observe(link, ep, x)
+            sent = self._observe(link, ep, x, decision.view if decision.searched else None)
             if not planner.sequential:
                 return
             if sent is None:
@@ -855,22 +942,29 @@ class HelperNode(Node):
         with self._belief_cv:
             return self._beliefs.get((link.index, ep), (0, None))[0]
 
-    def _observe(self, link: _ActorLink, ep: str, x: int) -> Any | None:
-        """Move to configuration ``x``, take a usable observation, publish ``Assistance``;
-        the sensor message sent, or None (the reason is logged)."""
-        pose = self.model.sensor_poses[x]
+    def _observe(self, link: _ActorLink, ep: str, x: int, view: Any = None) -> Any | None:
+        """Move to configuration ``x`` (or to the searched ``view``, ``x`` -1), take a usable
+        observation, publish ``Assistance``; the sensor message sent, or None (the reason is
+        logged)."""
+        pose = self.model.sensor_poses[x] if view is None else view.pose
         goal = PoseStamped()
         goal.header.frame_id = names.WORLD_FRAME
         goal.header.stamp = self.get_clock().now().to_msg()
         goal.pose = matrix_to_pose_msg(pose)
         self.pub_goal.publish(goal)
-        moved = self.mover.move_to(x, pose, self.move_timeout)
+        if view is None:
+            moved = self.mover.move_to(x, pose, self.move_timeout)
+        else:  # the mover checks the pose against its limits (and takes the arm's joints)
+            moved = self.mover.move_to(x, pose, self.move_timeout, joints=view.joints)
         if not moved.success:
             self.get_logger().error(f"episode {ep}: sensor mover failed: {moved.message}")
             return None
         arrived = time.monotonic()
         self._show_sensor(pose if moved.reached is None else moved.reached)
-        obs = self._usable_observation(ep, x, arrived + self.settle_time, link.similarity)
+        predicted = None if view is None else predicted_observations(self.model, pose)
+        obs = self._usable_observation(
+            ep, x, arrived + self.settle_time, link.similarity, predicted
+        )
         if obs is None:
             self.get_logger().error(
                 f"episode {ep}: no usable observation within {self.observation_timeout} s after "
@@ -894,7 +988,8 @@ class HelperNode(Node):
                 out.camera_info = info
         link.pub_assist.publish(out)
         where = f" to {link.namespace!r}" if len(self.actors) > 1 else ""
-        self.get_logger().info(f"episode {ep}: sent the observation from configuration {x}{where}")
+        src = f"configuration {x}" if view is None else "the searched view"
+        self.get_logger().info(f"episode {ep}: sent the observation from {src}{where}")
         return sensor_msg
 
     def _wait_actor_belief(
@@ -938,14 +1033,20 @@ class HelperNode(Node):
             return None
 
     def _usable_observation(
-        self, ep: str, x: int, not_before: float, similarity: Any = None
+        self,
+        ep: str,
+        x: int,
+        not_before: float,
+        similarity: Any = None,
+        predicted: np.ndarray | None = None,
     ) -> tuple | None:
         """The first observation after ``not_before`` (monotonic s) that the actor can use,
         within ``observation_timeout``: a scan that lost too many of configuration ``x``'s
         object beams (NaN, :mod:`voa_core.scan_coverage`, the actor's rule) is counted and the
         next scan taken instead. Scan geometry is left to the actor's validation."""
         deadline = time.monotonic() + self.observation_timeout
-        predicted = self.model.similarity_input()[x]
+        if predicted is None:  # a searched view passes its own O_hat (x = -1)
+            predicted = self.model.similarity_input()[x]
         while True:
             obs = self._next_observation(not_before, max(0.0, deadline - time.monotonic()))
             if obs is None or self.model.sensor_type != "lidar":
@@ -997,6 +1098,8 @@ class HelperNode(Node):
         msg.sensing_cost = self.sensing_cost
         msg.helper_model = link.planner.helper_model
         msg.sequential = link.planner.sequential if sequential is None else sequential
+        msg.sensor_search = self.sensor_search
+        msg.best_fixed_index = -1
         if decision is None:
             msg.config_index = -1
             msg.assist = False
@@ -1013,10 +1116,23 @@ class HelperNode(Node):
             msg.assist = decision.assist
             msg.decision_time = decision.decision_time
             msg.config_index = -1 if decision.config_index is None else int(decision.config_index)
-            if decision.config_index is not None:
+            view = decision.view
+            if view is not None and view.best_fixed_index is not None:
+                msg.best_fixed_index = int(view.best_fixed_index)
+            elif decision.voa.size:
+                msg.best_fixed_index = int(max_voa_configuration(decision.voa))
+            if decision.searched and view is not None:  # a searched view (#23)
+                msg.searched = True
+                msg.sensor_pose = matrix_to_pose_msg(view.pose)
+                if view.joints is not None:
+                    msg.sensor_joints = [float(q) for q in view.joints]
+                msg.sensing_cost = float(view.cost)
+                msg.chosen_voa = float(view.voa)
+            elif decision.config_index is not None:
                 msg.sensor_pose = matrix_to_pose_msg(self.model.sensor_poses[decision.config_index])
                 # The cost the chosen configuration's VOA had to exceed.
                 msg.sensing_cost = float(decision.costs[decision.config_index])
+                msg.chosen_voa = float(decision.voa[decision.config_index])
         link.pub_choice.publish(msg)
 
     # -- TF and markers ---------------------------------------------------------------------
