@@ -80,3 +80,36 @@ def test_joint_states_follow_rtde(probe) -> None:
         pub.close()
         arm.close()
         sim.stop()
+
+
+def test_the_poller_ends_quietly_when_the_context_shuts_down_first() -> None:
+    """Ctrl-C shuts the rclpy context down before a node closes its threads: the poller must
+    end without publishing on the dead handle (a traceback in the lab rehearsal's log)."""
+    import rclpy
+    from rclpy.context import Context
+
+    from voa_ros_common.tf import JointStatePublisher
+
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("joint_states_shutdown_probe", context=context)
+    errors: list[BaseException] = []
+    old_hook = threading.excepthook
+    threading.excepthook = lambda args: errors.append(args.exc_value)
+    reads = threading.Event()
+
+    def read_q():
+        reads.set()
+        return list(HOME)
+
+    try:
+        pub = JointStatePublisher(node, read_q, rate_hz=200.0)
+        assert reads.wait(5.0)
+        rclpy.shutdown(context=context)
+        pub._thread.join(timeout=5.0)
+        assert not pub._thread.is_alive()  # it ended by itself, close() was never called
+        assert errors == [] and pub.read_errors == 0
+    finally:
+        threading.excepthook = old_hook
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)

@@ -275,8 +275,19 @@ class JointStatePublisher:
                 continue
             if q is None:
                 continue
-            stamp = self._node.get_clock().now().to_msg()
-            self.pub.publish(joint_state_msg(q, self._prefix, stamp))
+            # A Ctrl-C shuts the context down before the node closes this thread: a publish
+            # then would raise from a dead handle, so the thread ends quietly instead.
+            if not self._node.context.ok():
+                return
+            try:
+                stamp = self._node.get_clock().now().to_msg()
+                self.pub.publish(joint_state_msg(q, self._prefix, stamp))
+            except Exception as exc:
+                if not self._node.context.ok():
+                    return
+                self.read_errors += 1
+                self._node.get_logger().warning(f"joint states: publish failed: {exc!r}")
+                continue
             self.published += 1
 
     def close(self) -> None:
