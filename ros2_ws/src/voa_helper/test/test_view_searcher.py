@@ -58,3 +58,4 @@ def test_the_stop_rule_applies_to_the_searched_view(setup) -> None:
     spent = planner.decide(prior, observations_taken=2)
     done = searcher.decide(spent, planner, prior)
     assert done.config_index is None and done.reason == "budget_spent"
+    assert done.view is None  # no search once the budget is spent

@@ -419,6 +419,8 @@ class ViewSearcher:
         stop rule of :func:`voa_core.sequential.next_observation` on the searched view's VOA
         and cost (the planner's travel cost from ``current_pose``, or its constant cost);
         ``config_index`` the kept configuration, -1 for a searched pose, None to stop."""
+        if decision.observations_taken >= planner.max_observations:
+            return decision  # the budget is spent: no view can change the stop
         t0 = time.perf_counter()
         if sensing_cost is not None or planner.travel is None:
             cost: Any = planner.sensing_cost if sensing_cost is None else float(sensing_cost)
