@@ -61,10 +61,22 @@ NODES: tuple[NodeTable, ...] = (
         "VOA planner, sensor mover, assistance",
     ),
     NodeTable(
+        names.LDS01_NODE,
+        "voa_helper.lds01_node",
+        "voa_helper lds01_driver",
+        "the LDS-01 lidar (lab)",
+    ),
+    NodeTable(
         names.DEPTH_CAMERA_NODE,
         "voa_helper.depth_camera_node",
         "voa_helper depth_camera",
         "the depth stream (lab)",
+    ),
+    NodeTable(
+        names.RECORDER_NODE,
+        "voa_recording.recorder_node",
+        "voa_recording recorder",
+        "bag recorder",
     ),
     NodeTable(names.PLAYER_NODE, "voa_recording.player_node", "voa_recording player", "bag player"),
     NodeTable(

@@ -32,7 +32,6 @@ import threading
 import time
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
@@ -43,11 +42,39 @@ from voa_drivers.lds01.protocol import PACKETS_PER_REVOLUTION
 from voa_ros_common.conversions import laser_scan_to_msg
 from voa_ros_common.diagnostics import DiagnosticsPublisher, Level, Status
 from voa_ros_common.node_runner import run_node
+from voa_ros_common.parameters import (
+    ParameterSpec,
+    above,
+    at_least,
+    between,
+    declare_parameters,
+)
 from voa_ros_common.qos import QOS_SENSOR
 from voa_ros_common.reader_thread import ReaderThread
 
 READ_TIMEOUT_S = 0.5  # one driver.read() wait; bounds shutdown latency
 JOIN_TIMEOUT_S = 2.0  # wait for the reader thread at shutdown
+
+#: The LDS-01 driver node's parameters (docs/parameters.md is generated from this table).
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("port", str, "/dev/ttyUSB0", description="serial device path or pyserial URL"),
+    ParameterSpec("baud", int, 230400, "bit/s", at_least(1), "serial baud rate"),
+    ParameterSpec("frame_id", str, names.LASER_FRAME, description="TF frame of the scans"),
+    ParameterSpec("topic", str, names.SCAN_TOPIC, description="output topic (LaserScan)"),
+    ParameterSpec("range_min", float, 0.12, "m", at_least(0.0), "minimum valid range"),
+    ParameterSpec("range_max", float, 3.5, "m", above(0.0), "maximum valid range"),
+    ParameterSpec(
+        "checksum", bool, False, description="verify the packet checksum (unverified algorithm)"
+    ),
+    ParameterSpec(
+        "max_missing_packets",
+        int,
+        6,
+        "",
+        between(0, PACKETS_PER_REVOLUTION - 2),
+        "publish revolutions missing at most this many packets",
+    ),
+)
 
 
 class RosLogHandler(logging.Handler):
@@ -75,18 +102,10 @@ class Lds01Node(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         """Create the node; ``node_kwargs`` go to :class:`rclpy.node.Node` (e.g. overrides)."""
         super().__init__(names.LDS01_NODE, **node_kwargs)
-        self.port = self._param("port", "/dev/ttyUSB0", "serial device path or pyserial URL")
-        self.baud = self._param("baud", 230400, "serial baud rate [bit/s]")
-        self.frame_id = self._param("frame_id", names.LASER_FRAME, "TF frame of the scans")
-        topic = self._param("topic", names.SCAN_TOPIC, "output topic (sensor_msgs/LaserScan)")
-        range_min = self._param("range_min", 0.12, "minimum valid range [m]")
-        range_max = self._param("range_max", 3.5, "maximum valid range [m]")
-        checksum = self._param(
-            "checksum", False, "verify the packet checksum (unverified algorithm) [bool]"
-        )
-        max_missing = self._param(
-            "max_missing_packets", 6, "publish revolutions missing at most this many packets"
-        )
+        v = declare_parameters(self, PARAMETERS)
+        self.port, self.baud, self.frame_id = v["port"], v["baud"], v["frame_id"]
+        topic, range_min, range_max = v["topic"], v["range_min"], v["range_max"]
+        checksum, max_missing = v["checksum"], v["max_missing_packets"]
         self._pylog = logging.getLogger(f"voa_helper.lds01_node.{id(self)}")
         self._pylog.propagate = False
         self._pylog.setLevel(logging.INFO)
@@ -121,10 +140,6 @@ class Lds01Node(Node):
     def _ros_now(self) -> float:
         """The node's ROS clock [s since the epoch] (system time; sim time if enabled)."""
         return self.get_clock().now().nanoseconds * 1e-9
-
-    def _param(self, name: str, default: Any, description: str) -> Any:
-        self.declare_parameter(name, default, ParameterDescriptor(description=description))
-        return self.get_parameter(name).value
 
     def _run(self, stop: threading.Event) -> None:
         """Reader loop: publish every revolution until ``stop`` (an error ends the node)."""

@@ -67,7 +67,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -79,6 +78,7 @@ from rclpy.qos import (
 from voa_core import names
 from voa_core.bags import BagWriteError, SegmentedBagWriter, make_typestore
 from voa_ros_common.node_runner import EXIT_NODE_FAILED, EXIT_OK, NodeFailed, run_node
+from voa_ros_common.parameters import ParameterSpec, above, at_least, declare_parameters
 from voa_ros_common.qos import QOS_LATCHED
 
 __all__ = [
@@ -292,8 +292,33 @@ def free_mb(path: str | Path) -> float:
     return shutil.disk_usage(p).free / 1e6
 
 
-def _desc(text: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text)
+#: The recorder's parameters (docs/parameters.md is generated from this table).
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        "output", str, "", description="bag directory to create; '' = voa_<UTC time> here"
+    ),
+    ParameterSpec(
+        "topics",
+        list[str],
+        tuple(DEFAULT_TOPICS),
+        description="topic names or shell patterns (relative ones resolve in the namespace)",
+    ),
+    ParameterSpec(
+        "segment_seconds", float, 1.0, "s", above(0.0), "per bag file (the most lost on a kill)"
+    ),
+    ParameterSpec("discovery_period", float, 0.5, "s", above(0.0), "between topic discoveries"),
+    ParameterSpec("storage", str, "mcap", description="storage plugin", choices=("mcap",)),
+    ParameterSpec(
+        "min_free_mb", float, 100.0, "MB", at_least(0.0), "free space below which recording stops"
+    ),
+    ParameterSpec(
+        "after_stop_log",
+        str,
+        "",
+        description="JSON lines of the messages taken after a stop; '' = <output>.after_stop.jsonl",
+    ),
+    ParameterSpec("lab_info", str, "", description="YAML stored as metadata custom_data voa_lab"),
+)
 
 
 class RecorderNode(Node):
@@ -301,23 +326,15 @@ class RecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__(names.RECORDER_NODE)
-        p = self.declare_parameter
-        default_out = time.strftime("voa_%Y%m%d_%H%M%S", time.gmtime())
-        output = p("output", default_out, _desc("bag directory to create")).value
+        v = declare_parameters(self, PARAMETERS)
+        output = v["output"] or time.strftime("voa_%Y%m%d_%H%M%S", time.gmtime())
         # Relative names and patterns resolve in this node's namespace, as the graph's do, so
         # the recorder of a namespaced cell records that cell only; the bag stores full names.
         ns = self.get_namespace()
-        self.patterns = [
-            names.resolve_name(pat, ns)
-            for pat in p("topics", DEFAULT_TOPICS, _desc("topic names or shell patterns")).value
-        ]
+        self.patterns = [names.resolve_name(pat, ns) for pat in v["topics"]]
         self.known_topics = {names.resolve_name(t, ns): k for t, k in KNOWN_TOPICS.items()}
-        seg = float(p("segment_seconds", 1.0, _desc("s per bag file (max loss on kill)")).value)
-        period = float(p("discovery_period", 0.5, _desc("s between topic discoveries")).value)
-        storage = p("storage", "mcap", _desc("storage plugin: mcap")).value
-        self.min_free_mb = float(
-            p("min_free_mb", 100.0, _desc("MB free below which recording stops")).value
-        )
+        seg, period = v["segment_seconds"], v["discovery_period"]
+        self.min_free_mb = v["min_free_mb"]
         #: (stop time ns since the epoch, free MB, monotonic end of the drain) once free space
         #: fell below min_free_mb; messages received after the stop are counted in after_stop.
         self._low_space: tuple[int, float, float] | None = None
@@ -328,14 +345,9 @@ class RecorderNode(Node):
         #: (topic, received_ns, source_ns, seq, sha1 of the CDR bytes), written at the close
         #: to ``after_stop_log`` (default ``<output>.after_stop.jsonl``, next to the bag).
         self.after_stop_taken: list[dict[str, Any]] = []
-        self.after_stop_log = str(
-            p("after_stop_log", "", _desc("JSON lines of the messages taken after a stop")).value
-            or f"{Path(output).as_posix().rstrip('/')}.after_stop.jsonl"
+        self.after_stop_log = (
+            v["after_stop_log"] or f"{Path(output).as_posix().rstrip('/')}.after_stop.jsonl"
         )
-        if storage != "mcap":
-            raise ValueError(f"storage {storage!r} unsupported: the recorder writes mcap")
-        if not self.min_free_mb >= 0.0:
-            raise ValueError(f"min_free_mb must be >= 0, got {self.min_free_mb}")
         free = free_mb(output)
         if free < self.min_free_mb:
             raise OSError(
@@ -344,9 +356,7 @@ class RecorderNode(Node):
             )
         # A YAML mapping stored as custom_data["voa_lab"] of metadata.yaml (lab.launch.py: the
         # object, sensor and artifact_dir, so `voa evaluate` finds the artifact from the bag).
-        lab_info = str(
-            p("lab_info", "", _desc("YAML stored as metadata custom_data voa_lab")).value
-        )
+        lab_info = v["lab_info"]
         self.typestore = make_typestore()
         self.writer = SegmentedBagWriter(
             output,
