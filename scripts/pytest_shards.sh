@@ -10,7 +10,9 @@
 # a module's tests mostly stay in one shard and its module fixtures are built once. Refresh the
 # durations with `make test-durations`.
 #
-#   scripts/pytest_shards.sh PYTHON [pytest args...]     (VOA_TEST_SHARDS=N to choose N)
+#   scripts/pytest_shards.sh PYTHON [pytest args...]
+#   VOA_TEST_SHARDS=N chooses N; VOA_TEST_SHARD_DIR (default build/pytest) holds the logs and
+#   the shards' temporary folders (a run inside a run needs its own).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 py="$1"
@@ -18,7 +20,7 @@ shift
 cores=$(nproc 2>/dev/null || echo 2)
 shards="${VOA_TEST_SHARDS:-$(( cores < 2 ? 2 : (cores > 4 ? 4 : cores) ))}"
 base_domain="${ROS_DOMAIN_ID:-77}"
-out=build/pytest
+out="${VOA_TEST_SHARD_DIR:-build/pytest}"  # logs and each shard's --basetemp
 mkdir -p "$out"
 
 if [ "$shards" -le 1 ]; then

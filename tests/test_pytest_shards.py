@@ -46,7 +46,13 @@ def _write_probe_tests(folder: Path, n: int, failing: int | None = None) -> None
 
 
 def _run_shards(tests: Path, out: Path, shards: int) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ, VOA_TEST_SHARDS=str(shards), VOA_SHARD_PROBE_OUT=str(out))
+    # Its own log folder: the default build/pytest holds this very run's shards.
+    env = dict(
+        os.environ,
+        VOA_TEST_SHARDS=str(shards),
+        VOA_SHARD_PROBE_OUT=str(out),
+        VOA_TEST_SHARD_DIR=str(out.parent / "shards"),
+    )
     env.pop("ROS_DOMAIN_ID", None)
     return subprocess.run(
         ["bash", str(SCRIPT), sys.executable, "-q", str(tests)],

@@ -133,6 +133,11 @@ def _write(path: Path) -> Path:
                     sequential=False,
                     observations_taken=0,
                     reason="assist" if assisted else "no_gain",
+                    sensor_search="fixed",
+                    searched=False,
+                    sensor_joints=np.zeros(0),
+                    chosen_voa=float(voa[cfg]) if cfg >= 0 else 0.0,
+                    best_fixed_index=cfg,
                 ),
             )
             w.write(
