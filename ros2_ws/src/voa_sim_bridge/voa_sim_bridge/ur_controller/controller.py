@@ -865,7 +865,7 @@ class SimulatedURController(SafetyStopsMixin):
             run = self._stop_program_locked()
         self._join_stopped(run)
 
-    def _stop_program_locked(self) -> "_Run | None":
+    def _stop_program_locked(self) -> _Run | None:
         run = self._main
         if run is not None:
             run.token.cancelled.set()
@@ -876,7 +876,7 @@ class SimulatedURController(SafetyStopsMixin):
         return run
 
     @staticmethod
-    def _join_stopped(run: "_Run | None") -> None:
+    def _join_stopped(run: _Run | None) -> None:
         if run is not None and run.thread is not threading.current_thread():
             run.thread.join(1.0)
 
