@@ -572,3 +572,29 @@ def test_tau1_margin_rule_on_real_scans_is_not_transitive() -> None:
     np.testing.assert_array_equal(s, [[1, 1, 0], [1, 1, 1], [0, 1, 1]])
     gamma = np.array([[0.6, 0.5], [0.0, 1.0], [1.0, 0.05]])
     assert value_of_assistance(np.full(3, 1 / 3), gamma, s) == pytest.approx(-0.35)
+
+
+def test_a_row_of_subnormal_likelihoods_still_picks_the_posteriors_grasp() -> None:
+    """Found by hypothesis: one pose, likelihood 5e-324. ``S @ [beta*Gamma | beta]`` underflowed
+    to expected scores (0, 0) with a positive evidence, so the actor 'chose' grasp 0 (score 0)
+    instead of the prior's grasp 1 (0.25): VOA -0.25 where Algorithm 2 gives 0."""
+    belief, gamma = np.array([1.0]), np.array([[0.0, 0.25]])
+    stack = np.array([[[5e-324]]])
+    assert voa_reference_loop(belief, gamma, stack)[0] == 0.0
+    assert voa_all(belief, gamma, stack)[0] == 0.0
+    assert value_of_assistance(belief, gamma, stack[0]) == 0.0
+    assert list(voa_details(belief, gamma, stack[0]).chosen_grasp) == [1]
+    # Two poses, tiny likelihoods that differ: the posterior still follows their ratio.
+    belief2, gamma2 = np.array([0.5, 0.5]), np.array([[1.0, 0.0], [0.0, 1.0]])
+    s2 = np.array([[[4e-320, 1e-321], [1e-321, 4e-320]]])
+    ref2 = voa_reference_loop(belief2, gamma2, s2)
+    np.testing.assert_allclose(voa_all(belief2, gamma2, s2), ref2)
+    assert ref2[0] == pytest.approx(0.5)
+    # A prior weight of 5e-324 (also found by hypothesis): beta * Gamma underflowed to 0.
+    belief3 = np.array([5e-324, 0.0, 1.0])
+    gamma3 = np.array([[0.25, 0.25], [0.25, 0.25], [0.0, 0.25]])
+    s3 = np.array([np.eye(3), [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]])
+    s3[1, 0] = [1.0, 0.0, 0.0]
+    ref3 = voa_reference_loop(belief3, gamma3, s3)
+    np.testing.assert_allclose(voa_all(belief3, gamma3, s3), ref3, atol=1e-12)
+    assert [value_of_assistance(belief3, gamma3, m) for m in s3] == pytest.approx(ref3, abs=1e-12)

@@ -155,6 +155,29 @@ def _prepare(
     return gamma, beta_h, beta_a, m, g0
 
 
+def _scaled_products(
+    s: NDArray[np.float64], beta: NDArray[np.float64], gamma: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``[expected scores | evidence]`` after each observation, up to a positive factor per row:
+    ``(s * beta) / max_j (s * beta) @ [Gamma | 1]``, the same up to that factor as
+    ``s @ [beta*Gamma | beta]``.
+
+    Dividing each row of the joint ``s * beta`` by its maximum before the product changes neither
+    the posterior nor the chosen grasp, but tiny likelihoods or prior weights (e.g. 5e-324, found
+    by hypothesis) no longer underflow ``beta * Gamma`` or ``s @ (beta * Gamma)`` to zero while the
+    evidence stays positive, which made the expected scores tie at 0 and chose a wrong grasp.
+    ``s``: (..., P, P), ``beta``: (P,), ``gamma``: (P, G); returns (..., P, G + 1)."""
+    joint = s * beta
+    top = np.max(joint, axis=-1, keepdims=True)
+    joint /= np.where(top > 0.0, top, 1.0)
+    gamma1 = np.empty((gamma.shape[0], gamma.shape[1] + 1))
+    gamma1[:, :-1] = gamma
+    gamma1[:, -1] = 1.0
+    lead = joint.shape[:-1]
+    out: NDArray[np.float64] = (joint.reshape(-1, joint.shape[-1]) @ gamma1).reshape(*lead, -1)
+    return out
+
+
 def _chosen_from_products(
     prod: NDArray[np.float64], g0: int
 ) -> tuple[NDArray[np.intp], NDArray[np.bool_], NDArray[np.float64]]:
@@ -206,8 +229,7 @@ def chosen_grasps(
     s64 = _as_likelihood(s, name="S")
     e0 = beta @ gamma
     g0 = int(_argmax_tol(e0[None, :], 1.0)[0])
-    m = np.column_stack([beta[:, None] * gamma, beta])
-    g, deg, _ = _chosen_from_products(s64 @ m, g0)
+    g, deg, _ = _chosen_from_products(_scaled_products(s64, beta, gamma), g0)
     return g.astype(np.int64), deg
 
 
@@ -273,7 +295,7 @@ def voa_details(
     s = _check_similarity(np.asarray(S), gamma.shape[0])
     if s.ndim != 2:
         raise ValueError(f"S must be 2-D (P, P), got shape {s.shape}")
-    prod = s @ m
+    prod = _scaled_products(s, beta_a, gamma)
     g, deg, evidence = _chosen_from_products(prod, g0)
     rows = np.arange(gamma.shape[0])
     score = gamma[rows, g]
@@ -425,13 +447,13 @@ def voa_all(
     n = gamma.shape[0]
     if max_chunk_bytes <= 0:
         raise ValueError("max_chunk_bytes must be positive")
-    per_cfg = 8 * n * (n + 2 * (gamma.shape[1] + 1))
+    per_cfg = 8 * n * (2 * n + 2 * (gamma.shape[1] + 1))  # the chunk, its joint, products
     chunk = max(1, int(max_chunk_bytes // per_cfg))
     out: list[NDArray[np.float64]] = []
     for block in _iter_chunks(S_stack, n, chunk):
         s = _check_similarity(block, n, name="S_stack")
-        # One GEMM for the whole chunk: (c * P, P) @ (P, G + 1).
-        prod = (np.ascontiguousarray(s).reshape(-1, n) @ m).reshape(s.shape[0], n, -1)
+        # One GEMM for the whole chunk: (c * P, P) @ (P, G + 1), on row-scaled joints.
+        prod = _scaled_products(s, m[:, -1], gamma)
         g, _, _ = _chosen_from_products(prod, g0)
         out.append(_voa_from_chosen(gamma, beta_h, g, g0))
         del s, prod, block  # free this chunk before the next one is read
