@@ -8,7 +8,9 @@
 # The split comes from pytest-split: contiguous chunks of the collected tests of about equal
 # stored duration (tests/test_durations.json; tests missing there count as the average), so
 # a module's tests mostly stay in one shard and its module fixtures are built once. Refresh the
-# durations with `make test-durations`.
+# durations with `make test-durations`. The configuration and rootdir are given, because pytest
+# takes them from the arguments' common folder, and a --basetemp outside the repository would
+# otherwise lose pyproject.toml (its timeout, markers, import mode).
 #
 #   scripts/pytest_shards.sh PYTHON [pytest args...]
 #   VOA_TEST_SHARDS=N chooses N; VOA_TEST_SHARD_DIR (default build/pytest) holds the logs and
@@ -33,6 +35,7 @@ for i in $(seq 1 "$shards"); do
   (
     set +e -o pipefail
     ROS_DOMAIN_ID=$(( base_domain + i - 1 )) bash scripts/netns_run.sh "$py" -m pytest \
+      -c pyproject.toml --rootdir . \
       --splits "$shards" --group "$i" --splitting-algorithm duration_based_chunks \
       --durations-path tests/test_durations.json --basetemp "$out/shard-$i" "$@" 2>&1 \
       | tee "$out/shard-$i.log" | sed -u "s/^/[shard $i] /"
