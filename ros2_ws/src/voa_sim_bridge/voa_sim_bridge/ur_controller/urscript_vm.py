@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 import re
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -315,14 +316,14 @@ class _Frame:
         self.top = top
 
 
-class _Node:
+class _Node(ABC):
     __slots__ = ("line", "timed")
     line: int
     timed: bool
 
-    def ev(self, fr: _Frame) -> Any:  # plain evaluation (no time used)
-        # the base of every expression node: each concrete node overrides ev (or gev)
-        raise NotImplementedError(f"{type(self).__name__} defines no plain evaluation")
+    @abstractmethod
+    def ev(self, fr: _Frame) -> Any:
+        """Plain evaluation (no time used); every expression node defines it."""
 
     def gev(self, fr: _Frame) -> Gen:  # evaluation that may use time (generator)
         return self.ev(fr)
@@ -546,13 +547,12 @@ class _ThreadKilled(BaseException):
     pass
 
 
-class _Stmt:
+class _Stmt(ABC):
     __slots__ = ("line",)
 
+    @abstractmethod
     def run(self, fr: _Frame) -> Gen:
-        # the base of every statement node: each concrete statement overrides run
-        raise NotImplementedError(f"{type(self).__name__} defines no run")
-        yield  # pragma: no cover
+        """Execute the statement, yielding where it uses time; every statement defines it."""
 
 
 class _ExprStmt(_Stmt):
