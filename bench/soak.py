@@ -592,6 +592,7 @@ class Soak:
         home if it stopped elsewhere (through the same driver as the actor)."""
         from voa_drivers.ur.dashboard import DashboardClient
         from voa_drivers.ur.motion import URController
+        from voa_drivers.ur.rtde import MAX_CLOCK_DRIFT
         from voa_drivers.ur.safety import SafetyLimits
 
         done: dict[str, Any] = {}
@@ -615,6 +616,10 @@ class Soak:
                 done["stopped_program"] = True
         limits = SafetyLimits(tcp_offset=np.asarray(self.actor_params["tcp_offset"], float))
 
+        # The actor's own clock-drift allowance (sim.yaml's rtde_clock_drift): the simulated
+        # controller's clock falls behind real time on a loaded machine (finding 9).
+        drift = float(self.actor_params.get("rtde_clock_drift", MAX_CLOCK_DRIFT))
+
         def arm() -> Any:
             # one driver session per motion: its controller-clock mapping starts afresh (a
             # simulator slower than real time makes a long session's states look old)
@@ -624,6 +629,7 @@ class Soak:
                 script_port=self.ports["script"],
                 rtde_port=self.ports["rtde"],
                 dashboard_port=self.ports["dashboard"],
+                clock_drift=drift,
             )
 
         with arm() as a:

@@ -568,8 +568,25 @@ class HelperNode(Node):
         if isinstance(self.mover, CameraArmMover):
             ctrl = self.mover.controller
             self._joint_states = JointStatePublisher(
-                self, ur_joint_reader(ctrl, lambda: ctrl.rtde.connected), CAMERA_ARM_PREFIX
+                self,
+                ur_joint_reader(ctrl, lambda: ctrl.rtde.connected),
+                CAMERA_ARM_PREFIX,
+                ready=self._reader_gate_is_open,
             )
+        self.decisions = 0
+        #: Scans not sent because too few object beams were measured (lost packets).
+        self.scan_rejections = 0
+        # /diagnostics: decisions made and observations not sent, by reason.
+        self.diagnostics = DiagnosticsPublisher(self, ready=self._reader_gate_is_open)
+        self.diagnostics.add(
+            "decisions",
+            "",
+            lambda: Status(
+                Level.OK,
+                f"{self.decisions} decisions, {self.scan_rejections} scans rejected",
+                {"decisions": self.decisions, "rejected_too_few_measured": self.scan_rejections},
+            ),
+        )
         # A restarted helper's first messages wait (bounded) for the readers to match its new
         # writers: a VOLATILE Assistance / goal is never resent to a reader that matches late.
         self._reader_gate = ReaderGate(
@@ -580,22 +597,15 @@ class HelperNode(Node):
         )
         self._episodes: queue.Queue[tuple[_ActorLink, PoseBelief] | None] = queue.Queue()
         self._handled: set[tuple[int, str]] = set()
+        # The gate opens at start, not at the first episode: /tf, /diagnostics and the camera
+        # arm's joint states are held until then too (their first messages after a restart
+        # otherwise reach only the readers already matched).
+        self._gate_thread = threading.Thread(
+            target=self._open_reader_gate, name="helper-reader-gate", daemon=True
+        )
+        self._gate_thread.start()
         self._worker = threading.Thread(target=self._run_episodes, name="helper-episodes")
         self._worker.start()
-        self.decisions = 0
-        #: Scans not sent because too few object beams were measured (lost packets).
-        self.scan_rejections = 0
-        # /diagnostics: decisions made and observations not sent, by reason.
-        self.diagnostics = DiagnosticsPublisher(self)
-        self.diagnostics.add(
-            "decisions",
-            "",
-            lambda: Status(
-                Level.OK,
-                f"{self.decisions} decisions, {self.scan_rejections} scans rejected",
-                {"decisions": self.decisions, "rejected_too_few_measured": self.scan_rejections},
-            ),
-        )
 
     # -- construction helpers ---------------------------------------------------------------
     def _make_planner(self, update_function: str) -> VoaPlanner:
@@ -743,8 +753,23 @@ class HelperNode(Node):
         return res
 
     # -- the episode flow (worker thread) ----------------------------------------------------
+    def _reader_gate_is_open(self) -> bool:
+        """True once the reader gate has opened (False while it is being made)."""
+        gate = getattr(self, "_reader_gate", None)
+        return gate is not None and gate.is_open
+
     def _open_reader_gate(self) -> None:
         short = self._reader_gate.wait()
+        if self._stopping.is_set() or not self.context.ok():
+            return
+        # what was held (the static set, the moving frames) goes out now
+        try:
+            self.tf.flush()
+        except Exception:
+            # destroyed while the gate waited (destroy_node does not wait for this thread)
+            if self._stopping.is_set() or not self.context.ok():
+                return
+            raise
         waited = self._reader_gate.result[0] if self._reader_gate.result else 0.0
         if short:
             self.get_logger().warning(
@@ -763,7 +788,7 @@ class HelperNode(Node):
             if item is None:
                 return
             if not self._reader_gate.is_open:
-                self._open_reader_gate()
+                self._gate_thread.join()
             batch = [item]
             if len(self.actors) > 1:
                 # Several actors: the priors that arrive within actor_gather_time are served
@@ -1138,7 +1163,7 @@ class HelperNode(Node):
     # -- TF and markers ---------------------------------------------------------------------
     def _setup_tf(self) -> None:
         """``/tf_static`` (the camera arm's base for a depth artifact) and the marker state."""
-        self.tf = TfPublisher(self)
+        self.tf = TfPublisher(self, ready=self._reader_gate_is_open)
         self.sensor_frame = (
             names.LASER_FRAME if self.model.sensor_type == "lidar" else names.DEPTH_OPTICAL_FRAME
         )
@@ -1187,6 +1212,9 @@ class HelperNode(Node):
 
     def destroy_node(self) -> None:
         self._stopping.set()
+        # a gate still waiting would poll the publishers being destroyed
+        self._reader_gate.cancel()
+        self._gate_thread.join(timeout=1.0)
         with self._belief_cv:
             self._belief_cv.notify_all()
         self._episodes.put(None)

@@ -79,3 +79,15 @@ def test_unmatched_readers_end_the_wait_at_the_timeout_and_are_named():
 def test_the_times_are_checked():
     with pytest.raises(ValueError):
         ReaderGate(_Node(), [], discovery_time=5.0, timeout=1.0)
+
+
+def test_cancel_ends_a_wait_in_progress_before_its_timeout():
+    """A node destroyed while its gate waits (a short-lived helper): the wait ends at the next
+    poll instead of polling the destroyed publishers until the timeout."""
+    clock, node, pub = _Clock(), _Node(), _Pub("/voa/assistance")
+    node.known["/voa/assistance"] = 1  # a reader that never matches
+    gate = _gate(node, [pub], clock, discovery_time=2.0, timeout=10.0)
+    clock.hooks.append((1.0, gate.cancel))
+    assert gate.wait() == {"/voa/assistance": (0, 1)}
+    assert clock.t < 1.2  # ended at the cancel, long before the 10 s timeout
+    assert gate.is_open

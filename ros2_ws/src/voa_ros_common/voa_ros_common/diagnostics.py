@@ -96,6 +96,10 @@ class DiagnosticsPublisher:
         Publishing period [s].
     topic : str
         Default :data:`voa_core.names.DIAGNOSTICS_TOPIC`.
+    ready : callable () -> bool, optional
+        Nothing is published while it returns False (a restarted node holds its first
+        messages until its readers have matched, see
+        :class:`voa_ros_common.reader_gate.ReaderGate`). Default: always ready.
 
     A status function that raises is reported as an ERROR status carrying the exception
     (diagnostics must not take the node down, and a silent gap would read as "no news").
@@ -107,10 +111,12 @@ class DiagnosticsPublisher:
         *,
         period_s: float = DIAGNOSTICS_PERIOD_S,
         topic: str = names.DIAGNOSTICS_TOPIC,
+        ready: Callable[[], bool] | None = None,
     ) -> None:
         if not period_s > 0.0:
             raise ValueError(f"period_s must be > 0, got {period_s}")
         self._node = node
+        self._ready = ready if ready is not None else (lambda: True)
         self._sources: list[tuple[str, str, Callable[[], Status]]] = []
         self.publisher = node.create_publisher(DiagnosticArray, topic, 10)
         self._timer = node.create_timer(period_s, self.publish)
@@ -131,7 +137,10 @@ class DiagnosticsPublisher:
         return out
 
     def publish(self) -> None:
-        """Publish one ``DiagnosticArray`` now (the timer's callback)."""
+        """Publish one ``DiagnosticArray`` now (the timer's callback); nothing while not
+        ready."""
+        if not self._ready():
+            return
         msg = DiagnosticArray(status=self.statuses())
         msg.header.stamp = self._node.get_clock().now().to_msg()
         self.publisher.publish(msg)

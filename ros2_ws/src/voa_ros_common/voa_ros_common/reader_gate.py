@@ -69,6 +69,7 @@ class ReaderGate:
         self._clock = clock
         self._t0 = clock()
         self._open = False
+        self._cancelled = threading.Event()
         self._lock = threading.Lock()
         #: ``(waited_s, short)`` of the first :meth:`wait`, None before it.
         self.result: tuple[float, dict[str, tuple[int, int]]] | None = None
@@ -89,6 +90,11 @@ class ReaderGate:
                 out[pub.topic_name] = (matched, known)
         return out
 
+    def cancel(self) -> None:
+        """End a :meth:`wait` in progress at its next poll (the node is being destroyed: its
+        publishers' handles go away); the gate counts as open afterwards."""
+        self._cancelled.set()
+
     def wait(self) -> dict[str, tuple[int, int]]:
         """Block as the module docstring says; return the topics still short at the end ({}
         when every reader in the graph matched). Returns at once after the first call."""
@@ -96,7 +102,8 @@ class ReaderGate:
             if self._open:
                 return {}
             start = self._clock()
-            while True:
+            short: dict[str, tuple[int, int]] = {}
+            while not self._cancelled.is_set():
                 now = self._clock()
                 short = self.short()
                 if now - self._t0 >= self.discovery_time and not short:

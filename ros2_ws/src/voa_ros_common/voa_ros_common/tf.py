@@ -177,12 +177,20 @@ class TfPublisher:
     node : rclpy Node
     rate_hz : float
         Rate (Hz, > 0) at which the moving frames are republished with a fresh stamp.
+    ready : callable () -> bool, optional
+        While it returns False the transforms are kept but not sent (a restarted node holds
+        its first messages until its readers have matched, see
+        :class:`voa_ros_common.reader_gate.ReaderGate`); :meth:`flush` sends them once it is
+        True. Default: always ready.
     """
 
-    def __init__(self, node: Node, rate_hz: float = 10.0) -> None:
+    def __init__(
+        self, node: Node, rate_hz: float = 10.0, ready: Callable[[], bool] | None = None
+    ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
         self._node = node
+        self._ready = ready if ready is not None else (lambda: True)
         self._lock = threading.Lock()
         self._static: dict[str, TransformStamped] = {}
         self._moving: dict[str, TransformStamped] = {}
@@ -200,7 +208,8 @@ class TfPublisher:
             for t in transforms:
                 self._static[t.child_frame_id] = t
             msg = TFMessage(transforms=list(self._static.values()))
-        self.pub_static.publish(msg)
+        if self._ready():
+            self.pub_static.publish(msg)
 
     def set_moving(self, transforms: Iterable[TransformStamped]) -> None:
         """Publish moving transforms now and keep republishing them (latest per child frame)."""
@@ -208,14 +217,25 @@ class TfPublisher:
         with self._lock:
             for t in batch:
                 self._moving[t.child_frame_id] = t
-        self.pub_tf.publish(TFMessage(transforms=batch))
+        if self._ready():
+            self.pub_tf.publish(TFMessage(transforms=batch))
 
     def remove_moving(self, child_frame: str) -> None:
         """Stop republishing ``child_frame`` (listeners drop it once their cache expires)."""
         with self._lock:
             self._moving.pop(child_frame, None)
 
+    def flush(self) -> None:
+        """Send the static set and the moving frames now (once :attr:`ready` turned True)."""
+        with self._lock:
+            static = list(self._static.values())
+        if static and self._ready():
+            self.pub_static.publish(TFMessage(transforms=static))
+        self._republish()
+
     def _republish(self) -> None:
+        if not self._ready():
+            return
         stamp = self.now()
         with self._lock:
             batch = list(self._moving.values())
@@ -240,6 +260,8 @@ class JointStatePublisher:
         Joint-name prefix ("" (:data:`ACTOR_PREFIX`) for the actor arm, :data:`CAMERA_ARM_PREFIX`).
     rate_hz : float
         Polling rate (Hz, > 0).
+    ready : callable () -> bool, optional
+        Nothing is published while it returns False (as :class:`TfPublisher`'s ``ready``).
     """
 
     def __init__(
@@ -248,12 +270,14 @@ class JointStatePublisher:
         read_q: Callable[[], Sequence[float] | None],
         prefix: str = "",
         rate_hz: float = 10.0,
+        ready: Callable[[], bool] | None = None,
     ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
         self._node = node
         self._read_q = read_q
         self._prefix = prefix
+        self._ready = ready if ready is not None else (lambda: True)
         self._period = 1.0 / rate_hz
         self.read_errors = 0
         self.published = 0
@@ -273,7 +297,7 @@ class JointStatePublisher:
                         f"joint states: read failed ({self.read_errors} so far): {exc!r}"
                     )
                 continue
-            if q is None:
+            if q is None or not self._ready():
                 continue
             # A Ctrl-C shuts the context down before the node closes this thread: a publish
             # then would raise from a dead handle, so the thread ends quietly instead.
