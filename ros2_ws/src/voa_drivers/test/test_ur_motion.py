@@ -281,6 +281,34 @@ def test_target_never_reached_times_out():
         assert _dashboard_commands(sim) == ["stop"]
 
 
+def test_a_controller_slower_than_real_time_is_timed_on_its_own_clock():
+    """Soak finding 7: on a loaded machine the simulated controller runs slower than real time,
+    so its arm does too, and a motion's timeout passed on the wall clock though the arm had
+    not been slow in its own time. The timeout counts controller time now (the smaller of the
+    two clocks)."""
+    with _sim(0.5) as sim, _controller(sim) as ur:
+        ts0 = ur.state().timestamp
+        first = ur.movej(HOME + 0.1)
+        on_controller = first.final_state.timestamp - ts0
+        assert first.duration_s > 1.6 * on_controller  # the clock runs at half speed
+        timeout = 1.3 * on_controller
+        # the same distance back, with a timeout the wall clock passes and the controller not
+        back = ur.movej(HOME, timeout=timeout)
+        assert back.duration_s > timeout
+        np.testing.assert_allclose(back.final_state.actual_q, HOME, atol=5e-3)
+
+
+def test_a_crawling_controller_clock_still_ends_the_motion_at_the_wall_backstop():
+    """A controller clock at a tenth of real time (allowed drift 0.9): the motion timeout ends
+    at the wall-clock backstop, timeout / 0.25, not when the crawling clock gets there."""
+    with _sim(0.1) as sim, _controller(sim) as ur:
+        t0 = time.monotonic()
+        with pytest.raises(MotionTimeout, match="controller time"):
+            ur.movej(HOME + 0.3, timeout=0.5)
+        assert 2.0 <= time.monotonic() - t0 < 3.5
+        _assert_no_resend(sim, 1)
+
+
 def test_program_stopping_early_aborts():
     with _sim_at_fault(SimulatedURController.abort_program) as sim, _controller(sim) as ur:
         with pytest.raises(MotionAborted, match="halted before the target"):

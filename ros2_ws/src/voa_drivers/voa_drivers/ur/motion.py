@@ -9,7 +9,14 @@ written to an output integer register) sent on the script port, then watched ove
   :class:`SafetyStop`;
 * the robot mode leaves RUNNING, or the program stops/pauses before the target ->
   :class:`MotionAborted`;
-* the motion timeout passes -> :class:`MotionTimeout`;
+* the motion timeout passes -> :class:`MotionTimeout`. The motion's timeouts (the motion's own,
+  ``start``, ``settle``) count the smaller of the controller's time (RTDE ``timestamp``, when
+  the recipe has it) and the local time: a controller (a simulator on a loaded machine) whose
+  clock runs slower than real time moves its arm slower too, and its motions are judged in its
+  own time; none fires earlier than on the local clock. A wall-clock
+  backstop of ``timeout / max(1 - clock_drift, MIN_CONTROLLER_CLOCK_RATE)`` still ends a motion
+  whose controller clock crawls (a real controller's clock_drift is 1e-3: the backstop is the
+  timeout); a stream that stops is the ``stale`` limit's, in wall time;
 * the RTDE stream drops or turns to garbage -> :class:`ConnectionLost` / :class:`ProtocolError`.
   The client stops the program first, then reconnects RTDE (so the next call sees fresh state)
   but never resends the motion: its outcome is unknown, and the caller must decide.
@@ -27,6 +34,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -107,6 +115,9 @@ DASHBOARD_STOP_ATTEMPTS = 2
 #: cancel, and the most a fault's stop may lag the moment the fault shows (the stale limit's
 #: expiry is waited for exactly).
 RTDE_WATCH_PERIOD_S = 0.05
+#: The slowest controller clock (controller s per local s) a motion's wall-clock backstop
+#: allows for: with ``clock_drift`` 1.0 (sim.yaml) a motion may take 4x its timeout in wall time.
+MIN_CONTROLLER_CLOCK_RATE = 0.25
 #: Nominal rotation speed used only for movel timeout estimates (rad/s, rad/s^2).
 _NOMINAL_ROT_SPEED, _NOMINAL_ROT_ACC = 0.5, 0.5
 
@@ -128,6 +139,32 @@ class MotionTolerances:
     joint_rad: float = 0.005
     position_m: float = 0.002
     rotation_rad: float = 0.01
+
+
+class _MotionClock:
+    """Time since a motion was sent: the smaller of the controller's time (RTDE ``timestamp``,
+    when both the motion's start state and the state at hand carry one) and the local time.
+
+    The smaller, so no timeout fires earlier than on the local clock (a simulator faster than
+    real time still gets the wall time to start its program), and a controller whose clock runs
+    slower than real time is judged in its own time."""
+
+    def __init__(self, start: RobotState, t0: float) -> None:
+        self._ts0 = start.timestamp if math.isfinite(start.timestamp) else None
+        self._t0 = t0
+
+    def elapsed(self, state: RobotState, now: float) -> float:
+        """s since the start (controller time up to ``state``, local time up to ``now``)."""
+        wall = now - self._t0
+        if self._ts0 is not None and math.isfinite(state.timestamp):
+            return min(state.timestamp - self._ts0, wall)
+        return wall
+
+    def describe(self, state: RobotState, now: float) -> str:
+        wall = now - self._t0
+        if self._ts0 is not None and math.isfinite(state.timestamp):
+            return f"{state.timestamp - self._ts0:.2f} s controller time, {wall:.2f} s wall"
+        return f"{wall:.2f} s wall"
 
 
 @dataclass(frozen=True)
@@ -568,12 +605,14 @@ class URController:
         timeout: float,
     ) -> MotionResult:
         t0 = time.monotonic()
-        deadline = t0 + timeout
+        rate = max(1.0 - self._rtde.clock_drift, MIN_CONTROLLER_CLOCK_RATE)
+        deadline = t0 + timeout / rate  # wall-clock backstop (module docstring)
         last_rx = t0
         seen_playing = False
         reached_at: float | None = None
         last = start
         label = f"{kind} {prog.name}"
+        clock = _MotionClock(start, t0)
         while True:
             if self._cancel.is_set():
                 self._halt_cancelled(label)
@@ -581,12 +620,12 @@ class URController:
                     f"{label}: {self._cancel_reason}; program stopped: {last.describe()}"
                 )
             now = time.monotonic()
-            if now > deadline:
+            if now > deadline or clock.elapsed(last, now) > timeout:
                 _, err = reached(last)
                 self._stop_after_fault(f"{label} timed out")
                 raise MotionTimeout(
-                    f"{label}: target not reached within {timeout:.2f} s ({err}); "
-                    f"last state: {last.describe()}"
+                    f"{label}: target not reached within {timeout:.2f} s "
+                    f"({clock.describe(last, now)}; {err}); last state: {last.describe()}"
                 )
             # Wake exactly when the stream turns stale, not up to a watch period later.
             wait = min(RTDE_WATCH_PERIOD_S, deadline - now, last_rx + self.timeouts.stale - now)
@@ -647,9 +686,10 @@ class URController:
                 # the next command does not find it still running its last millimetres. The
                 # end is certain once it was seen PLAYING (or wrote its token) and is not now.
                 now = time.monotonic()
-                reached_at = now if reached_at is None else reached_at
+                at = clock.elapsed(st, now)
+                reached_at = at if reached_at is None else reached_at
                 ended = self._motion_ended(st, playing, seen_playing)
-                if ended or now - reached_at >= self.timeouts.settle:
+                if ended or at - reached_at >= self.timeouts.settle:
                     if playing and not ended:
                         _LOG.warning("%s: target reached but program still running", label)
                         self._own_running = (prog.name, now)
@@ -662,7 +702,11 @@ class URController:
                     f"{label}: program halted before the target ({err}): {st.describe()}"
                 )
             start_to = self.timeouts.start
-            if not seen_playing and start_to is not None and time.monotonic() - t0 > start_to:
+            if (
+                not seen_playing
+                and start_to is not None
+                and clock.elapsed(st, time.monotonic()) > start_to
+            ):
                 self._stop_after_fault(f"{label}: program did not start")
                 raise MotionAborted(
                     f"{label}: program did not start within {start_to} s (runtime_state never "
