@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from voa_bringup.lab_operator import Check, format_table
+from voa_bringup.lab_operator import Check, format_table, session_summary
 from voa_bringup.lab_session import (
     SessionError,
     new_bag_path,
@@ -195,3 +195,22 @@ def test_the_readme_starts_no_second_lidar_driver_and_prepares_before_launching(
     assert "ros2 run voa_helper lds01_driver" not in block
     prepare = block.index("voa prepare")
     assert prepare < block.index("lab.launch.py") and prepare < block.index("sim.launch.py")
+
+
+def test_status_names_every_bag_of_the_session_and_the_recorders_state(tmp_path):
+    """After a respawn the day's data is in several bags: ``voa lab status`` names them all
+    and says whether the recorder is still recording (a full disk stops it for good)."""
+    session = {
+        "object_id": "mug", "sensor_type": "lidar", "execution": "ur", "gripper": "2fg7",
+        "started_utc": "2026-12-22T08:00:00Z", "bag": str(tmp_path / "bag_r2"),
+        "bags": [str(tmp_path / "bag"), str(tmp_path / "bag_r2")],
+        "recorder": "stopped: full disk (exit code 3)",
+        "episodes": [{"id": "e1", "label": {"nearest_pose_index": 4, "category": 1}}],
+    }  # fmt: skip
+    text = session_summary(tmp_path, session)
+    assert f"bag {tmp_path / 'bag_r2'} (recorder stopped: full disk (exit code 3))" in text
+    assert f"bags of this session (2): {tmp_path / 'bag'}, {tmp_path / 'bag_r2'}" in text
+    assert "e1: labelled pose 4 (category 1)" in text
+    one = {**session, "bags": [session["bag"]], "recorder": "recording"}
+    assert "bags of this session" not in session_summary(tmp_path, one)
+    assert "bag (not recording)" in session_summary(tmp_path, {"episodes": []})

@@ -776,20 +776,23 @@ def _recover(args: argparse.Namespace, data_dir: Path, session: dict[str, Any]) 
 
 
 # --- status ------------------------------------------------------------------------------------
-def _status(args: argparse.Namespace, data_dir: Path, session: dict[str, Any]) -> int:
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    from voa_core import names
-
-    print(
+def session_summary(data_dir: Path, session: dict[str, Any]) -> str:
+    """What ``voa lab status`` prints of ``session.yaml``: the set-up, the bag being recorded,
+    every bag of the day's launches (the lab launch respawns the recorder into ``<bag>_r2``,
+    ...) with the recorder's state, and each episode's label."""
+    lines = [
         f"session {data_dir / 'session.yaml'}: {session.get('object_id')} / "
         f"{session.get('sensor_type')}, execution {session.get('execution')}, gripper "
-        f"{session.get('gripper')}, started {session.get('started_utc')}\n"
+        f"{session.get('gripper')}, started {session.get('started_utc')}",
         f"bag {session.get('bag') or '(not recording)'}"
-    )
+        + (f" (recorder {session['recorder']})" if session.get("recorder") else ""),
+    ]
+    bags = [str(b) for b in session.get("bags") or []]
+    if len(bags) > 1 or (bags and bags[0] != session.get("bag")):
+        lines.append(f"bags of this session ({len(bags)}): " + ", ".join(bags))
     for e in session.get("episodes", []):
         lab = e.get("label")
-        print(
+        lines.append(
             f"  {e['id']}: "
             + (
                 f"labelled pose {lab['nearest_pose_index']} (category {lab['category']})"
@@ -797,6 +800,15 @@ def _status(args: argparse.Namespace, data_dir: Path, session: dict[str, Any]) -
                 else "not labelled"
             )
         )
+    return "\n".join(lines)
+
+
+def _status(args: argparse.Namespace, data_dir: Path, session: dict[str, Any]) -> int:
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from voa_core import names
+
+    print(session_summary(data_dir, session))
     graph = _Graph(session, args.timeout)
     try:
         diags: dict[str, Any] = {}
