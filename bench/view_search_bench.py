@@ -11,15 +11,28 @@ Cases
 lidar   ``search_view`` over the laser positions of a 1.2 m x 1.2 m reachable area around the
         drop point minus the drop area (disc 0.15 m) and the actor's base (disc 0.25 m), beam
         height 0.03 m, LDS-01 scans predicted on demand (embree, culled to the object's bounding
-        sphere), tau2 (``lidar_exp_norm``). Starts from the fixed ring of 8 (0.4 m), whose VOA
-        comes from the stored stack; 24 evaluations (``--lidar-evals``).
+        sphere). Starts from the fixed ring of 8 (0.4 m), whose VOA comes from the stored stack;
+        24 evaluations (``--lidar-evals``). Two likelihoods (``--likelihood``):
+
+        * ``tau2``: ``lidar_exp_norm``, every evaluation exact;
+        * ``beam``: the calibrated ``lidar_beam_model`` the actor uses by default, with the
+          parameters fitted on ``build/artifacts/mug_lidar`` (``--calibration DIR``; when that
+          artifact has no calibration, the values fitted there on 2026-12-22, ``FITTED``). One
+          exact evaluation (the 256 x 256 beam-likelihood matrix) costs ~30 ms, so the search
+          ranks on the surrogate of ``PredictedVoa(subsample=96)`` (the same likelihood and
+          VOA on 96 poses drawn by systematic resampling of the belief, ``--lidar-subsample``;
+          0 = exact throughout) and re-scores its best 2 exactly (``--lidar-exact``): the
+          reported VOA is exact.
+
         Target: decision < 300 ms.
 depth   ``search_view`` over the helper UR5e's joints (joint limits, arm-safety box, link
         capsules clear of the table and of a keep-out capsule around the actor's base),
         160 x 90 depth images downsampled to 80 x 45, ``depth_iou`` (tau5). Starts from the
         6 fixed configurations of ``depth_camera_configs`` (VOA from the stored stack); 16
         evaluations on the coarse surrogate (one ray per 4 x 4 pixels, ``--depth-coarse 2``)
-        and the best 2 re-scored exactly (``--depth-exact``). Target: decision < 1.5 s.
+        and the best 2 re-scored exactly (``--depth-exact``); ``--depth-likelihood pixel``:
+        the calibrated ``depth_pixel_model`` (default parameters) instead of tau5.
+        Target: decision < 1.5 s.
 
 Both are compared with the fixed-set decision of the same problem in the same run: VOA of every
 fixed configuration from the precomputed similarity stack (``voa_all``) and its argmax, what
@@ -39,6 +52,7 @@ Usage::
     .venv/bin/python bench/view_search_bench.py              # both cases (~30 s)
     .venv/bin/python bench/view_search_bench.py --quick      # one repeat
     .venv/bin/python bench/view_search_bench.py --lidar-evals 48 --depth-evals 24
+    .venv/bin/python bench/view_search_bench.py --case lidar --likelihood beam --lidar-subsample 0
 
 Exit status 0 when both targets are met, 1 otherwise.
 """
@@ -65,6 +79,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from voa_core import similarity as simlib  # noqa: E402
+from voa_core.artifact import load_calibration  # noqa: E402
 from voa_core.depth_image import CameraIntrinsics, downsample_depth  # noqa: E402
 from voa_core.depth_prediction import predict_depth  # noqa: E402
 from voa_core.lidar_prediction import LDS01, predict_lidar  # noqa: E402
@@ -92,6 +107,29 @@ from voa_core.voa import max_voa_configuration, voa_all  # noqa: E402
 DROP = np.array([0.5, 0.0])
 N_P, N_G = 256, 96
 LIDAR_TARGET_S, DEPTH_TARGET_S = 0.300, 1.5
+CALIBRATED = "build/artifacts/mug_lidar"
+#: lidar_beam_model as fitted by ``voa calibrate`` on build/artifacts/mug_lidar (2026-12-22,
+#: twin profile ``lab``); used when that artifact is absent or not calibrated.
+FITTED = {
+    "alpha": 0.17262761013883735, "lambda_short": 0.05040248339093937, "max_range": 3.5,
+    "min_range": 0.12, "p_return_when_none": 0.0013474133959113892,
+    "sigma": 0.0031331593340489655, "w_hit": 0.9405159517997057, "w_max": 0.04616127141724411,
+    "w_rand": 0.003472690355962212, "w_short": 0.009850086427087972,
+}  # fmt: skip
+
+
+def beam_model(directory: str) -> tuple[simlib.Similarity, str]:
+    """The calibrated lidar_beam_model of ``directory`` (or :data:`FITTED`) and its source."""
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+    path = directory if os.path.isabs(directory) else os.path.join(root, directory)
+    try:
+        params = load_calibration(path).get("lidar_beam_model")
+    except Exception:  # absent or invalid: the recorded fit
+        params = None
+    src = f"fitted on {directory}"
+    if params is None:
+        params, src = FITTED, "FITTED (recorded fit of build/artifacts/mug_lidar)"
+    return simlib.get("lidar_beam_model", **params), src
 
 
 def problem(seed: int = 0) -> dict[str, object]:
@@ -123,12 +161,12 @@ def best_of(fn, repeats: int, key: str = ""):  # type: ignore[no-untyped-def]
     return best, out
 
 
-def report(case, t_fixed, v_fixed, x_fixed, t_search, res, target) -> None:  # type: ignore[no-untyped-def]
-    head = {
+def report(case, t_fixed, v_fixed, x_fixed, t_search, res, target, head="") -> None:  # type: ignore[no-untyped-def]
+    heads = {
         "lidar": "lidar  |P|=256 |G|=96, 360 beams, fixed ring X=8, tau2 lidar_exp_norm",
         "depth": "depth  |P|=256 |G|=96, 160x90 -> 80x45, fixed X=6, tau5 depth_iou",
-    }[case]
-    print(head)
+    }
+    print(head or heads[case])
     print(
         f"  fixed set decision (voa_all on the stored stack + argmax): {t_fixed * 1e3:.2f} ms "
         f"wall, VOA {v_fixed:.4f} (configuration {x_fixed}); "
@@ -147,9 +185,25 @@ def report(case, t_fixed, v_fixed, x_fixed, t_search, res, target) -> None:  # t
     )
 
 
-def lidar_case(pb: dict, evals: int, repeats: int) -> bool:  # type: ignore[type-arg]
+def lidar_case(  # type: ignore[no-untyped-def]
+    pb: dict,  # type: ignore[type-arg]
+    evals: int,
+    repeats: int,
+    likelihood: str = "tau2",
+    subsample: int = 96,
+    n_exact: int = 2,
+    calibration: str = CALIBRATED,
+) -> bool:
     mesh, tp, gamma, belief = pb["mesh"], pb["tp"], pb["gamma"], pb["belief"]
-    sim = simlib.get("lidar_exp_norm")
+    if likelihood == "beam":
+        sim, src = beam_model(calibration)
+        how = (f"surrogate on {subsample} poses, best {n_exact} re-scored exactly" if subsample
+               else "exact throughout")  # fmt: skip
+        head = (f"lidar  |P|=256 |G|=96, 360 beams, fixed ring X=8, lidar_beam_model ({src}; "
+                f"{how})")  # fmt: skip
+    else:
+        sim, subsample = simlib.get("lidar_exp_norm"), 0
+        head = "lidar  |P|=256 |G|=96, 360 beams, fixed ring X=8, tau2 lidar_exp_norm"
     ring = lidar_ring(DROP, 0.4, 0.03, 8)
     obs = predict_lidar(mesh, tp, ring, model=LDS01)
     stack = np.stack([sim.matrix(o, o) for o in obs]).astype(np.float32)  # the artifact's
@@ -169,20 +223,30 @@ def lidar_case(pb: dict, evals: int, repeats: int) -> bool:  # type: ignore[type
     fixed_params = space.params_of(ring)
 
     def search():  # type: ignore[no-untyped-def]
-        fn = PredictedVoa(mesh, tp, gamma, belief, sim, sensor="lidar")
+        fn = PredictedVoa(mesh, tp, gamma, belief, sim, sensor="lidar", subsample=subsample)
         v = voa_all(belief, gamma, stack)  # the fixed set as the helper decides it today
-        return search_view(
-            space, fn, fixed_params=fixed_params, fixed_values=v, max_evaluations=evals, seed=0
-        )
+        exact = fn.exact() if fn.subsampled else None
+        return search_view(space, fn, fixed_params=fixed_params, fixed_values=v,
+                           exact_objective=exact, n_exact=n_exact, max_evaluations=evals,
+                           seed=0)  # fmt: skip
 
     t_search, res = best_of(search, repeats, "lidar")
-    report("lidar", t_fixed, v_fixed[x_fixed], int(x_fixed), t_search, res, LIDAR_TARGET_S)
+    report("lidar", t_fixed, v_fixed[x_fixed], int(x_fixed), t_search, res, LIDAR_TARGET_S, head)
     return t_search < LIDAR_TARGET_S
 
 
-def depth_case(pb: dict, evals: int, n_exact: int, repeats: int, coarse: int = 2) -> bool:  # type: ignore[type-arg]
+def depth_case(  # type: ignore[no-untyped-def]
+    pb: dict,  # type: ignore[type-arg]
+    evals: int,
+    n_exact: int,
+    repeats: int,
+    coarse: int = 2,
+    likelihood: str = "iou",
+) -> bool:
     mesh, tp, gamma, belief = pb["mesh"], pb["tp"], pb["gamma"], pb["belief"]
-    sim = simlib.get("depth_iou")
+    sim = simlib.get("depth_iou" if likelihood == "iou" else "depth_pixel_model")
+    lik = "tau5 depth_iou" if likelihood == "iou" else "depth_pixel_model (defaults)"
+    head = f"depth  |P|=256 |G|=96, 160x90 -> 80x45, fixed X=6, {lik}"
     intr = CameraIntrinsics(
         width=160, height=90, fx=112.67625, fy=112.67625, cx=80.1025, cy=44.92
     )  # fmt: skip  (realsense_1280x720 at scale 0.125)
@@ -214,7 +278,7 @@ def depth_case(pb: dict, evals: int, n_exact: int, repeats: int, coarse: int = 2
                            seed=0)  # fmt: skip
 
     t_search, res = best_of(search, repeats, "depth")
-    report("depth", t_fixed, v_fixed[x_fixed], int(x_fixed), t_search, res, DEPTH_TARGET_S)
+    report("depth", t_fixed, v_fixed[x_fixed], int(x_fixed), t_search, res, DEPTH_TARGET_S, head)
     return t_search < DEPTH_TARGET_S
 
 
@@ -228,6 +292,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--depth-coarse", type=int, default=2, help="surrogate: 1 ray per (2k)^2 px")
     ap.add_argument("--blas-threads", default=None, help="OPENBLAS_NUM_THREADS (default 1)")
     ap.add_argument("--case", choices=("lidar", "depth", "all"), default="all")
+    ap.add_argument("--likelihood", choices=("tau2", "beam", "all"), default="all",
+                    help="lidar: tau2 lidar_exp_norm, beam lidar_beam_model")  # fmt: skip
+    ap.add_argument("--lidar-subsample", type=int, default=96,
+                    help="beam: surrogate on this many poses (0 = exact throughout)")  # fmt: skip
+    ap.add_argument("--lidar-exact", type=int, default=2, help="beam: exact re-scorings")
+    ap.add_argument("--calibration", default=CALIBRATED, help="artifact with the beam fit")
+    ap.add_argument("--depth-likelihood", choices=("iou", "pixel"), default="iou",
+                    help="depth: tau5 depth_iou or depth_pixel_model")  # fmt: skip
     args = ap.parse_args(argv)
     repeats = 1 if args.quick else args.repeats
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, "
@@ -235,9 +307,12 @@ def main(argv: list[str] | None = None) -> int:
     pb = problem()
     ok = True
     if args.case in ("lidar", "all"):
-        ok &= lidar_case(pb, args.lidar_evals, repeats)
+        for lik in ("tau2", "beam") if args.likelihood == "all" else (args.likelihood,):
+            ok &= lidar_case(pb, args.lidar_evals, repeats, lik, args.lidar_subsample,
+                             args.lidar_exact, args.calibration)  # fmt: skip
     if args.case in ("depth", "all"):
-        ok &= depth_case(pb, args.depth_evals, args.depth_exact, repeats, args.depth_coarse)
+        ok &= depth_case(pb, args.depth_evals, args.depth_exact, repeats, args.depth_coarse,
+                         args.depth_likelihood)  # fmt: skip
     return 0 if ok else 1
 
 

@@ -952,10 +952,12 @@ class LidarBeamModel(Similarity):
     for no return.
 
     Cost: the pose-independent parts (normalisers, the categorical terms, which are matrix
-    products of the 0/1 category masks) are computed once; the mixture of a real return and a
-    predicted return is evaluated for every pair of scans on the real scan's returns, one
-    ``(n_b, returns)`` array per real scan, with the Gaussian evaluated only within the
-    residual beyond which it is below float64 rounding of the other terms (when ``w_rand > 0``).
+    products of the 0/1 category masks over the beams some pose returns on) are computed once;
+    the mixture of a real return and a predicted return is evaluated beam by beam, one
+    ``(real scans returning on the beam, poses predicting a return on it)`` block per beam
+    some pose returns on (an object covers a sector: ~30 of 360 LDS-01 beams), so the work is
+    ``sum_i n_real_i n_pred_i`` pairs and a Python step per beam, not per scan (~26 ms for
+    256 x 256 predicted LDS-01 scans of the mug; a loop over the real scans took 45 ms).
     """
 
     name: ClassVar[str] = "lidar_beam_model"
@@ -1165,15 +1167,16 @@ class LidarBeamModel(Similarity):
         u = self._u_range
         eta_min = float(_ndtr(np.array((self.max_range - self.min_range) / self.sigma))) - 0.5
         hit_max = self.w_hit / (_SQRT_2PI * self.sigma * eta_min)
-        short_max = np.zeros(rb.z.shape)
+        z = rb.z[rb.ret]  # the bound of a return, evaluated on the returns only
+        short_max = np.zeros(z.shape)
         if self.w_short > 0.0:
-            ez = np.exp(-self.lambda_short * rb.z)
-            short_max = self.w_short * self.lambda_short * ez / -np.expm1(-self.lambda_short * rb.z)
+            ez = np.exp(-self.lambda_short * z)
+            short_max = self.w_short * self.lambda_short * ez / -np.expm1(-self.lambda_short * z)
         c_ret = np.maximum(self.p_return_when_none * u, hit_max + short_max + self.w_rand * u)
         c_no = max(self.w_max, 1.0 - self.p_return_when_none)
         out = np.zeros(rb.z.shape)
         with np.errstate(divide="ignore"):
-            out[rb.ret] = np.log(c_ret[rb.ret])
+            out[rb.ret] = np.log(c_ret)
             out[rb.no_return] = _safe_log(c_no)
         out[np.isneginf(out)] = 0.0
         return out
@@ -1188,8 +1191,10 @@ class LidarBeamModel(Similarity):
         n_a = rb.z.shape[0]
         # Categorical terms from counts: (real no return | real return) x predicted return in
         # one matrix product; "x predicted none" is the row total minus it.
+        # Only beams some pose returns on add to ``both`` (integer counts: exact in any order).
         real_cat = np.concatenate([rb.no_return, rb.ret]).astype(np.float64)
-        both = real_cat @ pb.ret.astype(np.float64).T  # (2 n_a, n_b)
+        cols = np.flatnonzero(pb.ret.any(axis=0))
+        both = real_cat[:, cols] @ pb.ret[:, cols].astype(np.float64).T  # (2 n_a, n_b)
         rest = real_cat.sum(axis=1)[:, None] - both
         ll = (
             _count_log(both[:n_a], _safe_log(self.w_max))
@@ -1218,36 +1223,50 @@ class LidarBeamModel(Similarity):
         """``sum_i log p(z_ki | zhat_ji)`` over the beams where real scan ``k`` and pose ``j``
         both have a return, ``(n_a, n_b)``. The predicted returns are entries in pose-major
         order (pose ``j``: ``bounds[j]:bounds[j + 1]``) on beams ``ii`` with ranges ``zh`` and
-        terms ``amp``, ``short`` (1/m), see :func:`_entries`."""
+        terms ``amp``, ``short`` (1/m), see :func:`_entries`.
+
+        Evaluated beam by beam: for beam ``i`` one block ``(real scans returning on i) x
+        (poses predicting a return on i)``, added into the entries it covers; only beams some
+        pose returns on are visited. Every block entry is the float64 expression of a
+        per-pair evaluation, bit for bit (the Gaussian is evaluated on every pair: beyond the
+        cut of :func:`_gauss_cut2` it is below half an ulp of the other terms and leaves the
+        sum unchanged); only the order of the sum over beams is not fixed."""
         n_a, n_b = rb.z.shape[0], bounds.shape[0] - 1
-        inv2s2 = 1.0 / (2.0 * self.sigma**2)
-        u_rand = self.w_rand * self._u_range
-        eta_min = float(_ndtr(np.array((self.max_range - self.min_range) / self.sigma))) - 0.5
-        a_max = self.w_hit / (_SQRT_2PI * self.sigma * eta_min)  # >= every amp
-        cut2 = _gauss_cut2(a_max, u_rand, self.sigma)
-        ez_all = np.exp(-self.lambda_short * rb.z)
         mix = np.zeros((n_a, n_b))
-        for k in range(n_a):
-            if rb.ret[k].all() or (sel := rb.ret[k, ii]).all():  # every entry is a real return
-                i_e, zh_e, amp_e, short_e, b_e = ii, zh, amp, short, bounds
-            else:
-                e = np.flatnonzero(sel)
-                if e.size == 0:
-                    continue
-                i_e, zh_e, short_e = ii[e], zh[e], short[e]
-                amp_e = amp if isinstance(amp, float) else amp[e]
-                b_e = np.searchsorted(e, bounds)
-            z = rb.z[k, i_e]
+        if ii.size == 0:
+            return mix
+        flat = mix.reshape(-1)
+        neg_inv2s2 = -1.0 / (2.0 * self.sigma**2)
+        u_rand = self.w_rand * self._u_range
+        pose = np.repeat(np.arange(n_b, dtype=np.intp), np.diff(bounds))
+        order = np.argsort(ii, kind="stable")  # beam-major, poses ascending within a beam
+        beams, starts = np.unique(ii[order], return_index=True)
+        ends = np.append(starts[1:], order.size)
+        scalar_amp = isinstance(amp, float)
+        for b, s0, s1 in zip(beams.tolist(), starts.tolist(), ends.tolist(), strict=True):
+            k = np.flatnonzero(rb.ret[:, b])
+            if k.size == 0:
+                continue
+            e = order[s0:s1]
+            j, z = pose[e], rb.z[k, b]
+            d = zh[e] - z[:, None]  # zhat - z; > 0 exactly when z < zhat
             if self.w_short > 0.0:
-                p = short_e * ez_all[k, i_e]
-                p *= z < zh_e
+                p = np.multiply.outer(np.exp(-self.lambda_short * z), short[e])
+                p *= d > 0.0
                 p += u_rand
             else:
-                p = np.full(z.shape, u_rand)
-            _add_gauss(p, zh_e - z, amp_e, inv2s2, cut2)
+                p = np.full(d.shape, u_rand)
+            np.multiply(d, d, out=d)
+            d *= neg_inv2s2
+            np.exp(d, out=d)
+            d *= amp if scalar_amp else amp[e]  # type: ignore[index]
+            p += d
             with np.errstate(divide="ignore"):
                 np.log(p, out=p)
-            mix[k] = _segment_sums(p, b_e)
+            if k.size == n_a:
+                mix[:, j] += p
+            else:
+                flat[(k * n_b)[:, None] + j] += p
         return mix
 
 

@@ -52,9 +52,11 @@ Seeded (``numpy.random.default_rng(seed)``) and deterministic for a given evalua
    samples per iteration, scored in one batch (one ray-casting call);
 3. a compass (pattern) search around the best candidate with the last 15 % of the budget,
    halving its step after every unsuccessful sweep;
-4. with ``exact_objective`` (the search ranked on a cheaper surrogate, e.g. the coarse depth
-   model): the best ``n_exact`` candidates and the surrogate-scored fixed ones are re-scored
-   exactly, and the result is chosen on the exact values.
+4. with ``exact_objective`` (the search ranked on a cheaper surrogate: the coarse depth
+   model, or the VOA over a subsample of the poses, ``PredictedVoa(subsample=m)``, which the
+   lidar search with the per-beam likelihood uses by default): the best ``n_exact``
+   candidates and the surrogate-scored fixed ones are re-scored exactly, and the result is
+   chosen on the exact values.
 
 It stops at ``max_evaluations`` distinct predicted candidates or after ``time_budget`` seconds
 (checked between batches; a time budget makes the result depend on the machine). The best
@@ -107,6 +109,7 @@ from .view_prediction import (
 from .voa import TIE_ATOL, voa_all
 
 __all__ = [
+    "BEAM_SUBSAMPLE",
     "ArmViewSpace",
     "LidarViewSpace",
     "PredictedVoa",
@@ -124,6 +127,11 @@ __all__ = [
 ]
 
 Objective = Callable[[NDArray[np.float64], NDArray[np.float64]], Any]
+
+#: Poses of the surrogate a lidar search with the per-beam likelihood ranks on by default
+#: (:func:`search_lidar_view`; ``bench/view_search_bench.py``: ~5 ms per evaluation at 96
+#: poses against ~30 ms exact at 256).
+BEAM_SUBSAMPLE = 96
 
 
 # -- search spaces ---------------------------------------------------------------------------
@@ -391,6 +399,16 @@ class PredictedVoa:
         Build ``S`` from ``similarity.log_matrix`` (rows scaled over the actor's support).
     cache_size : int
         Poses whose VOA and ``S`` are kept (least recently used dropped first).
+    coarse : int
+        Depth only: one ray per block of ``(downsample * coarse)^2`` pixels (a surrogate).
+    subsample : int
+        ``m >= 1``: a surrogate on ``m`` poses of the support instead of all of them, drawn by
+        systematic resampling (seed ``subsample_seed``) from the mean of the helper's and the
+        actor's belief, each drawn pose weighted by its count times belief over that mean
+        (so the VOA over the subsample is an estimate of the VOA over the support; with one
+        belief the weights are the counts). ``S`` then costs ``(m / |U|)^2`` of the exact one
+        (the per-beam lidar model: ~30 ms at |U| = 256, ~5 ms at m = 96). 0, or a support of at
+        most ``m`` poses: exact. :meth:`exact` gives the objective on the whole support.
     """
 
     def __init__(
@@ -412,6 +430,8 @@ class PredictedVoa:
         cache_size: int = 256,
         coarse: int = 0,
         caster: RayCaster | None = None,
+        subsample: int = 0,
+        subsample_seed: int = 0,
     ) -> None:
         if sensor not in ("lidar", "depth"):
             raise ValueError(f"sensor must be 'lidar' or 'depth', got {sensor!r}")
@@ -426,10 +446,26 @@ class PredictedVoa:
             raise ValueError(f"grasp_scores must be ({n}, G), got {gamma.shape}")
         beta_h = as_belief(belief, n, name="belief")
         beta_a = beta_h if actor_belief is None else as_belief(actor_belief, n, name="actor_belief")
-        #: Poses with helper or actor weight, the only ones predicted.
+        #: Poses with helper or actor weight, the only ones predicted (with ``subsample``:
+        #: the drawn ones).
         self.support = np.flatnonzero((beta_h > 0) | (beta_a > 0))
+        if int(subsample) < 0:
+            raise ValueError(f"subsample must be >= 0, got {subsample!r}")
+        self.subsample = int(subsample)
+        self.subsample_seed = int(subsample_seed)
+        #: True when the objective is the subsample surrogate (not the exact VOA).
+        self.subsampled = 0 < self.subsample < self.support.size
         u = self.support
         self._gamma, self._beta_h, self._beta_a = gamma[u], beta_h[u], beta_a[u]
+        drawn = (
+            _systematic_subsample(beta_h, beta_a, self.subsample, self.subsample_seed)
+            if self.subsampled
+            else None
+        )
+        if drawn is not None:
+            self.support, self._beta_h, self._beta_a = drawn
+            self._gamma = gamma[self.support]
+        self.subsampled = drawn is not None
         self._gamma_full, self._beta_h_full, self._beta_a_full = gamma, beta_h, beta_a
         self._exact: PredictedVoa | None = None
         self.similarity = similarity
@@ -462,6 +498,8 @@ class PredictedVoa:
         blocked_sector: tuple[float, float] | None = None,
         cache_size: int = 256,
         coarse: int = 0,
+        subsample: int = 0,
+        subsample_seed: int = 0,
     ) -> PredictedVoa:
         """The objective of an artifact (:class:`voa_core.artifact.ObjectModel`);
         ``similarity`` is an object or the name of one of the artifact's likelihoods."""
@@ -476,6 +514,8 @@ class PredictedVoa:
             log_space=log_space,
             cache_size=cache_size,
             coarse=coarse,
+            subsample=subsample,
+            subsample_seed=subsample_seed,
             **_model_prediction(model),
         )
 
@@ -534,9 +574,9 @@ class PredictedVoa:
         return np.asarray(self.similarity.matrix(obs, obs), dtype=np.float64)
 
     def exact(self) -> PredictedVoa:
-        """The same objective with the exact observation model (itself when not coarse);
-        shares the ray caster."""
-        if not self.coarse:
+        """The same objective with the exact observation model on the whole support (itself
+        when neither coarse nor subsampled); shares the ray caster."""
+        if not self.coarse and not self.subsampled:
             return self
         if self._exact is None:
             self._exact = PredictedVoa(
@@ -576,6 +616,24 @@ class PredictedVoa:
                 while len(self._cache) > self.cache_size:
                     self._cache.popitem(last=False)
         return out
+
+
+def _systematic_subsample(
+    beta_h: NDArray[np.float64], beta_a: NDArray[np.float64], m: int, seed: int
+) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None:
+    """``m`` draws by systematic resampling from ``q = (beta_h + beta_a) / 2`` (one uniform
+    offset from ``default_rng(seed)``): the distinct drawn poses (ascending) and their helper
+    and actor weights ``count * beta / q``, normalised; None when a belief has no weight on
+    the drawn poses (then the objective stays exact)."""
+    q = 0.5 * (beta_h + beta_a)
+    c = np.cumsum(q)
+    u = (np.random.default_rng(seed).random() + np.arange(m)) / m * c[-1]
+    idx = np.minimum(np.searchsorted(c, u, side="right"), q.size - 1)
+    sel, cnt = np.unique(idx, return_counts=True)
+    wh, wa = cnt * beta_h[sel] / q[sel], cnt * beta_a[sel] / q[sel]
+    if not (wh.sum() > 0 and wa.sum() > 0):
+        return None
+    return sel, wh / wh.sum(), wa / wa.sum()
 
 
 # -- the search ------------------------------------------------------------------------------
@@ -1127,10 +1185,17 @@ def search_lidar_view(
     search_yaw: bool | None = None,
     objective: PredictedVoa | None = None,
     use_stored_fixed: bool = True,
+    subsample: int | None = None,
     **search: Any,
 ) -> ViewSearchResult:
     """Best laser pose in ``area`` for a lidar artifact (``model``), starting from its fixed
     configurations (``model.sensor_poses``).
+
+    ``subsample = m`` (:class:`PredictedVoa`): the search ranks on the VOA over ``m`` poses
+    drawn from the belief and re-scores its best ``n_exact`` (default 2) exactly, so the
+    reported VOA is exact; 0 = exact throughout; None (default): :data:`BEAM_SUBSAMPLE` for
+    the per-beam likelihood (:class:`~voa_core.similarity.LidarBeamModel`, ~30 ms per exact
+    evaluation at 256 poses), 0 for the others (tau1-tau3 cost a few ms).
 
     ``similarity``: a Similarity or the name of an artifact likelihood; given by name (linear
     space) and with ``use_stored_fixed``, the fixed set's VOA is taken from the artifact's
@@ -1141,6 +1206,9 @@ def search_lidar_view(
     if model.sensor_type != "lidar":
         raise ValueError(f"search_lidar_view needs a lidar artifact, got {model.sensor_type!r}")
     space = LidarViewSpace(area, model.poi[:2], search_yaw=search_yaw)
+    if subsample is None:
+        beam = isinstance(_as_similarity(model, similarity), _similarity.LidarBeamModel)
+        subsample = BEAM_SUBSAMPLE if beam else 0
     fn = objective or PredictedVoa.from_model(
         model,
         similarity,
@@ -1148,6 +1216,7 @@ def search_lidar_view(
         actor_belief=actor_belief,
         log_space=log_space,
         blocked_sector=area.blocked_sector,
+        subsample=subsample,
     )
     fixed = space.params_of(model.sensor_poses)
     stored = (
@@ -1155,7 +1224,10 @@ def search_lidar_view(
         if use_stored_fixed and area.blocked_sector is None
         else None
     )
-    return search_view(space, fn, fixed_params=fixed, fixed_values=stored, **search)
+    exact = fn.exact() if fn.subsampled else None
+    return search_view(
+        space, fn, fixed_params=fixed, fixed_values=stored, exact_objective=exact, **search
+    )
 
 
 def search_depth_view(
