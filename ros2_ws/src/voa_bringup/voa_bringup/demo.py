@@ -41,8 +41,9 @@ TIMEOUT_EPISODE = 150.0  # s: drop, decision, placement, observation, grasp exec
 CALIBRATION_DROPS = 100
 CALIBRATION_PROFILE = "lab"
 CALIBRATION_SEED = 0
-#: Bumped when what voa calibrate stores changes, so a cached calibration is made again.
-CALIBRATION_FORMAT = 2
+#: Bumped when what voa calibrate stores changes, or how its bag is collected, so a cached
+#: calibration is made again (3: the drops on the simulator's contact geometry, issue 21).
+CALIBRATION_FORMAT = 3
 
 
 def ensure_artifact(spec: Path, out_dir: Path, calibrate: bool = True) -> Path:

@@ -71,6 +71,7 @@ __all__ = [
     "CalibrationResult",
     "bag_sha256",
     "calibrate",
+    "hull_drops",
     "likelihood_name_for",
     "max_reliability_deviation",
     "offset_predictions",
@@ -161,6 +162,19 @@ class CalibrationResult:
                 **_metrics_dict(mg["metrics"]),
             }
         return out
+
+
+def hull_drops(info: dict[str, Any], model: ObjectModel) -> bool:
+    """Whether a dataset's drops (its description ``info``) were simulated on the convex hull
+    of a non-convex object: ``voa collect`` did so before it took the closed loop's contact
+    geometry (``drop_collision`` not recorded), or ``--collision hull``. Such drops can rest
+    elsewhere than ``sim_world``'s and ``voa trial``'s, which collide the CoACD parts (HOLDER:
+    category 5 tips into category 3 on the hull; issue 21)."""
+    if not int(info.get("drops", 0) or 0) or str(info.get("backend", "mujoco")) != "mujoco":
+        return False
+    if str(info.get("drop_collision", "hull")) != "hull":
+        return False
+    return not bool(model.mesh.is_convex)
 
 
 def likelihood_name_for(sensor_type: str) -> str:
@@ -495,6 +509,12 @@ def calibrate(
         if tt is not None:
             tempered[n] = tt
 
+    # Where the drops came to rest, per stable category, against the prior's category mass
+    # (the report's check that the bags' drops are the closed loop's; issue 21).
+    pose_cat = np.asarray(model.pose_set.category, dtype=np.int64)
+    drop_cat = np.asarray(rd.true_pose[np.asarray(rd.off_grid, dtype=bool), 0], dtype=np.int64)
+    n_cat = int(max(pose_cat.max(initial=-1), drop_cat.max(initial=-1)) + 1)
+    cat_mass = np.bincount(pose_cat, weights=prior / prior.sum(), minlength=n_cat)
     bags = [{"name": Path(b).name, "sha256": bag_sha256(b)} for b in dataset.bags]
     provenance: dict[str, Any] = {
         "bags": bags,
@@ -514,6 +534,11 @@ def calibrate(
         "em_converged": bool(trace.converged),
         "exponent_log_loss": float(exponent.log_loss),
         "exponent_log_loss_at_one": float(exponent.log_loss_at_one),
+        "drop_collision": str(dataset.info.get("drop_collision", "not recorded")),
+        "drop_categories": {
+            "prior_mass": [float(v) for v in cat_mass],
+            "drop_readings": [int(v) for v in np.bincount(drop_cat, minlength=n_cat)],
+        },
     }
     return CalibrationResult(
         name=name,
@@ -775,6 +800,26 @@ def write_report(out: str | Path, model: ObjectModel, result: CalibrationResult)
             f"{_fmt(rel.frequency[i])} | {int(rel.count[i])} | "
             f"{_fmt(abs(rel.frequency[i] - rel.mean_predicted[i]))} |"
         )
+    dc = pv.get("drop_categories")
+    if dc and sum(dc["drop_readings"]):
+        n_drop = sum(dc["drop_readings"])
+        lines += [
+            "",
+            "## Drops against the prior",
+            "",
+            f"Where the bags' drops came to rest (drop contact geometry "
+            f"`{pv.get('drop_collision', 'not recorded')}`), per stable category, against the "
+            "category mass of the posterior's prior (the artifact's pose-set weights). The "
+            "closed loop (`sim_world`, `voa trial`) drops on the CoACD parts of a non-convex "
+            "mesh; drops on its hull can rest elsewhere (issue 21).",
+            "",
+            "| category | prior mass | drop readings | fraction |",
+            "|---|---|---|---|",
+            *[
+                f"| {c} | {pm:.3f} | {n} | {n / n_drop:.3f} |"
+                for c, (pm, n) in enumerate(zip(dc["prior_mass"], dc["drop_readings"], strict=True))
+            ],
+        ]
     lines += [
         "",
         "## Fitted parameters",

@@ -80,7 +80,13 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from voa_core.artifact import load_artifact
-    from voa_core.calibration import calibrate, max_reliability_deviation, store, write_report
+    from voa_core.calibration import (
+        calibrate,
+        hull_drops,
+        max_reliability_deviation,
+        store,
+        write_report,
+    )
     from voa_core.evaluation import TAU_LABELS, load_dataset
 
     if not (0.0 < args.holdout < 1.0):
@@ -93,6 +99,15 @@ def _run(args: argparse.Namespace) -> int:
     ds = load_dataset(bags, model, progress=not args.quiet)
     for d in ds.damage:
         print(f"voa calibrate: warning: {d} (the readable part was used)", file=sys.stderr)
+    if hull_drops(ds.info, model):
+        print(
+            "voa calibrate: warning: the bags' drops rested on the object's convex hull "
+            f"(drop_collision {ds.info.get('drop_collision', 'not recorded')}), but the mesh is "
+            "not convex and sim_world / voa trial drop it on its CoACD parts: its drops may rest "
+            "in other poses than the closed loop's (issue 21); collect again with voa collect "
+            "--collision auto",
+            file=sys.stderr,
+        )
     if args.marginalise < 0:
         raise ValueError(f"--marginalise must be >= 0, got {args.marginalise}")
     result = calibrate(

@@ -36,7 +36,8 @@ dropped from the artifact's drop prior and read where it comes to rest, the way 
 it: a ``TruePose`` with the real pose and its nearest pose of the set
 (``nearest_pose_index``), then one observation per configuration. They are the calibration's
 readings between the set's poses (:mod:`voa_core.likelihood_fit`); Table I and Table II keep
-using the grid only.
+using the grid only. The description then also records ``drop_collision``, the contact
+geometry the drops were simulated with (``hull`` or ``coacd``, when the observer states it).
 
 Timestamps (bag and headers) are synthetic: the start time plus 1 ms per message, so the order
 is the protocol's.
@@ -363,6 +364,11 @@ def write_dataset(
         "twin_profile_params": dict(twin_profile or {}),
         "drops": int(drops),
     }
+    # the drops' contact geometry (hull / coacd): where a non-convex object comes to rest
+    # depends on it (issue 21); absent in bags written before it was recorded
+    collision = getattr(observer, "collision", None)
+    if drops and collision is not None:
+        info["drop_collision"] = str(collision)
     text = yaml.safe_dump(info, sort_keys=False)
     placed = getattr(observer, "placement", None)
     ts = make_typestore()

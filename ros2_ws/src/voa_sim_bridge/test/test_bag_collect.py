@@ -247,10 +247,14 @@ def test_off_grid_drops_are_read_where_they_rest_and_kept_off_the_grid(
     model = load_artifact(mug)
     bag = tmp_path / "drops"
     assert (
-        voa_main(["collect", str(mug), "--out", str(bag), "--drops", "3", "--seed", "4", "--quiet"])
+        voa_main(
+            ["collect", str(mug), "--out", str(bag), "--drops", "3", "--seed", "4", "--quiet"]
+            + ["--collision", "hull"]  # the hull: no CoACD here (test_calibrate_command: auto)
+        )
         == 0
     )
     ds = load_dataset([bag], model)
+    assert ds.info["drop_collision"] == "hull"
     x_n, p_n = model.n_configs, model.n_poses
     assert ds.info["drops"] == 3 and ds.n_observed == x_n * p_n and ds.duplicates == 0
     r = ds.readings
@@ -265,11 +269,16 @@ def test_off_grid_drops_are_read_where_they_rest_and_kept_off_the_grid(
     # the grid readings equal a collection without drops (the drops come after the grid)
     plain = load_dataset([collect_dataset(model, tmp_path / "plain", seed=4)], model)
     np.testing.assert_array_equal(plain.observations, ds.observations)
+    assert "drop_collision" not in plain.info  # no drops: the object never moves
     # the drops are seeded: the same seed gives the same drops, another seed others
-    again = load_dataset([collect_dataset(model, tmp_path / "again", seed=4, drops=3)], model)
+    again = load_dataset(
+        [collect_dataset(model, tmp_path / "again", seed=4, drops=3, collision="hull")], model
+    )
     np.testing.assert_array_equal(again.readings.true_pose, r.true_pose)
     np.testing.assert_array_equal(again.readings.observations, r.observations)
-    other = load_dataset([collect_dataset(model, tmp_path / "other", seed=5, drops=3)], model)
+    other = load_dataset(
+        [collect_dataset(model, tmp_path / "other", seed=5, drops=3, collision="hull")], model
+    )
     assert not np.array_equal(
         other.readings.true_pose[other.readings.off_grid], drops.reshape(-1, 4)
     )

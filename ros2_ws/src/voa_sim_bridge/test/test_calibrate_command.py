@@ -106,6 +106,14 @@ def test_calibrate_end_to_end(data: dict[str, Path], tmp_path: Path) -> None:
     assert prov["bags"][0]["name"] == "bag" and len(prov["bags"][0]["sha256"]) == 64
     assert prov["n_readings"] == prov["n_train"] + prov["n_test"] > 0
     assert prov["n_off_grid"] == 20 * model.n_configs
+    # The drops were made on the simulator's contact geometry (the mug is not convex: its
+    # CoACD parts, as sim_world and voa trial drop it), and where they rested is reported
+    # against the prior's category mass (issue 21).
+    assert prov["drop_collision"] == "coacd"
+    dc = prov["drop_categories"]
+    assert sum(dc["drop_readings"]) == prov["n_off_grid"]
+    assert len(dc["prior_mass"]) == len(dc["drop_readings"])
+    assert sum(dc["prior_mass"]) == pytest.approx(1.0)
     # The report holds the stored numbers for the fitted model and for tau1-tau3.
     text = (tmp_path / "rep" / "calibration.md").read_text()
     fitted = cal["metrics"]["fitted"]
@@ -119,6 +127,7 @@ def test_calibrate_end_to_end(data: dict[str, Path], tmp_path: Path) -> None:
     assert sum(fitted["reliability"]["count"]) == prov["n_test"] * model.n_poses
     for png in ("metrics.png", "reliability.png"):
         assert (tmp_path / "rep" / png).stat().st_size > 1000
+    assert "## Drops against the prior" in text and "drop contact geometry `coacd`" in text
     # The default report folder is inside the artifact.
     assert voa_main(["calibrate", str(art), str(data["bag"]), "--quiet", "--seed", "3"]) == 0
     assert (art / "calibration" / "calibration.md").is_file()
@@ -174,3 +183,18 @@ def test_command_is_registered_without_mujoco() -> None:
         "assert 'mujoco' not in sys.modules, 'mujoco imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_hull_drops_are_told_apart(data: dict[str, Path]) -> None:
+    """Bags whose drops rested on a non-convex object's convex hull (voa collect before issue
+    21's fix, or --collision hull) are recognised, so voa calibrate can warn about them."""
+    from voa_core.calibration import hull_drops
+
+    model = load_artifact(data["art"])
+    assert not model.mesh.is_convex
+    grid = {"backend": "mujoco", "drops": 0}
+    assert not hull_drops(grid, model)
+    assert hull_drops({**grid, "drops": 5}, model)  # written before drop_collision existed
+    assert hull_drops({**grid, "drops": 5, "drop_collision": "hull"}, model)
+    assert not hull_drops({**grid, "drops": 5, "drop_collision": "coacd"}, model)
+    assert not hull_drops({"backend": "predicted", "drops": 5}, model)

@@ -53,6 +53,34 @@ def test_drop_settles_into_a_listed_stable_pose_for_every_shipped_object(object_
         assert math.hypot(p.x - 0.05, p.y + 0.02) < 0.3  # rounded bodies roll a little
 
 
+def test_holder_category_5_rests_on_its_coacd_parts_and_tips_over_on_its_hull() -> None:
+    """Issue 21: MuJoCo collides a mesh through its convex hull. Released 0.1 m above its
+    stable pose 5, HOLDER tips over into category 3 on the hull, but rests in category 5 on
+    the CoACD parts that sim_world and voa trial collide (and voa collect's drops now do):
+    calibration drops on the hull rested in category 3 twice as often as the closed loop's."""
+    from voa_sim_bridge.scene_object import convex_decomposition
+
+    pytest.importorskip("coacd")
+    mesh = builtin_mesh("endstop_holder")
+    sp = compute_stable_poses(mesh)
+    parts = convex_decomposition(mesh)
+
+    def coacd_world():
+        obj = ObjectSpec(mesh, collision="coacd", parts=parts)
+        return build_world(WorldConfig(obj=obj, arm=False, gripper=None, camera=None, lidar=False))
+
+    for yaw in (-0.12, 0.49, 0.72):
+        rests = {}
+        for name, w in (("hull", _world(mesh)), ("coacd", coacd_world())):
+            t = place_object(w, sp.transforms, 5, yaw, 0.5, 0.0).copy()
+            t[2, 3] += 0.1
+            w.set_object_pose(t)
+            settled, _ = settle(w)
+            assert settled
+            rests[name] = classify_pose(w.object_pose(), sp.transforms, mesh).category
+        assert rests == {"hull": 3, "coacd": 5}, (yaw, rests)
+
+
 def test_drop_is_seeded() -> None:
     mesh = _l_bracket()
     st, _ = trimesh.poses.compute_stable_poses(mesh)

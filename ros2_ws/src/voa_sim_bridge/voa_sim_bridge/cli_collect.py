@@ -54,6 +54,13 @@ def _configure(p: argparse.ArgumentParser) -> None:
         help="also drop the object N times from the drop prior and read it where it rests "
         "from every configuration (off-grid readings for voa calibrate; mujoco only)",
     )
+    p.add_argument(
+        "--collision",
+        choices=["auto", "hull", "coacd"],
+        default="auto",
+        help="the drops' contact geometry: auto (CoACD parts for a non-convex mesh, as "
+        "sim_world and voa trial drop), the convex hull, or CoACD (needs coacd)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
     p.set_defaults(func=run)
 
@@ -87,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         profile=args.profile,
         drops=int(args.drops),
+        collision=args.collision,
         progress=not args.quiet,
     )
     if not args.quiet:

@@ -22,7 +22,13 @@ Observation backends
     reading, each from its own stream keyed by ``(seed, k, x)``. With ``drops`` the object is
     also dropped from the artifact's drop prior (as the ``sim_world`` node drops it, from
     :data:`~voa_sim_bridge.DEFAULT_DROP_HEIGHT_M`, drop ``i`` seeded by ``(seed, i)``) and read
-    where it rests: the off-grid readings the calibration needs.
+    where it rests: the off-grid readings the calibration needs. The drops collide the object
+    through the contact geometry ``sim_world`` and ``voa trial`` use (``collision="auto"``:
+    the artifact's CoACD parts for a non-convex mesh, :func:`voa_sim_bridge.artifact_world.
+    collision_parts`), so they rest where the closed loop's drops rest; on the convex hull
+    (what collect used before, issue 21) HOLDER's category 5 tips into category 3 from 0.1 m,
+    on the parts it stays. The sensors see the mesh itself either way (the parts are contact
+    geometry only), so the grid readings do not depend on it.
 ``predicted``
     The artifact's own predicted observations plus seeded Gaussian noise
     (:class:`voa_core.dataset.PredictedObserver`): a physics-free stand-in (fast; for tests and
@@ -49,6 +55,7 @@ from voa_sim_bridge.twin_imperfections import (
     get_profile,
     perturb_object_pose,
     perturb_sensor_pose,
+    scaled_object,
     scaled_pose,
     stream,
 )
@@ -90,8 +97,9 @@ class MujocoObserver:
         placement_xy: float = 0.0,
         placement_yaw: float = 0.0,
         profile: str | TwinProfile | None = None,
+        collision: str = "hull",
     ) -> None:
-        from voa_sim_bridge.artifact_world import object_sensor
+        from voa_sim_bridge.artifact_world import collision_parts, object_sensor
         from voa_sim_bridge.scene import build_world
         from voa_sim_bridge.scene_object import ObjectSpec
         from voa_sim_bridge.world_config import WorldConfig
@@ -107,10 +115,9 @@ class MujocoObserver:
         self._planar = lidar
         self.session = SessionDraw.draw(self.profile, self.seed, model.n_configs, planar=lidar)
         self._vertices = np.asarray(model.mesh.vertices, dtype=np.float64)
-        mesh = model.mesh
-        if self.session.mesh_scale != 1.0:
-            mesh = model.mesh.copy()
-            mesh.apply_scale(self.session.mesh_scale)
+        #: The object's contact geometry, ``hull`` or ``coacd`` (matters to the drops only).
+        self.collision, parts = collision_parts(model, collision)
+        mesh, parts = scaled_object(model.mesh, parts, self.session.mesh_scale)
         cam = None
         if model.sensor_type == "depth":
             cam = model.intrinsics
@@ -118,7 +125,7 @@ class MujocoObserver:
                 raise ValueError("depth artifact without intrinsics")
         self.world = build_world(
             WorldConfig(
-                obj=ObjectSpec(mesh),
+                obj=ObjectSpec(mesh, collision=self.collision, parts=parts),  # type: ignore[arg-type]
                 arm=False,
                 gripper=None,
                 camera=cam,
@@ -217,8 +224,10 @@ def make_observer(
     placement_xy: float = 0.0,
     placement_yaw: float = 0.0,
     profile: str | TwinProfile | None = None,
+    collision: str = "hull",
 ) -> Observer:
-    """The observer of ``backend`` (one of :data:`voa_sim_bridge.OBSERVATION_BACKENDS`).
+    """The observer of ``backend`` (one of :data:`voa_sim_bridge.OBSERVATION_BACKENDS`);
+    ``collision`` is the MuJoCo observer's contact geometry (``auto``, ``hull``, ``coacd``).
 
     Raises
     ------
@@ -227,7 +236,9 @@ def make_observer(
         ``predicted`` backend (it cannot move the object off the pose set).
     """
     if backend == "mujoco":
-        return MujocoObserver(model, noise_std, seed, placement_xy, placement_yaw, profile)
+        return MujocoObserver(
+            model, noise_std, seed, placement_xy, placement_yaw, profile, collision=collision
+        )
     if backend == "predicted":
         if placement_xy or placement_yaw:
             raise ValueError("the predicted backend has no placement error (use mujoco)")
@@ -248,6 +259,7 @@ def collect_dataset(
     seed: int = 0,
     profile: str | TwinProfile | None = None,
     drops: int = 0,
+    collision: str = "auto",
     progress: bool = False,
 ) -> Path:
     """Observe every pose from every configuration with ``backend`` into the bag ``out``.
@@ -271,6 +283,11 @@ def collect_dataset(
     drops : int
         Off-grid readings after the grid: the object dropped from the drop prior ``drops``
         times and read from every configuration where it rests (``mujoco`` only).
+    collision : {"auto", "hull", "coacd"}
+        The drops' contact geometry (:func:`voa_sim_bridge.artifact_world.collision_parts`;
+        ``auto``, the default: as ``sim_world`` and ``voa trial`` drop). Without drops the
+        object never moves, so the hull is used (no decomposition is computed) whatever this
+        says; the readings are the same.
     progress : bool
         tqdm progress bar.
 
@@ -279,7 +296,18 @@ def collect_dataset(
     Path of the bag.
     """
     prof = get_profile(profile)
-    obs = make_observer(model, backend, noise_std, seed, placement_xy, placement_yaw, prof)
+    if collision not in ("auto", "hull", "coacd"):
+        raise ValueError(f"collision must be auto, hull or coacd, got {collision!r}")
+    obs = make_observer(
+        model,
+        backend,
+        noise_std,
+        seed,
+        placement_xy,
+        placement_yaw,
+        prof,
+        collision=collision if drops and backend == "mujoco" else "hull",
+    )
     try:
         return write_dataset(
             model,
