@@ -18,7 +18,6 @@ from voa_core import view_search as vs
 from voa_core.lidar_prediction import LDS01, predict_lidar
 from voa_core.objects import builtin_mesh
 from voa_core.sensor_configs import look_at_yaw_pose
-from voa_core.stable_poses import rotation_z
 from voa_core.view_limits import Disc, LidarArea
 from voa_core.view_search import LidarViewSpace, PredictedVoa, search_lidar_view, search_view
 
@@ -89,13 +88,8 @@ def test_beam_blocks_equal_the_literal_loop(extra: dict) -> None:
     )
 
 
-def _poses(n: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    t = rotation_z(rng.uniform(-np.pi, np.pi, n))
-    t[:, :3, 3] = np.column_stack(
-        [0.5 + rng.normal(0, 0.01, n), rng.normal(0, 0.01, n), np.zeros(n)]
-    )
-    return np.asarray(t)
+#: Object poses around the drop point (the view-search tests' own, seeded).
+_poses = _sibling("test_view_search")._object_poses
 
 
 @pytest.fixture(scope="module")
