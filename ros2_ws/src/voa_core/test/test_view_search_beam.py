@@ -88,6 +88,39 @@ def test_beam_blocks_equal_the_literal_loop(extra: dict) -> None:
     )
 
 
+@pytest.mark.parametrize("extra", [*LIT.LIDAR_PARAMS, {**FITTED, "max_range": 1.0}])
+def test_scan_and_beam_loops_each_equal_the_literal_loop(
+    extra: dict, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The mixture has two loops (by real scan for few scans, by beam for many); each alone
+    gives the literal loop's values, for one real scan and for all of them, and the model
+    takes the scan loop for one scan and the beam loop for many."""
+    rng = np.random.default_rng(11 + len(extra))
+    prm = LIT.full_params(extra)
+    real, pred = _sector_scans(rng)
+    cls = type(simlib.get("lidar_beam_model", **prm))
+    used: list[str] = []
+    for name in ("_mixture_by_scan", "_mixture_by_beam"):
+        loop = getattr(cls, name)
+
+        def spy(self, *a, _loop=loop, _name=name):  # type: ignore[no-untyped-def]
+            used.append(_name)
+            return _loop(self, *a)
+
+        monkeypatch.setattr(cls, name, spy)
+    model = simlib.get("lidar_beam_model", **prm)
+    _, lm_ref = LIT.naive_lidar(real, pred, prm)
+    for rows in (slice(0, 1), slice(None)):
+        got = model.log_matrix(real[rows], pred)
+        np.testing.assert_allclose(got, lm_ref[rows], rtol=1e-11, atol=1e-9)
+    assert used == ["_mixture_by_scan", "_mixture_by_beam"]
+    for forced in ("_mixture_by_scan", "_mixture_by_beam"):
+        monkeypatch.setattr(cls, "_mixture", getattr(cls, forced))
+        for rows in (slice(0, 1), slice(None)):
+            got = model.log_matrix(real[rows], pred)
+            np.testing.assert_allclose(got, lm_ref[rows], rtol=1e-11, atol=1e-9)
+
+
 #: Object poses around the drop point (the view-search tests' own, seeded).
 _poses = _sibling("test_view_search")._object_poses
 

@@ -953,11 +953,12 @@ class LidarBeamModel(Similarity):
 
     Cost: the pose-independent parts (normalisers, the categorical terms, which are matrix
     products of the 0/1 category masks over the beams some pose returns on) are computed once;
-    the mixture of a real return and a predicted return is evaluated beam by beam, one
-    ``(real scans returning on the beam, poses predicting a return on it)`` block per beam
-    some pose returns on (an object covers a sector: ~30 of 360 LDS-01 beams), so the work is
-    ``sum_i n_real_i n_pred_i`` pairs and a Python step per beam, not per scan (~26 ms for
-    256 x 256 predicted LDS-01 scans of the mug; a loop over the real scans took 45 ms).
+    the mixture of a real return and a predicted return is evaluated on the pairs where both
+    return, in whichever loop takes fewer Python steps: scan by scan for few real scans (the
+    actor's update, one scan against every pose), beam by beam for many, one ``(real scans
+    returning on the beam, poses predicting a return on it)`` block per beam some pose returns
+    on (an object covers a sector: ~30 of 360 LDS-01 beams; ~26 ms for 256 x 256 predicted
+    LDS-01 scans of the mug, where the scan loop took 45 ms).
     """
 
     name: ClassVar[str] = "lidar_beam_model"
@@ -1225,16 +1226,82 @@ class LidarBeamModel(Similarity):
         order (pose ``j``: ``bounds[j]:bounds[j + 1]``) on beams ``ii`` with ranges ``zh`` and
         terms ``amp``, ``short`` (1/m), see :func:`_entries`.
 
-        Evaluated beam by beam: for beam ``i`` one block ``(real scans returning on i) x
-        (poses predicting a return on i)``, added into the entries it covers; only beams some
-        pose returns on are visited. Every block entry is the float64 expression of a
+        Two evaluations of the same sums: scan by scan (:meth:`_mixture_by_scan`, one Python
+        step per real scan: the actor's update, one scan against every pose) or beam by beam
+        (:meth:`_mixture_by_beam`, one step per beam some pose returns on: the artifact's and
+        the view search's many-against-many matrices). A scan step costs several beam steps,
+        so the scan loop is taken while ``_BY_SCAN_STEPS`` times the scans is at most the beams:
+        measured on 256 sector scans covering all 360 beams, 1 / 16 / 32 real scans took 1.8 /
+        4.8 / 11.5 ms by scan against 4.5 / 11.0 / 25.1 ms by beam, 64 took 18.0 / 19.1 ms,
+        128 and 256 took 39.6 / 72.3 ms by scan against 30.5 / 29.4 ms by beam."""
+        n_a = rb.z.shape[0]
+        if ii.size == 0 or n_a == 0:
+            return np.zeros((n_a, bounds.shape[0] - 1))
+        n_beams = int(np.count_nonzero(np.bincount(ii, minlength=rb.z.shape[1])))
+        if _BY_SCAN_STEPS * n_a <= n_beams:
+            return self._mixture_by_scan(rb, bounds, ii, zh, amp, short)
+        return self._mixture_by_beam(rb, bounds, ii, zh, amp, short)
+
+    def _mixture_by_scan(
+        self,
+        rb: LidarReadings,
+        bounds: NDArray[np.intp],
+        ii: NDArray[np.intp],
+        zh: NDArray[np.float64],
+        amp: NDArray[np.float64] | float,
+        short: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """:meth:`_mixture` one real scan at a time: the entries where scan ``k`` returns, one
+        array per scan, summed per pose; the Gaussian only within the residual beyond which it
+        is below float64 rounding of the other terms (:func:`_gauss_cut2`)."""
+        n_a, n_b = rb.z.shape[0], bounds.shape[0] - 1
+        inv2s2 = 1.0 / (2.0 * self.sigma**2)
+        u_rand = self.w_rand * self._u_range
+        eta_min = float(_ndtr(np.array((self.max_range - self.min_range) / self.sigma))) - 0.5
+        a_max = self.w_hit / (_SQRT_2PI * self.sigma * eta_min)  # >= every amp
+        cut2 = _gauss_cut2(a_max, u_rand, self.sigma)
+        ez_all = np.exp(-self.lambda_short * rb.z)
+        mix = np.zeros((n_a, n_b))
+        for k in range(n_a):
+            if rb.ret[k].all() or (sel := rb.ret[k, ii]).all():  # every entry is a real return
+                i_e, zh_e, amp_e, short_e, b_e = ii, zh, amp, short, bounds
+            else:
+                e = np.flatnonzero(sel)
+                if e.size == 0:
+                    continue
+                i_e, zh_e, short_e = ii[e], zh[e], short[e]
+                amp_e = amp if isinstance(amp, float) else amp[e]
+                b_e = np.searchsorted(e, bounds)
+            z = rb.z[k, i_e]
+            if self.w_short > 0.0:
+                p = short_e * ez_all[k, i_e]
+                p *= z < zh_e
+                p += u_rand
+            else:
+                p = np.full(z.shape, u_rand)
+            _add_gauss(p, zh_e - z, amp_e, inv2s2, cut2)
+            with np.errstate(divide="ignore"):
+                np.log(p, out=p)
+            mix[k] = _segment_sums(p, b_e)
+        return mix
+
+    def _mixture_by_beam(
+        self,
+        rb: LidarReadings,
+        bounds: NDArray[np.intp],
+        ii: NDArray[np.intp],
+        zh: NDArray[np.float64],
+        amp: NDArray[np.float64] | float,
+        short: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """:meth:`_mixture` beam by beam: for beam ``i`` one block ``(real scans returning on
+        i) x (poses predicting a return on i)``, added into the entries it covers; only beams
+        some pose returns on are visited. Every block entry is the float64 expression of a
         per-pair evaluation, bit for bit (the Gaussian is evaluated on every pair: beyond the
         cut of :func:`_gauss_cut2` it is below half an ulp of the other terms and leaves the
-        sum unchanged); only the order of the sum over beams is not fixed."""
+        sum unchanged); only the order of the sum over beams is not fixed. ``ii`` non-empty."""
         n_a, n_b = rb.z.shape[0], bounds.shape[0] - 1
         mix = np.zeros((n_a, n_b))
-        if ii.size == 0:
-            return mix
         flat = mix.reshape(-1)
         neg_inv2s2 = -1.0 / (2.0 * self.sigma**2)
         u_rand = self.w_rand * self._u_range
@@ -1268,6 +1335,11 @@ class LidarBeamModel(Similarity):
             else:
                 flat[(k * n_b)[:, None] + j] += p
         return mix
+
+
+#: A scan step of :meth:`LidarBeamModel._mixture` costs about this many beam steps (the
+#: crossover of the two loops, measured; see there).
+_BY_SCAN_STEPS = 6
 
 
 def _entries(
