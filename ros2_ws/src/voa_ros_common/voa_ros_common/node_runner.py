@@ -25,6 +25,7 @@ from __future__ import annotations
 import signal
 import threading
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from types import FrameType
 from typing import Any, TypeVar
 
@@ -71,6 +72,20 @@ class NodeFailed(RuntimeError):
 
 def _make_executor(threads: int) -> Executor:
     return SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
+
+
+def _stop_worker_threads(executor: Executor) -> None:
+    """Ends a ``MultiThreadedExecutor``'s worker threads (Jazzy's rclpy never shuts down its
+    ``ThreadPoolExecutor``). Without this a SIGINT's ``KeyboardInterrupt`` that strikes while
+    the pool starts a worker (between the thread's start and its registration for the
+    interpreter's exit hook) leaves a non-daemon worker waiting on the pool's queue forever, and
+    the process hangs at exit after ``run_node`` returned (4 of 8 SIGINTs on two loaded
+    cores). The pool's own shutdown wakes every worker of its queue, registered or not;
+    callbacks still running finish as before (not waited for here: the interpreter's exit
+    joins them)."""
+    pool = getattr(executor, "_executor", None)
+    if isinstance(pool, ThreadPoolExecutor):
+        pool.shutdown(wait=False)
 
 
 def _spin(executor: Executor, stop_requested: threading.Event) -> None:
@@ -138,6 +153,7 @@ def run_node(
         stop_requested.set()
 
     node: NodeT | None = None
+    executor: Executor | None = None
     exit_code = EXIT_OK
     try:
         if stop_on_signal:
@@ -166,6 +182,8 @@ def run_node(
         get_logger(name).error(f"{name} failed: {exc}")
         exit_code = EXIT_NODE_FAILED
     finally:
+        if executor is not None:
+            _stop_worker_threads(executor)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
