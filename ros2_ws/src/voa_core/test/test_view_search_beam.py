@@ -114,11 +114,14 @@ def test_scan_and_beam_loops_each_equal_the_literal_loop(
         got = model.log_matrix(real[rows], pred)
         np.testing.assert_allclose(got, lm_ref[rows], rtol=1e-11, atol=1e-9)
     assert used == ["_mixture_by_scan", "_mixture_by_beam"]
-    for forced in ("_mixture_by_scan", "_mixture_by_beam"):
-        monkeypatch.setattr(cls, "_mixture", getattr(cls, forced))
+    # Each loop alone on both shapes: 0 takes the scan loop always, a huge factor the beam loop.
+    for steps, loop in ((0, "_mixture_by_scan"), (10**9, "_mixture_by_beam")):
+        monkeypatch.setattr(simlib, "_BY_SCAN_STEPS", steps)
+        used.clear()
         for rows in (slice(0, 1), slice(None)):
             got = model.log_matrix(real[rows], pred)
             np.testing.assert_allclose(got, lm_ref[rows], rtol=1e-11, atol=1e-9)
+        assert used == [loop, loop]
 
 
 #: Object poses around the drop point (the view-search tests' own, seeded).

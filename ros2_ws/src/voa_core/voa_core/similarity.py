@@ -121,7 +121,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import cv2
 import numpy as np
@@ -1238,22 +1238,16 @@ class LidarBeamModel(Similarity):
         if ii.size == 0 or n_a == 0:
             return np.zeros((n_a, bounds.shape[0] - 1))
         n_beams = int(np.count_nonzero(np.bincount(ii, minlength=rb.z.shape[1])))
+        pe = _PredictedEntries(bounds, ii, zh, amp, short)
         if _BY_SCAN_STEPS * n_a <= n_beams:
-            return self._mixture_by_scan(rb, bounds, ii, zh, amp, short)
-        return self._mixture_by_beam(rb, bounds, ii, zh, amp, short)
+            return self._mixture_by_scan(rb, pe)
+        return self._mixture_by_beam(rb, pe)
 
-    def _mixture_by_scan(
-        self,
-        rb: LidarReadings,
-        bounds: NDArray[np.intp],
-        ii: NDArray[np.intp],
-        zh: NDArray[np.float64],
-        amp: NDArray[np.float64] | float,
-        short: NDArray[np.float64],
-    ) -> NDArray[np.float64]:
+    def _mixture_by_scan(self, rb: LidarReadings, pe: _PredictedEntries) -> NDArray[np.float64]:
         """:meth:`_mixture` one real scan at a time: the entries where scan ``k`` returns, one
         array per scan, summed per pose; the Gaussian only within the residual beyond which it
         is below float64 rounding of the other terms (:func:`_gauss_cut2`)."""
+        bounds, ii, zh, amp, short = pe
         n_a, n_b = rb.z.shape[0], bounds.shape[0] - 1
         inv2s2 = 1.0 / (2.0 * self.sigma**2)
         u_rand = self.w_rand * self._u_range
@@ -1285,21 +1279,14 @@ class LidarBeamModel(Similarity):
             mix[k] = _segment_sums(p, b_e)
         return mix
 
-    def _mixture_by_beam(
-        self,
-        rb: LidarReadings,
-        bounds: NDArray[np.intp],
-        ii: NDArray[np.intp],
-        zh: NDArray[np.float64],
-        amp: NDArray[np.float64] | float,
-        short: NDArray[np.float64],
-    ) -> NDArray[np.float64]:
+    def _mixture_by_beam(self, rb: LidarReadings, pe: _PredictedEntries) -> NDArray[np.float64]:
         """:meth:`_mixture` beam by beam: for beam ``i`` one block ``(real scans returning on
         i) x (poses predicting a return on i)``, added into the entries it covers; only beams
         some pose returns on are visited. Every block entry is the float64 expression of a
         per-pair evaluation, bit for bit (the Gaussian is evaluated on every pair: beyond the
         cut of :func:`_gauss_cut2` it is below half an ulp of the other terms and leaves the
         sum unchanged); only the order of the sum over beams is not fixed. ``ii`` non-empty."""
+        bounds, ii, zh, amp, short = pe
         n_a, n_b = rb.z.shape[0], bounds.shape[0] - 1
         mix = np.zeros((n_a, n_b))
         flat = mix.reshape(-1)
@@ -1335,6 +1322,18 @@ class LidarBeamModel(Similarity):
             else:
                 flat[(k * n_b)[:, None] + j] += p
         return mix
+
+
+class _PredictedEntries(NamedTuple):
+    """The predicted returns of :meth:`LidarBeamModel._mixture`, pose-major: pose ``j`` owns
+    entries ``bounds[j]:bounds[j + 1]`` on beams ``ii`` with ranges ``zh`` (m) and the terms
+    ``amp`` (1/m, or one float for every entry) and ``short`` (1/m)."""
+
+    bounds: NDArray[np.intp]
+    ii: NDArray[np.intp]
+    zh: NDArray[np.float64]
+    amp: NDArray[np.float64] | float
+    short: NDArray[np.float64]
 
 
 #: A scan step of :meth:`LidarBeamModel._mixture` costs about this many beam steps (the
