@@ -598,3 +598,19 @@ def test_a_row_of_subnormal_likelihoods_still_picks_the_posteriors_grasp() -> No
     ref3 = voa_reference_loop(belief3, gamma3, s3)
     np.testing.assert_allclose(voa_all(belief3, gamma3, s3), ref3, atol=1e-12)
     assert [value_of_assistance(belief3, gamma3, m) for m in s3] == pytest.approx(ref3, abs=1e-12)
+
+
+def test_the_general_voa_does_not_underflow_on_subnormal_likelihoods() -> None:
+    """The Monte Carlo VOA's linear path forms the same products: the one pose with
+    likelihood 5e-324 must keep the prior's grasp 1 (VOA 0), not 'choose' grasp 0 (-0.25)."""
+    belief, gamma = np.array([1.0]), np.array([[0.0, 0.25]])
+    res = value_of_assistance_general(
+        belief,
+        belief,
+        gamma,
+        lambda idx, rng: np.zeros((idx.shape[0], 1)),
+        lambda obs: np.full((len(obs), 1), 5e-324),
+        n_samples=4,
+        seed=0,
+    )
+    assert res.voa == 0.0

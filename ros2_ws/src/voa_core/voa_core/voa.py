@@ -142,17 +142,16 @@ def best_grasp(belief: ArrayLike, grasp_scores: ArrayLike) -> tuple[int, float]:
 
 def _prepare(
     belief: ArrayLike, grasp_scores: ArrayLike, actor_belief: ArrayLike | None
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int]:
+    """Checked ``(Gamma, beta_h, beta_a, g0)``: ``g0`` the actor's grasp without an
+    observation."""
     gamma = _as_scores(grasp_scores)
     n = gamma.shape[0]
     beta_h = as_belief(belief, n, name="belief")
     beta_a = beta_h if actor_belief is None else as_belief(actor_belief, n, name="actor_belief")
     e0 = beta_a @ gamma
     g0 = int(_argmax_tol(e0[None, :], 1.0)[0])
-    m = np.empty((n, gamma.shape[1] + 1))
-    m[:, :-1] = beta_a[:, None] * gamma
-    m[:, -1] = beta_a
-    return gamma, beta_h, beta_a, m, g0
+    return gamma, beta_h, beta_a, g0
 
 
 def _scaled_products(
@@ -291,7 +290,7 @@ def voa_details(
     -------
     VoaDetails
     """
-    gamma, beta_h, beta_a, m, g0 = _prepare(belief, grasp_scores, actor_belief)
+    gamma, beta_h, beta_a, g0 = _prepare(belief, grasp_scores, actor_belief)
     s = _check_similarity(np.asarray(S), gamma.shape[0])
     if s.ndim != 2:
         raise ValueError(f"S must be 2-D (P, P), got shape {s.shape}")
@@ -443,7 +442,7 @@ def voa_all(
     ValueError
         On bad shapes (any matrix not (P, P)), NaN/inf or negative entries.
     """
-    gamma, beta_h, _, m, g0 = _prepare(belief, grasp_scores, actor_belief)
+    gamma, beta_h, beta_a, g0 = _prepare(belief, grasp_scores, actor_belief)
     n = gamma.shape[0]
     if max_chunk_bytes <= 0:
         raise ValueError("max_chunk_bytes must be positive")
@@ -453,7 +452,7 @@ def voa_all(
     for block in _iter_chunks(S_stack, n, chunk):
         s = _check_similarity(block, n, name="S_stack")
         # One GEMM for the whole chunk: (c * P, P) @ (P, G + 1), on row-scaled joints.
-        prod = _scaled_products(s, m[:, -1], gamma)
+        prod = _scaled_products(s, beta_a, gamma)
         g, _, _ = _chosen_from_products(prod, g0)
         out.append(_voa_from_chosen(gamma, beta_h, g, g0))
         del s, prod, block  # free this chunk before the next one is read
@@ -489,7 +488,7 @@ def voa_reference_loop(
     -------
     ndarray, shape (X,), float64
     """
-    gamma_arr, beta_h_arr, beta_a_arr, _, _ = _prepare(belief, grasp_scores, actor_belief)
+    gamma_arr, beta_h_arr, beta_a_arr, _ = _prepare(belief, grasp_scores, actor_belief)
     s_arr = np.asarray(S_stack)
     if s_arr.ndim == 2:
         s_arr = s_arr[None]
@@ -629,7 +628,6 @@ def value_of_assistance_general(
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     e0 = beta_a @ gamma
     g0 = int(_argmax_tol(e0[None, :], 1.0)[0])
-    m = np.column_stack([beta_a[:, None] * gamma, beta_a])
     # Log path: the rows are already joint (likelihood x prior) weights, so no prior factor.
     m_joint = np.column_stack([gamma, np.ones(n)])
     poses = np.flatnonzero(beta_h > 0).astype(np.int64)
@@ -651,7 +649,8 @@ def value_of_assistance_general(
         if log_likelihood:
             prod = scaled_joint(beta_a, raw) @ m_joint
         else:
-            prod = _as_likelihood(raw, name="actor_likelihood output") @ m
+            lik = _as_likelihood(raw, name="actor_likelihood output")
+            prod = _scaled_products(lik, beta_a, gamma)
         g, deg, _ = _chosen_from_products(prod, g0)
         gains[start : start + idx.shape[0]] = gamma[idx, g] - gamma[idx, g0]
         degs[start : start + idx.shape[0]] = deg
