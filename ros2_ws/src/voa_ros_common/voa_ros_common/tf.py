@@ -207,9 +207,7 @@ class TfPublisher:
         with self._lock:
             for t in transforms:
                 self._static[t.child_frame_id] = t
-            msg = TFMessage(transforms=list(self._static.values()))
-        if self._ready():
-            self.pub_static.publish(msg)
+        self._send_static()
 
     def set_moving(self, transforms: Iterable[TransformStamped]) -> None:
         """Publish moving transforms now and keep republishing them (latest per child frame)."""
@@ -227,11 +225,15 @@ class TfPublisher:
 
     def flush(self) -> None:
         """Send the static set and the moving frames now (once :attr:`ready` turned True)."""
+        self._send_static()
+        self._republish()
+
+    def _send_static(self) -> None:
+        """The whole static set in one message (latched: a late listener gets all of it)."""
         with self._lock:
             static = list(self._static.values())
         if static and self._ready():
             self.pub_static.publish(TFMessage(transforms=static))
-        self._republish()
 
     def _republish(self) -> None:
         if not self._ready():

@@ -153,18 +153,24 @@ class _MotionClock:
         self._ts0 = start.timestamp if math.isfinite(start.timestamp) else None
         self._t0 = t0
 
+    def _controller(self, state: RobotState) -> float | None:
+        """Controller s since the start up to ``state``; None without timestamps."""
+        if self._ts0 is None or not math.isfinite(state.timestamp):
+            return None
+        return state.timestamp - self._ts0
+
     def elapsed(self, state: RobotState, now: float) -> float:
         """s since the start (controller time up to ``state``, local time up to ``now``)."""
-        wall = now - self._t0
-        if self._ts0 is not None and math.isfinite(state.timestamp):
-            return min(state.timestamp - self._ts0, wall)
-        return wall
+        ctrl, wall = self._controller(state), now - self._t0
+        return wall if ctrl is None else min(ctrl, wall)
 
     def describe(self, state: RobotState, now: float) -> str:
-        wall = now - self._t0
-        if self._ts0 is not None and math.isfinite(state.timestamp):
-            return f"{state.timestamp - self._ts0:.2f} s controller time, {wall:.2f} s wall"
-        return f"{wall:.2f} s wall"
+        ctrl, wall = self._controller(state), now - self._t0
+        return (
+            f"{wall:.2f} s wall"
+            if ctrl is None
+            else f"{ctrl:.2f} s controller time, {wall:.2f} s wall"
+        )
 
 
 @dataclass(frozen=True)
