@@ -20,9 +20,11 @@ from voa_core.artifact import (  # _sha: the loader's own hash of an array
     select_grasp_scores,
 )
 from voa_core.grasp_source import (
+    PRIOR_MEAN_CLIP,
     MujocoScores,
     brier_score,
     calibration_table,
+    fit_prior_strength,
     smoothed_scores,
 )
 
@@ -207,3 +209,67 @@ def test_brier_and_calibration_table() -> None:
     assert rows[0]["rate"] == pytest.approx(0.5)
     assert rows[1]["mean_forecast"] == pytest.approx(2.2 / 3)
     assert np.isnan(brier_score([], [])[0])
+
+
+def _beta_binomial_counts(
+    strength: float, attempts: int, shape: tuple[int, int], seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Counts whose per-pair rates are Beta(K a, K (1 - a)) around analytic-like scores a."""
+    rng = np.random.default_rng(seed)
+    a = rng.choice([0.05, 0.2, 0.5, 0.8, 0.95], size=shape)
+    rate = rng.beta(strength * a, strength * (1 - a))
+    n = np.full(shape, attempts, dtype=np.int64)
+    return rng.binomial(n, rate).astype(np.int64), n, a
+
+
+@pytest.mark.parametrize("strength", [0.7, 3.0, 12.0])
+def test_the_prior_strength_fit_recovers_a_known_strength(strength: float) -> None:
+    s, n, a = _beta_binomial_counts(strength, 6, (80, 60), seed=int(strength * 10))
+    fit = fit_prior_strength(s, n, a)
+    assert not fit.at_bound
+    assert fit.informative_pairs == s.size
+    assert abs(np.log(fit.strength / strength)) < np.log(1.3), fit.strength
+    # it is the maximum: both neighbours of the fitted K score lower
+    for k in (fit.strength * 0.8, fit.strength * 1.25):
+        other = fit_prior_strength(s, n, a, bounds=(k * 0.9999, k * 1.0001))
+        assert other.log_likelihood < fit.log_likelihood
+
+
+def test_the_prior_strength_fit_is_the_beta_binomial_likelihood() -> None:
+    from scipy.special import gammaln
+    from scipy.stats import betabinom
+
+    s, n, a = _beta_binomial_counts(2.0, 4, (20, 10), seed=5)
+    n[0, :3] = [0, 1, 1]  # pairs without information about K are left out
+    s[0, :3] = [0, 1, 0]
+    fit = fit_prior_strength(s, n, a)
+    k = fit.strength
+    keep = n >= 2
+    ac = np.clip(a[keep], PRIOR_MEAN_CLIP, 1 - PRIOR_MEAN_CLIP)
+    pmf = betabinom.logpmf(s[keep], n[keep], k * ac, k * (1 - ac))
+    log_choose = gammaln(n[keep] + 1) - gammaln(s[keep] + 1) - gammaln(n[keep] - s[keep] + 1)
+    assert fit.log_likelihood == pytest.approx(float(np.sum(pmf - log_choose)), rel=1e-9)
+    assert fit.informative_pairs == int(keep.sum())
+
+
+def test_counts_at_the_prior_mean_push_the_strength_to_its_upper_bound() -> None:
+    # every pair succeeds at exactly its analytic rate: the prior explains everything
+    a = np.tile(np.array([0.25, 0.5, 0.75]), (200, 1))
+    n = np.full(a.shape, 4000, dtype=np.int64)
+    s = np.round(a * n).astype(np.int64)
+    fit = fit_prior_strength(s, n, a, bounds=(0.01, 100.0))
+    assert fit.at_bound and fit.strength == pytest.approx(100.0)
+    # deterministic pairs (all or nothing) against a middling prior: the counts explain it
+    s2 = np.where(np.arange(a.size).reshape(a.shape) % 2 == 0, n, 0)
+    fit2 = fit_prior_strength(s2, n, np.full(a.shape, 0.5), bounds=(0.01, 100.0))
+    assert fit2.at_bound and fit2.strength == pytest.approx(0.01)
+
+
+def test_one_attempt_per_pair_cannot_fit_the_prior_strength() -> None:
+    s, n, a = _beta_binomial_counts(2.0, 1, (10, 10), seed=1)
+    with pytest.raises(ValueError, match="two attempts"):
+        fit_prior_strength(s, n, a)
+    with pytest.raises(ValueError, match="differ"):
+        fit_prior_strength(s, n, a[:, :5])
+    with pytest.raises(ValueError, match="bounds"):
+        fit_prior_strength(s, n + 1, a, bounds=(0.0, 10.0))

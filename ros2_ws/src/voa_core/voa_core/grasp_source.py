@@ -14,7 +14,9 @@ helper, ``voa trial`` and ``voa evaluate`` use (``load_artifact`` gives it as
 
   ``K = 0`` is the plain success fraction (right for noise-free trials, which are deterministic:
   one attempt is the whole answer); ``K > 0`` shrinks few noisy attempts towards the analytic
-  score instead of towards 0 or 1.
+  score instead of towards 0 or 1. :func:`fit_prior_strength` chooses ``K`` from the counts
+  themselves (empirical Bayes: the beta-binomial marginal likelihood of every pair's attempts),
+  which needs pairs with two attempts or more (``voa grasp-scores --prior-strength fit``).
 
 The spec's scores stay in the artifact next to the counts, so the source can be switched back
 and forth without running the trials again (``voa grasp-scores DIR --select analytic``).
@@ -36,6 +38,8 @@ __all__ = [
     "GRASP_SCORES_VERSION",
     "MujocoScores",
     "smoothed_scores",
+    "PriorStrengthFit",
+    "fit_prior_strength",
     "brier_score",
     "calibration_table",
 ]
@@ -68,6 +72,131 @@ def smoothed_scores(
     with np.errstate(invalid="ignore", divide="ignore"):
         out = np.where(den > 0, (s + k * a) / np.where(den > 0, den, 1.0), a)
     return np.clip(out, 0.0, 1.0)
+
+
+#: The prior mean is kept this far inside (0, 1) in :func:`fit_prior_strength`'s likelihood only
+#: (the stored scores use the analytic score as it is): a Beta prior with mean exactly 0 or 1
+#: gives a pair whose attempts contradict it zero likelihood at every ``K``, and the spec's
+#: scores are 0 or 1 on most pairs (16-sample Monte Carlo).
+PRIOR_MEAN_CLIP = 0.01
+
+
+@dataclass(frozen=True)
+class PriorStrengthFit:
+    """The result of :func:`fit_prior_strength`.
+
+    Attributes
+    ----------
+    strength : float
+        The fitted ``K`` (pseudo-attempts), inside ``bounds``.
+    log_likelihood : float
+        Beta-binomial log-likelihood of all attempts at ``strength`` [nats].
+    log_likelihood_by_strength : dict[float, float]
+        The same at a few reference strengths (0.5, 1, 2, 4, 8), to show how flat it is.
+    informative_pairs : int
+        Pairs with at least two attempts (only these carry information about ``K``).
+    at_bound : bool
+        True when the maximum sits on a bound of the search (``K`` not identified inside it).
+    """
+
+    strength: float
+    log_likelihood: float
+    log_likelihood_by_strength: dict[float, float]
+    informative_pairs: int
+    at_bound: bool
+
+    def as_dict(self) -> dict[str, Any]:
+        """YAML-safe form (``model.yaml`` provenance)."""
+        return {
+            "method": "beta-binomial marginal likelihood",
+            "strength": float(self.strength),
+            "log_likelihood": float(self.log_likelihood),
+            # string keys: YAML keeps them as written (model.yaml round trip)
+            "log_likelihood_by_strength": {
+                f"{float(k):g}": float(v) for k, v in self.log_likelihood_by_strength.items()
+            },
+            "informative_pairs": int(self.informative_pairs),
+            "at_bound": bool(self.at_bound),
+            "prior_mean_clip": PRIOR_MEAN_CLIP,
+        }
+
+
+def fit_prior_strength(
+    successes: ArrayLike,
+    trials: ArrayLike,
+    prior: ArrayLike,
+    *,
+    bounds: tuple[float, float] = (1e-3, 1e3),
+) -> PriorStrengthFit:
+    """Fit the Beta prior's strength ``K`` by the marginal likelihood of the attempts.
+
+    Each pair's success rate is modelled as ``Beta(K a, K (1 - a))`` around its analytic score
+    ``a`` (clipped to ``[PRIOR_MEAN_CLIP, 1 - PRIOR_MEAN_CLIP]``), so its ``s`` of ``n``
+    attempts are beta-binomial; ``K`` maximises the sum of their log-likelihoods (a bounded
+    scalar search over ``log K``). A small ``K`` says the pairs' rates scatter far from the
+    analytic scores (trust the counts), a large one that they stay close (trust the prior).
+    That is the ``K`` under which ``(s + K a) / (n + K)`` is each pair's posterior-mean rate.
+
+    Parameters
+    ----------
+    successes, trials : (P, G) int
+        Per pair; pairs with ``n = 0`` carry nothing and ``n = 1`` nothing about ``K``.
+    prior : (P, G) float in [0, 1]
+        The analytic scores.
+    bounds : (low, high)
+        Search interval of ``K``, ``0 < low < high``.
+
+    Raises
+    ------
+    ValueError
+        For mismatched shapes, bad bounds, or when no pair has two attempts: one attempt per
+        pair is Bernoulli(a) whatever ``K`` is, so ``K`` cannot be fitted from it.
+    """
+    from scipy.optimize import minimize_scalar
+    from scipy.special import betaln
+
+    s = np.asarray(successes, dtype=np.float64).reshape(-1)
+    n = np.asarray(trials, dtype=np.float64).reshape(-1)
+    a = np.asarray(prior, dtype=np.float64).reshape(-1)
+    if not (s.shape == n.shape == a.shape):
+        raise ValueError(f"successes {s.shape}, trials {n.shape} and prior {a.shape} differ")
+    low, high = (float(b) for b in bounds)
+    if not (0 < low < high and math.isfinite(high)):
+        raise ValueError(f"bounds must satisfy 0 < low < high < inf, got {bounds!r}")
+    informative = n >= 2
+    n_informative = int(informative.sum())
+    if n_informative == 0:
+        raise ValueError(
+            "no pose-grasp pair has two attempts or more: one attempt per pair says nothing "
+            "about the prior strength (run --trials 2 or more, or give K)"
+        )
+    s, n = s[informative], n[informative]
+    ac = np.clip(a[informative], PRIOR_MEAN_CLIP, 1.0 - PRIOR_MEAN_CLIP)
+
+    def log_likelihood(k: float) -> float:
+        # the binomial coefficient does not depend on K and is left out
+        al, be = k * ac, k * (1.0 - ac)
+        return float(np.sum(betaln(s + al, n - s + be) - betaln(al, be)))
+
+    res = minimize_scalar(
+        lambda log_k: -log_likelihood(math.exp(log_k)),
+        bounds=(math.log(low), math.log(high)),
+        method="bounded",
+        options={"xatol": 1e-4},
+    )
+    k_hat = float(math.exp(float(res.x)))
+    # a bounded search stops inside the interval: compare with the bounds themselves
+    for edge in (low, high):
+        if log_likelihood(edge) > log_likelihood(k_hat):
+            k_hat = edge
+    at_bound = min(abs(math.log(k_hat / low)), abs(math.log(k_hat / high))) < 1e-3
+    return PriorStrengthFit(
+        strength=k_hat,
+        log_likelihood=log_likelihood(k_hat),
+        log_likelihood_by_strength={k: log_likelihood(k) for k in (0.5, 1.0, 2.0, 4.0, 8.0)},
+        informative_pairs=n_informative,
+        at_bound=at_bound,
+    )
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,9 @@ Runs every grasp of an object-model artifact on every pose in MuJoCo
 ``grasp_score_interval``, and the ``model.yaml`` ``grasp_scores`` section: settings, smoothing,
 provenance, sha256; :mod:`voa_core.grasp_source`). The active scores ``grasp_scores`` become
 the MuJoCo ones, ``(s + K a) / (n + K)`` with the spec's analytic scores ``a`` as the prior
-(``--prior-strength K``, default 0: the success fraction), and ``grasp_scores.source`` says
+(``--prior-strength K``, default 0: the success fraction; ``--prior-strength fit`` fits ``K`` by
+the beta-binomial marginal likelihood of the attempts, :func:`voa_core.grasp_source.
+fit_prior_strength`, and needs ``--trials 2`` or more), and ``grasp_scores.source`` says
 ``mujoco``; the spec's scores stay as ``grasp_scores_analytic``. ``--select`` switches the
 source without running anything.
 
@@ -37,6 +39,19 @@ from typing import Any
 import numpy as np
 
 __all__ = ["add_parser", "main", "run", "write_grasp_scores"]
+
+
+def _prior_strength(text: str) -> float | str:
+    """``--prior-strength``: a number ``K >= 0`` or ``fit``."""
+    if text == "fit":
+        return text
+    try:
+        k = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0 or 'fit', got {text!r}") from None
+    if not (np.isfinite(k) and k >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0 or 'fit', got {text!r}")
+    return k
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
@@ -72,10 +87,11 @@ def _configure(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--prior-strength",
-        type=float,
+        type=_prior_strength,
         default=0.0,
         metavar="K",
-        help="pseudo-attempts at the spec's analytic score (Beta prior); 0: success fraction",
+        help="pseudo-attempts at the spec's analytic score (Beta prior); 0: success fraction; "
+        "fit: by the beta-binomial likelihood of the attempts (needs --trials >= 2)",
     )
     p.add_argument(
         "--select",
@@ -132,7 +148,7 @@ def write_grasp_scores(
     chunk_pairs: int = 16,
     method: str = "fast",
     protocol: str = "paper",
-    prior_strength: float = 0.0,
+    prior_strength: float | str = 0.0,
 ) -> str:
     """Run the MuJoCo grasp trials of an artifact and write the scores into it.
 
@@ -168,8 +184,10 @@ def write_grasp_scores(
         Trial code path (:func:`voa_sim_bridge.grasp_trials.run_trial`).
     protocol : {"paper", "actor"}
         :func:`voa_sim_bridge.trial_runs.protocol_setup`.
-    prior_strength : float
-        ``K >= 0``, pseudo-attempts at the spec's analytic score.
+    prior_strength : float or "fit"
+        ``K >= 0``, pseudo-attempts at the spec's analytic score, or ``"fit"``: the ``K`` of
+        :func:`voa_core.grasp_source.fit_prior_strength` on these attempts (its result is kept
+        in the provenance, ``prior_strength_fit``).
 
     Returns
     -------
@@ -182,7 +200,7 @@ def write_grasp_scores(
         For a parameter out of range.
     """
     from voa_core.artifact import load_artifact, save_artifact
-    from voa_core.grasp_source import MujocoScores
+    from voa_core.grasp_source import MujocoScores, fit_prior_strength
     from voa_sim_bridge.trial_runs import protocol_setup, run_grasp_trials_result
 
     if trials < 1:
@@ -195,8 +213,17 @@ def write_grasp_scores(
         raise ValueError("--adaptive must be in (0, 1]")
     if method not in ("fast", "reference"):
         raise ValueError("--method must be fast or reference")
-    if not (np.isfinite(prior_strength) and prior_strength >= 0):
-        raise ValueError("--prior-strength must be a finite number >= 0")
+    fit_strength = prior_strength == "fit"
+    if fit_strength:
+        if trials < 2:
+            raise ValueError(
+                "--prior-strength fit needs --trials 2 or more (one attempt per pair says "
+                "nothing about the prior strength)"
+            )
+    elif isinstance(prior_strength, str) or not (
+        np.isfinite(prior_strength) and prior_strength >= 0
+    ):
+        raise ValueError("--prior-strength must be a finite number >= 0 or 'fit'")
     coll = collision or ("auto" if protocol == "actor" else "hull")
     t0 = time.perf_counter()
     model = load_artifact(model_dir, mmap=False)
@@ -226,12 +253,19 @@ def write_grasp_scores(
         chunk_dir=str(chunk_dir if chunk_dir is not None else Path(model_dir) / "trial_chunks"),
         method=method,  # type: ignore[arg-type]
     )
+    fitted: dict[str, Any] = {}
+    if fit_strength:
+        fit = fit_prior_strength(res.successes, res.trials, prior)
+        strength = fit.strength
+        fitted = {"prior_strength_fit": fit.as_dict()}
+    else:
+        strength = float(prior_strength)
     elapsed = time.perf_counter() - t0
     scores = MujocoScores(
         successes=res.successes,
         trials=res.trials,
         prior=prior,
-        prior_strength=float(prior_strength),
+        prior_strength=strength,
         params={
             "protocol": protocol,
             "trials": int(trials),
@@ -252,6 +286,7 @@ def write_grasp_scores(
             "decided_without_physics": int(res.skipped.sum()),
             "chunks": f"{res.resumed_chunks}/{res.total_chunks} resumed",
             "elapsed_s": round(float(elapsed), 1),
+            **fitted,
         },
     )
     gamma = scores.scores()
@@ -268,10 +303,15 @@ def write_grasp_scores(
     )
     width = res.interval[..., 1] - res.interval[..., 0]
     how = f"{trials} trials" + (f" max, adaptive {adaptive}" if adaptive else "")
+    if fit_strength:
+        bound = ", at the search bound: K not identified" if fit.at_bound else ""
+        how_k = f"fitted prior strength {strength:.3g} ({fit.informative_pairs} pairs{bound})"
+    else:
+        how_k = f"prior strength {strength:g}"
     return (
         f"wrote MuJoCo grasp scores {gamma.shape[0]} poses x {gamma.shape[1]} grasps "
         f"({protocol} protocol, {how}"
-        f", noise {noise}, {params.gripper}, prior strength {prior_strength:g}) into "
+        f", noise {noise}, {params.gripper}, {how_k}) into "
         f"{model_dir} (grasp_scores.source: mujoco) in {elapsed:.1f} s; "
         f"mean {gamma.mean():.3f}; {int(res.trials.sum())} trials run "
         f"({int(res.skipped.sum())} decided without physics), mean Wilson width "

@@ -101,3 +101,35 @@ def test_trial_report_scores_both_sources_on_the_same_attempts() -> None:
     assert got["mujoco"]["brier"] == 0.0 and got["mujoco"]["n"] == 3
     assert got["analytic"]["brier"] == pytest.approx((0.25 + 0.0625 + 1.0) / 3)
     assert _brier_by_source(results, SimpleNamespace(mujoco_scores=None)) == {}
+
+
+def test_grasp_scores_fit_the_prior_strength_from_repeated_noisy_attempts(tmp_path: Path) -> None:
+    from voa_core.grasp_source import fit_prior_strength, smoothed_scores
+    from voa_sim_bridge.cli_grasp_scores import _prior_strength
+
+    art = tmp_path / "art"
+    save_artifact(art, build_model(parse_spec(TINY)))
+    analytic = np.asarray(load_artifact(art).grasp_scores).copy()
+    with pytest.raises(ValueError, match="--trials 2"):
+        write_grasp_scores(art, trials=1, noise=0.005, protocol="actor", prior_strength="fit")
+    assert load_artifact(art).grasp_score_source == "analytic"  # nothing was written
+    write_grasp_scores(
+        art, trials=3, noise=0.005, protocol="actor", collision="hull", prior_strength="fit"
+    )
+    m = load_artifact(art)
+    ms = m.mujoco_scores
+    assert ms is not None and m.grasp_score_source == "mujoco"
+    fit = fit_prior_strength(ms.successes, ms.trials, analytic)
+    assert ms.prior_strength == pytest.approx(fit.strength)
+    stored = ms.provenance["prior_strength_fit"]
+    assert stored["strength"] == pytest.approx(fit.strength)
+    assert stored["informative_pairs"] == m.n_poses * m.n_grasps
+    np.testing.assert_allclose(
+        m.grasp_scores, smoothed_scores(ms.successes, ms.trials, analytic, fit.strength)
+    )
+    assert _prior_strength("fit") == "fit" and _prior_strength("1.5") == 1.5
+    import argparse
+
+    for bad in ("-1", "nan", "two"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            _prior_strength(bad)
