@@ -16,7 +16,11 @@ source without running anything.
 
 ``--protocol``: ``paper`` (default; the paper's simulation, ``TrialParams`` defaults) or
 ``actor`` (the actor's own execution, what ``voa trial`` attempts:
-:func:`voa_sim_bridge.trial_runs.execution_setup`). The trials run in chunks of pairs kept in
+:func:`voa_sim_bridge.trial_runs.execution_setup`). ``--scale-spread STD`` (``actor`` only)
+runs the ``--trials`` attempts of a pair on as many objects, scaled by stratified draws of
+``1 + N(0, STD^2)`` (:func:`voa_sim_bridge.trial_runs.scale_draws`; the twin's ``lab``
+profile draws its day's object scale with STD 0.01), so a grasp that works only on the exact
+mesh scores below one that works on the object of any day. The trials run in chunks of pairs kept in
 ``--chunk-dir`` (default ``MODEL_DIR/trial_chunks``): a rerun with the same settings resumes
 from the finished ones (:mod:`voa_sim_bridge.trial_chunks`).
 
@@ -94,6 +98,15 @@ def _configure(p: argparse.ArgumentParser) -> None:
         "fit: by the beta-binomial likelihood of the attempts (needs --trials >= 2)",
     )
     p.add_argument(
+        "--scale-spread",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="actor protocol: run the --trials attempts of a pair on objects scaled by "
+        "stratified draws of 1 + N(0, STD^2), one attempt each (the lab twin's object scale "
+        "error: 0.01); 0: the mesh's own scale",
+    )
+    p.add_argument(
         "--select",
         choices=["analytic", "mujoco"],
         default=None,
@@ -149,6 +162,7 @@ def write_grasp_scores(
     method: str = "fast",
     protocol: str = "paper",
     prior_strength: float | str = 0.0,
+    scale_spread: float = 0.0,
 ) -> str:
     """Run the MuJoCo grasp trials of an artifact and write the scores into it.
 
@@ -188,6 +202,9 @@ def write_grasp_scores(
         ``K >= 0``, pseudo-attempts at the spec's analytic score, or ``"fit"``: the ``K`` of
         :func:`voa_core.grasp_source.fit_prior_strength` on these attempts (its result is kept
         in the provenance, ``prior_strength_fit``).
+    scale_spread : float
+        ``>= 0``; with ``actor``, attempt ``t`` of every pair runs on the object scaled by
+        :func:`voa_sim_bridge.trial_runs.scale_draws` ``(scale_spread, trials)[t]``.
 
     Returns
     -------
@@ -201,7 +218,12 @@ def write_grasp_scores(
     """
     from voa_core.artifact import load_artifact, save_artifact
     from voa_core.grasp_source import MujocoScores, fit_prior_strength
-    from voa_sim_bridge.trial_runs import protocol_setup, run_grasp_trials_result
+    from voa_sim_bridge.trial_runs import (
+        protocol_setup,
+        run_grasp_trials_result,
+        run_scaled_grasp_trials_result,
+        scale_draws,
+    )
 
     if trials < 1:
         raise ValueError("--trials must be >= 1")
@@ -224,6 +246,12 @@ def write_grasp_scores(
         np.isfinite(prior_strength) and prior_strength >= 0
     ):
         raise ValueError("--prior-strength must be a finite number >= 0 or 'fit'")
+    if not (np.isfinite(scale_spread) and scale_spread >= 0):
+        raise ValueError("--scale-spread must be a finite number >= 0")
+    if scale_spread > 0 and protocol != "actor":
+        raise ValueError("--scale-spread needs --protocol actor (the closed loop's object)")
+    if scale_spread > 0 and adaptive is not None:
+        raise ValueError("--scale-spread and --adaptive cannot be combined")
     coll = collision or ("auto" if protocol == "actor" else "hull")
     t0 = time.perf_counter()
     model = load_artifact(model_dir, mmap=False)
@@ -236,23 +264,40 @@ def write_grasp_scores(
             f"{model_dir} holds MuJoCo scores without the spec's analytic ones (written before "
             "the grasp_scores section): rebuild it with voa prepare"
         )
-    trial_model, params = protocol_setup(
-        model, protocol, gripper=gripper, mass=mass, collision=coll
-    )
-    res = run_grasp_trials_result(
-        trial_model,
-        trials,
-        noise,
-        workers,
-        scheduler,
-        seed=seed,
-        params=params,
-        progress=progress,
-        adaptive=adaptive,
-        chunk_pairs=chunk_pairs,
-        chunk_dir=str(chunk_dir if chunk_dir is not None else Path(model_dir) / "trial_chunks"),
-        method=method,  # type: ignore[arg-type]
-    )
+    run_options: dict[str, Any] = {
+        "progress": progress,
+        "chunk_pairs": chunk_pairs,
+        "chunk_dir": str(chunk_dir if chunk_dir is not None else Path(model_dir) / "trial_chunks"),
+        "method": method,
+    }
+    scales = scale_draws(scale_spread, trials) if scale_spread > 0 else None
+    if scales is None:
+        trial_model, params = protocol_setup(
+            model, protocol, gripper=gripper, mass=mass, collision=coll
+        )
+        res = run_grasp_trials_result(
+            trial_model,
+            trials,
+            noise,
+            workers,
+            scheduler,
+            seed=seed,
+            params=params,
+            adaptive=adaptive,
+            **run_options,
+        )
+    else:
+        res, params = run_scaled_grasp_trials_result(
+            model,
+            scales,
+            noise,
+            workers,
+            scheduler,
+            seed=seed,
+            mass=mass,
+            collision=coll,
+            **run_options,
+        )
     fitted: dict[str, Any] = {}
     if fit_strength:
         fit = fit_prior_strength(res.successes, res.trials, prior)
@@ -275,6 +320,8 @@ def write_grasp_scores(
             "mass": float(mass),
             "collision": coll,
             "adaptive": None if adaptive is None else float(adaptive),
+            "scale_spread": float(scale_spread),
+            "scales": None if scales is None else [float(v) for v in scales],
             "method": method,
             "approach_distance": float(params.approach_distance),
             "lift_height": float(params.lift_height),
@@ -303,6 +350,8 @@ def write_grasp_scores(
     )
     width = res.interval[..., 1] - res.interval[..., 0]
     how = f"{trials} trials" + (f" max, adaptive {adaptive}" if adaptive else "")
+    if scales is not None:
+        how += f" on objects scaled {scales.min():.4f}-{scales.max():.4f}"
     if fit_strength:
         bound = ", at the search bound: K not identified" if fit.at_bound else ""
         how_k = f"fitted prior strength {strength:.3g} ({fit.informative_pairs} pairs{bound})"
@@ -348,6 +397,7 @@ def run(args: argparse.Namespace) -> int:
         method=args.method,
         protocol=args.protocol,
         prior_strength=args.prior_strength,
+        scale_spread=args.scale_spread,
     )
     if not args.quiet:
         print(summary)

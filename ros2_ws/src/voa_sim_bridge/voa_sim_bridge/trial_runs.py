@@ -5,8 +5,10 @@ pool, Dask, resume), each chunk running :func:`voa_sim_bridge.grasp_trials.run_c
 returns the counts and Wilson intervals per cell; :func:`trial_setup` builds the trial model
 and parameters from ``voa_core`` object-model data, :func:`execution_setup` those of the
 actor's own execution (its approach and lift, the spec's pre-grasp opening, the simulator's
-contact geometry: what ``voa trial`` attempts); the ``mujoco`` grasp-score provider of
-``voa_core`` registers itself here.
+contact geometry: what ``voa trial`` attempts); :func:`run_scaled_grasp_trials_result` runs
+that execution on objects scaled by stratified draws of the twin's scale error (one attempt a
+draw), so a score says how a grasp fares on the real object of an unknown lab day; the
+``mujoco`` grasp-score provider of ``voa_core`` registers itself here.
 """
 
 from __future__ import annotations
@@ -31,6 +33,9 @@ __all__ = [
     "GraspTrialResult",
     "run_grasp_trials",
     "run_grasp_trials_result",
+    "run_scaled_grasp_trials_result",
+    "scale_draws",
+    "scaled_execution_setup",
     "trial_setup",
     "execution_setup",
     "protocol_setup",
@@ -201,6 +206,17 @@ def run_grasp_trials_result(
         chunk_dir=chunk_dir,
         progress=progress,
     )
+    return _counted(succ, n, skipped, resumed, total)
+
+
+def _counted(
+    succ: NDArray[np.int64],
+    n: NDArray[np.int64],
+    skipped: NDArray[np.int64],
+    resumed: int,
+    total: int,
+) -> GraspTrialResult:
+    """The result of these counts: success fractions and Wilson intervals (NaN where n = 0)."""
     with np.errstate(invalid="ignore", divide="ignore"):
         gamma = np.where(n > 0, succ / np.maximum(n, 1), np.nan)
     lo, hi = wilson_interval(succ, n)
@@ -377,6 +393,99 @@ def protocol_setup(
         mass=mass,
         collision=collision,  # type: ignore[arg-type]
     )
+
+
+def scale_draws(spread: float, n: int) -> NDArray[np.float64]:
+    """``n`` stratified draws of the real object's scale ``1 + N(0, spread^2)``.
+
+    The normal's quantiles at ``(t + 0.5) / n``, ``t = 0 .. n-1`` (ascending; an odd ``n`` holds
+    the mesh's own scale 1): a few attempts per pair then cover the scale distribution evenly
+    instead of by chance. ``spread`` is relative (the twin profile's
+    ``placement.mesh_scale``; ``lab``: 0.01).
+    """
+    from scipy.stats import norm
+
+    if not (math.isfinite(spread) and spread >= 0):
+        raise ValueError(f"scale spread must be a finite number >= 0, got {spread!r}")
+    if n < 1:
+        raise ValueError("need at least one scale draw")
+    out = 1.0 + float(spread) * norm.ppf((np.arange(n) + 0.5) / n)
+    if np.any(out <= 0):
+        raise ValueError(f"scale spread {spread} gives a non-positive scale")
+    return np.asarray(out, dtype=np.float64)
+
+
+def scaled_execution_setup(
+    model: Any, scale: float, *, mass: float = 0.15, collision: str = "auto"
+) -> tuple[TrialModel, TrialParams]:
+    """:func:`execution_setup` on the real object ``scale`` times the artifact's mesh (and its
+    contact parts), as the closed loop builds it for a session whose ``mesh_scale`` is
+    ``scale`` (``voa_trials.closed_loop``): the same attempt, bit for bit."""
+    from voa_sim_bridge.artifact_world import collision_parts
+    from voa_sim_bridge.twin_imperfections import scaled_object
+
+    _, parts = collision_parts(model, collision)
+    mesh, parts = scaled_object(model.mesh, parts, float(scale))
+    return execution_setup(model, mass=mass, collision=collision, mesh=mesh, parts=parts)
+
+
+def run_scaled_grasp_trials_result(
+    model: Any,
+    scales: ArrayLike,
+    noise: float,
+    workers: int = 1,
+    scheduler: Any = None,
+    *,
+    seed: int = 0,
+    mass: float = 0.15,
+    collision: str = "auto",
+    **kwargs: Any,
+) -> tuple[GraspTrialResult, TrialParams]:
+    """The actor's execution of every pair once on each scaled object, counts summed.
+
+    Parameters
+    ----------
+    model : voa_core.artifact.ObjectModel
+    scales : (T,) float
+        Object scales (:func:`scale_draws`); attempt ``t`` of every pair runs on the object
+        ``scales[t]`` times its mesh, with pose noise from root seed ``seed + t``.
+    noise : float
+        Pose noise std of every attempt (x, y [m]; yaw [rad]).
+    kwargs
+        ``params``-free keywords of :func:`run_grasp_trials_result` (``pairs``, ``progress``,
+        ``method``, ``chunk_pairs``, ``chunk_dir``; ``adaptive`` is refused: it needs ten
+        attempts of one object).
+
+    Returns
+    -------
+    (GraspTrialResult, TrialParams)
+        Summed counts with their Wilson intervals (chunk counts summed too), and the
+        execution's parameters (the same for every scale).
+    """
+    sc = np.asarray(scales, dtype=np.float64).reshape(-1)
+    if sc.size == 0 or not np.all(np.isfinite(sc)) or np.any(sc <= 0):
+        raise ValueError("scales must be positive finite numbers, at least one")
+    if kwargs.get("adaptive") is not None:
+        raise ValueError("adaptive trials cannot be combined with scale draws")
+    kwargs.pop("adaptive", None)
+    results: list[GraspTrialResult] = []
+    prm: TrialParams | None = None
+    for t, s in enumerate(sc):
+        tm, prm = scaled_execution_setup(model, float(s), mass=mass, collision=collision)
+        results.append(
+            run_grasp_trials_result(
+                tm, 1, noise, workers, scheduler, seed=int(seed) + t, params=prm, **kwargs
+            )
+        )
+    assert prm is not None
+    result = _counted(
+        np.sum([r.successes for r in results], axis=0),
+        np.sum([r.trials for r in results], axis=0),
+        np.sum([r.skipped for r in results], axis=0),
+        sum(r.resumed_chunks for r in results),
+        sum(r.total_chunks for r in results),
+    )
+    return result, prm
 
 
 try:  # register as a voa_core grasp-score provider when voa_core is importable

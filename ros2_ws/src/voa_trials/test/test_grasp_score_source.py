@@ -133,3 +133,71 @@ def test_grasp_scores_fit_the_prior_strength_from_repeated_noisy_attempts(tmp_pa
     for bad in ("-1", "nan", "two"):
         with pytest.raises(argparse.ArgumentTypeError):
             _prior_strength(bad)
+
+
+def test_scale_draws_are_stratified_normal_quantiles() -> None:
+    from scipy.stats import norm
+
+    from voa_sim_bridge.trial_runs import scale_draws
+
+    d = scale_draws(0.01, 3)
+    np.testing.assert_allclose(d, 1 + 0.01 * norm.ppf([1 / 6, 0.5, 5 / 6]))
+    assert d[1] == 1.0 and np.all(np.diff(d) > 0)
+    many = scale_draws(0.02, 400)
+    assert abs(many.mean() - 1) < 1e-12 and abs(many.std() / 0.02 - 1) < 0.02
+    np.testing.assert_array_equal(scale_draws(0.0, 2), [1.0, 1.0])
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(ValueError, match="spread"):
+            scale_draws(bad, 3)
+    with pytest.raises(ValueError, match="non-positive"):
+        scale_draws(1.0, 5)
+
+
+def test_scaled_scores_attempt_each_scaled_object_as_the_closed_loop_does(tmp_path: Path) -> None:
+    """Attempt t of every pair runs on the object scaled by scale_draws(spread, trials)[t]: the
+    closed loop's object and attempt on a lab day of that scale."""
+    from voa_sim_bridge.trial_runs import scale_draws, scaled_execution_setup
+
+    art = tmp_path / "art"
+    save_artifact(art, build_model(parse_spec(TINY)))
+    with pytest.raises(ValueError, match="--protocol actor"):
+        write_grasp_scores(art, trials=3, scale_spread=0.05)
+    write_grasp_scores(
+        art, trials=3, noise=0.0, protocol="actor", collision="hull", scale_spread=0.05
+    )
+    m = load_artifact(art)
+    ms = m.mujoco_scores
+    assert ms is not None
+    scales = scale_draws(0.05, 3)
+    np.testing.assert_allclose(ms.params["scales"], scales)
+    assert ms.params["scale_spread"] == 0.05
+    np.testing.assert_array_equal(ms.trials, 3)
+    poses = m.pose_set.as_array()
+    per_scale = np.zeros((len(scales), m.n_poses, m.n_grasps), dtype=np.int64)
+    for t, s in enumerate(scales):
+        tm, prm = scaled_execution_setup(m, float(s), collision="hull")
+        for p in range(m.n_poses):
+            for g in range(m.n_grasps):
+                out = run_trial(tm, poses[p], tm.grasps[g], float(tm.widths[g]), prm)
+                per_scale[t, p, g] = int(out.success)
+    np.testing.assert_array_equal(ms.successes, per_scale.sum(axis=0))
+    # the scales change what succeeds on this tiny model (else the test could not tell)
+    assert np.any(per_scale != per_scale[1])
+    # a lab day of one of these scales attempts on that very object
+    runner = EpisodeRunner(
+        TrialSettings(
+            artifact=str(art),
+            collision="hull",
+            policies=("no_help",),
+            seed=4,
+            twin_profile="lab",
+        )
+    )
+    try:
+        day = runner.session.mesh_scale
+        assert day != 1.0
+        tm_day, prm_day = scaled_execution_setup(m, day, collision="hull")
+        assert tm_day.token == runner.trial_model.token and prm_day == runner.trial_params
+        np.testing.assert_allclose(tm_day.vertices, runner.trial_model.vertices)
+    finally:
+        runner.close()
