@@ -54,7 +54,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from voa_core import likelihood_fit as _lf
 from voa_core import similarity as _similarity
@@ -80,6 +80,7 @@ __all__ = [
     "reading_matrices",
     "reading_log_likelihood",
     "store",
+    "view_resolution",
     "write_report",
 ]
 
@@ -590,6 +591,41 @@ def reading_matrices(
     return out
 
 
+def view_resolution(matrices: ArrayLike, prior: ArrayLike) -> NDArray[np.float64]:
+    """What each configuration can resolve, by the helper's own model of its readings.
+
+    Row ``k`` of ``matrices[x]`` is the (scaled) likelihood of a reading of pose ``k`` from
+    configuration ``x`` under every pose (:func:`reading_matrices`); with the prior it gives
+    the posterior that reading leaves, and its entry ``k`` the weight of the true pose.
+
+    Parameters
+    ----------
+    matrices : (X, P, P) float
+        VOA matrices (rows: the pose read; columns: the pose scored).
+    prior : (P,) float
+        Pose-set weights.
+
+    Returns
+    -------
+    (X, 2) float
+        Per configuration: the median over the poses the prior supports of the true pose's
+        posterior weight, and its prior-weighted mean. A view whose median stays below 0.5
+        leaves most poses sharing their posterior with a look-alike, however good the
+        likelihood (two poses with one scan cannot be told apart by any model).
+    """
+    s = np.asarray(matrices, dtype=np.float64)
+    w = np.asarray(prior, dtype=np.float64)
+    if s.ndim != 3 or s.shape[1] != s.shape[2] or w.shape != (s.shape[1],):
+        raise ValueError(f"need (X, P, P) matrices and a (P,) prior, got {s.shape}, {w.shape}")
+    joint = s * w[None, None, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        post = joint / joint.sum(axis=2, keepdims=True)
+    own = np.nan_to_num(np.diagonal(post, axis1=1, axis2=2))  # (X, P)
+    support = w > 0
+    wn = w[support] / w[support].sum()
+    return np.stack([np.median(own[:, support], axis=1), own[:, support] @ wn], axis=1)
+
+
 def store(model: ObjectModel, result: CalibrationResult, dataset: Dataset | None = None) -> Path:
     """Write the fit into the artifact folder ``model.path`` (in place), with its VOA
     matrices: from ``dataset``'s grid readings (:func:`reading_matrices`) when given, else
@@ -715,8 +751,15 @@ def _plots(out: Path, result: CalibrationResult) -> list[Path]:
     return paths
 
 
-def write_report(out: str | Path, model: ObjectModel, result: CalibrationResult) -> Path:
-    """Write ``out/calibration.md`` with ``out/metrics.png`` and ``out/reliability.png``."""
+def write_report(
+    out: str | Path,
+    model: ObjectModel,
+    result: CalibrationResult,
+    resolution: NDArray[np.float64] | None = None,
+) -> Path:
+    """Write ``out/calibration.md`` with ``out/metrics.png`` and ``out/reliability.png``;
+    ``resolution`` (:func:`view_resolution` of the stored VOA matrices) adds a table per
+    configuration."""
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
     plots = _plots(d, result)
@@ -819,6 +862,21 @@ def write_report(out: str | Path, model: ObjectModel, result: CalibrationResult)
                 f"| {c} | {pm:.3f} | {n} | {n / n_drop:.3f} |"
                 for c, (pm, n) in enumerate(zip(dc["prior_mass"], dc["drop_readings"], strict=True))
             ],
+        ]
+    if resolution is not None:
+        lines += [
+            "",
+            "## What each configuration can resolve",
+            "",
+            "The true pose's posterior weight after one reading from each configuration, by the "
+            "VOA matrices just stored (the helper's model of that view's readings: the bags' "
+            "grid readings scored against every pose): median over the poses, and the "
+            "prior-weighted mean. Below 0.5, most poses share their posterior with a "
+            "look-alike from that view.",
+            "",
+            "| configuration | median true-pose weight | mean |",
+            "|---|---|---|",
+            *[f"| {x} | {r[0]:.3f} | {r[1]:.3f} |" for x, r in enumerate(resolution)],
         ]
     lines += [
         "",

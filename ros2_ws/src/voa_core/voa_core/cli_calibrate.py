@@ -85,6 +85,7 @@ def _run(args: argparse.Namespace) -> int:
         hull_drops,
         max_reliability_deviation,
         store,
+        view_resolution,
         write_report,
     )
     from voa_core.evaluation import TAU_LABELS, load_dataset
@@ -120,8 +121,10 @@ def _run(args: argparse.Namespace) -> int:
         offset_yaw=args.offset_yaw,
     )
     store(model, result, ds)
+    stored = load_artifact(args.artifact)
+    resolution = view_resolution(stored.similarity[result.name], stored.pose_set.weights)
     out = Path(args.out) if args.out else Path(args.artifact) / "calibration"
-    report = write_report(out, model, result)
+    report = write_report(out, model, result, resolution)
     if not args.quiet:
         m = result.metrics
         taus = ", ".join(

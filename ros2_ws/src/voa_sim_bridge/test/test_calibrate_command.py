@@ -15,6 +15,7 @@ import yaml
 
 from voa_core import similarity
 from voa_core.artifact import load_artifact, load_calibration
+from voa_core.calibration import view_resolution
 from voa_core.cli import main as voa_main
 from voa_core.dataset import PredictedObserver, write_dataset
 
@@ -128,6 +129,12 @@ def test_calibrate_end_to_end(data: dict[str, Path], tmp_path: Path) -> None:
     for png in ("metrics.png", "reliability.png"):
         assert (tmp_path / "rep" / png).stat().st_size > 1000
     assert "## Drops against the prior" in text and "drop contact geometry `coacd`" in text
+    # What each configuration can resolve, by the matrices just stored
+    res = view_resolution(model.similarity["lidar_beam_model"], model.pose_set.weights)
+    rows = re.findall(r"^\| (\d+) \| ([0-9.]+) \| ([0-9.]+) \|$", text, re.M)
+    assert [int(r[0]) for r in rows] == list(range(model.n_configs))
+    np.testing.assert_allclose([float(r[1]) for r in rows], res[:, 0], atol=5e-4)
+    np.testing.assert_allclose([float(r[2]) for r in rows], res[:, 1], atol=5e-4)
     # The default report folder is inside the artifact.
     assert voa_main(["calibrate", str(art), str(data["bag"]), "--quiet", "--seed", "3"]) == 0
     assert (art / "calibration" / "calibration.md").is_file()
