@@ -323,6 +323,35 @@ def test_loop_transport_and_stamps_following_a_wall_clock_step() -> None:
         assert drv.stats().rejects["garbage"] == 1  # the looped-back motor start byte
 
 
+def test_a_stamp_a_few_ms_before_its_predecessor_is_put_just_after_it() -> None:
+    """Bursty arrival can put a revolution's first-beam estimate before the previous one's: the
+    scan is stamped 1 us after it and counted; a step back beyond MAX_STAMP_REORDER_S is the
+    clock's and is followed (the step test above)."""
+    from voa_drivers.lds01.driver import MAX_STAMP_REORDER_S
+
+    ports: list = []
+
+    def factory(url: str, **kw):
+        ports.append(serial.serial_for_url(url, **kw))
+        return ports[-1]
+
+    wall = [2.0e9]
+    ranges = _ranges(6)
+    with Lds01Driver("loop://", serial_factory=factory, wall_clock=lambda: wall[0]) as drv:
+        (loop,) = ports
+        stamps = []
+        # 20 ms back (well above the read jitter of the age, well below the threshold), then
+        # twice the threshold back
+        for step in (0.0, -0.02, -2 * MAX_STAMP_REORDER_S):
+            wall[0] += step
+            loop.write(packets_for_revolution(300.0, ranges))
+            (scan,) = _read_scans(drv, 1)
+            stamps.append(scan.stamp)
+        assert stamps[1] == pytest.approx(stamps[0] + 1e-6, abs=1e-9)
+        assert stamps[2] < stamps[1] - MAX_STAMP_REORDER_S
+        assert drv.stats().stamps_corrected == 1
+
+
 def test_checksum_option_is_plumbed_through_the_driver() -> None:
     """checksum=True rejects packets whose (unverified-algorithm) checksum does not match."""
     ports: list = []

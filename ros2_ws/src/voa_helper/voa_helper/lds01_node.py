@@ -183,6 +183,7 @@ class Lds01Node(Node):
             "revolutions_incomplete": stats.revolutions_incomplete,
             "revolutions_dropped": stats.revolutions_dropped,
             "scans_overflowed": stats.scans_overflowed,
+            "stamps_corrected": stats.stamps_corrected,
             "disconnects": stats.disconnects,
             "reconnects": stats.reconnects,
             "bytes_read": stats.bytes_read,

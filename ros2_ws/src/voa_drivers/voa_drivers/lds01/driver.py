@@ -22,6 +22,13 @@ clock the next scan's stamps follow the new time, as every other node's stamps a
 recorder's receive times do; within a scan the beam times keep the monotonic clock's precision.
 (Before #22 the offset was taken once at construction: after a step the stamps stayed off by
 the step for the driver's whole life.)
+
+Stamps never run backwards by less than :data:`MAX_STAMP_REORDER_S`: the first-beam estimate
+assumes bytes at the line rate, and bytes that arrive in bursts (a USB-serial adapter's latency
+timer, a pty faster than the line, a reader thread scheduled late) can put a revolution's
+estimate a few ms before its predecessor's. Such a scan is stamped 1 us after the previous one
+(counted: ``Lds01Stats.stamps_corrected``); a larger step back is the stamp clock's own (NTP)
+and is followed as above.
 """
 
 from __future__ import annotations
@@ -103,6 +110,14 @@ class Lds01Stats:
     """Scans discarded because the caller did not read them in time."""
     disconnects: int
     reconnects: int
+    stamps_corrected: int = 0
+    """Scans stamped just after their predecessor because their estimated first-beam time
+    was not after it (bursty arrival; see the module docstring)."""
+
+
+#: Largest step back of a scan's stamp that is taken for arrival jitter and corrected
+#: (half a revolution at 300 rpm); a larger one is the stamp clock's step and is followed.
+MAX_STAMP_REORDER_S = 0.1
 
 
 class Lds01Driver:
@@ -200,6 +215,8 @@ class Lds01Driver:
         self._scans_overflowed = 0
         self._disconnects = 0
         self._reconnects = 0
+        self._stamps_corrected = 0
+        self._last_stamp: float | None = None
         self._backoff_s = self.reconnect_initial_s
         self._next_attempt = 0.0
         self._last_packet_t = 0.0
@@ -275,6 +292,7 @@ class Lds01Driver:
                 scans_overflowed=self._scans_overflowed,
                 disconnects=self._disconnects,
                 reconnects=self._reconnects,
+                stamps_corrected=self._stamps_corrected,
             )
 
     def close(self) -> None:
@@ -397,6 +415,13 @@ class Lds01Driver:
         clock now (see the module docstring)."""
         t0 = rev.first_beam_time
         stamp = None if t0 is None else self._wall() - (self._mono() - t0)
+        if stamp is not None:
+            last = self._last_stamp
+            if last is not None and last - MAX_STAMP_REORDER_S < stamp <= last:
+                stamp = last + 1e-6
+                with self._stats_lock:
+                    self._stamps_corrected += 1
+            self._last_stamp = stamp
         return revolution_to_scan(
             rev, range_min=self.range_min, range_max=self.range_max, stamp=stamp
         )
