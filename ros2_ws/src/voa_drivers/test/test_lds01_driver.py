@@ -16,6 +16,7 @@ import threading
 import time
 import tty
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -287,40 +288,59 @@ def test_bad_arguments() -> None:
             drv.read(timeout=-1.0)
 
 
-#: s from the first beam of a revolution to the arrival of its last byte, all 60 packets in one
-#: chunk at 300 rpm: 60 * 42 bytes at 10 / 230400 s, plus the 5 beams after beam 0 in packet 0.
-FIRST_BEAM_TO_LAST_BYTE_S = 60 * 42 * 10 / 230400 + 5 * 60 / (300 * 360)
-
-
-def test_loop_transport_and_stamps_following_a_wall_clock_step() -> None:
-    """Same stream on pyserial's loop:// transport. The stamp is the first beam's time on the
-    stamp clock read when the scan completes, so after a step of that clock (an NTP step, the
-    ROS clock of the node) the next scans follow the new time, forward and back (#22)."""
+def _loop_ports() -> tuple[list, Any]:
+    """A pyserial ``serial_factory`` for loop:// and the list of the ports it opened."""
     ports: list = []
 
     def factory(url: str, **kw):
         ports.append(serial.serial_for_url(url, **kw))
         return ports[-1]
 
+    return ports, factory
+
+
+#: s from the first beam of a revolution to the arrival of its last byte, all 60 packets in one
+#: chunk at 300 rpm: 60 * 42 bytes at 10 / 230400 s, plus the 5 beams after beam 0 in packet 0.
+FIRST_BEAM_TO_LAST_BYTE_S = 60 * 42 * 10 / 230400 + 5 * 60 / (300 * 360)
+
+
+def _scans_after_clock_steps(
+    steps: tuple[float, ...], ranges: np.ndarray
+) -> tuple[list[tuple[Any, float]], Any, float]:
+    """One revolution on loop:// after each step of the stamp clock: ``[(scan, clock)]``, the
+    driver's stats and its ``now()`` at the end."""
+    ports, factory = _loop_ports()
     wall = [1.0e9]
-    ranges = _ranges(4)
+    out = []
     with Lds01Driver("loop://", serial_factory=factory, wall_clock=lambda: wall[0]) as drv:
         (loop,) = ports
-        stamps = []
-        for step in (0.0, 3600.0, -7200.0):  # the clock stepped 1 h forward, then 2 h back
+        for step in steps:
             wall[0] += step
             loop.write(packets_for_revolution(300.0, ranges))  # the loop holds 4096 bytes
             (scan,) = _read_scans(drv, 1)
-            np.testing.assert_allclose(scan.ranges, ranges[::-1] * 1e-3, rtol=1e-6)
-            assert scan.scan_time == pytest.approx(0.2)
-            stamps.append(scan.stamp)
-            # the first beam, ~0.11 s before the last byte arrived, on the clock as it is now
-            age = wall[0] - scan.stamp
-            assert FIRST_BEAM_TO_LAST_BYTE_S - 1e-3 < age < FIRST_BEAM_TO_LAST_BYTE_S + 0.1, age
-        assert drv.now() == wall[0]
-        assert stamps[1] - stamps[0] == pytest.approx(3600.0, abs=0.1)
-        assert stamps[2] - stamps[1] == pytest.approx(-7200.0, abs=0.1)
-        assert drv.stats().rejects["garbage"] == 1  # the looped-back motor start byte
+            out.append((scan, wall[0]))
+        return out, drv.stats(), drv.now()
+
+
+def test_loop_transport_and_stamps_following_a_wall_clock_step() -> None:
+    """Same stream on pyserial's loop:// transport. The stamp is the first beam's time on the
+    stamp clock read when the scan completes, so after a step of that clock (an NTP step, the
+    ROS clock of the node) the next scans follow the new time, forward and back (#22)."""
+    ranges = _ranges(4)
+    # the clock stepped 1 h forward, then 2 h back
+    out, stats, now = _scans_after_clock_steps((0.0, 3600.0, -7200.0), ranges)
+    for scan, clock in out:
+        np.testing.assert_allclose(scan.ranges, ranges[::-1] * 1e-3, rtol=1e-6)
+        assert scan.scan_time == pytest.approx(0.2)
+        # the first beam, ~0.11 s before the last byte arrived, on the clock as it is now
+        age = clock - scan.stamp
+        assert FIRST_BEAM_TO_LAST_BYTE_S - 1e-3 < age < FIRST_BEAM_TO_LAST_BYTE_S + 0.1, age
+    stamps = [scan.stamp for scan, _ in out]
+    assert now == out[-1][1]
+    assert stamps[1] - stamps[0] == pytest.approx(3600.0, abs=0.1)
+    assert stamps[2] - stamps[1] == pytest.approx(-7200.0, abs=0.1)
+    assert stats.rejects["garbage"] == 1  # the looped-back motor start byte
+    assert stats.stamps_corrected == 0
 
 
 def test_a_stamp_a_few_ms_before_its_predecessor_is_put_just_after_it() -> None:
@@ -329,37 +349,18 @@ def test_a_stamp_a_few_ms_before_its_predecessor_is_put_just_after_it() -> None:
     clock's and is followed (the step test above)."""
     from voa_drivers.lds01.driver import MAX_STAMP_REORDER_S
 
-    ports: list = []
-
-    def factory(url: str, **kw):
-        ports.append(serial.serial_for_url(url, **kw))
-        return ports[-1]
-
-    wall = [2.0e9]
-    ranges = _ranges(6)
-    with Lds01Driver("loop://", serial_factory=factory, wall_clock=lambda: wall[0]) as drv:
-        (loop,) = ports
-        stamps = []
-        # 20 ms back (well above the read jitter of the age, well below the threshold), then
-        # twice the threshold back
-        for step in (0.0, -0.02, -2 * MAX_STAMP_REORDER_S):
-            wall[0] += step
-            loop.write(packets_for_revolution(300.0, ranges))
-            (scan,) = _read_scans(drv, 1)
-            stamps.append(scan.stamp)
-        assert stamps[1] == pytest.approx(stamps[0] + 1e-6, abs=1e-9)
-        assert stamps[2] < stamps[1] - MAX_STAMP_REORDER_S
-        assert drv.stats().stamps_corrected == 1
+    # 20 ms back (well above the read jitter of the age, well below the threshold), then twice
+    # the threshold back
+    out, stats, _ = _scans_after_clock_steps((0.0, -0.02, -2 * MAX_STAMP_REORDER_S), _ranges(6))
+    stamps = [scan.stamp for scan, _ in out]
+    assert stamps[1] == pytest.approx(stamps[0] + 1e-6, abs=1e-9)
+    assert stamps[2] < stamps[1] - MAX_STAMP_REORDER_S
+    assert stats.stamps_corrected == 1
 
 
 def test_checksum_option_is_plumbed_through_the_driver() -> None:
     """checksum=True rejects packets whose (unverified-algorithm) checksum does not match."""
-    ports: list = []
-
-    def factory(url: str, **kw):
-        ports.append(serial.serial_for_url(url, **kw))
-        return ports[-1]
-
+    ports, factory = _loop_ports()
     ranges = _ranges(5)
     rev = bytearray(packets_for_revolution(300.0, ranges))
     rev[20 * 42 + 40] ^= 0xFF  # packet 20's checksum field
