@@ -24,6 +24,7 @@ from voa_core.grasp_source import (
     MujocoScores,
     brier_score,
     calibration_table,
+    fit_prior_map,
     fit_prior_strength,
     smoothed_scores,
 )
@@ -273,3 +274,70 @@ def test_one_attempt_per_pair_cannot_fit_the_prior_strength() -> None:
         fit_prior_strength(s, n, a[:, :5])
     with pytest.raises(ValueError, match="bounds"):
         fit_prior_strength(s, n + 1, a, bounds=(0.0, 10.0))
+
+
+def test_the_prior_map_is_the_isotonic_fit_of_the_pooled_rates() -> None:
+    a = np.array([[0.0, 0.0, 0.25, 0.5, 0.5, 1.0, 0.75]])
+    n = np.array([[4, 2, 2, 3, 1, 5, 0]])  # the 0.75 pair was never attempted: not a level
+    s = np.array([[1, 1, 2, 1, 0, 5, 0]])
+    levels, means = fit_prior_map(s, n, a)
+    assert levels == (0.0, 0.25, 0.5, 1.0)
+    # pooled rates 2/6, 2/2, 1/4, 5/5: 1.0 at 0.25 above 0.25 at 0.5 violates the order, so
+    # the two pool to (2 + 1) / (2 + 4) = 0.5
+    assert means == pytest.approx((1 / 3, 0.5, 0.5, 1.0))
+    with pytest.raises(ValueError, match="attempted"):
+        fit_prior_map(s, np.zeros_like(n), a)
+
+
+def test_scores_with_a_prior_map_shrink_towards_the_calibrated_mean() -> None:
+    a = np.array([[0.0, 0.5, 0.75, 1.0]])
+    ms = MujocoScores(
+        successes=np.array([[1, 0, 2, 0]]),
+        trials=np.array([[2, 0, 2, 1]]),
+        prior=a,
+        prior_strength=2.0,
+        prior_map=((0.0, 0.5, 1.0), (0.1, 0.6, 0.9)),
+    )
+    mean = np.array([[0.1, 0.6, 0.75, 0.9]])  # 0.75 interpolated between 0.6 and 0.9
+    np.testing.assert_allclose(ms.prior_mean(), mean)
+    np.testing.assert_allclose(ms.scores(), (ms.successes + 2 * mean) / (ms.trials + 2))
+    np.testing.assert_array_equal(ms.for_source("analytic"), a)  # the analytic source is a
+    for bad in (((0.5, 0.0), (0.1, 0.2)), ((0.0, 1.0), (0.5, 0.2)), ((0.0,), (0.1, 0.2))):
+        with pytest.raises(ValueError, match="prior_map"):
+            MujocoScores(successes=[[0]], trials=[[1]], prior=[[0.5]], prior_map=bad)
+
+
+def test_a_calibrated_prior_round_trips_and_an_edited_map_is_rejected(art: Path) -> None:
+    m = load_artifact(art, mmap=False)
+    s, n = _counts(m.grasp_scores.shape)
+    analytic = np.asarray(m.grasp_scores)
+    ms = MujocoScores(
+        successes=s,
+        trials=n,
+        prior=analytic,
+        prior_strength=1.5,
+        prior_map=fit_prior_map(s, n, analytic),
+    )
+    save_artifact(
+        art, replace(m, grasp_scores=ms.scores(), grasp_score_source="mujoco", mujoco_scores=ms)
+    )
+    back = load_artifact(art).mujoco_scores
+    assert back is not None and back.prior_map == ms.prior_map
+    np.testing.assert_allclose(load_artifact(art).grasp_scores, ms.scores(), atol=1e-12)
+    assert (
+        yaml.safe_load((art / "model.yaml").read_text())["grasp_scores"]["mujoco"]["prior"]
+        == "calibrated"
+    )
+
+    def lower_first_mean(sec: dict) -> None:
+        sec["mujoco"]["prior_map"]["mean"][0] = 0.0
+        _reseal(sec)
+
+    _edit_section(art, lower_first_mean)
+    with pytest.raises(ArtifactError) as exc:
+        load_artifact(art)
+    assert exc.value.field == "grasp_scores"  # the matrix no longer follows the map
+    _edit_section(art, lambda sec: (sec["mujoco"].pop("prior_map"), _reseal(sec)))
+    with pytest.raises(ArtifactError) as exc:
+        load_artifact(art)
+    assert exc.value.field == "grasp_scores.mujoco.prior_map"

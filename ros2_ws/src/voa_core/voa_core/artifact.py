@@ -881,12 +881,14 @@ def grasp_scores_hash(body: dict[str, Any]) -> str:
 
 
 def _grasp_scores_section(source: str, ms: MujocoScores) -> dict[str, Any]:
-    mujoco = {
+    mujoco: dict[str, Any] = {
         "params": ms.params,
-        "prior": "analytic",
+        "prior": "analytic" if ms.prior_map is None else "calibrated",
         "prior_strength": float(ms.prior_strength),
         "provenance": ms.provenance,
     }
+    if ms.prior_map is not None:
+        mujoco["prior_map"] = {"analytic": list(ms.prior_map[0]), "mean": list(ms.prior_map[1])}
     body = yaml.safe_load(yaml.safe_dump(_plain({"source": source, "mujoco": mujoco})))
     return {"version": GRASP_SCORES_VERSION, "sha256": grasp_scores_hash(body), **body}
 
@@ -931,6 +933,23 @@ def _check_grasp_scores(
     for name in ("grasp_score_successes", "grasp_score_trials", "grasp_scores_analytic"):
         if name not in a:
             raise ArtifactError(npz, name, "missing array (model.yaml grasp_scores.mujoco)")
+    prior_kind = mj.get("prior", "analytic")
+    prior_map: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    if prior_kind == "calibrated":
+        pm = mj.get("prior_map")
+        if not (
+            isinstance(pm, dict)
+            and isinstance(pm.get("analytic"), list)
+            and isinstance(pm.get("mean"), list)
+        ):
+            raise ArtifactError(
+                yaml_path, f"{f}.mujoco.prior_map", "missing or not {analytic: [...], mean: [...]}"
+            )
+        prior_map = (tuple(pm["analytic"]), tuple(pm["mean"]))
+    elif prior_kind != "analytic":
+        raise ArtifactError(
+            yaml_path, f"{f}.mujoco.prior", f"{prior_kind!r} is not analytic or calibrated"
+        )
     try:
         ms = MujocoScores(
             successes=a["grasp_score_successes"],
@@ -939,6 +958,7 @@ def _check_grasp_scores(
             prior_strength=mj.get("prior_strength"),  # type: ignore[arg-type]
             params=mj["params"],
             provenance=mj["provenance"],
+            prior_map=prior_map,
         )
     except (TypeError, ValueError) as exc:
         raise ArtifactError(npz, "grasp_score_successes", str(exc)) from exc

@@ -17,6 +17,10 @@ helper, ``voa trial`` and ``voa evaluate`` use (``load_artifact`` gives it as
   score instead of towards 0 or 1. :func:`fit_prior_strength` chooses ``K`` from the counts
   themselves (empirical Bayes: the beta-binomial marginal likelihood of every pair's attempts),
   which needs pairs with two attempts or more (``voa grasp-scores --prior-strength fit``).
+  The prior mean is the analytic score itself, or (``prior_map``, :func:`fit_prior_map`;
+  ``voa grasp-scores --prior-mean calibrated``) the analytic score mapped to the success rate
+  the attempts show at that score, so that the shrinkage does not pull every pair towards a
+  score that is biased as a whole.
 
 The spec's scores stay in the artifact next to the counts, so the source can be switched back
 and forth without running the trials again (``voa grasp-scores DIR --select analytic``).
@@ -40,6 +44,7 @@ __all__ = [
     "smoothed_scores",
     "PriorStrengthFit",
     "fit_prior_strength",
+    "fit_prior_map",
     "brier_score",
     "calibration_table",
 ]
@@ -199,6 +204,39 @@ def fit_prior_strength(
     )
 
 
+def fit_prior_map(
+    successes: ArrayLike, trials: ArrayLike, prior: ArrayLike
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The analytic score's calibration to MuJoCo's success rate: ``(levels, means)``.
+
+    For each distinct analytic score ``a`` among the pairs that were attempted, the pooled
+    success rate of their attempts; then the non-decreasing (isotonic) fit of those rates on
+    ``a``, weighted by attempts (``scipy.optimize.isotonic_regression``), since a higher
+    analytic score should not mean a lower success rate. The prior mean of a pair is
+    ``numpy.interp(a, levels, means)`` (:meth:`MujocoScores.prior_mean`).
+
+    Raises
+    ------
+    ValueError
+        For mismatched shapes or when no pair was attempted.
+    """
+    from scipy.optimize import isotonic_regression
+
+    s = np.asarray(successes, dtype=np.float64).reshape(-1)
+    n = np.asarray(trials, dtype=np.float64).reshape(-1)
+    a = np.asarray(prior, dtype=np.float64).reshape(-1)
+    if not (s.shape == n.shape == a.shape):
+        raise ValueError(f"successes {s.shape}, trials {n.shape} and prior {a.shape} differ")
+    tried = n > 0
+    if not tried.any():
+        raise ValueError("no pose-grasp pair was attempted: nothing to calibrate the prior on")
+    levels, inverse = np.unique(a[tried], return_inverse=True)
+    succ = np.bincount(inverse, weights=s[tried], minlength=levels.size)
+    att = np.bincount(inverse, weights=n[tried], minlength=levels.size)
+    fit = isotonic_regression(succ / att, weights=att, increasing=True).x
+    return tuple(float(v) for v in levels), tuple(float(np.clip(v, 0.0, 1.0)) for v in fit)
+
+
 @dataclass(frozen=True)
 class MujocoScores:
     """MuJoCo grasp-trial counts of an artifact and how they become scores.
@@ -211,6 +249,9 @@ class MujocoScores:
         The spec's (analytic) scores: the Beta prior's mean and the ``analytic`` source.
     prior_strength : float
         ``K >= 0`` pseudo-attempts at the prior mean.
+    prior_map : ((L,) levels, (L,) means) or None
+        None: the prior mean is the analytic score; else :func:`fit_prior_map`'s calibration
+        (levels strictly ascending, means non-decreasing, both in [0, 1]).
     params : dict
         The trial settings (protocol, trials, noise, seed, gripper, ...), YAML-safe.
     provenance : dict
@@ -223,6 +264,7 @@ class MujocoScores:
     prior_strength: float = 0.0
     params: dict[str, Any] = field(default_factory=dict)
     provenance: dict[str, Any] = field(default_factory=dict)
+    prior_map: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
     def __post_init__(self) -> None:
         s = np.asarray(self.successes)
@@ -246,10 +288,31 @@ class MujocoScores:
         object.__setattr__(self, "trials", n.astype(np.int64))
         object.__setattr__(self, "prior", a)
         object.__setattr__(self, "prior_strength", float(k))
+        if self.prior_map is not None:
+            try:
+                lv, mv = (np.asarray(v, dtype=np.float64) for v in self.prior_map)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"prior_map must be (levels, means): {exc}") from exc
+            if lv.ndim != 1 or lv.shape != mv.shape or lv.size == 0:
+                raise ValueError("prior_map needs as many means as levels, at least one")
+            if not (np.all(np.isfinite(lv)) and np.all(np.isfinite(mv))):
+                raise ValueError("prior_map values must be finite")
+            if np.any(np.diff(lv) <= 0) or np.any(np.diff(mv) < 0):
+                raise ValueError("prior_map levels must ascend and its means not descend")
+            if lv.min() < 0 or lv.max() > 1 or mv.min() < 0 or mv.max() > 1:
+                raise ValueError("prior_map levels and means must be in [0, 1]")
+            object.__setattr__(self, "prior_map", (tuple(map(float, lv)), tuple(map(float, mv))))
+
+    def prior_mean(self) -> NDArray[np.float64]:
+        """(P, G) the Beta prior's mean: the analytic score, or its calibration (``prior_map``)."""
+        if self.prior_map is None:
+            return self.prior
+        levels, means = self.prior_map
+        return np.interp(self.prior, np.asarray(levels), np.asarray(means))
 
     def scores(self) -> NDArray[np.float64]:
         """The ``mujoco`` source's (P, G) score matrix (:func:`smoothed_scores`)."""
-        return smoothed_scores(self.successes, self.trials, self.prior, self.prior_strength)
+        return smoothed_scores(self.successes, self.trials, self.prior_mean(), self.prior_strength)
 
     def for_source(self, source: str) -> NDArray[np.float64]:
         """The score matrix of ``source`` (``analytic``: the prior; ``mujoco``: the counts')."""

@@ -98,6 +98,13 @@ def _configure(p: argparse.ArgumentParser) -> None:
         "fit: by the beta-binomial likelihood of the attempts (needs --trials >= 2)",
     )
     p.add_argument(
+        "--prior-mean",
+        choices=["analytic", "calibrated"],
+        default="analytic",
+        help="the Beta prior's mean: the spec's analytic score, or that score mapped to the "
+        "success rate the attempts show at it (isotonic; kept in the artifact)",
+    )
+    p.add_argument(
         "--scale-spread",
         type=float,
         default=0.0,
@@ -163,6 +170,7 @@ def write_grasp_scores(
     protocol: str = "paper",
     prior_strength: float | str = 0.0,
     scale_spread: float = 0.0,
+    prior_mean: str = "analytic",
 ) -> str:
     """Run the MuJoCo grasp trials of an artifact and write the scores into it.
 
@@ -202,6 +210,10 @@ def write_grasp_scores(
         ``K >= 0``, pseudo-attempts at the spec's analytic score, or ``"fit"``: the ``K`` of
         :func:`voa_core.grasp_source.fit_prior_strength` on these attempts (its result is kept
         in the provenance, ``prior_strength_fit``).
+    prior_mean : {"analytic", "calibrated"}
+        The prior's mean: the analytic score, or
+        :func:`voa_core.grasp_source.fit_prior_map`'s calibration of it on these attempts
+        (fitted before ``K``).
     scale_spread : float
         ``>= 0``; with ``actor``, attempt ``t`` of every pair runs on the object scaled by
         :func:`voa_sim_bridge.trial_runs.scale_draws` ``(scale_spread, trials)[t]``.
@@ -217,7 +229,7 @@ def write_grasp_scores(
         For a parameter out of range.
     """
     from voa_core.artifact import load_artifact, save_artifact
-    from voa_core.grasp_source import MujocoScores, fit_prior_strength
+    from voa_core.grasp_source import MujocoScores, fit_prior_map, fit_prior_strength
     from voa_sim_bridge.trial_runs import (
         protocol_setup,
         run_grasp_trials_result,
@@ -246,6 +258,8 @@ def write_grasp_scores(
         np.isfinite(prior_strength) and prior_strength >= 0
     ):
         raise ValueError("--prior-strength must be a finite number >= 0 or 'fit'")
+    if prior_mean not in ("analytic", "calibrated"):
+        raise ValueError("--prior-mean must be analytic or calibrated")
     if not (np.isfinite(scale_spread) and scale_spread >= 0):
         raise ValueError("--scale-spread must be a finite number >= 0")
     if scale_spread > 0 and protocol != "actor":
@@ -299,8 +313,16 @@ def write_grasp_scores(
             **run_options,
         )
     fitted: dict[str, Any] = {}
+    prior_map = (
+        fit_prior_map(res.successes, res.trials, prior) if prior_mean == "calibrated" else None
+    )
+    mean = (
+        prior
+        if prior_map is None
+        else np.interp(prior, np.asarray(prior_map[0]), np.asarray(prior_map[1]))
+    )
     if fit_strength:
-        fit = fit_prior_strength(res.successes, res.trials, prior)
+        fit = fit_prior_strength(res.successes, res.trials, mean)
         strength = fit.strength
         fitted = {"prior_strength_fit": fit.as_dict()}
     else:
@@ -311,6 +333,7 @@ def write_grasp_scores(
         trials=res.trials,
         prior=prior,
         prior_strength=strength,
+        prior_map=prior_map,
         params={
             "protocol": protocol,
             "trials": int(trials),
@@ -357,6 +380,8 @@ def write_grasp_scores(
         how_k = f"fitted prior strength {strength:.3g} ({fit.informative_pairs} pairs{bound})"
     else:
         how_k = f"prior strength {strength:g}"
+    if prior_map is not None:
+        how_k += " towards the calibrated analytic score"
     return (
         f"wrote MuJoCo grasp scores {gamma.shape[0]} poses x {gamma.shape[1]} grasps "
         f"({protocol} protocol, {how}"
@@ -398,6 +423,7 @@ def run(args: argparse.Namespace) -> int:
         protocol=args.protocol,
         prior_strength=args.prior_strength,
         scale_spread=args.scale_spread,
+        prior_mean=args.prior_mean,
     )
     if not args.quiet:
         print(summary)

@@ -135,6 +135,38 @@ def test_grasp_scores_fit_the_prior_strength_from_repeated_noisy_attempts(tmp_pa
             _prior_strength(bad)
 
 
+def test_grasp_scores_with_a_calibrated_prior_mean(tmp_path: Path) -> None:
+    from voa_core.grasp_source import fit_prior_map, fit_prior_strength, smoothed_scores
+
+    art = tmp_path / "art"
+    save_artifact(art, build_model(parse_spec(TINY)))
+    analytic = np.asarray(load_artifact(art).grasp_scores).copy()
+    with pytest.raises(ValueError, match="--prior-mean"):
+        write_grasp_scores(art, trials=2, protocol="actor", prior_mean="raw")
+    write_grasp_scores(
+        art,
+        trials=2,
+        noise=0.005,
+        protocol="actor",
+        collision="hull",
+        prior_strength="fit",
+        prior_mean="calibrated",
+    )
+    ms = load_artifact(art).mujoco_scores
+    assert ms is not None
+    levels, means = fit_prior_map(ms.successes, ms.trials, analytic)
+    assert ms.prior_map == (levels, means)
+    mean = np.interp(analytic, levels, means)
+    assert not np.allclose(mean, analytic)  # the calibration moves the prior on this model
+    fit = fit_prior_strength(ms.successes, ms.trials, mean)  # K is fitted around that mean
+    assert ms.prior_strength == pytest.approx(fit.strength)
+    np.testing.assert_allclose(
+        load_artifact(art).grasp_scores,
+        smoothed_scores(ms.successes, ms.trials, mean, fit.strength),
+        atol=1e-12,
+    )
+
+
 def test_scale_draws_are_stratified_normal_quantiles() -> None:
     from scipy.stats import norm
 
