@@ -81,6 +81,7 @@ __all__ = [
     "reading_log_likelihood",
     "store",
     "view_resolution",
+    "voa_matrices",
     "write_report",
 ]
 
@@ -626,18 +627,30 @@ def view_resolution(matrices: ArrayLike, prior: ArrayLike) -> NDArray[np.float64
     return np.stack([np.median(own[:, support], axis=1), own[:, support] @ wn], axis=1)
 
 
-def store(model: ObjectModel, result: CalibrationResult, dataset: Dataset | None = None) -> Path:
+def voa_matrices(
+    model: ObjectModel, result: CalibrationResult, dataset: Dataset | None = None
+) -> NDArray[np.float32]:
+    """The fit's (X, P, P) VOA matrices: from ``dataset``'s grid readings
+    (:func:`reading_matrices`) when given, else from the noise-free predictions
+    (:func:`predicted_matrices`)."""
+    sim = result.similarity()
+    if dataset is not None:
+        return reading_matrices(model, sim, dataset)
+    return predicted_matrices(model, sim)
+
+
+def store(
+    model: ObjectModel,
+    result: CalibrationResult,
+    dataset: Dataset | None = None,
+    matrices: NDArray[np.float32] | None = None,
+) -> Path:
     """Write the fit into the artifact folder ``model.path`` (in place), with its VOA
-    matrices: from ``dataset``'s grid readings (:func:`reading_matrices`) when given, else
-    from the noise-free predictions (:func:`predicted_matrices`)."""
+    matrices (``matrices``, default :func:`voa_matrices` of ``dataset``)."""
     if model.path is None:
         raise ValueError("the model has no artifact folder (load it with load_artifact)")
-    sim = result.similarity()
-    matrices = (
-        reading_matrices(model, sim, dataset)
-        if dataset is not None
-        else predicted_matrices(model, sim)
-    )
+    if matrices is None:
+        matrices = voa_matrices(model, result, dataset)
     return write_calibration(
         model.path,
         result.name,

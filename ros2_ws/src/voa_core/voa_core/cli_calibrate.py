@@ -86,6 +86,7 @@ def _run(args: argparse.Namespace) -> int:
         max_reliability_deviation,
         store,
         view_resolution,
+        voa_matrices,
         write_report,
     )
     from voa_core.evaluation import TAU_LABELS, load_dataset
@@ -120,9 +121,9 @@ def _run(args: argparse.Namespace) -> int:
         offset_xy=args.offset_xy,
         offset_yaw=args.offset_yaw,
     )
-    store(model, result, ds)
-    stored = load_artifact(args.artifact)
-    resolution = view_resolution(stored.similarity[result.name], stored.pose_set.weights)
+    matrices = voa_matrices(model, result, ds)
+    store(model, result, matrices=matrices)
+    resolution = view_resolution(matrices, model.pose_set.weights)
     out = Path(args.out) if args.out else Path(args.artifact) / "calibration"
     report = write_report(out, model, result, resolution)
     if not args.quiet:

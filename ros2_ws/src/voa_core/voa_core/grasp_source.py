@@ -45,6 +45,7 @@ __all__ = [
     "PriorStrengthFit",
     "fit_prior_strength",
     "fit_prior_map",
+    "calibrated_prior_mean",
     "brier_score",
     "calibration_table",
 ]
@@ -237,6 +238,18 @@ def fit_prior_map(
     return tuple(float(v) for v in levels), tuple(float(np.clip(v, 0.0, 1.0)) for v in fit)
 
 
+def calibrated_prior_mean(
+    prior: ArrayLike, prior_map: tuple[tuple[float, ...], tuple[float, ...]] | None
+) -> NDArray[np.float64]:
+    """The Beta prior's mean of each pair: the analytic score ``prior`` itself (``prior_map``
+    None), or :func:`fit_prior_map`'s calibration of it, interpolated between its levels."""
+    a = np.asarray(prior, dtype=np.float64)
+    if prior_map is None:
+        return a
+    levels, means = prior_map
+    return np.interp(a, np.asarray(levels), np.asarray(means))
+
+
 @dataclass(frozen=True)
 class MujocoScores:
     """MuJoCo grasp-trial counts of an artifact and how they become scores.
@@ -305,10 +318,7 @@ class MujocoScores:
 
     def prior_mean(self) -> NDArray[np.float64]:
         """(P, G) the Beta prior's mean: the analytic score, or its calibration (``prior_map``)."""
-        if self.prior_map is None:
-            return self.prior
-        levels, means = self.prior_map
-        return np.interp(self.prior, np.asarray(levels), np.asarray(means))
+        return calibrated_prior_mean(self.prior, self.prior_map)
 
     def scores(self) -> NDArray[np.float64]:
         """The ``mujoco`` source's (P, G) score matrix (:func:`smoothed_scores`)."""

@@ -229,7 +229,12 @@ def write_grasp_scores(
         For a parameter out of range.
     """
     from voa_core.artifact import load_artifact, save_artifact
-    from voa_core.grasp_source import MujocoScores, fit_prior_map, fit_prior_strength
+    from voa_core.grasp_source import (
+        MujocoScores,
+        calibrated_prior_mean,
+        fit_prior_map,
+        fit_prior_strength,
+    )
     from voa_sim_bridge.trial_runs import (
         protocol_setup,
         run_grasp_trials_result,
@@ -316,12 +321,8 @@ def write_grasp_scores(
     prior_map = (
         fit_prior_map(res.successes, res.trials, prior) if prior_mean == "calibrated" else None
     )
-    mean = (
-        prior
-        if prior_map is None
-        else np.interp(prior, np.asarray(prior_map[0]), np.asarray(prior_map[1]))
-    )
     if fit_strength:
+        mean = calibrated_prior_mean(prior, prior_map)
         fit = fit_prior_strength(res.successes, res.trials, mean)
         strength = fit.strength
         fitted = {"prior_strength_fit": fit.as_dict()}
